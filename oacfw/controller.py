@@ -1,0 +1,227 @@
+"""The Controller interface, and the QP controller base class shared by eqs. (1)-(17).
+
+A third-party controller subclasses :class:`Controller` (any control law) or, for the
+QP family of the paper, :class:`QPController`, which implements the shared main task of
+eq. (3) (+ eq. (11) damping, + eq. (14)'s mid-joint term), the eq. (2) bounds, the solve,
+the fallback and the diagnostics once; a subclass only writes its avoidance terms in
+:meth:`QPController.avoid`.
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from typing import ClassVar
+
+import numpy as np
+import pinocchio as pin
+from pydantic import Field
+
+from oacfw.params import PluginParams
+from oacfw.qp import QP
+from oacfw.robot import RobotModel
+from oacfw.types import (ControlOutput, ControlPoints, Diagnostics, Obstacles, RobotState,
+                         SolveStatus, TaskReference)
+
+
+class Controller(ABC):
+    """An object-aware controller: state + obstacles + task -> joint velocity command.
+
+    Subclasses set the class attributes ``name`` (the registry name, ``+controller=<name>``)
+    and ``Params`` (a :class:`~oacfw.params.PluginParams` model), and implement
+    :meth:`step`.  The constructor receives validated parameters.
+
+    Args:
+        params: validated instance of ``Params``.
+        robot: a robot model owned by this controller (its ``Data`` is not shared).
+        dt: control period [s].
+    """
+
+    name: ClassVar[str]
+    Params: ClassVar[type[PluginParams]] = PluginParams
+
+    def __init__(self, params: PluginParams, robot: RobotModel, dt: float):
+        if not isinstance(params, self.Params):
+            raise TypeError(f"{type(self).__name__} needs {self.Params.__name__}, "
+                            f"got {type(params).__name__}")
+        if not dt > 0:
+            raise ValueError(f"dt must be > 0 [s], got {dt}")
+        self.params, self.robot, self.dt = params, robot, float(dt)
+
+    def reset(self, state: RobotState, obstacles: Obstacles) -> None:
+        """Start an episode.  ``obstacles.count`` is fixed for the whole episode."""
+
+    @property
+    def max_control_points(self) -> int:
+        """Number of control-point slots K in the diagnostics (valid after reset)."""
+        return 0
+
+    @abstractmethod
+    def step(self, state: RobotState, obstacles: Obstacles,
+             reference: TaskReference) -> ControlOutput:
+        """Compute the joint velocity command for this control period."""
+
+
+class QPControllerParams(PluginParams):
+    """Main-task parameters shared by the QP controllers (eqs. 3, 11)."""
+
+    mu: float | None = Field(
+        None, ge=0.0, description="constant damping mu of eq. 11 [1]; None = "
+        "manipulability-based mu = lambda0 (1 - w/w0)^2 for w < w0, else 0")
+    lambda0: float = Field(0.1, ge=0.0, description="maximum manipulability damping [1]")
+    w0: float = Field(1e-3, gt=0.0, description="manipulability below which damping starts [1]")
+    regularization: float = Field(
+        1e-6, ge=0.0, description="Tikhonov term added to H so the QP is strictly convex [1]")
+
+
+class QPContext:
+    """Per-step workspace handed to :meth:`QPController.avoid`.
+
+    Everything is preallocated at reset.  ``avoid`` may change ``xd``, ``mu``, ``k``,
+    ``qd_mid``, tighten ``lb``/``ub``, add rows with :meth:`add_row`, and fill
+    ``control_points``.
+
+    Attributes:
+        state, obstacles, reference: this step's inputs.
+        robot: the controller's model, already updated at ``state.q``.
+        J: EE task Jacobian, shape (m, 7) (m = 3 or 6, from ``reference.space``).
+        xd: desired task velocity of eq. (3), shape (m,) [m/s, rad/s].
+        mu: damping of eq. (11) [1], from the manipulability rule unless set.
+        w: EE manipulability sqrt(det(J J^T)) at this step [1].
+        k: mid-joint gain of eq. (14) [1]; 0 unless the controller sets it.
+        qd_mid: desired mid-joint velocity of eq. (14), shape (7,) [rad/s]; only read
+            when ``k`` is non-zero (set both together).
+        lb, ub: joint velocity bounds, initialised to eq. (2), shape (7,) [rad/s].
+        G, h: inequality rows ``G[:n_rows] qd <= h[:n_rows]``.
+        control_points: diagnostics buffers (cleared every step).
+        dt: control period [s].
+    """
+
+    def __init__(self, robot: RobotModel, qp: QP, n_points: int, dt: float):
+        self.robot, self.dt = robot, dt
+        self.lb, self.ub = np.zeros(7), np.zeros(7)
+        self.G, self.h = qp.G, qp.h  # rows are written straight into the solver's buffers
+        self.max_rows = qp.max_rows
+        self.n_rows = 0
+        self.qd_mid = np.zeros(7)
+        self.control_points = ControlPoints.allocate(n_points)
+        self.mu = self.k = self.w = 0.0
+
+    def add_row(self, g: np.ndarray, h: float) -> None:
+        """Add the row ``g . qd <= h`` (g shape (7,), h [m/s])."""
+        if self.n_rows >= self.max_rows:
+            raise IndexError(f"more than max_rows={self.max_rows} rows added; "
+                             "raise the controller's max_rows()")
+        self.G[self.n_rows] = g
+        self.h[self.n_rows] = h
+        self.n_rows += 1
+
+
+class QPController(Controller):
+    """Base of the paper's QP controllers: eq. (1) with eq. (2) bounds and eq. (3) task.
+
+    Objective assembled after :meth:`avoid` (eqs. 3, 11, 14)::
+
+        H = J^T J + (mu + k + regularization) I,   c = -J^T xd - k qd_mid
+
+    If the solve fails (infeasible, iteration cap, numerical trouble) the command is the
+    documented fallback, a safe stop ``qd = 0`` (always inside eq. 2), and the step's
+    diagnostics carry the failing status so the runner counts it.  The solution is clipped
+    to ``[lb, ub]`` to remove the interior-point tolerance, so eq. (2) holds exactly.
+    """
+
+    Params: ClassVar[type[PluginParams]] = QPControllerParams
+
+    def max_rows(self, n_obstacles: int) -> int:
+        """Largest number of inequality rows for ``n_obstacles`` obstacles."""
+        return 0
+
+    def n_control_points(self, n_obstacles: int) -> int:
+        """Number of control-point slots K for ``n_obstacles`` obstacles."""
+        return 0
+
+    def avoid(self, ctx: QPContext) -> None:
+        """Write the avoidance terms of this step into ``ctx`` (default: none)."""
+
+    def reset(self, state: RobotState, obstacles: Obstacles) -> None:
+        n = obstacles.count
+        rows = self.max_rows(n)
+        self.qp = QP(7, rows)
+        self.ctx = QPContext(self.robot, self.qp, self.n_control_points(n), self.dt)
+        self.diagnostics = Diagnostics(self.ctx.control_points)
+
+    @property
+    def max_control_points(self) -> int:
+        return self.ctx.control_points.size
+
+    def manipulability_damping(self, w: float) -> float:
+        """mu of eq. (11): ``params.mu`` if set, else lambda0 (1 - w/w0)^2 for w < w0."""
+        p = self.params
+        if p.mu is not None:
+            return p.mu
+        return p.lambda0 * (1.0 - w / p.w0) ** 2 if w < p.w0 else 0.0
+
+    def step(self, state: RobotState, obstacles: Obstacles,
+             reference: TaskReference) -> ControlOutput:
+        # This runs at 1 kHz: every numpy call costs ~1 us here, so keep them few.
+        ctx, robot, p = self.ctx, self.robot, self.params
+        robot.update(state.q)
+        ctx.state, ctx.obstacles, ctx.reference = state, obstacles, reference
+        ctx.J = J = robot.ee_jacobian(reference.dim)
+        ctx.xd = desired_task_velocity(robot, reference)
+        ctx.w = w = manipulability(J)
+        ctx.mu = self.manipulability_damping(w)
+        ctx.k = 0.0
+        robot.joint_velocity_bounds(state.q, self.dt, ctx.lb, ctx.ub)
+        ctx.n_rows = 0
+        if ctx.control_points.size:
+            ctx.control_points.clear()
+
+        self.avoid(ctx)
+
+        lb, ub, m = ctx.lb, ctx.ub, ctx.n_rows
+        np.minimum(lb, ub, out=lb)  # a bound tightened past the other one: that joint stops
+        H = J.T @ J
+        H.flat[::8] += ctx.mu + ctx.k + p.regularization
+        c = ctx.xd @ J
+        if ctx.k:
+            c += ctx.k * ctx.qd_mid
+        np.negative(c, out=c)
+        sol = self.qp.solve(H, c, lb, ub, m)
+        d = self.diagnostics
+        d.n_rows, d.iterations, d.status = m, sol.iterations, sol.status
+        x = sol.x
+        if sol.status is SolveStatus.SOLVED and math.isfinite(x.sum()):
+            qd = np.minimum(np.maximum(x, lb), ub)
+        else:
+            if sol.status is SolveStatus.SOLVED:
+                d.status = SolveStatus.NUMERICS
+            qd = np.zeros(7)  # fallback: safe stop, inside eq. (2) whatever q is
+        d.bounds_active = (qd - lb < 1e-6) | (ub - qd < 1e-6)
+        d.n_rows_active = int(np.count_nonzero(ctx.h[:m] - ctx.G[:m] @ qd < 1e-6)) if m else 0
+        return ControlOutput(qd, d)
+
+
+def manipulability(J: np.ndarray) -> float:
+    """sqrt(det(J J^T)) of eq. (20) for J (m, n); closed-form determinant when m = 3."""
+    M = J @ J.T
+    if M.shape[0] == 3:
+        (a, b, c), (d, e, f), (g, h, i) = M.tolist()
+        det = a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
+    else:
+        det = float(np.linalg.det(M))
+    return math.sqrt(det) if det > 0.0 else 0.0
+
+
+def desired_task_velocity(robot: RobotModel, ref: TaskReference) -> np.ndarray:
+    """xd of eq. (3): feed-forward plus proportional feedback on the EE error.
+
+    ``xd = [v_ref + Kp (p_ref - p) ; w_ref + Ko log3(R_ref R^T)]`` (world frame), truncated
+    to the first 3 rows for ``space == "position"``.  Shape (m,).
+    """
+    err = ref.position - robot.ee_position()
+    v = ref.linear_velocity + ref.position_gain * err
+    if ref.space == "position":
+        return v
+    rot_err = pin.log3(ref.rotation @ robot.ee_rotation().T)
+    return np.concatenate([v, ref.angular_velocity + ref.orientation_gain * rot_err])

@@ -1,0 +1,77 @@
+"""One exception hierarchy for oacfw; every error carries the data that explains it."""
+
+from __future__ import annotations
+
+import difflib
+from collections.abc import Iterable, Sequence
+from typing import Any
+
+
+class OacfwError(Exception):
+    """Base class of every error raised by oacfw on purpose."""
+
+
+class ConfigError(OacfwError):
+    """A run was configured wrongly (unknown plugin, bad parameter...)."""
+
+
+class UnknownPluginError(ConfigError, LookupError):
+    """A plugin name that no installed distribution registered.
+
+    Attributes:
+        kind: plugin kind (``controller``, ``scenario``, ``plant`` or ``metric``).
+        name: the name asked for.
+        known: the registered names of that kind.
+        suggestions: the closest known names (possibly empty).
+    """
+
+    def __init__(self, kind: str, name: str, known: Iterable[str]):
+        self.kind, self.name = kind, name
+        self.known = sorted(known)
+        self.suggestions = difflib.get_close_matches(str(name), self.known, n=3, cutoff=0.5)
+        hint = f" Did you mean {self.suggestions[0]!r}?" if self.suggestions else ""
+        listing = ", ".join(self.known) if self.known else "(none installed)"
+        super().__init__(
+            f"Unknown {kind} {name!r}.{hint} Known {kind}s: {listing}. "
+            f"Choose one with +{kind}=<name>; `oacfw-plugins` lists every installed plugin "
+            f"and the distribution that provides it."
+        )
+
+
+class DuplicatePluginError(OacfwError):
+    """Two plugins of the same kind registered the same name."""
+
+    def __init__(self, kind: str, name: str, first: str, second: str):
+        self.kind, self.name, self.first, self.second = kind, name, first, second
+        super().__init__(
+            f"Two {kind} plugins are named {name!r}: {first} and {second}. "
+            f"Plugin names must be unique per kind; uninstall or rename one of them."
+        )
+
+
+class PluginDefinitionError(OacfwError):
+    """A plugin class does not follow its interface (missing name, bad Params...)."""
+
+
+class ParameterError(ConfigError, ValueError):
+    """A plugin parameter failed validation.
+
+    Attributes:
+        plugin: ``"<kind> <name>"`` of the plugin whose parameters failed.
+        problems: one ``(field, value, allowed)`` triple per failing field; ``field`` is the
+            dotted Hydra path (e.g. ``controller.mu``).
+    """
+
+    def __init__(self, plugin: str, problems: Sequence[tuple[str, Any, str]]):
+        self.plugin = plugin
+        self.problems = list(problems)
+        lines = "; ".join(f"{f}={v!r} is invalid: {a}" for f, v, a in self.problems)
+        super().__init__(f"Bad parameter for {plugin}: {lines}.")
+
+
+class RunError(OacfwError):
+    """An episode could not be run to its end (plant failure, controller exception...)."""
+
+
+class TraceError(OacfwError):
+    """A trace file is missing, corrupt or of an unknown version."""

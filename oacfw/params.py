@@ -1,0 +1,70 @@
+"""Plugin parameter models: every plugin declares one, with defaults, units and bounds."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import pydantic
+from pydantic import BaseModel, ConfigDict
+
+from oacfw.errors import ParameterError
+
+
+class PluginParams(BaseModel):
+    """Base class of every plugin's parameter model.
+
+    Subclasses declare fields with ``pydantic.Field(default, ge=..., description="... [unit]")``.
+    Models are frozen (a run's parameters never change while it runs) and reject unknown
+    fields, so a typo in ``controller.rhoo=0.3`` is an error rather than a silent default.
+    Values are parsed strictly enough that ``"abc"`` for a float fails, but ``"0.3"`` from a
+    command line is accepted.
+    """
+
+    model_config = ConfigDict(frozen=True, extra="forbid", validate_default=True)
+
+
+def _allowed(model: type[BaseModel], loc: tuple, err: Mapping[str, Any]) -> str:
+    """Describe what the failing field accepts: the pydantic message plus its bounds."""
+    msg = err.get("msg", "invalid value")
+    field = model.model_fields.get(str(loc[0])) if loc else None
+    if err.get("type") == "extra_forbidden":
+        return f"unknown parameter; known parameters: {', '.join(sorted(model.model_fields))}"
+    if field is None:
+        return msg
+    parts = []
+    for meta in field.metadata:
+        for attr, sym in (("gt", ">"), ("ge", ">="), ("lt", "<"), ("le", "<=")):
+            val = getattr(meta, attr, None)
+            if val is not None:
+                parts.append(f"{sym} {val}")
+    ann = getattr(field.annotation, "__name__", str(field.annotation))
+    allowed = f"{msg}; expected {ann}" + (f" {' and '.join(parts)}" if parts else "")
+    if field.description:
+        allowed += f" ({field.description})"
+    return allowed
+
+
+def validate_params(
+    model: type[PluginParams], values: Mapping[str, Any] | None, prefix: str, plugin: str
+) -> PluginParams:
+    """Validate ``values`` against ``model``.
+
+    Args:
+        model: the plugin's parameter model.
+        values: raw values (from Hydra or a dict); ``None`` means all defaults.
+        prefix: dotted config path used in error messages (``"controller"``).
+        plugin: human name of the plugin (``"controller flacco"``).
+
+    Raises:
+        ParameterError: naming each failing field, its value and what is allowed.
+    """
+    try:
+        return model.model_validate(dict(values or {}))
+    except pydantic.ValidationError as exc:
+        problems = []
+        for err in exc.errors():
+            loc = tuple(err.get("loc", ()))
+            path = ".".join([prefix, *map(str, loc)])
+            problems.append((path, err.get("input"), _allowed(model, loc, err)))
+        raise ParameterError(plugin, problems) from None

@@ -1,0 +1,49 @@
+"""The Plant interface: what executes joint velocity commands (simulator or robot)."""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import ClassVar
+
+import numpy as np
+
+from oacfw.params import PluginParams
+from oacfw.robot import RobotModel
+from oacfw.types import NO_EVENTS, Obstacles, PlantEvents, RobotState
+
+
+class Plant(ABC):
+    """Executes one control period per :meth:`step` and reports the measured state.
+
+    Subclasses set ``name`` and ``Params`` and implement :meth:`reset` and :meth:`step`.
+    A real-time plant blocks in ``step`` until the next control cycle.
+
+    Args:
+        params: validated instance of ``Params``.
+        robot: a robot model the plant may use (limits, FK).
+        dt: control period [s].
+    """
+
+    name: ClassVar[str]
+    Params: ClassVar[type[PluginParams]] = PluginParams
+
+    def __init__(self, params: PluginParams, robot: RobotModel, dt: float):
+        if not isinstance(params, self.Params):
+            raise TypeError(f"{type(self).__name__} needs {self.Params.__name__}, "
+                            f"got {type(params).__name__}")
+        if not dt > 0:
+            raise ValueError(f"dt must be > 0 [s], got {dt}")
+        self.params, self.robot, self.dt = params, robot, float(dt)
+        self.events: PlantEvents = NO_EVENTS
+
+    @abstractmethod
+    def reset(self, q0: np.ndarray, obstacles: Obstacles) -> RobotState:
+        """Put the robot at ``q0`` (7,) [rad] at rest, obstacles at their t=0 state."""
+
+    @abstractmethod
+    def step(self, qd_command: np.ndarray, obstacles: Obstacles) -> RobotState:
+        """Apply ``qd_command`` (7,) [rad/s] for one period; ``obstacles`` is their state at
+        the end of the period.  Sets :attr:`events` for this step and returns the state."""
+
+    def close(self) -> None:
+        """Release the simulator or robot connection."""

@@ -1,0 +1,259 @@
+"""The Franka Emika Panda through Pinocchio: kinematics, Jacobians, distances, IK.
+
+The model is example-robot-data's ``panda.urdf`` (a maintained package, not a copied file),
+reduced to the 7 arm joints with Pinocchio's ``buildReducedModel`` (fingers locked closed).
+Its joint position and velocity limits are libfranka's; the acceleration and jerk limits,
+which a URDF cannot carry, come from libfranka's documentation (see :data:`QDD_MAX`).
+
+Distances use the primitive collision model ``panda_collision.urdf`` of the same package
+(13 capsules, each given there as a cylinder with two end spheres, which we merge into one
+coal ``Capsule`` — the same solid), evaluated by Pinocchio's collision module (coal).  The
+capsules enclose the visual meshes; ``tests/test_robot.py`` checks this against the meshes.
+"""
+
+from __future__ import annotations
+
+import functools
+import importlib.metadata
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from oacfw.errors import OacfwError
+
+#: libfranka's joint acceleration limits [rad/s^2].
+QDD_MAX = np.array([15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0])
+#: libfranka's joint jerk limits [rad/s^3].
+JERK_MAX = np.array([7500.0, 3750.0, 5000.0, 6250.0, 7500.0, 10000.0, 10000.0])
+#: The Panda's "ready" posture (franka_ros / MoveIt) [rad].
+Q_READY = np.array([0.0, -np.pi / 4, 0.0, -3 * np.pi / 4, 0.0, np.pi / 2, np.pi / 4])
+#: Tool frame used as the end-effector: the centre between the fingertips.
+EE_FRAME = "panda_hand_tcp"
+
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+
+@dataclass(frozen=True)
+class PandaFiles:
+    """Where example-robot-data installed the Panda description."""
+
+    share: Path  # <site-packages>/cmeel.prefix/share, Pinocchio's package_dirs
+    urdf: Path  # visual/collision meshes
+    collision_urdf: Path  # capsule primitives
+    srdf: Path
+
+
+@functools.cache
+def panda_files() -> PandaFiles:
+    """Locate the Panda files of the installed ``example-robot-data`` distribution.
+
+    Raises:
+        OacfwError: if the distribution is not installed or lacks the files.
+    """
+    try:
+        files = importlib.metadata.files("example-robot-data") or []
+    except importlib.metadata.PackageNotFoundError:
+        raise OacfwError("example-robot-data is not installed: pip install example-robot-data")
+    for f in files:
+        p = str(f).replace("\\", "/")
+        if p.endswith("robots/panda_description/urdf/panda.urdf"):
+            urdf = Path(f.locate()).resolve()
+            desc = urdf.parent.parent
+            return PandaFiles(
+                share=desc.parent.parent.parent, urdf=urdf,
+                collision_urdf=desc / "urdf" / "panda_collision.urdf",
+                srdf=desc / "srdf" / "panda.srdf",
+            )
+    raise OacfwError("example-robot-data has no robots/panda_description/urdf/panda.urdf")
+
+
+def _merge_capsules(geom: pin.GeometryModel) -> pin.GeometryModel:
+    """Merge each cylinder + two end spheres of equal radius into one coal Capsule."""
+    import coal
+
+    out = pin.GeometryModel()
+    objs = list(geom.geometryObjects)
+    i = 0
+    while i < len(objs):
+        go = objs[i]
+        if isinstance(go.geometry, coal.Cylinder):
+            r, h = go.geometry.radius, 2.0 * go.geometry.halfLength
+            caps = [o for o in objs[i + 1:i + 3] if isinstance(o.geometry, coal.Sphere)]
+            if len(caps) != 2 or any(abs(c.geometry.radius - r) > 1e-9 for c in caps):
+                raise OacfwError(f"collision model: {go.name} is not a capsule")
+            out.addGeometryObject(pin.GeometryObject(
+                go.name.rsplit("_", 1)[0] + f"_capsule{i}", go.parentJoint, go.parentFrame,
+                go.placement, coal.Capsule(r, h)))
+            i += 3
+        else:
+            out.addGeometryObject(go)
+            i += 1
+    return out
+
+
+@functools.cache
+def _load() -> tuple[pin.Model, pin.GeometryModel, pin.GeometryModel]:
+    files = panda_files()
+    full = pin.buildModelFromUrdf(str(files.urdf))
+    prim = pin.buildGeomFromUrdf(full, str(files.collision_urdf), pin.COLLISION,
+                                 package_dirs=[str(files.share)])
+    mesh = pin.buildGeomFromUrdf(full, str(files.urdf), pin.COLLISION,
+                                 package_dirs=[str(files.share)])
+    lock = [full.getJointId(n) for n in ("panda_finger_joint1", "panda_finger_joint2")]
+    q_lock = pin.neutral(full)
+    model, (prim_r, mesh_r) = pin.buildReducedModel(full, [prim, mesh], lock, q_lock)
+    return model, _merge_capsules(prim_r), mesh_r
+
+
+def skew_cross_jacobian(jac6: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """Translational Jacobian of a point at offset ``r`` from a joint's origin.
+
+    Args:
+        jac6: the joint's 6xn Jacobian in LOCAL_WORLD_ALIGNED, rows (v, omega).
+        r: point minus joint origin, shape (3,) [m], world frame.
+
+    Returns:
+        (3, n) Jacobian ``J_v - [r]x J_w`` (since v_p = v_j + w x r).
+    """
+    jw = jac6[3:]
+    return jac6[:3] + np.cross(jw.T, r).T
+
+
+class RobotModel:
+    """Kinematics of the 7-DoF Panda with its own Pinocchio ``Data``.
+
+    Create one per user (controller, runner, metric): instances share the immutable model
+    but never the mutable data.  Call :meth:`update` once per configuration; every query
+    after it reads the cached FK and joint Jacobians.
+
+    Attributes:
+        model: the reduced Pinocchio model (nq = nv = 7).
+        q_lower, q_upper: joint position limits, shape (7,) [rad].
+        qd_max: joint velocity limits, shape (7,) [rad/s].
+        qdd_max: joint acceleration limits, shape (7,) [rad/s^2].
+        jerk_max: joint jerk limits, shape (7,) [rad/s^3].
+        ee_frame: Pinocchio frame id of the end-effector (``panda_hand_tcp``).
+    """
+
+    n = 7
+
+    def __init__(self) -> None:
+        self.model, self.capsules, self.meshes = _load()
+        self.data = self.model.createData()
+        self.q_lower = self.model.lowerPositionLimit.copy()
+        self.q_upper = self.model.upperPositionLimit.copy()
+        self.qd_max = self.model.velocityLimit.copy()
+        self._neg_qd_max = -self.qd_max
+        self.qdd_max = QDD_MAX.copy()
+        self.jerk_max = JERK_MAX.copy()
+        self.ee_frame = self.model.getFrameId(EE_FRAME)
+        self.q = np.full(7, np.nan)
+
+    # --- kinematics -------------------------------------------------------------------
+    def update(self, q: np.ndarray) -> None:
+        """FK, joint Jacobians and frame placements at ``q`` (shape (7,) [rad])."""
+        pin.computeJointJacobians(self.model, self.data, q)  # also runs forwardKinematics
+        pin.updateFramePlacements(self.model, self.data)
+        self.q = q
+
+    def link_name(self, joint: int) -> str:
+        """Name of the body moved by ``joint`` (``panda_link0`` for the base, 0)."""
+        return f"panda_link{joint}"
+
+    def ee_position(self) -> np.ndarray:
+        """EE position, shape (3,) [m]."""
+        return self.data.oMf[self.ee_frame].translation
+
+    def ee_rotation(self) -> np.ndarray:
+        """EE orientation, shape (3, 3)."""
+        return self.data.oMf[self.ee_frame].rotation
+
+    def ee_jacobian(self, dim: int = 6) -> np.ndarray:
+        """EE Jacobian in LOCAL_WORLD_ALIGNED, shape (dim, 7): dim 3 (linear) or 6."""
+        jac = pin.getFrameJacobian(self.model, self.data, self.ee_frame, _LWA)
+        return jac[:dim]
+
+    def joint_origin(self, joint: int) -> np.ndarray:
+        """World position of ``joint``'s origin, shape (3,) [m]."""
+        return self.data.oMi[joint].translation
+
+    def joint_jacobian(self, joint: int) -> np.ndarray:
+        """6x7 Jacobian of ``joint``'s frame in LOCAL_WORLD_ALIGNED."""
+        return pin.getJointJacobian(self.model, self.data, joint, _LWA)
+
+    def point_jacobian(self, joint: int, point: np.ndarray) -> np.ndarray:
+        """Translational Jacobian of a point fixed on ``joint``'s body.
+
+        Args:
+            joint: Pinocchio joint index (0 = base, whose Jacobian is zero).
+            point: the point's current world position, shape (3,) [m].
+
+        Returns:
+            (3, 7) Jacobian: d(point)/dt = J qd.
+        """
+        if joint == 0:
+            return np.zeros((3, 7))
+        return skew_cross_jacobian(self.joint_jacobian(joint), point - self.joint_origin(joint))
+
+    def point_on_link(self, joint: int, local: np.ndarray) -> np.ndarray:
+        """World position of a point given in ``joint``'s frame, shape (3,) [m]."""
+        return self.data.oMi[joint].act(local)
+
+    @staticmethod
+    def manipulability(jac: np.ndarray) -> float:
+        """Yoshikawa's manipulability ``sqrt(det(J J^T))`` (eq. 20), for J (m, n)."""
+        return float(np.sqrt(max(np.linalg.det(jac @ jac.T), 0.0)))
+
+    def joint_velocity_bounds(self, q: np.ndarray, dt: float, lb: np.ndarray,
+                              ub: np.ndarray) -> None:
+        """Eq. (2) joint-velocity bounds written into ``lb``/``ub`` (shape (7,) [rad/s]).
+
+        Interpretation: eq. (2) zeroes the bound once a joint is at its limit; at a discrete
+        rate a full-speed step could still cross the limit by ``qd_max dt``, so the bound
+        is also capped at ``(q_limit - q)/dt`` (never past zero), which keeps q inside.
+        """
+        # lb = clip((q_l - q)/dt, -qd_max, 0): -qd_max inside the range, 0 at or past
+        # the limit, and never more than what is left of the range in one period.
+        np.subtract(self.q_lower, q, out=lb)
+        lb *= 1.0 / dt
+        np.minimum(np.maximum(lb, self._neg_qd_max, out=lb), 0.0, out=lb)
+        np.subtract(self.q_upper, q, out=ub)
+        ub *= 1.0 / dt
+        np.maximum(np.minimum(ub, self.qd_max, out=ub), 0.0, out=ub)
+
+    # --- inverse kinematics -----------------------------------------------------------
+    def inverse_kinematics(self, position: np.ndarray, rotation: np.ndarray | None,
+                           q_init: np.ndarray = Q_READY, tol: float = 1e-10,
+                           max_iter: int = 500) -> np.ndarray:
+        """Damped closed-loop IK of the EE frame, starting from ``q_init``.
+
+        Args:
+            position: target EE position, shape (3,) [m].
+            rotation: target orientation (3, 3), or ``None`` to leave it free.
+            q_init: start configuration [rad]; the solution is the nearest one reached by
+                Gauss-Newton descent from it, within the joint limits.
+
+        Raises:
+            OacfwError: if the target is not reached within 1e-6 m / 1e-6 rad.
+        """
+        q = np.array(q_init, float)
+        target = pin.SE3(np.eye(3) if rotation is None else rotation, np.asarray(position))
+        for _ in range(max_iter):
+            self.update(q)
+            cur = self.data.oMf[self.ee_frame]
+            err = np.concatenate([target.translation - cur.translation,
+                                  pin.log3(target.rotation @ cur.rotation.T)])
+            jac = self.ee_jacobian(6)
+            if rotation is None:
+                err, jac = err[:3], jac[:3]
+            if np.linalg.norm(err) < tol:
+                break
+            dq = jac.T @ np.linalg.solve(jac @ jac.T + 1e-8 * np.eye(len(err)), err)
+            q = np.clip(q + dq, self.q_lower, self.q_upper)
+        self.update(q)
+        if np.linalg.norm(err) > 1e-6:
+            raise OacfwError(f"IK did not reach {np.round(position, 4).tolist()} "
+                             f"(residual {np.linalg.norm(err):.2e})")
+        return q
