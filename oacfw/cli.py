@@ -60,6 +60,19 @@ def check_overrides(argv: Sequence[str], registry: Registry) -> None:
             raise ConfigError(f"No {kind} chosen. Add +{kind}=<name>; known {kind}s: {known}.")
 
 
+_PARAM = re.compile(r"^(controller|scenario|plant)\.[A-Za-z_][\w.]*=")
+
+
+def rewrite_overrides(argv: Sequence[str]) -> list[str]:
+    """Turn ``scenario.duration=5`` into ``++scenario.duration=5``.
+
+    Hydra composes a sweep's base config without the swept groups, so a plain override of a
+    group's parameter fails there ("Key 'scenario' is not in struct").  Forcing it is safe:
+    the plugin's pydantic model rejects unknown parameter names anyway.
+    """
+    return [f"++{a}" if _PARAM.match(a) else a for a in argv]
+
+
 def _spec_dict(cfg) -> dict:
     from omegaconf import OmegaConf
 
@@ -136,7 +149,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                             config_name="config")(_task)
     _exit_codes.clear()
     saved = sys.argv
-    sys.argv = [saved[0] if saved else "oacfw", *argv]
+    sys.argv = [saved[0] if saved else "oacfw", *rewrite_overrides(argv)]
     try:
         hydra_main()
     finally:

@@ -19,7 +19,7 @@ from pydantic import Field
 
 from oacfw.params import PluginParams
 from oacfw.qp import QP
-from oacfw.robot import RobotModel
+from oacfw.robot import RobotModel, manipulability
 from oacfw.types import (ControlOutput, ControlPoints, Diagnostics, Obstacles, RobotState,
                          SolveStatus, TaskReference)
 
@@ -200,17 +200,6 @@ class QPController(Controller):
         d.bounds_active = (qd - lb < 1e-6) | (ub - qd < 1e-6)
         d.n_rows_active = int(np.count_nonzero(ctx.h[:m] - ctx.G[:m] @ qd < 1e-6)) if m else 0
         return ControlOutput(qd, d)
-
-
-def manipulability(J: np.ndarray) -> float:
-    """sqrt(det(J J^T)) of eq. (20) for J (m, n); closed-form determinant when m = 3."""
-    M = J @ J.T
-    if M.shape[0] == 3:
-        (a, b, c), (d, e, f), (g, h, i) = M.tolist()
-        det = a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
-    else:
-        det = float(np.linalg.det(M))
-    return math.sqrt(det) if det > 0.0 else 0.0
 
 
 def desired_task_velocity(robot: RobotModel, ref: TaskReference) -> np.ndarray:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import importlib.metadata
 import inspect
 import re
+import warnings
 from collections.abc import Iterator
 from dataclasses import dataclass
 from types import ModuleType
@@ -56,6 +57,8 @@ class Registry:
         self.pm = pluggy.PluginManager(hookspecs.PROJECT)
         self.pm.add_hookspecs(hookspecs)
         self._plugins: dict[str, dict[str, PluginSpec]] = {k: {} for k in KINDS}
+        #: entry point -> error, for entry points that failed to load
+        self.broken: dict[str, str] = {}
 
     # --- registration -----------------------------------------------------------------
     def register(self, kind: str, cls: type, distribution: str | None = None,
@@ -107,16 +110,29 @@ class Registry:
             self.pm.subset_hook_caller(hook, remove_plugins=others)(register=register)
 
     def load_entry_points(self) -> None:
-        """Import every module declared in the ``oacfw.*`` entry-point groups."""
+        """Import every module declared in the ``oacfw.*`` entry-point groups.
+
+        A module that fails to import or to register is recorded in :attr:`broken` and
+        reported with a warning: one broken third-party plugin must not make every other
+        plugin unusable.  Duplicate names are never tolerated.
+        """
         for group in hookspecs.ENTRY_POINT_GROUPS:
             for ep in importlib.metadata.entry_points(group=group):
-                module = ep.load()
-                if not isinstance(module, ModuleType):
-                    raise PluginDefinitionError(
-                        f"entry point {ep.name} = {ep.value} in {group} must name a module "
-                        f"implementing oacfw hooks, got {type(module).__name__}")
                 dist = ep.dist
-                self.add_module(module, dist.name if dist else None, dist.version if dist else None)
+                where = f"{ep.name} = {ep.value} ({group}, {dist.name if dist else '?'})"
+                try:
+                    module = ep.load()
+                    if not isinstance(module, ModuleType):
+                        raise PluginDefinitionError(
+                            f"the entry point must name a module implementing oacfw hooks, "
+                            f"got {type(module).__name__}")
+                    self.add_module(module, dist.name if dist else None,
+                                    dist.version if dist else None)
+                except DuplicatePluginError:
+                    raise
+                except Exception as exc:
+                    self.broken[where] = f"{type(exc).__name__}: {exc}"
+                    warnings.warn(f"oacfw plugin {where} failed to load: {exc}", stacklevel=2)
 
     # --- lookup -----------------------------------------------------------------------
     def get(self, kind: str, name: str) -> PluginSpec:
@@ -124,7 +140,11 @@ class Registry:
         try:
             return self._plugins[kind][name]
         except KeyError:
-            raise UnknownPluginError(kind, name, self._plugins.get(kind, {})) from None
+            err = UnknownPluginError(kind, name, self._plugins.get(kind, {}))
+            if self.broken:
+                err.args = (err.args[0] + " These entry points failed to load: " + "; ".join(
+                    f"{k}: {v}" for k, v in self.broken.items()),)
+            raise err from None
 
     def names(self, kind: str) -> list[str]:
         return sorted(self._plugins[kind])

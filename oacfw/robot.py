@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import functools
 import importlib.metadata
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -105,6 +106,20 @@ def _load() -> tuple[pin.Model, pin.GeometryModel, pin.GeometryModel]:
     q_lock = pin.neutral(full)
     model, (prim_r, mesh_r) = pin.buildReducedModel(full, [prim, mesh], lock, q_lock)
     return model, _merge_capsules(prim_r), mesh_r
+
+
+def manipulability(jac: np.ndarray) -> float:
+    """Yoshikawa's manipulability ``w = sqrt(det(J J^T))`` of eq. (20), for J (m, n).
+
+    Closed-form 3x3 determinant for m = 3 (this runs in the 1 kHz loop); 0 when singular.
+    """
+    M = jac @ jac.T
+    if M.shape[0] == 3:
+        (a, b, c), (d, e, f), (g, h, i) = M.tolist()
+        det = a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
+    else:
+        det = float(np.linalg.det(M))
+    return math.sqrt(det) if det > 0.0 else 0.0
 
 
 def skew_cross_jacobian(jac6: np.ndarray, r: np.ndarray) -> np.ndarray:
@@ -200,11 +215,6 @@ class RobotModel:
     def point_on_link(self, joint: int, local: np.ndarray) -> np.ndarray:
         """World position of a point given in ``joint``'s frame, shape (3,) [m]."""
         return self.data.oMi[joint].act(local)
-
-    @staticmethod
-    def manipulability(jac: np.ndarray) -> float:
-        """Yoshikawa's manipulability ``sqrt(det(J J^T))`` (eq. 20), for J (m, n)."""
-        return float(np.sqrt(max(np.linalg.det(jac @ jac.T), 0.0)))
 
     def joint_velocity_bounds(self, q: np.ndarray, dt: float, lb: np.ndarray,
                               ub: np.ndarray) -> None:
