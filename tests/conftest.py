@@ -1,0 +1,31 @@
+"""Shared fixtures: the robot model is loaded once per session."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from oacfw.registry import default_registry
+from oacfw.robot import RobotModel
+
+
+@pytest.fixture(scope="session")
+def robot() -> RobotModel:
+    """A Panda model (Pinocchio); tests that move it should call ``robot.update`` first."""
+    return RobotModel()
+
+
+@pytest.fixture(scope="session")
+def registry():
+    """The process registry, loaded from the installed entry points."""
+    return default_registry()
+
+
+@pytest.fixture
+def rng() -> np.random.Generator:
+    return np.random.default_rng(12345)
+
+
+def random_q(robot: RobotModel, rng: np.random.Generator, margin: float = 0.05) -> np.ndarray:
+    """A random configuration inside the joint limits (``margin`` [rad] from them)."""
+    return rng.uniform(robot.q_lower + margin, robot.q_upper - margin)
