@@ -18,6 +18,8 @@ import pinocchio as pin
 
 from oacfw.robot import RobotModel
 
+_POINT = 1e-9  # [m] radius of the query sphere standing for a point (coal needs > 0)
+
 
 @dataclass(slots=True)
 class ClosestPoints:
@@ -65,7 +67,7 @@ class DistanceQuery:
             for g in caps:
                 gm.addGeometryObject(g)
             oid = gm.addGeometryObject(
-                pin.GeometryObject("obstacle", 0, pin.SE3.Identity(), coal.Sphere(1e-9)))
+                pin.GeometryObject("obstacle", 0, pin.SE3.Identity(), coal.Sphere(_POINT)))
             for i in range(len(caps)):
                 gm.addCollisionPair(pin.CollisionPair(i, oid))
             self._models.append(gm)
@@ -94,7 +96,7 @@ class DistanceQuery:
             res = gd.distanceResults[k]
             # coal's normal points from the robot into the obstacle when separated and
             # along the robot's outward normal when penetrating: the gradient we want.
-            out.distance[i] = res.min_distance - radius[i]
+            out.distance[i] = res.min_distance + _POINT - radius[i]
             out.point[i] = res.getNearestPoint1()
             out.normal[i] = res.normal
             out.link[i] = self._parent[k]
