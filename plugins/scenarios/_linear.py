@@ -27,6 +27,8 @@ class LinearObstacleParams(ScenarioParams):
     after_end: Literal["hold", "vanish", "return"] = Field(
         "hold", description="at the end: stay there, disappear from the sensor, or travel back")
     velocity_known: bool = Field(True, description="whether controllers get its velocity")
+    obstacle_enabled: bool = Field(
+        True, description="false = no obstacle at all (the paper's 'no obstacle' reference)")
 
 
 class LinearObstacleScenario(Scenario):
@@ -52,7 +54,7 @@ class LinearObstacleScenario(Scenario):
 
     @property
     def n_obstacles(self) -> int:
-        return 1
+        return 1 if self.params.obstacle_enabled else 0
 
     def initial_configuration(self, robot: RobotModel) -> np.ndarray:
         robot.update(Q_READY)
@@ -61,6 +63,8 @@ class LinearObstacleScenario(Scenario):
 
     def obstacles(self, t: float) -> Obstacles:
         p = self.params
+        if not p.obstacle_enabled:
+            return Obstacles.empty()
         s = t - p.obstacle_delay
         speed = p.obstacle_speed
         visible = True

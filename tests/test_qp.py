@@ -1,0 +1,85 @@
+"""QP layer: unconstrained = damped least squares; constraints hold; row counts change."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from oacfw.errors import OacfwError
+from oacfw.qp import QP
+from oacfw.types import SolveStatus
+
+TOL = 1e-6
+
+
+def _task(rng, m=3, mu=1e-3):
+    J = rng.normal(size=(m, 7))
+    xd = rng.normal(size=m) * 0.1
+    H = J.T @ J + mu * np.eye(7)
+    return J, xd, H, -(J.T @ xd)
+
+
+def test_without_active_constraints_equals_damped_least_squares(rng):
+    qp = QP(7, 0)
+    wide = np.full(7, 100.0)
+    for mu in (1e-4, 1e-2, 0.1):
+        J, xd, H, c = _task(rng, mu=mu)
+        sol = qp.solve(H, c, -wide, wide)
+        dls = J.T @ np.linalg.solve(J @ J.T + mu * np.eye(3), xd)
+        assert sol.status is SolveStatus.SOLVED
+        np.testing.assert_allclose(sol.x, dls, atol=TOL)
+
+
+def test_active_bounds_and_rows_are_satisfied(rng):
+    qp = QP(7, 4)
+    for _ in range(20):
+        J, xd, H, c = _task(rng)
+        c *= 50  # a fast task so the constraints bind
+        lb, ub = -np.full(7, 0.3), np.full(7, 0.2)
+        G = rng.normal(size=(4, 7))
+        h = rng.uniform(-0.05, 0.05, 4)
+        sol = qp.solve_rows(H, c, lb, ub, G, h)
+        if sol.status is not SolveStatus.SOLVED:  # random rows may be infeasible with bounds
+            continue
+        assert np.all(sol.x >= lb - TOL) and np.all(sol.x <= ub + TOL)
+        assert np.all(G @ sol.x <= h + TOL)
+        unconstrained = np.linalg.solve(H, -c)
+        assert np.linalg.norm(sol.x - unconstrained) > 1e-3  # the constraints really acted
+
+
+def test_changing_the_number_of_rows_between_steps_gives_the_right_answer(rng):
+    """PIQP's update() cannot change the row count; inert rows must make that invisible."""
+    qp = QP(7, 5)
+    J, xd, H, c = _task(rng)
+    box = np.full(7, 10.0)
+    free = np.linalg.solve(H, -c)
+    g = free / np.linalg.norm(free)
+    for m in (3, 0, 5, 1, 0, 2):
+        G = np.tile(g, (m, 1)) if m else None
+        h = np.full(m, 0.5 * g @ free) if m else None
+        sol = qp.solve_rows(H, c, -box, box, G, h)
+        fresh = QP(7, max(m, 1)).solve_rows(H, c, -box, box, G, h)  # a brand-new workspace
+        assert sol.status is SolveStatus.SOLVED
+        np.testing.assert_allclose(sol.x, fresh.x, atol=TOL)
+        if m:
+            assert g @ sol.x == pytest.approx(0.5 * g @ free, abs=TOL)
+        else:
+            np.testing.assert_allclose(sol.x, free, atol=TOL)
+
+
+def test_infeasible_problem_is_reported_not_raised(rng):
+    qp = QP(7, 2)
+    J, xd, H, c = _task(rng)
+    g = np.zeros(7)
+    g[0] = 1.0
+    sol = qp.solve_rows(H, c, -np.ones(7), np.ones(7), np.stack([g, -g]), np.array([-0.5, -0.5]))
+    assert sol.status is SolveStatus.INFEASIBLE
+
+
+def test_too_many_rows_is_an_error(rng):
+    qp = QP(7, 1)
+    J, xd, H, c = _task(rng)
+    with pytest.raises(OacfwError, match="at most 1"):
+        qp.solve_rows(H, c, -np.ones(7), np.ones(7), np.ones((2, 7)), np.ones(2))
+    with pytest.raises(OacfwError):
+        QP(7, -1)
