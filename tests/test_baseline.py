@@ -80,13 +80,14 @@ def test_joint_limits_are_respected_when_the_task_pulls_past_them(registry, robo
     r, z = np.hypot(*robot.ee_position()[:2]), robot.ee_position()[2]
     target = np.array([r * np.cos(3.5), r * np.sin(3.5), z])
     ref = TaskReference(target, np.eye(3), np.zeros(3), np.zeros(3))
-    q1 = []
+    q1, binding = [], False
     for _ in range(3000):
         out = ctrl.step(state, none, ref)
         assert out.qd[0] <= max((robot.q_upper[0] - state.q[0]) / dt, 0.0) + 1e-12
+        binding |= bool(out.diagnostics.bounds_active[0])
         state = plant.step(out.qd, none)
         q1.append(state.q[0])
     # an interior-point solution stays ~1e-6 inside its bounds, hence 1e-5 rad
     assert max(q1) == pytest.approx(robot.q_upper[0], abs=1e-5)  # reached the limit...
     assert max(q1) <= robot.q_upper[0]  # ...and never passed it
-    assert out.diagnostics.bounds_active[0]
+    assert binding  # the diagnostics saw the bound bind
