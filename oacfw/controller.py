@@ -193,12 +193,14 @@ class QPController(Controller):
         x = sol.x
         if sol.status is SolveStatus.SOLVED and math.isfinite(x.sum()):
             qd = np.minimum(np.maximum(x, lb), ub)
+            d.bounds_active = sol.active_bounds()
+            d.n_rows_active = sol.active_rows(m)
         else:
             if sol.status is SolveStatus.SOLVED:
                 d.status = SolveStatus.NUMERICS
             qd = np.zeros(7)  # fallback: safe stop, inside eq. (2) whatever q is
-        d.bounds_active = (qd - lb < 1e-6) | (ub - qd < 1e-6)
-        d.n_rows_active = int(np.count_nonzero(ctx.h[:m] - ctx.G[:m] @ qd < 1e-6)) if m else 0
+            d.bounds_active = np.zeros(7, bool)
+            d.n_rows_active = 0
         return ControlOutput(qd, d)
 
 

@@ -26,6 +26,11 @@ _STATUS = {
 }
 
 
+#: a constraint "binds" when its multiplier exceeds this; an interior-point solution sits
+#: ~1e-6 inside a binding bound, so comparing x with the bound would miss it
+ACTIVE_TOL = 1e-7
+
+
 @dataclass(slots=True)
 class QPSolution:
     """Result of one solve.
@@ -34,11 +39,24 @@ class QPSolution:
         x: minimiser, shape (n,); meaningless unless ``status`` is SOLVED.
         status: solver outcome.
         iterations: interior-point iterations.
+        z_lower, z_upper: multipliers of ``lb <= x`` and ``x <= ub``, shape (n,).
+        z_rows: multipliers of the rows, shape (max_rows,) (inert rows have ~0).
     """
 
     x: np.ndarray
     status: SolveStatus
     iterations: int
+    z_lower: np.ndarray
+    z_upper: np.ndarray
+    z_rows: np.ndarray
+
+    def active_bounds(self, tol: float = ACTIVE_TOL) -> np.ndarray:
+        """Variables whose bound binds (positive multiplier), shape (n,) bool."""
+        return (self.z_lower > tol) | (self.z_upper > tol)
+
+    def active_rows(self, m: int, tol: float = ACTIVE_TOL) -> int:
+        """Number of the first ``m`` rows that bind."""
+        return int(np.count_nonzero(self.z_rows[:m] > tol)) if m else 0
 
 
 class QP:
@@ -97,7 +115,8 @@ class QP:
         self._m = m
         status = s.solve()
         res = s.result
-        return QPSolution(res.x, _STATUS.get(status, SolveStatus.NUMERICS), res.info.iter)
+        return QPSolution(res.x, _STATUS.get(status, SolveStatus.NUMERICS), res.info.iter,
+                          res.z_bl, res.z_bu, res.z_u)
 
     def solve_rows(self, H: np.ndarray, c: np.ndarray, lb: np.ndarray, ub: np.ndarray,
                    G: np.ndarray | None = None, h: np.ndarray | None = None) -> QPSolution:

@@ -83,3 +83,16 @@ def test_too_many_rows_is_an_error(rng):
         qp.solve_rows(H, c, -np.ones(7), np.ones(7), np.ones((2, 7)), np.ones(2))
     with pytest.raises(OacfwError):
         QP(7, -1)
+
+
+def test_multipliers_flag_exactly_the_binding_constraints():
+    qp = QP(7, 2)
+    H = np.eye(7)
+    c = -np.array([2.0, 0.5, 0, 0, 0, 0, -3.0])  # unconstrained optimum x = -c
+    g = np.zeros((2, 7))
+    g[0, 1] = 1.0  # x1 <= 0.2 binds (x1 wants 0.5)
+    g[1, 2] = 1.0  # x2 <= 1.0 does not (x2 wants 0)
+    sol = qp.solve_rows(H, c, -np.ones(7), np.ones(7), g, np.array([0.2, 1.0]))
+    np.testing.assert_allclose(sol.x, [1.0, 0.2, 0, 0, 0, 0, -1.0], atol=1e-6)
+    assert sol.active_bounds().tolist() == [True, False, False, False, False, False, True]
+    assert sol.active_rows(2) == 1
