@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import difflib
 from collections.abc import Mapping
 from typing import Any
 
@@ -29,7 +30,9 @@ def _allowed(model: type[BaseModel], loc: tuple, err: Mapping[str, Any]) -> str:
     msg = err.get("msg", "invalid value")
     field = model.model_fields.get(str(loc[0])) if loc else None
     if err.get("type") == "extra_forbidden":
-        return f"unknown parameter; known parameters: {', '.join(sorted(model.model_fields))}"
+        near = difflib.get_close_matches(str(loc[-1]) if loc else "", list(model.model_fields), 1)
+        hint = f"did you mean {near[0]!r}? " if near else ""
+        return f"unknown parameter; {hint}known parameters: {', '.join(sorted(model.model_fields))}"
     if field is None:
         return msg
     parts = []

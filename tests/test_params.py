@@ -1,0 +1,39 @@
+"""Parameter validation errors name the field, the value and what is allowed."""
+
+from __future__ import annotations
+
+import pytest
+from pydantic import Field
+
+from oacfw.errors import ParameterError
+from oacfw.params import PluginParams, validate_params
+
+
+class P(PluginParams):
+    rho: float = Field(0.4, gt=0.0, le=2.0, description="influence distance [m]")
+    mode: bool = True
+
+
+def test_defaults_and_string_numbers_from_the_command_line():
+    assert validate_params(P, None, "controller", "controller x").rho == 0.4
+    assert validate_params(P, {"rho": "0.3"}, "controller", "controller x").rho == 0.3
+
+
+@pytest.mark.parametrize("values, expected", [
+    ({"rho": -1}, ["controller.rho=-1", "> 0.0", "influence distance [m]"]),
+    ({"rho": "abc"}, ["controller.rho='abc'", "valid number"]),
+    ({"rh": 0.3}, ["controller.rh=0.3", "did you mean 'rho'?", "known parameters: mode, rho"]),
+])
+def test_errors_name_field_value_and_allowed(values, expected):
+    with pytest.raises(ParameterError) as exc:
+        validate_params(P, values, "controller", "controller x")
+    msg = str(exc.value)
+    for part in expected:
+        assert part in msg
+    assert exc.value.problems[0][0] == expected[0].split("=")[0]
+
+
+def test_params_are_frozen():
+    p = validate_params(P, None, "controller", "controller x")
+    with pytest.raises(Exception):
+        p.rho = 1.0

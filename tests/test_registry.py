@@ -1,0 +1,127 @@
+"""Plugin discovery, registration rules and lookup errors."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import types
+from pathlib import Path
+
+import pytest
+
+import oacfw
+from oacfw.controller import QPController
+from oacfw.errors import DuplicatePluginError, PluginDefinitionError, UnknownPluginError
+from oacfw.registry import Registry
+
+TINY = Path(__file__).parent / "data" / "tiny_oac_plugin"
+
+
+def test_builtins_are_discovered_through_entry_points(registry):
+    for kind, name in [("controller", "baseline"), ("scenario", "srdo"), ("scenario", "drdo"),
+                       ("plant", "kinematic"), ("metric", "tracking")]:
+        spec = registry.get(kind, name)
+        assert spec.distribution == "oacfw" and spec.version == oacfw.__version__
+
+
+def test_unknown_name_lists_known_ones_and_suggests_the_nearest(registry):
+    with pytest.raises(UnknownPluginError) as exc:
+        registry.get("controller", "baselin")
+    err = exc.value
+    assert err.suggestions[0] == "baseline" and "baseline" in err.known
+    assert "Did you mean 'baseline'?" in str(err) and "Known controllers:" in str(err)
+
+
+def _module(name, **hooks):
+    mod = types.ModuleType(name)
+    for k, v in hooks.items():
+        setattr(mod, k, oacfw.hookimpl(v))
+    return mod
+
+
+def _controller(name):
+    return type(f"C_{name}", (QPController,), {"name": name})
+
+
+def test_duplicate_names_are_rejected_with_both_origins():
+    reg = Registry()
+    reg.add_module(_module("a", oacfw_register_controllers=lambda register: register(_controller("x"))))
+    with pytest.raises(DuplicatePluginError, match="Two controller plugins are named 'x'"):
+        reg.add_module(_module("b", oacfw_register_controllers=lambda register: register(_controller("x"))))
+
+
+@pytest.mark.parametrize("cls, match", [
+    (type("NoName", (QPController,), {}), "needs a class attribute `name`"),
+    (type("BadName", (QPController,), {"name": "Bad-Name"}), "needs a class attribute `name`"),
+    (int, "is not a subclass"),
+])
+def test_malformed_plugins_are_rejected(cls, match):
+    with pytest.raises(PluginDefinitionError, match=match):
+        Registry().register("controller", cls)
+
+
+def test_a_broken_entry_point_is_reported_not_fatal(monkeypatch):
+    import importlib.metadata as md
+
+    good = md.EntryPoint("tiny", "oacfw_plugins.controllers.baseline", "oacfw.controllers")
+    bad = md.EntryPoint("broken", "no_such_module_xyz", "oacfw.controllers")
+
+    def fake(group):
+        return [good, bad] if group == "oacfw.controllers" else []
+
+    monkeypatch.setattr(md, "entry_points", fake)
+    reg = Registry()
+    with pytest.warns(UserWarning, match="broken = no_such_module_xyz"):
+        reg.load_entry_points()
+    assert reg.names("controller") == ["baseline"]
+    with pytest.raises(UnknownPluginError, match="failed to load.*no_such_module_xyz"):
+        reg.get("controller", "broken")
+
+
+@pytest.fixture(scope="module")
+def tiny_site(tmp_path_factory):
+    """The tiny third-party plugin, pip-installed (built, with its dist-info and entry
+    points) into a private site directory."""
+    site = tmp_path_factory.mktemp("site")
+    subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps",
+                    "--no-build-isolation", "--target", str(site), str(TINY)],
+                   check=True, capture_output=True)
+    return site
+
+
+def _python(site, code, **kw):
+    env = {**os.environ, "PYTHONPATH": str(site)}
+    return subprocess.run([sys.executable, "-W", "ignore", "-c", code], env=env,
+                          capture_output=True, text=True, **kw)
+
+
+def test_installed_third_party_plugin_is_discovered_and_runs(tiny_site, tmp_path):
+    out = tmp_path / "run"
+    code = (
+        "import json, sys\n"
+        "from oacfw.registry import default_registry\n"
+        "from oacfw.runner import run\n"
+        "spec = default_registry().get('controller', 'tiny_oac')\n"
+        f"r = run({{'controller': {{'name': 'tiny_oac', 'params': {{'gain': 0.25}}}},"
+        f" 'scenario': {{'name': 'srdo', 'params': {{'duration': 0.05}}}}}}, {str(out)!r})\n"
+        "print(json.dumps([spec.distribution, spec.version, r.status, r.controller.params]))\n"
+    )
+    proc = _python(tiny_site, code)
+    assert proc.returncode == 0, proc.stderr
+    dist, version, status, params = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert (dist, version, status) == ("tiny-oac-plugin", "0.3.1", "completed")
+    assert params["gain"] == 0.25
+    assert (out / "result.json").is_file()
+
+
+def test_installed_plugin_is_addressable_from_the_cli_without_yaml(tiny_site, tmp_path):
+    code = ("import sys; from oacfw.cli import main; sys.exit(main(sys.argv[1:]))")
+    env_args = ["+controller=tiny_oac", "+scenario=srdo", "scenario.duration=0.02",
+                "controller.gain=2.0", f"hydra.run.dir={tmp_path}"]
+    env = {**os.environ, "PYTHONPATH": str(tiny_site)}
+    proc = subprocess.run([sys.executable, "-W", "ignore", "-c", code, *env_args], env=env,
+                          capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert "controller.gain=2.0 is invalid" in proc.stderr and "<= 1.0" in proc.stderr
