@@ -1,0 +1,66 @@
+"""The ``oacfw`` command: runs, sweeps and its error messages (as a user sees them)."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+import yaml
+
+
+def oacfw(*args, cwd=None):
+    env = {**os.environ, "PYTHONWARNINGS": "ignore"}
+    return subprocess.run([sys.executable, "-m", "oacfw", *args], capture_output=True,
+                          text=True, cwd=cwd, env=env, timeout=300)
+
+
+def test_single_run_writes_a_run_directory(tmp_path):
+    proc = oacfw("+controller=baseline", "+scenario=srdo", "scenario.duration=0.2",
+                 f"hydra.run.dir={tmp_path}")
+    assert proc.returncode == 0, proc.stderr
+    assert "baseline on srdo (kinematic): completed" in proc.stdout
+    result = json.loads((tmp_path / "result.json").read_text())
+    assert result["status"] == "completed" and result["n_steps"] == 200
+    assert (tmp_path / "trace.npz").is_file()
+    cfg = yaml.safe_load((tmp_path / ".hydra" / "config.yaml").read_text())
+    assert cfg["controller"]["name"] == "baseline" and cfg["scenario"]["duration"] == 0.2
+
+
+def test_multirun_sweeps_scenarios_with_the_basic_launcher(tmp_path):
+    proc = oacfw("-m", "+controller=baseline", "+scenario=srdo,drdo", "scenario.duration=0.05",
+                 f"hydra.sweep.dir={tmp_path}")
+    assert proc.returncode == 0, proc.stderr
+    runs = sorted(p.parent.name for p in tmp_path.glob("*/result.json"))
+    assert runs == ["0_baseline_srdo_kinematic_s0", "1_baseline_drdo_kinematic_s0"]
+
+
+def test_unknown_controller_lists_known_ones_and_suggests(tmp_path):
+    proc = oacfw("+controller=basline", "+scenario=drdo", f"hydra.run.dir={tmp_path}")
+    assert proc.returncode == 2
+    err = proc.stderr.strip()
+    assert "Unknown controller 'basline'" in err and "Did you mean 'baseline'?" in err
+    assert "Known controllers:" in err and "baseline" in err
+    assert "Traceback" not in err and len(err.splitlines()) == 1  # one paragraph
+
+
+def test_missing_scenario_is_explained():
+    proc = oacfw("+controller=baseline")
+    assert proc.returncode == 2 and "No scenario chosen" in proc.stderr and "drdo" in proc.stderr
+
+
+@pytest.mark.parametrize("override, expected", [
+    ("controller.mu=-1", ["controller.mu=-1", "greater than or equal to 0"]),
+    ("controller.lambda0=fast", ["controller.lambda0='fast'", "valid number"]),
+    ("scenario.obstacle_speeed=1", ["scenario.obstacle_speeed=1", "did you mean 'obstacle_speed'"]),
+])
+def test_bad_parameters_name_field_value_and_allowed(tmp_path, override, expected):
+    proc = oacfw("+controller=baseline", "+scenario=drdo", override, f"hydra.run.dir={tmp_path}")
+    assert proc.returncode == 2
+    for part in expected:
+        assert part in proc.stderr
+    assert "Traceback" not in proc.stderr
+    result = json.loads((tmp_path / "result.json").read_text())
+    assert result["status"] == "invalid" and result["error"]["phase"] == "config"
