@@ -44,6 +44,8 @@ ARM_JOINTS = tuple(f"panda_joint{i}" for i in range(1, 8))
 FINGER_JOINTS = ("panda_finger_joint1", "panda_finger_joint2")
 EE_LINK = "panda_hand_tcp"
 BASE_LINK = "panda_link0"
+#: A sphere enclosing panda_link0's collision mesh (centre [m], radius [m]).
+BASE_SPHERE, BASE_SPHERE_RADIUS = (-0.04, 0.0, 0.07), 0.2
 #: Where an obstacle without a finite position is parked (out of reach of the arm).
 PARK = (0.0, 0.0, -100.0)
 
@@ -176,6 +178,7 @@ class PandaSim:
                                               self.link_index[b], 0, physicsClientId=c)
             self.obstacle_ids: list[int] = []
             self.obstacle_radius: list[float] = []
+            self._near_base: list[bool] = []
         except BaseException:
             self.close()
             raise
@@ -234,6 +237,7 @@ class PandaSim:
                                   physicsClientId=c)
         self.obstacle_ids.append(body)
         self.obstacle_radius.append(radius)
+        self._near_base.append(False)
         return len(self.obstacle_ids) - 1
 
     def add_marker(self, position, radius: float = 0.006, rgba=(0.1, 0.7, 0.2, 1.0)) -> int:
@@ -253,6 +257,10 @@ class PandaSim:
             x, y, z = position[i].tolist()
             if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
                 x, y, z = PARK
+            r = self.obstacle_radius[i]
+            bx, by, bz = BASE_SPHERE
+            self._near_base[i] = ((x - bx) ** 2 + (y - by) ** 2 + (z - bz) ** 2
+                                  < (BASE_SPHERE_RADIUS + r) ** 2)
             pb.resetBasePositionAndOrientation(body, (x, y, z), (0.0, 0.0, 0.0, 1.0),
                                                physicsClientId=c)
 
@@ -267,6 +275,14 @@ class PandaSim:
         """
         pb, c, r = self.pb, self.cid, self.robot
         points = pb.getContactPoints(bodyA=r, physicsClientId=c)
+        if True in self._near_base:
+            # The fixed base and the mass-0 obstacles are both static for Bullet, which
+            # never pairs two static objects: ask for base contacts explicitly.
+            points = list(points)
+            for i, near in enumerate(self._near_base):
+                if near:
+                    points.extend(pb.getClosestPoints(
+                        r, self.obstacle_ids[i], threshold, linkIndexA=-1, physicsClientId=c))
         if not points:
             return []
         deepest: dict[tuple[str, str], float] = {}
