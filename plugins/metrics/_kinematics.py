@@ -1,0 +1,127 @@
+"""Shared, vectorised kinematics for the metrics that need Jacobians along a trace.
+
+Not a plugin (no entry point): the ``manipulability`` and ``projection`` metrics both need
+the translational Jacobian of every control point at every step, so it is computed once
+per trace and cached (weakly keyed by the :class:`~oacfw.trace.Trace` object).
+
+How it is fast: per step we make exactly one Pinocchio call, ``computeJointJacobians``,
+and copy ``data.J`` (6x7, every joint's motion axis in the WORLD frame: column i is
+``(v_i, w_i)``, the velocity of the point at the world origin and the angular velocity
+when joint i moves at 1 rad/s), plus one ``updateFramePlacement`` for the EE.  Everything
+else is batched numpy: the linear Jacobian of a point ``p`` fixed on the body of joint
+``j`` is, column by column, ``v_i + w_i x p`` for the joints i that support j and 0 for the
+others.  A 10,000-step trace costs about 50 ms of Pinocchio calls.
+"""
+
+from __future__ import annotations
+
+import weakref
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+_CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+@dataclass
+class TraceKinematics:
+    """Kinematics of every step of a trace.
+
+    Attributes:
+        J: world-frame joint Jacobian stack, shape (T, 6, 7) (rows v, w).
+        ee_pos: EE (``panda_hand_tcp``) position, shape (T, 3) [m].
+        support: shape (n_joints, 7) bool; ``support[j, i]`` = joint i+1 moves body j.
+    """
+
+    J: np.ndarray
+    ee_pos: np.ndarray
+    support: np.ndarray
+
+    def ee_jacobian(self) -> np.ndarray:
+        """EE Jacobian (T, 6, 7) in LOCAL_WORLD_ALIGNED (linear rows at the EE point)."""
+        jac = self.J.copy()
+        jac[:, :3] += _cross_cols(self.J[:, 3:], self.ee_pos)
+        return jac
+
+    def point_jacobians(self, link: np.ndarray, pos: np.ndarray) -> np.ndarray:
+        """Translational Jacobians of points fixed on bodies.
+
+        Args:
+            link: body joint index, shape (T, K) int; -1 (unused) and 0 (base) give zeros.
+            pos: world positions, shape (T, K, 3) [m].
+
+        Returns:
+            (T, K, 3, 7): ``d pos / dt = J qd``.
+        """
+        Jv = self.J[:, None, :3, :]
+        Jw = self.J[:, None, 3:, :]
+        jac = Jv + _cross_cols(Jw, pos)
+        mask = self.support[np.clip(link, 0, self.support.shape[0] - 1)]
+        mask &= (link >= 0)[..., None]
+        return jac * mask[..., None, :]
+
+
+def _cross_cols(w: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """``w_i x p`` for every column i: w (..., 3, n), p (..., 3) -> (..., 3, n)."""
+    wx, wy, wz = w[..., 0, :], w[..., 1, :], w[..., 2, :]
+    px, py, pz = p[..., 0, None], p[..., 1, None], p[..., 2, None]
+    return np.stack((wy * pz - wz * py, wz * px - wx * pz, wx * py - wy * px), axis=-2)
+
+
+def trace_kinematics(run) -> TraceKinematics:
+    """The (cached) kinematics of ``run.trace``, computed with ``run.robot``'s model."""
+    tr = run.trace
+    hit = _CACHE.get(tr)
+    if hit is not None:
+        return hit
+    robot = run.robot
+    model, data = robot.model, robot.model.createData()
+    q = np.ascontiguousarray(tr.q, dtype=float)
+    T = q.shape[0]
+    J = np.empty((T, 6, model.nv))
+    ee = np.empty((T, 3))
+    cjj, ufp, fid = pin.computeJointJacobians, pin.updateFramePlacement, robot.ee_frame
+    for k in range(T):
+        cjj(model, data, q[k])
+        J[k] = data.J
+        ee[k] = ufp(model, data, fid).translation
+    support = np.zeros((model.njoints, model.nv), bool)
+    for j in range(1, model.njoints):
+        for s in model.supports[j]:
+            if s > 0:
+                jm = model.joints[s]
+                support[j, jm.idx_v:jm.idx_v + jm.nv] = True
+    kin = TraceKinematics(J, ee, support)
+    _CACHE[tr] = kin
+    return kin
+
+
+def det3(M: np.ndarray) -> np.ndarray:
+    """Determinants of a stack of 3x3 matrices (..., 3, 3), closed form."""
+    a, b, c = M[..., 0, 0], M[..., 0, 1], M[..., 0, 2]
+    d, e, f = M[..., 1, 0], M[..., 1, 1], M[..., 1, 2]
+    g, h, i = M[..., 2, 0], M[..., 2, 1], M[..., 2, 2]
+    return a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
+
+
+def control_point_switches(trace, switch_speed: float) -> np.ndarray:
+    """Steps at which a control-point slot jumped to another place on the robot.
+
+    A slot "switches" at step t when it is used at t-1 and t (``cp_link >= 0``) and either
+    its body changed or its position moved faster than ``switch_speed`` [m/s] (a point
+    fixed on the Panda moves at most about 2 m/s, so a faster displacement is a jump to
+    another point, e.g. Ding's/Escobedo's closest point leaving one link for another).
+
+    Returns:
+        (T, K) bool; row 0 is False.
+    """
+    link, pos = trace.cp_link, trace.cp_pos
+    out = np.zeros(link.shape, bool)
+    if link.shape[0] < 2 or link.shape[1] == 0:
+        return out
+    used = link >= 0
+    both = used[1:] & used[:-1]
+    moved = np.linalg.norm(pos[1:] - pos[:-1], axis=-1) > switch_speed * trace.dt
+    out[1:] = both & ((link[1:] != link[:-1]) | moved)
+    return out

@@ -1,0 +1,96 @@
+"""Manipulability scalar (paper eq. 20) at every control point and at the end-effector."""
+
+from __future__ import annotations
+
+import numpy as np
+from pydantic import Field
+
+import oacfw
+from oacfw.metric import Metric, MetricOutput, ScalarSpec
+from oacfw.params import PluginParams
+from oacfw_plugins.metrics._kinematics import control_point_switches, det3, trace_kinematics
+
+
+class ManipulabilityParams(PluginParams):
+    switch_speed: float = Field(
+        5.0, gt=0.0, description="a control point moving faster than this jumped [m/s]")
+    jump_rel: float = Field(
+        0.2, gt=0.0, description="a switch is a manipulability jump when |dw| exceeds this "
+        "fraction of the larger of the two values [1]")
+
+
+class Manipulability(Metric):
+    """Yoshikawa's manipulability ``w = sqrt(det(J J^T))`` (eq. 20) over time (Fig. 6).
+
+    * **Control points**: ``J`` is the *translational* 3x7 Jacobian of the point
+      ``cp_pos`` fixed on the body ``cp_link``.  A 6x7 Jacobian would be rank-deficient for
+      every point on the proximal links (a point on link j < 6 has only j joint columns, so
+      ``det(J J^T) = 0`` exactly): w would be 0 and carry no information.  The 3x7 one
+      measures what matters for avoidance, how freely the point can *translate*.
+      Unit m^3 (J in m/rad).  Base points (link 0) have w = 0.
+    * **End-effector**: the full 6x7 Jacobian of ``panda_hand_tcp`` (rows v, w; its
+      determinant does not depend on the reference point or frame of the linear rows).
+    * **Jumps**: a control-point *switch* is a slot whose point jumps to another body or
+      place (see :func:`~oacfw_plugins.metrics._kinematics.control_point_switches`); it is a
+      manipulability *jump* when ``|w(t) - w(t-1)| > jump_rel * max(w(t), w(t-1))``.
+      The paper's Fig. 6 shows such jumps for Ding and Escobedo and none for Flacco.
+
+    Control-point statistics are over the (step, slot) samples where the slot is used;
+    NaN when a controller reports no control point (the baseline).
+
+    Series: ``ee_manipulability`` (T,), ``cp_manipulability`` (T, K) (NaN where unused),
+    ``cp_switch`` (T, K) bool.
+    """
+
+    name = "manipulability"
+    Params = ManipulabilityParams
+    scalars = (
+        ScalarSpec("ee_manip_min", "m^3", "higher", "min", "smallest EE manipulability (6x7)"),
+        ScalarSpec("ee_manip_mean", "m^3", "higher", "mean", "mean EE manipulability (6x7)"),
+        ScalarSpec("cp_manip_min", "m^3", "higher", "min",
+                   "smallest control-point manipulability (3x7)"),
+        ScalarSpec("cp_manip_mean", "m^3", "higher", "mean",
+                   "mean control-point manipulability (3x7)"),
+        ScalarSpec("manip_jumps", "events", "lower", "mean",
+                   "control-point switches that change w by > jump_rel"),
+        ScalarSpec("manip_jump_max", "m^3", "lower", "max",
+                   "largest |dw| at a control-point switch"),
+    )
+
+    def compute(self, run) -> MetricOutput:
+        tr = run.trace
+        kin = trace_kinematics(run)
+        Jee = kin.ee_jacobian()
+        w_ee = np.sqrt(np.clip(np.linalg.det(Jee @ Jee.transpose(0, 2, 1)), 0.0, None))
+        link = tr.cp_link
+        used = link >= 0
+        T, K = link.shape
+        w_cp = np.full((T, K), np.nan)
+        if used.any():
+            Jp = kin.point_jacobians(link, tr.cp_pos)
+            M = np.einsum("tkin,tkjn->tkij", Jp, Jp)
+            w_cp = np.where(used, np.sqrt(np.clip(det3(M), 0.0, None)), np.nan)
+        sw = control_point_switches(tr, self.params.switch_speed)
+        dw = np.zeros((T, K))
+        dw[1:] = np.abs(w_cp[1:] - w_cp[:-1])
+        at_switch = dw[sw]
+        big = np.fmax(w_cp[1:], w_cp[:-1])[sw[1:]] if T > 1 else np.zeros(0)
+        n_jumps = int(np.count_nonzero(at_switch > self.params.jump_rel * big))
+        samples = w_cp[used]
+        nan = float("nan")
+        return MetricOutput(
+            {
+                "ee_manip_min": float(w_ee.min()) if T else nan,
+                "ee_manip_mean": float(w_ee.mean()) if T else nan,
+                "cp_manip_min": float(samples.min()) if samples.size else nan,
+                "cp_manip_mean": float(samples.mean()) if samples.size else nan,
+                "manip_jumps": float(n_jumps),
+                "manip_jump_max": float(at_switch.max()) if at_switch.size else 0.0,
+            },
+            {"ee_manipulability": w_ee, "cp_manipulability": w_cp, "cp_switch": sw},
+        )
+
+
+@oacfw.hookimpl
+def oacfw_register_metrics(register):
+    register(Manipulability)

@@ -1,0 +1,117 @@
+"""Safety and task metrics beyond clearance and tracking error."""
+
+from __future__ import annotations
+
+import numpy as np
+from pydantic import Field
+
+import oacfw
+from oacfw.metric import Metric, MetricOutput, ScalarSpec
+from oacfw.params import PluginParams
+from oacfw.types import SolveStatus
+from oacfw_plugins.metrics._kinematics import control_point_switches
+
+#: solve outcomes that mean the controller's fallback produced the command
+FALLBACK_STATUSES = (SolveStatus.MAX_ITER, SolveStatus.INFEASIBLE, SolveStatus.NUMERICS,
+                     SolveStatus.FALLBACK)
+
+
+class SafetyParams(PluginParams):
+    stop_speed: float = Field(0.005, gt=0.0, description="EE slower than this is stopped [m/s]")
+    stop_error: float = Field(
+        0.01, gt=0.0, description="EE error above which a stopped robot should move [m]")
+    limit_margin: float = Field(1e-3, gt=0.0, description="a joint within this of its "
+                                "position limit is at the limit [rad]")
+    switch_speed: float = Field(
+        5.0, gt=0.0, description="a control point moving faster than this jumped [m/s]")
+
+
+class Safety(Metric):
+    """Collision, motion and controller-health statistics of a run.
+
+    * ``collision_time``: time in collision [s]; a step is in collision when any
+      robot-obstacle clearance is < 0 or the plant reported a robot-obstacle contact (the
+      ``clearance`` metric counts the same steps as ``collision_steps``).
+    * ``max_penetration``: ``max(0, -clearance)`` [m]; NaN without obstacles.
+    * ``self_collision_steps``: steps the plant reported a self-collision.
+    * ``path_length``: length of the EE path [m]; ``path_length_error``: its difference
+      from the reference's path length, ``|L - L_des|`` [m] (leaving the path and stopping
+      short both count).
+    * ``time_stopped``: time the EE moved slower than ``stop_speed`` while it should have
+      moved: the reference moved faster than ``stop_speed`` or the EE was farther than
+      ``stop_error`` from it [s] (Escobedo stopping by design shows here).
+    * ``joint_limit_hits``: times a joint arrived within ``limit_margin`` of a position
+      limit (rising edges, summed over joints).
+    * ``qp_fallbacks``: steps whose solve failed so that the controller's fallback was used
+      (status MAX_ITER, INFEASIBLE, NUMERICS or FALLBACK); equals ``RunResult.qp_fallbacks``.
+    * ``cp_switches``: control-point jumps to another body or place (see
+      :func:`~oacfw_plugins.metrics._kinematics.control_point_switches`).
+
+    Controller compute time (p50/p99 against the control period) is deliberately **not** a
+    scalar here: it is the trace's only non-deterministic column, and ``metrics`` must be
+    identical for the same config and seed.  The runner stores it in
+    ``RunResult.compute_time`` and the leaderboard reads it from there.
+
+    Series: ``in_collision``, ``stopped``, ``at_joint_limit`` (T,) bool, ``ee_speed`` (T,).
+    """
+
+    name = "safety"
+    Params = SafetyParams
+    scalars = (
+        ScalarSpec("collision_time", "s", "lower", "mean", "time in collision"),
+        ScalarSpec("max_penetration", "m", "lower", "max", "deepest robot-obstacle overlap"),
+        ScalarSpec("self_collision_steps", "steps", "lower", "mean",
+                   "steps with a self-collision"),
+        ScalarSpec("path_length", "m", "lower", "mean", "EE path length"),
+        ScalarSpec("path_length_error", "m", "lower", "mean",
+                   "|EE path length - reference path length|"),
+        ScalarSpec("time_stopped", "s", "lower", "mean",
+                   "time the EE stood still while it should have moved"),
+        ScalarSpec("joint_limit_hits", "events", "lower", "mean",
+                   "arrivals of a joint at a position limit"),
+        ScalarSpec("qp_fallbacks", "steps", "lower", "mean", "steps that used the fallback"),
+        ScalarSpec("cp_switches", "events", "lower", "mean", "control-point jumps"),
+    )
+
+    def compute(self, run) -> MetricOutput:
+        tr, p = run.trace, self.params
+        T, dt = len(tr), tr.dt
+        nan = float("nan")
+        c = tr.clearance
+        has_obs = c.ndim == 2 and c.shape[1] > 0
+        per_step = c.min(axis=1) if has_obs else np.full(T, np.inf)
+        in_coll = (per_step < 0.0) | tr.in_contact
+        ee, des = tr.ee_pos, tr.ee_pos_des
+        step = np.linalg.norm(np.diff(ee, axis=0), axis=1)
+        step_des = np.linalg.norm(np.diff(des, axis=0), axis=1)
+        L, L_des = float(step.sum()), float(step_des.sum())
+        speed = np.r_[step, step[-1:]] / dt if T > 1 else np.zeros(T)
+        speed_des = np.r_[step_des, step_des[-1:]] / dt if T > 1 else np.zeros(T)
+        err = np.linalg.norm(des - ee, axis=1)
+        stopped = (speed < p.stop_speed) & ((speed_des > p.stop_speed) | (err > p.stop_error))
+        robot = run.robot
+        at_lim = ((tr.q <= robot.q_lower + p.limit_margin)
+                  | (tr.q >= robot.q_upper - p.limit_margin))
+        arrivals = np.count_nonzero(at_lim[0]) + np.count_nonzero(at_lim[1:] & ~at_lim[:-1])
+        fallbacks = np.isin(tr.status, [int(s) for s in FALLBACK_STATUSES])
+        switches = control_point_switches(tr, p.switch_speed)
+        return MetricOutput(
+            {
+                "collision_time": float(np.count_nonzero(in_coll)) * dt,
+                "max_penetration": float(max(0.0, -per_step.min())) if has_obs else nan,
+                "self_collision_steps": float(np.count_nonzero(tr.self_collision)),
+                "path_length": L,
+                "path_length_error": abs(L - L_des),
+                "time_stopped": float(np.count_nonzero(stopped)) * dt,
+                "joint_limit_hits": float(arrivals),
+                "qp_fallbacks": float(np.count_nonzero(fallbacks)),
+                "cp_switches": float(np.count_nonzero(switches)),
+            },
+            {"in_collision": in_coll, "stopped": stopped, "at_joint_limit": at_lim.any(axis=1),
+             "ee_speed": speed},
+        )
+
+
+@oacfw.hookimpl
+def oacfw_register_metrics(register):
+    register(Safety)

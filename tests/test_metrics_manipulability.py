@@ -1,0 +1,140 @@
+"""Manipulability metric against closed-form kinematics and Pinocchio's own Jacobians."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from oac_synthetic import make_trace, run_of
+
+from oacfw.robot import manipulability
+from oacfw_plugins.metrics._kinematics import trace_kinematics
+from oacfw_plugins.metrics.manipulability import Manipulability
+
+# Franka's published kinematics (modified DH, Craig): a [m], d [m], alpha [rad] per joint,
+# then the flange.  Independent of the URDF that Pinocchio loads.
+DH = [(0.0, 0.333, 0.0), (0.0, 0.0, -np.pi / 2), (0.0, 0.316, np.pi / 2),
+      (0.0825, 0.0, np.pi / 2), (-0.0825, 0.384, -np.pi / 2), (0.0, 0.0, np.pi / 2),
+      (0.088, 0.0, np.pi / 2)]
+
+
+def dh_frames(q):
+    """World pose (4x4) of joint frames 1..7 by the DH table."""
+    T, out = np.eye(4), []
+    for (a, d, al), th in zip(DH, q):
+        ca, sa, ct, st = np.cos(al), np.sin(al), np.cos(th), np.sin(th)
+        A = np.array([[ct, -st, 0, a], [st * ca, ct * ca, -sa, -d * sa],
+                      [st * sa, ct * sa, ca, d * ca], [0, 0, 0, 1]])
+        T = T @ A
+        out.append(T.copy())
+    return out
+
+
+def dh_point_jacobian(q, link, p_local):
+    """Closed-form geometric Jacobian of a point on body ``link``: a_i x (p - o_i)."""
+    F = dh_frames(q)
+    p = (F[link - 1] @ np.r_[p_local, 1.0])[:3]
+    J = np.zeros((6, 7))
+    for i in range(link):
+        a, o = F[i][:3, 2], F[i][:3, 3]
+        J[:3, i] = np.cross(a, p - o)
+        J[3:, i] = a
+    return p, J
+
+
+def random_qs(robot, rng, n):
+    return rng.uniform(robot.q_lower + 0.05, robot.q_upper - 0.05, (n, 7))
+
+
+def test_shoulder_points_have_zero_translational_manipulability(robot, rng):
+    # Closed form: joints 1-3 of the Panda intersect at the shoulder (0, 0, 0.333), so a
+    # point on links 1-3 moves as w x (p - shoulder): rank 2, w = 0 exactly, at any q.
+    qs = random_qs(robot, rng, 20)
+    link = np.tile([1, 2, 3, 4], (20, 1))
+    pos = np.zeros((20, 4, 3))
+    for k, q in enumerate(qs):
+        robot.update(q)
+        for s, j in enumerate(link[k]):
+            pos[k, s] = robot.point_on_link(int(j), np.array([0.05, -0.03, 0.02]))
+    tr = make_trace(20, q=qs, K=4, cp_link=link, cp_pos=pos)
+    w = Manipulability().compute(run_of(tr)).series["cp_manipulability"]
+    assert np.all(np.abs(w[:, :3]) < 1e-9)
+    assert np.all(w[:, 3] > 1e-5)
+
+
+def test_matches_closed_form_dh_and_pinocchio(robot, rng):
+    n = 25
+    qs = random_qs(robot, rng, n)
+    links = rng.integers(4, 8, n)
+    local = rng.uniform(-0.08, 0.08, (n, 3))
+    pos = np.zeros((n, 1, 3))
+    w_dh, w_pin, w_ee_dh, w_ee_pin = (np.zeros(n) for _ in range(4))
+    for k, q in enumerate(qs):
+        p, J = dh_point_jacobian(q, links[k], local[k])
+        robot.update(q)
+        np.testing.assert_allclose(robot.point_on_link(int(links[k]), local[k]), p, atol=1e-9)
+        pos[k, 0] = p
+        w_dh[k] = np.sqrt(np.linalg.det(J[:3] @ J[:3].T))
+        # Pinocchio's own: a frame attached to the body at the point, LOCAL_WORLD_ALIGNED
+        data = robot.model.createData()
+        pin.computeJointJacobians(robot.model, data, q)
+        Jj = pin.getJointJacobian(robot.model, data, int(links[k]), pin.LOCAL_WORLD_ALIGNED)
+        r = p - data.oMi[int(links[k])].translation
+        Jp = Jj[:3] - pin.skew(r) @ Jj[3:]
+        w_pin[k] = np.sqrt(np.linalg.det(Jp @ Jp.T))
+        _, J7 = dh_point_jacobian(q, 7, np.zeros(3))
+        w_ee_dh[k] = np.sqrt(np.linalg.det(J7 @ J7.T))
+        Jee = pin.computeFrameJacobian(robot.model, data, q, robot.ee_frame,
+                                       pin.LOCAL_WORLD_ALIGNED)
+        w_ee_pin[k] = manipulability(Jee)
+    tr = make_trace(n, q=qs, K=1, cp_link=links[:, None], cp_pos=pos)
+    out = Manipulability().compute(run_of(tr))
+    np.testing.assert_allclose(out.series["cp_manipulability"][:, 0], w_dh, rtol=1e-8)
+    np.testing.assert_allclose(out.series["cp_manipulability"][:, 0], w_pin, rtol=1e-8)
+    # EE 6x7: det(J J^T) does not depend on the point or frame, so the flange (DH) and the
+    # TCP (Pinocchio frame Jacobian) agree.
+    np.testing.assert_allclose(out.series["ee_manipulability"], w_ee_dh, rtol=1e-8)
+    np.testing.assert_allclose(out.series["ee_manipulability"], w_ee_pin, rtol=1e-8)
+    assert out.scalars["cp_manip_min"] == pytest.approx(w_dh.min())
+    assert out.scalars["cp_manip_mean"] == pytest.approx(w_dh.mean())
+    assert out.scalars["ee_manip_min"] == pytest.approx(w_ee_dh.min())
+    assert out.scalars["ee_manip_mean"] == pytest.approx(w_ee_dh.mean())
+
+
+def test_point_jacobians_match_robot_model(robot, rng):
+    qs = random_qs(robot, rng, 10)
+    link = rng.integers(0, 8, (10, 3))
+    pos = rng.uniform(-0.5, 0.5, (10, 3, 3))
+    tr = make_trace(10, q=qs, K=3, cp_link=link, cp_pos=pos)
+    jp = trace_kinematics(run_of(tr)).point_jacobians(link, pos)
+    for k in range(10):
+        robot.update(qs[k])
+        for s in range(3):
+            np.testing.assert_allclose(jp[k, s], robot.point_jacobian(int(link[k, s]), pos[k, s]),
+                                       atol=1e-12)
+
+
+def test_jumps_at_control_point_switches(robot):
+    # one slot: on link 7 for 50 steps, then on link 4 (a switch with a large jump), then
+    # unused for 10 steps, then link 4 again (re-activation is not a switch).
+    T = 100
+    q = np.tile(robot.q_lower * 0.3 + robot.q_upper * 0.2, (T, 1))
+    robot.update(q[0])
+    p7 = robot.point_on_link(7, np.zeros(3))
+    p4 = robot.point_on_link(4, np.zeros(3))
+    link = np.r_[np.full(50, 7), np.full(30, 4), np.full(10, -1), np.full(10, 4)][:, None]
+    pos = np.where((link == 7)[..., None], p7, p4)[:, None, :].reshape(T, 1, 3)
+    tr = make_trace(T, q=q, K=1, cp_link=link, cp_pos=pos)
+    out = Manipulability().compute(run_of(tr))
+    w = out.series["cp_manipulability"][:, 0]
+    assert np.isnan(w[80:90]).all()
+    assert np.flatnonzero(out.series["cp_switch"][:, 0]).tolist() == [50]
+    assert out.scalars["manip_jumps"] == 1
+    assert out.scalars["manip_jump_max"] == pytest.approx(abs(w[50] - w[49]))
+    assert abs(w[50] - w[49]) > 0.2 * max(w[49], w[50])
+
+
+def test_no_control_points_gives_nan_cp_statistics():
+    out = Manipulability().compute(run_of(make_trace(10)))
+    assert np.isnan(out.scalars["cp_manip_min"]) and np.isnan(out.scalars["cp_manip_mean"])
+    assert out.scalars["manip_jumps"] == 0 and out.scalars["ee_manip_min"] > 0
