@@ -91,7 +91,8 @@ class QPContext:
         k: mid-joint gain of eq. (14) [1]; 0 unless the controller sets it.
         qd_mid: desired mid-joint velocity of eq. (14), shape (7,) [rad/s]; only read
             when ``k`` is non-zero (set both together).
-        lb, ub: joint velocity bounds, initialised to eq. (2), shape (7,) [rad/s].
+        lb, ub: joint velocity bounds, initialised to eq. (2), shape (7,) [rad/s]; views of
+            ``bounds`` (2, 7): modify them in place (``ctx.ub[i] = ...``), never rebind.
         G, h: inequality rows ``G[:n_rows] qd <= h[:n_rows]``.
         control_points: diagnostics buffers (cleared every step).
         dt: control period [s].
@@ -99,7 +100,8 @@ class QPContext:
 
     def __init__(self, robot: RobotModel, qp: QP, n_points: int, dt: float):
         self.robot, self.dt = robot, dt
-        self.lb, self.ub = np.zeros(7), np.zeros(7)
+        self.bounds = np.zeros((2, 7))
+        self.lb, self.ub = self.bounds[0], self.bounds[1]  # views: tighten them in place
         self.G, self.h = qp.G, qp.h  # rows are written straight into the solver's buffers
         self.max_rows = qp.max_rows
         self.n_rows = 0
@@ -172,7 +174,7 @@ class QPController(Controller):
         ctx.w = w = manipulability(J)
         ctx.mu = self.manipulability_damping(w)
         ctx.k = 0.0
-        robot.joint_velocity_bounds(state.q, self.dt, ctx.lb, ctx.ub)
+        robot.joint_velocity_bounds(state.q, self.dt, ctx.bounds)
         ctx.n_rows = 0
         if ctx.control_points.size:
             ctx.control_points.clear()

@@ -160,7 +160,9 @@ class RobotModel:
         self.q_lower = self.model.lowerPositionLimit.copy()
         self.q_upper = self.model.upperPositionLimit.copy()
         self.qd_max = self.model.velocityLimit.copy()
-        self._neg_qd_max = -self.qd_max
+        self._limits = np.stack([self.q_lower, self.q_upper])
+        self._bound_lo = np.stack([-self.qd_max, np.zeros(7)])
+        self._bound_hi = np.stack([np.zeros(7), self.qd_max])
         self.qdd_max = QDD_MAX.copy()
         self.jerk_max = JERK_MAX.copy()
         self.ee_frame = self.model.getFrameId(EE_FRAME)
@@ -216,22 +218,29 @@ class RobotModel:
         """World position of a point given in ``joint``'s frame, shape (3,) [m]."""
         return self.data.oMi[joint].act(local)
 
-    def joint_velocity_bounds(self, q: np.ndarray, dt: float, lb: np.ndarray,
-                              ub: np.ndarray) -> None:
-        """Eq. (2) joint-velocity bounds written into ``lb``/``ub`` (shape (7,) [rad/s]).
+    def joint_velocity_bounds(self, q: np.ndarray, dt: float,
+                              out: np.ndarray | None = None) -> np.ndarray:
+        """Eq. (2) joint-velocity bounds at ``q``: ``out[0] <= qd <= out[1]`` [rad/s].
 
         Interpretation: eq. (2) zeroes the bound once a joint is at its limit; at a discrete
         rate a full-speed step could still cross the limit by ``qd_max dt``, so the bound
-        is also capped at ``(q_limit - q)/dt`` (never past zero), which keeps q inside.
+        is also capped at ``(q_limit - q)/dt`` (never past zero), which keeps q inside:
+        ``lb = clip((q_l - q)/dt, -qd_max, 0)``, ``ub = clip((q_u - q)/dt, 0, qd_max)``.
+
+        Args:
+            q: joint positions, shape (7,) [rad].
+            dt: control period [s].
+            out: optional (2, 7) buffer to write into (rows: lower, upper).
+
+        Returns:
+            (2, 7) array of bounds (``out`` if given).
         """
-        # lb = clip((q_l - q)/dt, -qd_max, 0): -qd_max inside the range, 0 at or past
-        # the limit, and never more than what is left of the range in one period.
-        np.subtract(self.q_lower, q, out=lb)
-        lb *= 1.0 / dt
-        np.minimum(np.maximum(lb, self._neg_qd_max, out=lb), 0.0, out=lb)
-        np.subtract(self.q_upper, q, out=ub)
-        ub *= 1.0 / dt
-        np.maximum(np.minimum(ub, self.qd_max, out=ub), 0.0, out=ub)
+        out = np.empty((2, 7)) if out is None else out
+        np.subtract(self._limits, q, out=out)  # four ufunc calls on a (2, 7) block
+        out *= 1.0 / dt
+        np.maximum(out, self._bound_lo, out=out)
+        np.minimum(out, self._bound_hi, out=out)
+        return out
 
     # --- inverse kinematics -----------------------------------------------------------
     def inverse_kinematics(self, position: np.ndarray, rotation: np.ndarray | None,

@@ -68,7 +68,12 @@ class Resolved:
 
 
 def _perceive(obs: Obstacles, buf: Obstacles) -> Obstacles:
-    """The controller's view: invisible obstacles have NaN position and velocity."""
+    """The controller's view: invisible obstacles have NaN position and velocity.
+
+    When every obstacle is visible the scenario's own (fresh) object is passed as is.
+    """
+    if obs.visible.all():
+        return obs
     np.copyto(buf.position, obs.position)
     np.copyto(buf.velocity, obs.velocity)
     np.copyto(buf.radius, obs.radius)

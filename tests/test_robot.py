@@ -86,15 +86,14 @@ def test_manipulability_equals_sqrt_det_and_vanishes_at_singularity(robot, rng):
 
 def test_joint_velocity_bounds_follow_eq2_and_stop_at_limits(robot):
     dt = 1e-3
-    lb, ub = np.zeros(7), np.zeros(7)
-    robot.joint_velocity_bounds(Q_READY, dt, lb, ub)
+    lb, ub = robot.joint_velocity_bounds(Q_READY, dt)
     np.testing.assert_allclose(ub, robot.qd_max)
     np.testing.assert_allclose(lb, -robot.qd_max)
     q = Q_READY.copy()
     q[0] = robot.q_upper[0]  # at the upper limit: no further motion up (eq. 2)
     q[1] = robot.q_lower[1] - 0.01  # past the lower limit: may only come back
     q[2] = robot.q_upper[2] - 1e-4  # 0.1 mrad left: at most that much in one period
-    robot.joint_velocity_bounds(q, dt, lb, ub)
+    lb, ub = robot.joint_velocity_bounds(q, dt)
     assert ub[0] == 0.0 and lb[0] == -robot.qd_max[0]
     assert lb[1] == 0.0 and ub[1] == robot.qd_max[1]
     assert ub[2] == pytest.approx(1e-4 / dt)

@@ -26,16 +26,17 @@ class KinematicPlant(Plant):
         self.q = np.array(q0, float)
         self.t = 0.0
         self._k = 0
-        self._lb, self._ub = np.zeros(7), np.zeros(7)
+        self._bounds = np.zeros((2, 7))
         return RobotState(0.0, self.q.copy(), np.zeros(7))
 
     def step(self, qd_command: np.ndarray, obstacles: Obstacles) -> RobotState:
         if not np.all(np.isfinite(qd_command)):
             raise RunError(f"non-finite joint velocity command {qd_command.tolist()}")
-        self.robot.joint_velocity_bounds(self.q, self.dt, self._lb, self._ub)
-        qd = np.clip(qd_command, self._lb, self._ub)
+        lb, ub = self.robot.joint_velocity_bounds(self.q, self.dt, self._bounds)
+        qd = np.minimum(np.maximum(qd_command, lb), ub)
         self.q += self.dt * qd
-        np.clip(self.q, self.robot.q_lower, self.robot.q_upper, out=self.q)
+        # the bounds leave no overshoot; this only removes floating-point round-off
+        np.minimum(np.maximum(self.q, self.robot.q_lower, out=self.q), self.robot.q_upper, out=self.q)
         self._k += 1
         return RobotState(self._k * self.dt, self.q.copy(), qd)
 
