@@ -69,7 +69,7 @@ def import_pybullet():
     global _pb
     if _pb is not None:
         return _pb
-    if "pybullet" in sys.modules:
+    if sys.modules.get("pybullet") is not None:  # imported already: no banner to hide
         _pb = sys.modules["pybullet"]
         return _pb
     for stream in (sys.stdout, sys.stderr):
