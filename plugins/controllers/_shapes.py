@@ -1,0 +1,139 @@
+"""Shape functions and row helpers shared by the Flacco, Ding and Escobedo controllers.
+
+Everything here is scalar Python (``math``) because it runs per obstacle in the 1 kHz loop,
+where a numpy call on a scalar costs more than the arithmetic.  Distances are in [m],
+speeds in [m/s].
+
+* :func:`repulsion` — eq. (6), Flacco's sigmoid magnitude (also Ding's eq. 13 weights).
+* :func:`ding_approach_velocity` — Ding's stepwise approach velocity for eq. (12).
+* :func:`escobedo_approach_velocity` — eqs. (15)-(16).
+* :func:`point_row` — the row ``n^T J_p`` of a point fixed on a link, from the link's 6xn
+  Jacobian, without forming ``J_p``.
+* :func:`soften` — the feasibility guard for rows with a negative right-hand side.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+_EXP_MAX = 700.0  # math.exp overflows above ~709.78
+
+
+def _logistic(x: float) -> float:
+    """``1 / (1 + exp(x))`` without overflow."""
+    if x > _EXP_MAX:
+        return 0.0
+    return 1.0 / (1.0 + math.exp(x))
+
+
+def repulsion(d: float, v_max: float, rho: float, alpha: float) -> float:
+    """Eq. (6): ``v = V_max / (1 + exp((d (2/rho) - 1) alpha))`` for ``d < rho``, else 0.
+
+    ``v(rho/2) = V_max/2``; ``v -> V_max/(1 + e^-alpha)`` (~V_max) as ``d -> 0`` and it keeps
+    rising towards ``V_max`` for ``d < 0`` (penetration).  Interpretation: ``rho`` is the
+    radius of the region of surveillance, so ``v = 0`` for ``d >= rho`` (the printed formula
+    would leave ``V_max/(1 + e^alpha)``, 0.25 % of ``V_max`` for ``alpha = 6``, at ``rho``).
+
+    Args:
+        d: distance [m] (any float; NaN gives 0).
+        v_max: maximum magnitude [m/s] (or 1 for a unitless weight).
+        rho: distance where the repulsion vanishes [m], > 0.
+        alpha: shape factor [1], > 0.
+    """
+    if not d < rho:  # also False for NaN
+        return 0.0
+    return v_max * _logistic((d * (2.0 / rho) - 1.0) * alpha)
+
+
+def ding_approach_velocity(d: float, d_r: float, d_0l: float, d_0u: float, d_a: float,
+                           xdot_r: float, xdot_a: float) -> float:
+    """Ding's approach velocity for the eq. (12) row ``n^T J_c qd <= xdot_a(d)``.
+
+    Piecewise linear in ``d`` (Ding & Thomas 2020; the authors' code)::
+
+        d <  d_r          : xdot_r                       (retreat, < 0)
+        d_r  <= d < d_0l  : xdot_r -> 0 linearly
+        d_0l <= d < d_0u  : 0                            (hold the distance)
+        d_0u <= d < d_a   : 0 -> xdot_a linearly         (limited approach, > 0)
+        d >= d_a          : NaN, no row
+
+    Published: d_r, d_0l, d_0u, d_a = 0.17, 0.22, 0.25, 0.30 m; xdot_r = -0.2, xdot_a = 0.2
+    m/s.  NaN ``d`` gives NaN.
+    """
+    if d < d_r:
+        return xdot_r
+    if d < d_0l:
+        return xdot_r * (d_0l - d) / (d_0l - d_r)
+    if d < d_0u:
+        return 0.0
+    if d < d_a:
+        return xdot_a * (d - d_0u) / (d_a - d_0u)
+    return math.nan
+
+
+def escobedo_approach_velocity(d: float, v_max: float, alpha: float, d_crit: float,
+                               d_notice: float, d_repulse: float) -> float:
+    """Eqs. (15)-(16): Escobedo's approach velocity, NaN beyond ``d_notice`` (no row).
+
+    ::
+
+        d < d_notice and d <  d_repulse :  V_a - V_max,  V_a = V_max / (1 + e^{-alpha (2 d/d_crit - 1)})
+        d < d_notice and d >= d_repulse :  V_b,          V_b = V_max / (1 + e^{-alpha (2 (d - d_crit)/(d_notice - d_crit) - 1)})
+        otherwise                       :  drop the restriction
+
+    Interpretation (sign of the exponent): the paper prints ``e^{+alpha(...)}``.  With a
+    positive steepness ``alpha`` that makes ``V_a - V_max`` fall from ~0 at contact to
+    ``-V_max`` at ``d_crit`` and ``V_b`` fall from ``V_max`` at ``d_crit`` to 0 at
+    ``d_notice`` — a retreat demand that grows with distance and a jump from ``-V_max`` to
+    ``+V_max`` at ``d_crit``, contradicting the text ("d_crit is the distance at which xdot_a
+    becomes negative").  The authors' code uses ``e^{-10(...)}``; we follow it: ``xdot_a``
+    rises from about ``-V_max`` at contact through 0 at ``d_crit`` (exactly
+    ``-V_max/(1+e^alpha)`` just below, ``+V_max/(1+e^alpha)`` at it: the sign change) to
+    about ``+V_max`` at ``d_notice``, where the row is dropped.  ``d_repulse`` equal to
+    ``d_crit`` (the default) is the authors' code and makes the sign change sit at ``d_crit``.
+    """
+    if not d < d_notice:
+        return math.nan
+    if d < d_repulse:
+        return v_max * _logistic(-alpha * (2.0 * d / d_crit - 1.0)) - v_max
+    return v_max * _logistic(-alpha * (2.0 * (d - d_crit) / (d_notice - d_crit) - 1.0))
+
+
+def point_row(jac6: np.ndarray, origin: np.ndarray, point: np.ndarray,
+              n: tuple[float, float, float]) -> np.ndarray:
+    """``n^T J_p``, shape (7,), for a point fixed on the body of a joint.
+
+    ``J_p = J_v - [r]x J_w`` with ``r = point - origin`` (see
+    :func:`oacfw.robot.skew_cross_jacobian`), so ``n^T J_p = [n ; r x n]^T J6``: one
+    6-vector times the joint's 6x7 LOCAL_WORLD_ALIGNED Jacobian, no 3x7 matrix formed.
+
+    Args:
+        jac6: the joint's Jacobian (6, 7), rows (v, omega).
+        origin: the joint origin (3,) [m]; point: the point (3,) [m], world frame.
+        n: the direction, a unit 3-tuple.
+    """
+    rx, ry, rz = (point - origin).tolist()
+    nx, ny, nz = n
+    w = np.array((nx, ny, nz, ry * nz - rz * ny, rz * nx - rx * nz, rx * ny - ry * nx))
+    return w @ jac6
+
+
+def box_min(g: np.ndarray, lb: np.ndarray, ub: np.ndarray) -> float:
+    """``min g . qd`` over the box ``lb <= qd <= ub`` (<= 0 when the box contains 0)."""
+    return float(np.minimum(g * lb, g * ub).sum())
+
+
+def soften(h: float, g: np.ndarray, lb: np.ndarray, ub: np.ndarray, fraction: float) -> float:
+    """Feasibility guard for a row ``g . qd <= h`` with ``h < 0`` (a required retreat).
+
+    A retreat faster than what the joints can produce inside the eq. (2) box makes the QP
+    infeasible — e.g. a point on link 1 approached along its rotation axis, whose row is
+    (nearly) zero.  The right-hand side is therefore raised to at most ``fraction`` of the
+    fastest retreat the box allows: ``h' = max(h, fraction * min_box(g . qd))``.  A zero row
+    gets ``h' = 0`` (always satisfied).  Rows with ``h >= 0`` are returned unchanged.
+    """
+    if h >= 0.0:
+        return h
+    return max(h, fraction * box_min(g, lb, ub))

@@ -1,0 +1,181 @@
+"""Ding & Thomas (ICRA 2020) as formalised by the paper, section III-C, eqs. (11)-(13)."""
+
+from __future__ import annotations
+
+import math
+from typing import ClassVar
+
+import numpy as np
+from pydantic import Field, model_validator
+
+import oacfw
+from oacfw.controller import QPContext, QPController, QPControllerParams
+from oacfw.distance import DistanceQuery
+from oacfw.types import Obstacles, RobotState
+from oacfw_plugins.controllers._shapes import ding_approach_velocity, repulsion, soften
+
+
+class DingParams(QPControllerParams):
+    """Ding's stepwise approach velocity (eq. 12) and the eq. (13) gradient weights.
+
+    ``mu`` of eq. (11) is the base rule ``lambda0 (1 - w/w0)^2`` for ``w < w0`` (the
+    authors' code: lambda0 = 0.1, w0 = 0.001), see
+    :class:`~oacfw.controller.QPControllerParams`.
+    """
+
+    d_r: float = Field(0.17, ge=0.0, le=5.0, description="below this distance the point "
+                       "must retreat at xdot_r [m]")
+    d_0l: float = Field(0.22, ge=0.0, le=5.0, description="lower end of the hold band, "
+                        "xdot_a = 0 [m]")
+    d_0u: float = Field(0.25, ge=0.0, le=5.0, description="upper end of the hold band [m]")
+    d_a: float = Field(0.30, gt=0.0, le=5.0, description="beyond this distance no eq. 12 "
+                       "row [m]")
+    xdot_r: float = Field(-0.2, ge=-5.0, le=0.0, description="retreat velocity below d_r "
+                          "(negative: away) [m/s]")
+    xdot_a: float = Field(0.2, ge=0.0, le=5.0, description="approach velocity allowed at d_a "
+                          "[m/s]")
+    gradient: bool = Field(True, description="add the eq. 13 weighted distance-gradient row")
+    grad_rho: float = Field(0.4, gt=0.0, le=5.0, description="rho of the eq. 6 weights of "
+                            "eq. 13: radius of its region of surveillance [m]")
+    grad_alpha: float = Field(6.0, gt=0.0, le=100.0, description="alpha of the eq. 6 weights "
+                              "of eq. 13 [1]")
+    soften: float = Field(0.5, ge=0.0, le=1.0, description="a retreat row never asks more "
+                          "than this fraction of the fastest retreat eq. 2 allows [1]")
+
+    @model_validator(mode="after")
+    def _ordered(self):
+        if not self.d_r <= self.d_0l <= self.d_0u <= self.d_a:
+            raise ValueError(f"need d_r <= d_0l <= d_0u <= d_a [m], got {self.d_r}, "
+                             f"{self.d_0l}, {self.d_0u}, {self.d_a}")
+        return self
+
+
+class Ding(QPController):
+    r"""Approach-velocity rows at dynamic control points (eq. 12) and a gradient row (eq. 13).
+
+    Control law, one QP per step (eq. 1)::
+
+        min 1/2 |xd - J qd|^2 + mu/2 |qd|^2                          (eq. 11)
+        s.t. eq. (2) bounds,
+             n_i^T J_ci qd <= xdot_a(d_i)   for each obstacle i with d_i < d_a   (eq. 12)
+             -J_c qd <= 0,  J_c = sum_i w_i grad_q d_i  over d_i < grad_rho     (eq. 13)
+
+    **Dynamic control points.**  For each visible obstacle ``i`` the control point is the
+    closest point ``c_i`` of the robot's capsule model (:class:`oacfw.distance.DistanceQuery`,
+    base capsule excluded since no joint moves it), ``d_i`` the signed surface-to-surface
+    distance, and ``J_ci`` the 3x7 translational Jacobian of ``c_i`` *as a point fixed on its
+    link* (the point changes between steps; within a step it moves with the link).  The
+    paper's ``d_hat`` ("the unit vector of the distance between an obstacle and control
+    point") is taken from the point towards the obstacle, ``n_i`` (the capsule's outward
+    normal at ``c_i``, also the direction when the obstacle's centre is inside the capsule),
+    so ``n_i^T J_ci qd`` is the point's approach velocity and a negative ``xdot_a`` demands
+    a retreat — the sign of the authors' code.
+
+    **Eq. (12)'s stepwise xdot_a** (:func:`~oacfw_plugins.controllers._shapes.
+    ding_approach_velocity`): ``xdot_r = -0.2 m/s`` below ``d_r = 0.17 m``, rising linearly
+    to 0 at ``d_0l = 0.22``, 0 up to ``d_0u = 0.25``, rising linearly to ``xdot_a = 0.2 m/s``
+    at ``d_a = 0.30``; no row at or beyond ``d_a`` (a jump from 0.2 m/s to unrestricted,
+    as published).
+
+    **Eq. (13).**  ``grad_q d_i = -n_i^T J_ci`` analytically (the distance's derivative
+    w.r.t. the robot point is ``-n_i``; envelope theorem for the closest point — the
+    authors' code used finite differences of ``|o - c_i(q)|``, which agree where the
+    closest point is unique; ``tests/test_ding.py`` checks it).  Weights
+    ``w_i = v(d_i)/V_max`` from eq. (6) with ``rho = grad_rho = 0.4 m`` and ``alpha = 6``
+    (Flacco's published shape, as the paper says it uses eq. 6; the row is homogeneous so
+    ``V_max`` is irrelevant), so the region of surveillance is ``d_i < 0.4 m``.  One row
+    ``-J_c qd <= 0``: the weighted sum of distances must not decrease.
+
+    **Feasibility.**  A row with ``xdot_a < 0`` asks for a retreat the joints may not be able
+    to produce (a point on link 1 approached along its axis has a zero row: ``0 <= -0.2``
+    would make the QP infeasible).  Its right-hand side is raised to at most ``soften`` (0.5)
+    of the fastest retreat the eq. (2) box allows (:func:`~oacfw_plugins.controllers._shapes.
+    soften`).  If the QP still fails, the base class's safe stop is used and counted.
+
+    **Degenerate cases and time.**  Invisible obstacles (NaN) are ignored this step (no
+    memory).  A closest point with a non-finite normal (cannot happen with coal's
+    capsule-sphere distance, but guarded) gets no row.  Nothing is kept between steps.
+
+    **Diagnostics.**  Slot ``i`` is obstacle ``i``'s closest point (link, position, distance
+    always filled for visible obstacles); ``active``, direction ``-n_i`` and magnitude
+    ``-xdot_a`` [m/s] when its eq. (12) row is in the QP.  :attr:`distance_gradient` holds
+    this step's ``J_c`` of eq. (13), shape (7,) (zero when no obstacle is within
+    ``grad_rho``), :attr:`weights` the ``w_i``.
+    """
+
+    name = "ding"
+    Params: ClassVar[type[DingParams]] = DingParams
+
+    def __init__(self, params: DingParams, robot, dt: float):
+        super().__init__(params, robot, dt)
+        p = params
+        self._steps = (float(p.d_r), float(p.d_0l), float(p.d_0u), float(p.d_a),
+                       float(p.xdot_r), float(p.xdot_a))
+        self._grad = bool(p.gradient)
+        self._grho, self._galpha = float(p.grad_rho), float(p.grad_alpha)
+        self._soften = float(p.soften)
+
+    def max_rows(self, n_obstacles: int) -> int:
+        return n_obstacles + (1 if n_obstacles else 0)
+
+    def n_control_points(self, n_obstacles: int) -> int:
+        return n_obstacles
+
+    def reset(self, state: RobotState, obstacles: Obstacles) -> None:
+        super().reset(state, obstacles)
+        n = obstacles.count
+        self._dq = DistanceQuery(self.robot, n, include_base=False)
+        self.distance_gradient = np.zeros(7)
+        self.weights = np.zeros(n)
+
+    def avoid(self, ctx: QPContext) -> None:
+        obs = ctx.obstacles
+        n = obs.count
+        if n == 0:
+            return
+        robot, cp = self.robot, ctx.control_points
+        out = self._dq.compute(obs.position, obs.radius, obs.visible)
+        dist = out.distance.tolist()
+        links = out.link.tolist()
+        normals = out.normal.tolist()
+        steps, grho, galpha = self._steps, self._grho, self._galpha
+        grad = None
+        self.weights.fill(0.0)
+        jac: dict = {}
+        for i in range(n):
+            d = dist[i]
+            if not math.isfinite(d):
+                continue
+            j = links[i]
+            point = out.point[i]
+            cp.link[i], cp.obstacle[i], cp.distance[i] = j, i, d
+            cp.position[i] = point
+            xa = ding_approach_velocity(d, *steps)
+            w = repulsion(d, 1.0, grho, galpha) if self._grad else 0.0
+            nx, ny, nz = normals[i]
+            if (xa != xa and w == 0.0) or not math.isfinite(nx + ny + nz):
+                continue
+            J = jac.get(j)
+            if J is None:
+                J = jac[j] = (robot.joint_jacobian(j), robot.joint_origin(j))
+            rx, ry, rz = (point - J[1]).tolist()
+            g = np.array((nx, ny, nz, ry * nz - rz * ny, rz * nx - rx * nz,
+                          rx * ny - ry * nx)) @ J[0]  # n^T J_c, eq. (12)
+            if xa == xa:
+                ctx.add_row(g, soften(xa, g, ctx.lb, ctx.ub, self._soften))
+                cp.active[i] = True
+                cp.direction[i] = (-nx, -ny, -nz)
+                cp.magnitude[i] = -xa
+            if w > 0.0:
+                self.weights[i] = w
+                grad = w * g if grad is None else grad + w * g
+        if grad is None:
+            self.distance_gradient.fill(0.0)
+            return
+        np.negative(grad, out=self.distance_gradient)  # J_c = sum w_i grad d_i = -sum w_i g_i
+        ctx.add_row(grad, 0.0)  # -J_c qd <= 0
+
+
+@oacfw.hookimpl
+def oacfw_register_controllers(register):
+    register(Ding)

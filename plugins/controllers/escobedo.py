@@ -1,0 +1,234 @@
+"""Escobedo et al. (IROS 2021) as formalised by the paper, section III-D, eqs. (14)-(17)."""
+
+from __future__ import annotations
+
+import math
+from typing import ClassVar
+
+import numpy as np
+from pydantic import Field, model_validator
+
+import oacfw
+from oacfw.controller import QPContext, QPController, QPControllerParams
+from oacfw.distance import DistanceQuery
+from oacfw.types import Obstacles, RobotState
+from oacfw_plugins.controllers._shapes import escobedo_approach_velocity, soften
+
+
+class EscobedoParams(QPControllerParams):
+    """Eqs. (14)-(17) and the decay of vanished obstacles.
+
+    ``mu`` of eq. (14)'s second term is the base rule ``lambda0 (1 - w/w0)^2`` for
+    ``w < w0`` (see :class:`~oacfw.controller.QPControllerParams`).
+    """
+
+    d_crit: float = Field(0.12, gt=0.0, le=5.0, description="distance where xdot_a turns "
+                          "negative, eqs. 15-16 [m]")
+    d_notice: float = Field(0.30, gt=0.0, le=5.0, description="distance where restrictions "
+                            "start, eq. 15 [m]")
+    d_repulse: float = Field(0.12, ge=0.0, le=5.0, description="distance where the repulsive "
+                             "branch V_a - V_max ends, eq. 15 [m] (= d_crit, as in the "
+                             "authors' code)")
+    v_max: float = Field(0.3, gt=0.0, le=5.0, description="V_max of eq. 16 [m/s]")
+    alpha: float = Field(10.0, gt=0.0, le=100.0, description="steepness alpha of eq. 16 [1]")
+    d_max: float = Field(0.5, gt=0.0, le=5.0, description="distance within which eq. 17 "
+                         "scales the EE velocity [m]")
+    k: float = Field(5e-5, ge=0.0, le=10.0, description="weight k of eq. 14's mid-joint "
+                     "term [1]")
+    mid_joint_gain: float = Field(2.0, ge=0.0, le=100.0, description="qd_mid = gain (q_mid "
+                                  "- q) of eq. 14 [1/s]")
+    decay_time: float = Field(0.5, ge=0.0, le=60.0, description="a vanished obstacle recedes "
+                              "linearly and is forgotten after this time [s]; 0 = at once")
+    soften: float = Field(0.5, ge=0.0, le=1.0, description="a retreat row never asks more "
+                          "than this fraction of the fastest retreat eq. 2 allows [1]")
+
+    @model_validator(mode="after")
+    def _ordered(self):
+        if not self.d_crit < self.d_notice:
+            raise ValueError(f"need d_crit < d_notice [m], got {self.d_crit}, {self.d_notice}")
+        if not self.d_repulse <= self.d_notice:
+            raise ValueError(f"need d_repulse <= d_notice [m], got {self.d_repulse}, "
+                             f"{self.d_notice}")
+        return self
+
+
+class Escobedo(QPController):
+    r"""Mid-joint main task (eq. 14), sigmoid approach rows (eqs. 12, 15-16), EE slow-down (17).
+
+    Control law, one QP per step (eq. 1)::
+
+        min 1/2 |s xd - J qd|^2 + mu/2 |qd|^2 + k/2 |qd_mid - qd|^2        (eqs. 14, 17)
+        s.t. eq. (2) bounds,
+             n_i^T J_ci qd <= xdot_a(d_i)   for each obstacle i with d_i < d_notice
+
+    **Eq. (14).**  ``qd_mid = mid_joint_gain (q_mid - q)`` with ``q_mid`` the middle of each
+    joint's range (libfranka limits).  The paper leaves ``k`` and ``qd_mid`` open; the
+    authors' code adds ``5e-5 I`` to H and ``1e-4 (q - q_mid)`` to f, i.e. ``k = 5e-5`` and
+    a gain of 2 1/s, our defaults.  With ``k`` this small the term barely perturbs the
+    task (``k << sigma(J J^T)``) but steers the null space towards the middle of the range.
+
+    **Eqs. (12), (15)-(16).**  Dynamic control points exactly as :class:`~oacfw_plugins.
+    controllers.ding.Ding`'s (closest capsule point ``c_i`` per obstacle, base excluded,
+    ``J_ci`` of ``c_i`` fixed on its link, ``n_i`` from ``c_i`` towards the obstacle, signed
+    surface distance ``d_i``).  ``xdot_a`` from :func:`~oacfw_plugins.controllers._shapes.
+    escobedo_approach_velocity` — with the exponent's sign of the authors' code (see there):
+    about ``-V_max`` at contact, 0 at ``d_crit`` (sign change), about ``+V_max`` near
+    ``d_notice``; rows are dropped at ``d >= d_notice``.  ``d_repulse`` is not given by the
+    paper: default ``d_crit`` (0.12 m; the authors' code has only the two thresholds).
+
+    **Eq. (17).**  ``d_lowest`` is the smallest EE-to-obstacle distance — from the tool frame
+    ``panda_hand_tcp`` (the eq. 3 task point) to the obstacle's surface, ``|p - c| - R``, as
+    in the authors' code (EE position to obstacle).  If ``d_lowest < d_max`` the whole
+    desired task velocity (feed-forward plus feedback) is scaled by ``max(d_lowest, 0) /
+    d_max``; beyond ``d_max`` it is unchanged, so the scale is continuous at ``d_max``.
+    ``d_max`` is not given by the paper: 0.5 m, the region in which the authors' code slows
+    the EE.  The EE stops when an obstacle touches the tool point ("slowed to a stop by
+    design", section V-C).
+
+    **Vanishing obstacles** (the linear decay of [5]).  The last reading of each obstacle is
+    kept.  While obstacle ``i`` is invisible, it is taken at its last position but as if it
+    were receding from the robot at a constant speed: every distance to it (rows and
+    eq. 17) is increased by ``L tau / decay_time``, ``tau`` the time since it vanished and
+    ``L = max(d_notice, d_max)``; after ``decay_time`` (0.5 s, not given by the paper) it
+    is forgotten.  So a vanished obstacle's restriction and slow-down fade out within
+    ``decay_time`` instead of jumping off.  The robot's current configuration is used for
+    the remembered obstacle, so moving towards it is still restricted while it fades.  An
+    obstacle that reappears is used as read.
+
+    **Feasibility.**  As Ding: a retreat row (``xdot_a < 0``) asks at most ``soften`` (0.5) of
+    the fastest retreat the eq. (2) box allows; a remaining QP failure falls back to the
+    base class's counted safe stop.
+
+    **Diagnostics.**  Slot ``i`` is obstacle ``i``'s closest point (with the decayed
+    distance for a remembered obstacle); ``active``, direction ``-n_i`` and magnitude
+    ``-xdot_a`` [m/s] when its row is in the QP.  :attr:`ee_scale` is eq. (17)'s factor.
+    """
+
+    name = "escobedo"
+    Params: ClassVar[type[EscobedoParams]] = EscobedoParams
+
+    def __init__(self, params: EscobedoParams, robot, dt: float):
+        super().__init__(params, robot, dt)
+        p = params
+        self._shape = (float(p.v_max), float(p.alpha), float(p.d_crit), float(p.d_notice),
+                       float(p.d_repulse))
+        self._d_max = float(p.d_max)
+        self._k, self._gain = float(p.k), float(p.mid_joint_gain)
+        self._decay = float(p.decay_time)
+        self._recede = max(float(p.d_notice), float(p.d_max))  # [m] over decay_time
+        self._soften = float(p.soften)
+        self._q_mid = 0.5 * (robot.q_lower + robot.q_upper)
+
+    def max_rows(self, n_obstacles: int) -> int:
+        return n_obstacles
+
+    def n_control_points(self, n_obstacles: int) -> int:
+        return n_obstacles
+
+    def reset(self, state: RobotState, obstacles: Obstacles) -> None:
+        super().reset(state, obstacles)
+        n = obstacles.count
+        self._dq = DistanceQuery(self.robot, n, include_base=False)
+        self._mem = np.full((n, 3), np.nan)  # last reading of each obstacle [m]
+        self._mem_r = np.zeros(n)
+        self._gone = [math.nan] * n  # time each remembered obstacle vanished [s]
+        self._pos = np.full((n, 3), np.nan)  # effective positions this step
+        self._offset = [0.0] * n  # decay distance added this step [m]
+        self.ee_scale = 1.0
+
+    def _effective(self, obs: Obstacles, t: float):
+        """Positions, radii and decay offsets to use this step (remembered obstacles)."""
+        n = obs.count
+        vis = obs.visible.tolist()
+        finite = np.isfinite(obs.position[:, 0]).tolist()
+        off = self._offset
+        if all(vis) and all(finite):
+            np.copyto(self._mem, obs.position)
+            np.copyto(self._mem_r, obs.radius)
+            for i in range(n):
+                off[i] = 0.0
+                self._gone[i] = math.nan
+            return obs.position, obs.radius, None
+        pos, gone = self._pos, self._gone
+        use = [False] * n
+        for i in range(n):
+            if vis[i] and finite[i]:
+                self._mem[i] = obs.position[i]
+                self._mem_r[i] = obs.radius[i]
+                gone[i] = math.nan
+                off[i] = 0.0
+                use[i] = True
+                continue
+            if not math.isfinite(self._mem[i, 0]):
+                continue  # never seen
+            if gone[i] != gone[i]:
+                gone[i] = t
+            tau = t - gone[i]
+            if tau < self._decay:
+                off[i] = self._recede * tau / self._decay
+                use[i] = True
+            else:
+                self._mem[i] = np.nan  # forgotten
+        pos[:] = self._mem
+        return pos, self._mem_r, use
+
+    def avoid(self, ctx: QPContext) -> None:
+        robot = self.robot
+        if self._k > 0.0:
+            ctx.k = self._k
+            np.subtract(self._q_mid, ctx.state.q, out=ctx.qd_mid)
+            ctx.qd_mid *= self._gain
+        obs = ctx.obstacles
+        n = obs.count
+        self.ee_scale = 1.0
+        if n == 0:
+            return
+        cp = ctx.control_points
+        pos, rad, use = self._effective(obs, ctx.state.t)
+        out = self._dq.compute(pos, rad, use)
+        dist = out.distance.tolist()
+        links = out.link.tolist()
+        normals = out.normal.tolist()
+        off = self._offset
+        shape = self._shape
+        jac: dict = {}
+        # eq. (17): the EE's distance to the nearest (possibly remembered) obstacle
+        ex, ey, ez = robot.ee_position().tolist()
+        cl = pos.tolist()
+        radius = rad.tolist()
+        d_low = math.inf
+        for i in range(n):
+            d = dist[i]
+            if not math.isfinite(d):
+                continue
+            d += off[i]
+            cx, cy, cz = cl[i]
+            de = math.sqrt((ex - cx) ** 2 + (ey - cy) ** 2 + (ez - cz) ** 2) - radius[i] + off[i]
+            if de < d_low:
+                d_low = de
+            j = links[i]
+            point = out.point[i]
+            cp.link[i], cp.obstacle[i], cp.distance[i] = j, i, d
+            cp.position[i] = point
+            xa = escobedo_approach_velocity(d, *shape)
+            nx, ny, nz = normals[i]
+            if xa != xa or not math.isfinite(nx + ny + nz):
+                continue
+            J = jac.get(j)
+            if J is None:
+                J = jac[j] = (robot.joint_jacobian(j), robot.joint_origin(j))
+            rx, ry, rz = (point - J[1]).tolist()
+            g = np.array((nx, ny, nz, ry * nz - rz * ny, rz * nx - rx * nz,
+                          rx * ny - ry * nx)) @ J[0]  # n^T J_c, eq. (12)
+            ctx.add_row(g, soften(xa, g, ctx.lb, ctx.ub, self._soften))
+            cp.active[i] = True
+            cp.direction[i] = (-nx, -ny, -nz)
+            cp.magnitude[i] = -xa
+        if d_low < self._d_max:
+            self.ee_scale = s = max(d_low, 0.0) / self._d_max
+            ctx.xd *= s  # eq. (17)
+
+
+@oacfw.hookimpl
+def oacfw_register_controllers(register):
+    register(Escobedo)

@@ -1,0 +1,300 @@
+"""Flacco et al. (ICRA 2012) as formalised by the paper, section III-B, eqs. (5)-(10)."""
+
+from __future__ import annotations
+
+import math
+from typing import ClassVar
+
+import numpy as np
+from pydantic import Field
+
+import oacfw
+from oacfw.controller import QPContext, QPController, QPControllerParams
+from oacfw.types import Obstacles, RobotState
+from oacfw_plugins.controllers._shapes import repulsion
+
+#: The static control points along the chain: (capsule of ``panda_collision.urdf``, fraction
+#: along its axis from the end at local -z (0) to the end at +z (1)).  Five points, as in the
+#: paper's Fig. 6, none on the base column (links 1-2; section V-B: "control points and
+#: restrictions should not be placed near the base").
+CONTROL_POINTS: tuple[tuple[str, float], ...] = (
+    ("panda_link3", 0.5),   # upper arm, below the elbow
+    ("panda_link4", 0.5),   # elbow
+    ("panda_link5", 0.5),   # forearm, elbow end (the 9 cm capsule)
+    ("panda_link6", 0.5),   # wrist
+    ("panda_link7", 0.5),   # flange, above the hand
+)
+
+_EPS = 1e-9  # [m] below this an obstacle coincides with a point: no direction is defined
+_S0 = 1e-12  # |s_i| [m/s per rad/s] below which joint i does not move the point at all
+
+
+class FlaccoParams(QPControllerParams):
+    """Eq. (6) shape, the pivot switch, and eq. (3)'s damping (off: the paper's eq. 3 only)."""
+
+    lambda0: float = Field(
+        0.0, ge=0.0, description="maximum manipulability damping of eq. 11 [1]; 0 = the "
+        "paper's eq. 3 only (the authors' code used 0.1)")
+    v_max: float = Field(0.4, gt=0.0, le=5.0, description="V_max of eq. 6: largest "
+                         "repulsive speed at the EE [m/s]")
+    rho: float = Field(0.4, gt=0.0, le=5.0, description="rho of eq. 6: distance at which the "
+                       "repulsion vanishes, radius of the region of surveillance [m]")
+    alpha: float = Field(6.0, gt=0.0, le=100.0, description="shape factor alpha of eq. 6 [1]")
+    pivot: bool = Field(True, description="pivot algorithm: turn each repulsion normal to the "
+                        "approaching obstacle's velocity when it is known")
+    pivot_min_speed: float = Field(
+        1e-3, ge=0.0, description="obstacle speed below which its velocity is ignored by the "
+        "pivot [m/s]")
+    body_limits: bool = Field(True, description="apply the eq. 8-10 joint-velocity limits "
+                              "at the static control points")
+
+
+class Flacco(QPController):
+    r"""Repulsive EE velocity (eqs. 5-7) and joint-velocity limits from static points (8-10).
+
+    Control law, one QP per step (eq. 1), no inequality rows (section III-A)::
+
+        min 1/2 |xd + V(p_EE) - J qd|^2 + mu/2 |qd|^2      (eq. 3; mu = 0 by default)
+        s.t. max(eq. 2 lower, eq. 10 lower) <= qd <= min(eq. 2 upper, eq. 10 upper)
+
+    **Eqs. (5)-(7), at the EE.**  ``p`` is the tool frame ``panda_hand_tcp`` (the task
+    point of eq. 3).  For every visible obstacle ``o`` (centre ``c``, radius ``R``):
+    ``d = |p - c| - R`` — the distance from the point to the obstacle's *surface* (eq. 6
+    reads "the distance between the two points"; for a point obstacle, R = 0, it is exactly
+    that).  The region of surveillance is ``S = {o : d < rho}``, where eq. (6) is cut to 0
+    (see :func:`~oacfw_plugins.controllers._shapes.repulsion`).  Sign: eq. (7) sums
+    ``v d_hat_{p,o}`` with ``d_hat`` from ``p`` to ``o``, which points *towards* the
+    obstacles; a repulsive vector must point away, so we sum ``v (p - c)/|p - c|`` (the
+    authors' code does the same by subtracting V from xd).  ``V = v(p, o_min) V_a/|V_a|``
+    with ``o_min`` the obstacle of smallest ``d``, and ``V`` is added to the linear part of
+    the desired task velocity ``xd`` of eq. (3) (Flacco 2012: ``xdot_c = xdot_d + V``).
+
+    **Pivot algorithm** (``pivot=True``, applied only to an obstacle whose velocity ``u`` is
+    known and faster than ``pivot_min_speed``).  The paper says only that it "alters the
+    repulsive vector to move in a direction normal to the obstacle's velocity".  We apply it
+    per obstacle term of eq. (7), and only while that obstacle approaches ``p``
+    (``u . e > 0`` with ``e`` the away direction): ``e <- (e - (e.u_hat) u_hat)/|...|``, i.e.
+    step aside of the obstacle's path instead of fleeing ahead of it.  The rotation is
+    continuous where the approach starts (``u . e = 0`` gives ``e`` itself); for a
+    head-on approach (``|e - (e.u_hat)u_hat| < 1e-6``) ``e`` is kept.
+
+    **Eqs. (8)-(10), at the static control points** (:data:`CONTROL_POINTS`): five points
+    fixed on the links, at the midpoints of capsule axes of ``panda_collision.urdf`` (upper
+    arm, elbow, forearm x2, wrist; none near the base, following section V-B; the authors'
+    code placed seven at fixed fractions of the segments between joint origins).  For each
+    point ``p``: the closest visible obstacle by ``d = |p - c| - R``, ``r = v(p, o_min) /
+    V_max`` (eq. 8, so eq. 6 with the same ``V_max, rho, alpha``), and ``s = J_p^T d_hat r``
+    (eq. 9) with ``J_p`` the point's 3x7 translational Jacobian (the paper's ``J_p^T``; the
+    authors' code used the pseudo-inverse, which we do not) and ``d_hat`` from ``p`` to the
+    obstacle.  Eq. (10): ``s_i >= 0`` (joint i moves ``p`` towards the obstacle, or not at
+    all) caps the upper bound at ``V_max,i (1 - r)``, else the lower bound at ``-V_max,i (1 -
+    r)``, where ``V_max,i`` is joint i's velocity limit (libfranka's).  Only points with
+    ``r > 0`` restrict.  Bounds of all points and eq. (2) are intersected (the most
+    restrictive wins); a joint whose bounds cross stops (``lb = ub``, see
+    :class:`~oacfw.controller.QPController`).  Since ``v(0) = V_max/(1+e^-alpha)``, the
+    bound towards an obstacle at the point is ``V_max,i e^-alpha/(1+e^-alpha)`` (0.25 % of
+    the joint limit for alpha = 6), not exactly 0.
+
+    **Degenerate cases.**  An obstacle within 1e-9 m of a control point has no direction:
+    both bounds of every joint are capped at ``V_max,i (1 - r)``.  An obstacle at the EE
+    contributes no direction to eq. (7); if ``V_a`` vanishes (or all obstacles coincide
+    with ``p``) the last valid repulsion direction of the episode is reused (none: no
+    repulsion).  Invisible obstacles (NaN) are ignored: the paper gives Flacco no memory.
+
+    **Between steps** nothing else is kept: each step uses the current readings.
+
+    **Diagnostics.**  Slots 0-4 are the static points (always reported, ``active`` when
+    ``r > 0``; direction away from their closest obstacle; magnitude ``v(p, o_min)`` [m/s]),
+    slot 5 the EE (``V``'s direction and norm).
+    """
+
+    name = "flacco"
+    Params: ClassVar[type[FlaccoParams]] = FlaccoParams
+
+    def __init__(self, params: FlaccoParams, robot, dt: float):
+        super().__init__(params, robot, dt)
+        p = params
+        self._vmax, self._rho, self._alpha = float(p.v_max), float(p.rho), float(p.alpha)
+        self._pivot, self._pmin = bool(p.pivot), float(p.pivot_min_speed)
+        self._body = bool(p.body_limits)
+        self._qd_max = robot.qd_max.tolist()
+        self._ee_joint = int(robot.model.frames[robot.ee_frame].parentJoint)
+        self._points = _static_points(robot)  # [(joint, local (3,))]
+        self._joints = sorted({j for j, _ in self._points})
+
+    def n_control_points(self, n_obstacles: int) -> int:
+        return len(self._points) + 1
+
+    def reset(self, state: RobotState, obstacles: Obstacles) -> None:
+        super().reset(state, obstacles)
+        self._last_dir: tuple[float, float, float] | None = None
+        self._K = len(self._points)
+        self._P = np.zeros((self._K, 3))
+        self._links = np.array([j for j, _ in self._points] + [self._ee_joint], np.int64)
+        self.repulsive_velocity = np.zeros(3)  # V of eq. (5) this step [m/s]
+
+    # ------------------------------------------------------------------------------------
+    def avoid(self, ctx: QPContext) -> None:
+        # 1 kHz: plain floats and lists; numpy only for whole arrays (each call ~1 us here)
+        robot, obs, cp = self.robot, ctx.obstacles, ctx.control_points
+        oMi, P, K = robot.data.oMi, self._P, self._K
+        for k, (j, local) in enumerate(self._points):
+            P[k] = oMi[j].act(local)
+        np.copyto(cp.link, self._links)
+        cp.position[:K] = P
+        ee = robot.ee_position()
+        cp.position[K] = ee
+        n = obs.count
+        if n == 0:
+            self.repulsive_velocity.fill(0.0)
+            return
+        vmax, rho, alpha = self._vmax, self._rho, self._alpha
+        radius = obs.radius.tolist()
+        cl = obs.position.tolist()
+        vis = obs.visible.tolist()
+        live = [i for i in range(n) if vis[i] and math.isfinite(cl[i][0])]
+        if not live:
+            self.repulsive_velocity.fill(0.0)
+            return
+        # --- eqs. (5)-(7) at the EE ---------------------------------------------------
+        ex, ey, ez = ee.tolist()
+        vel = obs.velocity.tolist() if self._pivot else None
+        sx = sy = sz = 0.0
+        d_min, i_min = math.inf, -1
+        for i in live:
+            cx, cy, cz = cl[i]
+            ax, ay, az = ex - cx, ey - cy, ez - cz
+            dist = math.sqrt(ax * ax + ay * ay + az * az)
+            d = dist - radius[i]
+            if d < d_min:
+                d_min, i_min = d, i
+            if d >= rho or dist < _EPS:
+                continue
+            v = repulsion(d, vmax, rho, alpha)
+            ax, ay, az = ax / dist, ay / dist, az / dist
+            if vel is not None:
+                ax, ay, az = _pivot(ax, ay, az, vel[i], self._pmin)
+            sx += v * ax
+            sy += v * ay
+            sz += v * az
+        v_min = repulsion(d_min, vmax, rho, alpha)
+        dist_out = [math.inf] * (K + 1)
+        obs_out = [-1] * (K + 1)
+        mag_out = [0.0] * (K + 1)
+        dist_out[K], obs_out[K] = d_min, i_min
+        rep = (0.0, 0.0, 0.0)
+        if v_min > 0.0:
+            norm = math.sqrt(sx * sx + sy * sy + sz * sz)
+            if norm > 1e-12:
+                self._last_dir = (sx / norm, sy / norm, sz / norm)
+            if self._last_dir is not None:
+                ux, uy, uz = self._last_dir
+                rep = (v_min * ux, v_min * uy, v_min * uz)
+                ctx.xd[:3] += rep
+                cp.direction[K] = self._last_dir
+                mag_out[K] = v_min
+        self.repulsive_velocity[:] = rep
+        # --- eqs. (8)-(10) at the static points ----------------------------------------
+        pts = P.tolist()
+        lb = ub = None
+        qmax = self._qd_max
+        jac: dict = {}
+        for k in range(K):
+            px, py, pz = pts[k]
+            best, ib, braw, bx, by, bz = math.inf, -1, 0.0, 0.0, 0.0, 0.0
+            for i in live:
+                cx, cy, cz = cl[i]
+                ax, ay, az = cx - px, cy - py, cz - pz
+                raw = math.sqrt(ax * ax + ay * ay + az * az)
+                d = raw - radius[i]
+                if d < best:
+                    best, ib, braw, bx, by, bz = d, i, raw, ax, ay, az
+            dist_out[k], obs_out[k] = best, ib
+            if best >= rho:
+                continue
+            v = repulsion(best, vmax, rho, alpha)
+            if v <= 0.0:
+                continue
+            mag_out[k] = v
+            if not self._body:
+                continue
+            if lb is None:
+                lb, ub = ctx.lb.tolist(), ctx.ub.tolist()
+            lim = 1.0 - v / vmax  # 1 - r, eq. (8)
+            if braw < _EPS:  # the obstacle is at the point: every direction approaches it
+                for i in range(7):
+                    b = qmax[i] * lim
+                    if b < ub[i]:
+                        ub[i] = b
+                    if -b > lb[i]:
+                        lb[i] = -b
+                continue
+            dx, dy, dz = bx / braw, by / braw, bz / braw  # d_hat, from p to the obstacle
+            cp.direction[k] = (-dx, -dy, -dz)
+            j = self._points[k][0]
+            J6 = jac.get(j)
+            if J6 is None:
+                J6 = jac[j] = (robot.joint_jacobian(j), robot.joint_origin(j).tolist())
+            s = _row(J6[0], J6[1], pts[k], dx, dy, dz)  # eq. (9) up to the factor r > 0
+            for i in range(7):
+                b = qmax[i] * lim
+                si = s[i]
+                if si > _S0:
+                    if b < ub[i]:
+                        ub[i] = b
+                elif si < -_S0 and -b > lb[i]:
+                    lb[i] = -b
+        if lb is not None:
+            ctx.lb[:] = lb
+            ctx.ub[:] = ub
+        cp.distance[:] = dist_out
+        cp.obstacle[:] = obs_out
+        cp.magnitude[:] = mag_out
+        np.greater(cp.magnitude, 0.0, out=cp.active)
+
+
+def _row(J6: np.ndarray, origin: list, point: list, nx: float, ny: float,
+         nz: float) -> list[float]:
+    """``J_p^T n`` as a list (eq. 9 up to the factor r), from the joint's 6x7 Jacobian."""
+    rx, ry, rz = point[0] - origin[0], point[1] - origin[1], point[2] - origin[2]
+    w = np.array((nx, ny, nz, ry * nz - rz * ny, rz * nx - rx * nz, rx * ny - ry * nx))
+    return (w @ J6).tolist()
+
+
+def _pivot(ax: float, ay: float, az: float, u, min_speed: float):
+    """Pivot the away direction ``a`` normal to the obstacle velocity ``u`` if it approaches."""
+    ux, uy, uz = u
+    if not math.isfinite(ux):
+        return ax, ay, az
+    speed = math.sqrt(ux * ux + uy * uy + uz * uz)
+    if speed <= min_speed:
+        return ax, ay, az
+    ux, uy, uz = ux / speed, uy / speed, uz / speed
+    along = ax * ux + ay * uy + az * uz
+    if along <= 0.0:  # the obstacle is not approaching p
+        return ax, ay, az
+    bx, by, bz = ax - along * ux, ay - along * uy, az - along * uz
+    nb = math.sqrt(bx * bx + by * by + bz * bz)
+    if nb < 1e-6:  # head-on: no unique normal, keep fleeing
+        return ax, ay, az
+    return bx / nb, by / nb, bz / nb
+
+
+def _static_points(robot) -> list[tuple[int, np.ndarray]]:
+    """Resolve :data:`CONTROL_POINTS` to (joint, point in the joint's frame)."""
+    caps: dict[str, list] = {}
+    for g in robot.capsules.geometryObjects:
+        caps.setdefault(g.name.rsplit("_capsule", 1)[0], []).append(g)
+    out = []
+    for name, frac in CONTROL_POINTS:
+        base, _, idx = name.partition("#")
+        g = caps[base][int(idx or 1) - 1]
+        half = g.geometry.halfLength
+        local = g.placement.act(np.array([0.0, 0.0, (2.0 * frac - 1.0) * half]))
+        out.append((int(g.parentJoint), np.array(local, float)))
+    return out
+
+
+@oacfw.hookimpl
+def oacfw_register_controllers(register):
+    register(Flacco)
