@@ -17,7 +17,7 @@ import numpy as np
 import pinocchio as pin
 from pydantic import Field
 
-from oacfw.params import PluginParams
+from oacfw.params import PluginParams, check_constructor
 from oacfw.qp import QP
 from oacfw.robot import RobotModel, manipulability
 from oacfw.types import (ControlOutput, ControlPoints, Diagnostics, Obstacles, RobotState,
@@ -41,11 +41,7 @@ class Controller(ABC):
     Params: ClassVar[type[PluginParams]] = PluginParams
 
     def __init__(self, params: PluginParams, robot: RobotModel, dt: float):
-        if not isinstance(params, self.Params):
-            raise TypeError(f"{type(self).__name__} needs {self.Params.__name__}, "
-                            f"got {type(params).__name__}")
-        if not dt > 0:
-            raise ValueError(f"dt must be > 0 [s], got {dt}")
+        check_constructor(self, params, dt)
         self.params, self.robot, self.dt = params, robot, float(dt)
 
     def reset(self, state: RobotState, obstacles: Obstacles) -> None:

@@ -71,3 +71,18 @@ def validate_params(
             path = ".".join([prefix, *map(str, loc)])
             problems.append((path, err.get("input"), _allowed(model, loc, err)))
         raise ParameterError(plugin, problems) from None
+
+
+def check_constructor(plugin: object, params: PluginParams, dt: float | None = None) -> None:
+    """Constructor checks shared by every plugin interface.
+
+    Raises:
+        TypeError: ``params`` is not an instance of the plugin's ``Params`` model.
+        ValueError: ``dt`` [s] is given and not positive.
+    """
+    model = type(plugin).Params
+    if not isinstance(params, model):
+        raise TypeError(f"{type(plugin).__name__} needs {model.__name__}, "
+                        f"got {type(params).__name__}")
+    if dt is not None and not dt > 0:
+        raise ValueError(f"dt must be > 0 [s], got {dt}")

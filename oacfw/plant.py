@@ -7,7 +7,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from oacfw.params import PluginParams
+from oacfw.params import PluginParams, check_constructor
 from oacfw.robot import RobotModel
 from oacfw.types import NO_EVENTS, Obstacles, PlantEvents, RobotState
 
@@ -28,11 +28,7 @@ class Plant(ABC):
     Params: ClassVar[type[PluginParams]] = PluginParams
 
     def __init__(self, params: PluginParams, robot: RobotModel, dt: float):
-        if not isinstance(params, self.Params):
-            raise TypeError(f"{type(self).__name__} needs {self.Params.__name__}, "
-                            f"got {type(params).__name__}")
-        if not dt > 0:
-            raise ValueError(f"dt must be > 0 [s], got {dt}")
+        check_constructor(self, params, dt)
         self.params, self.robot, self.dt = params, robot, float(dt)
         self.events: PlantEvents = NO_EVENTS
 

@@ -8,7 +8,7 @@ from typing import ClassVar
 import numpy as np
 from pydantic import Field
 
-from oacfw.params import PluginParams
+from oacfw.params import PluginParams, check_constructor
 from oacfw.robot import RobotModel
 from oacfw.types import Obstacles, TaskReference, TaskSpace
 
@@ -39,9 +39,7 @@ class Scenario(ABC):
     Params: ClassVar[type[PluginParams]] = ScenarioParams
 
     def __init__(self, params: PluginParams):
-        if not isinstance(params, self.Params):
-            raise TypeError(f"{type(self).__name__} needs {self.Params.__name__}, "
-                            f"got {type(params).__name__}")
+        check_constructor(self, params)
         self.params = params
 
     @property

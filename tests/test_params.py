@@ -37,3 +37,14 @@ def test_params_are_frozen():
     p = validate_params(P, None, "controller", "controller x")
     with pytest.raises(Exception):
         p.rho = 1.0
+
+
+def test_plugin_constructors_validate_their_arguments(registry, robot):
+    cls = registry.get("controller", "baseline").cls
+    with pytest.raises(TypeError, match="needs BaselineParams"):
+        cls(P(), robot, 1e-3)
+    with pytest.raises(ValueError, match="dt must be > 0"):
+        cls(cls.Params(), robot, 0.0)
+    scen = registry.get("scenario", "srdo").cls
+    with pytest.raises(TypeError, match="needs SRDOParams"):
+        scen(P())
