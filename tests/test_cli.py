@@ -64,3 +64,12 @@ def test_bad_parameters_name_field_value_and_allowed(tmp_path, override, expecte
     assert "Traceback" not in proc.stderr
     result = json.loads((tmp_path / "result.json").read_text())
     assert result["status"] == "invalid" and result["error"]["phase"] == "config"
+
+
+def test_plugins_command_lists_every_plugin_with_origin_and_parameters(capsys):
+    from oacfw.cli import plugins_main
+
+    assert plugins_main([]) == 0
+    out = capsys.readouterr().out
+    assert "controller baseline" in out and "(from oacfw " in out
+    assert "scenario   drdo" in out and "circle_radius = 0.25" in out
