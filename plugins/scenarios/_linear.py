@@ -50,6 +50,8 @@ class LinearObstacleScenario(Scenario):
         self._travel = length / p.obstacle_speed
         self._u = (self._b - self._a) / length if length > 0 else np.zeros(3)
         self._radius = np.array([p.obstacle_radius])
+        self._forward = self._u * p.obstacle_speed
+        self._still, self._unknown = np.zeros(3), np.full(3, np.nan)
         self.rotation = np.eye(3)
 
     @property
@@ -66,23 +68,21 @@ class LinearObstacleScenario(Scenario):
         if not p.obstacle_enabled:
             return Obstacles.empty()
         s = t - p.obstacle_delay
-        speed = p.obstacle_speed
-        visible = True
+        speed, visible, vel = p.obstacle_speed, True, self._still
         if s <= 0.0:
-            pos, vel = self._a, np.zeros(3)
+            pos = self._a
         elif s < self._travel:
-            pos, vel = self._a + self._u * (speed * s), self._u * speed
+            pos, vel = self._a + self._u * (speed * s), self._forward
         elif p.after_end == "return":
             back = min(s - self._travel, self._travel)
-            moving = s - self._travel < self._travel
             pos = self._b - self._u * (speed * back)
-            vel = -self._u * speed if moving else np.zeros(3)
+            vel = -self._forward if s - self._travel < self._travel else self._still
         else:
-            pos, vel = self._b, np.zeros(3)
-            visible = p.after_end == "hold"
-        vel = vel if p.velocity_known else np.full(3, np.nan)
-        return Obstacles(pos[None, :].copy(), vel[None, :].copy(), self._radius.copy(),
-                         np.array([visible]))
+            pos, visible = self._b, p.after_end == "hold"
+        if not p.velocity_known:
+            vel = self._unknown
+        return Obstacles(pos.reshape(1, 3).copy(), vel.reshape(1, 3).copy(),
+                         self._radius.copy(), np.array([visible]))
 
     def _reference(self, position, velocity) -> TaskReference:
         p = self.params
