@@ -52,6 +52,8 @@ def check_overrides(argv: Sequence[str], registry: Registry) -> None:
             continue
         for name in filter(None, (v.strip() for v in value.split(","))):
             registry.get(kind, name)
+    if any(re.match(r"^\+{0,2}experiment=", a) for a in argv):
+        return  # an experiment config (conf/experiment/) chooses the plugins; Hydra checks
     for kind in ("controller", "scenario"):
         if kind not in given and not any(a.startswith(("--", "hydra.")) and "help" in a for a in argv):
             if any(a in ("--help", "-h", "--cfg", "--info") or a.startswith("--info") for a in argv):

@@ -1,0 +1,345 @@
+"""The paper's figures 6-10 for any set of runs (PNG + SVG, matplotlib's Agg backend).
+
+``oacfw-figures RUN_DIR... -o OUT`` finds every run (``result.json``, recursively) and
+writes, per scenario ``<s>`` found:
+
+* ``fig6_manipulability_<s>``: manipulability (eq. 20) vs time at every control point
+  and at the EE, one panel per controller (paper Fig. 6, DRDO);
+* ``fig7_ee_path_<s>``: EE path in the x-y plane against the reference and the obstacle's
+  path (Fig. 7, DRDO);
+* ``fig9_jerk_<s>``: maximum |jerk| per 1 s window for each joint, one panel per
+  controller including the baseline (Fig. 9, DRDO);
+* ``fig10_virtual_constraints_<s>``: virtual-constraint magnitude vs time, closest
+  control-point distance vs time, and magnitude vs distance (Fig. 10, SRDO);
+
+and ``fig8_projection``: eq. (19) vs time, one panel per scenario (Fig. 8).
+
+The series come from the installed metric plugins (``manipulability``, ``projection``,
+``jerk``, ``virtual_constraints``) recomputed from each run's trace.  Of several seeds of
+the same controller, plant and scenario the lowest seed is drawn.  Runs that failed still
+have a trace up to the failure and are drawn with their status in the legend; runs
+without a trace (invalid configurations) are skipped.  Every controller has the same
+colour in every figure (baseline grey, Flacco blue, Ding orange, Escobedo green, others
+from the remaining tab10 colours in name order); with several plants, line styles tell
+the plants apart.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+import warnings
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+log = logging.getLogger("oacfw.figures")
+
+KNOWN_COLOURS = {"baseline": "#666666", "flacco": "tab:blue", "ding": "tab:orange",
+                 "escobedo": "tab:green"}
+OTHER_COLOURS = ("tab:red", "tab:purple", "tab:brown", "tab:pink", "tab:olive", "tab:cyan",
+                 "#1b9e77", "#7570b3")
+PLANT_STYLES = ("-", "--", ":", "-.")
+JOINT_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown",
+                 "tab:pink")
+#: Fig. 9 is drawn on a log axis shared by the panels (the controllers differ by orders of
+#: magnitude); values below this floor [rad/s^3] are drawn at it.
+JERK_FLOOR = 1e-2
+#: Scenarios in the paper's order; others follow alphabetically.
+SCENARIO_ORDER = ("srdo", "drdo")
+SERIES_METRICS = ("manipulability", "projection", "jerk", "virtual_constraints")
+
+
+@dataclass
+class FigRun:
+    """One run prepared for plotting."""
+
+    path: Path
+    controller: str
+    scenario: str
+    plant: str
+    seed: int
+    status: str
+    trace: object
+    series: dict[str, np.ndarray]
+    label: str = ""
+
+
+def colour_map(controllers: Iterable[str]) -> dict[str, str]:
+    """Controller -> colour, stable for a given set of names."""
+    out = {c: KNOWN_COLOURS[c] for c in controllers if c in KNOWN_COLOURS}
+    others = sorted(c for c in set(controllers) if c not in KNOWN_COLOURS)
+    for i, c in enumerate(others):
+        out[c] = OTHER_COLOURS[i % len(OTHER_COLOURS)]
+    return out
+
+
+def scenario_key(name: str) -> tuple[int, str]:
+    """Sort key: the paper's scenarios first, in the paper's order."""
+    return ((SCENARIO_ORDER.index(name), name) if name in SCENARIO_ORDER
+            else (len(SCENARIO_ORDER), name))
+
+
+def _order(name: str) -> tuple[int, str]:
+    order = list(KNOWN_COLOURS)
+    return (order.index(name), name) if name in order else (len(order), name)
+
+
+def load_fig_runs(paths: Iterable[str | Path], registry=None) -> list[FigRun]:
+    """Load runs, keep the lowest seed per (controller, plant, scenario), compute series."""
+    from oacfw.leaderboard import load_runs
+    from oacfw.registry import default_registry
+    from oacfw.trace import RunData
+
+    runs, bad = load_runs(paths)
+    for p, err in bad:
+        log.warning("skipping unreadable %s: %s", p, err)
+    rank = {"completed": 0, "terminated": 0, "failed": 1}
+    chosen: dict[tuple[str, str, str], object] = {}
+    for r in runs:
+        res = r.result
+        if res.trace_file is None or not (r.path / res.trace_file).exists():
+            continue
+        key = (res.controller.name, res.plant.name, res.scenario.name)
+        old = chosen.get(key)
+        score = (rank.get(res.status, 2), res.seed, str(r.path))
+        if old is None or score < (rank.get(old.result.status, 2), old.result.seed,
+                                   str(old.path)):
+            chosen[key] = r
+    registry = registry or default_registry()
+    metrics = []
+    for name in SERIES_METRICS:
+        try:
+            metrics.append(registry.get("metric", name).cls())
+        except Exception as exc:
+            warnings.warn(f"oacfw-figures: metric {name} unavailable: {exc}", stacklevel=2)
+    out = []
+    for (c, p, s), r in sorted(chosen.items(), key=lambda kv: (_order(kv[0][0]), kv[0][1:])):
+        data = RunData.load(r.path)
+        series: dict[str, np.ndarray] = {}
+        for m in metrics:
+            try:
+                series.update(m.compute(data).series)
+            except Exception as exc:  # one broken metric must not lose every figure
+                log.warning("metric %s failed on %s: %s", m.name, r.path, exc)
+        out.append(FigRun(r.path, c, s, p, r.result.seed, r.result.status, data.trace, series))
+    plants = {fr.plant for fr in out}
+    for fr in out:
+        fr.label = fr.controller + (f" ({fr.plant})" if len(plants) > 1 else "")
+        if fr.status not in ("completed",):
+            fr.label += f" [{fr.status}]"
+    return out
+
+
+class _Style:
+    def __init__(self, runs: Sequence[FigRun]):
+        self.colours = colour_map({r.controller for r in runs})
+        plants = sorted({r.plant for r in runs})
+        self.styles = {p: PLANT_STYLES[i % len(PLANT_STYLES)] for i, p in enumerate(plants)}
+
+    def __call__(self, r: FigRun) -> dict:
+        return {"color": self.colours[r.controller], "linestyle": self.styles[r.plant]}
+
+
+def _figure(ncols: int, nrows: int = 1, width: float = 4.2, height: float = 3.2, **kw):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(max(width * ncols, 5.0), height * nrows), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(nrows, ncols, squeeze=False, **kw)
+    return fig, axes
+
+
+def _save(fig, out: Path, name: str) -> Path:
+    out.mkdir(parents=True, exist_ok=True)
+    png = out / f"{name}.png"
+    fig.savefig(png, dpi=110)
+    fig.savefig(out / f"{name}.svg")
+    return png
+
+
+def fig6_manipulability(runs: Sequence[FigRun], scenario: str):
+    rs = [r for r in runs if r.scenario == scenario and "ee_manipulability" in r.series]
+    if not rs:
+        return None
+    fig, axes = _figure(len(rs), sharey=True)
+    for ax, r in zip(axes[0], rs):
+        t = r.trace.t
+        ax.plot(t, r.series["ee_manipulability"], color="black", lw=1.6, label="EE (6x7)")
+        w = r.series.get("cp_manipulability", np.zeros((len(t), 0)))
+        link = r.trace.cp_link
+        for k in range(w.shape[1]):
+            used = link[:, k] >= 0
+            if not used.any():
+                continue
+            links = np.unique(link[used, k])
+            name = f"CP {k + 1}" + (f" (link {links[0]})" if links.size == 1 else "")
+            ax.plot(t, w[:, k], lw=1.0, label=name)
+        ax.set_title(r.label)
+        ax.set_xlabel("time [s]")
+        ax.legend(fontsize=7, loc="best")
+        ax.grid(alpha=0.3)
+    axes[0, 0].set_ylabel("manipulability w [m³]")
+    fig.suptitle(f"Fig. 6 - manipulability at control points (3x7) and EE (6x7), {scenario}")
+    return fig
+
+
+def fig7_ee_path(runs: Sequence[FigRun], scenario: str, style: _Style):
+    rs = [r for r in runs if r.scenario == scenario]
+    if not rs:
+        return None
+    fig, axes = _figure(1, width=5.5, height=5.0)
+    ax = axes[0, 0]
+    des = rs[0].trace.ee_pos_des
+    ax.plot(des[:, 0], des[:, 1], color="black", ls="--", lw=1.2, label="desired")
+    for r in rs:
+        p = r.trace.ee_pos
+        ax.plot(p[:, 0], p[:, 1], lw=1.3, label=r.label, **style(r))
+    obs = rs[0].trace.obs_pos
+    for i in range(obs.shape[1]):
+        ax.plot(obs[:, i, 0], obs[:, i, 1], color="red", ls=":", lw=1.5,
+                label="obstacle" if i == 0 else None)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(f"Fig. 7 - EE path (x-y), {scenario}")
+    return fig
+
+
+def fig8_projection(runs: Sequence[FigRun], scenarios: Sequence[str], style: _Style):
+    fig, axes = _figure(len(scenarios), sharey=True)
+    for ax, s in zip(axes[0], scenarios):
+        drawn = 0
+        for r in runs:
+            pm = r.series.get("projection_max")
+            if r.scenario != s or pm is None or not np.isfinite(pm).any():
+                continue
+            ax.plot(r.trace.t, pm, lw=1.0, label=r.label, **style(r))
+            drawn += 1
+        if not drawn:
+            ax.text(0.5, 0.5, "no active virtual constraint", ha="center",
+                    transform=ax.transAxes)
+        else:
+            ax.legend(fontsize=8)
+        ax.set_title(s)
+        ax.set_xlabel("time [s]")
+        ax.set_ylim(-0.02, 1.05)
+        ax.grid(alpha=0.3)
+    axes[0, 0].set_ylabel("|V̂ · v_min| (eq. 19) [1]")
+    fig.suptitle("Fig. 8 - projection of the avoidance direction on the least-manipulable axis")
+    return fig
+
+
+def _per_window(t: np.ndarray, wm: np.ndarray, width: float = 1.0):
+    b = np.floor((t - t[0]) / width + 1e-9)
+    _, first = np.unique(b, return_index=True)
+    return t[0] + b[first] * width, wm[first]
+
+
+def fig9_jerk(runs: Sequence[FigRun], scenario: str):
+    rs = [r for r in runs if r.scenario == scenario and "jerk_window_max" in r.series]
+    if not rs:
+        return None
+    fig, axes = _figure(len(rs), sharey=True)
+    for ax, r in zip(axes[0], rs):
+        wm = r.series["jerk_window_max"]
+        if len(r.trace.t) and np.isfinite(wm).all():
+            ts, vals = _per_window(r.trace.t, wm)
+            # one step per window, the last one drawn to the end of the run
+            ts = np.r_[ts, r.trace.t[-1] + r.trace.dt]
+            vals = np.maximum(np.vstack([vals, vals[-1:]]), JERK_FLOOR)
+            for j in range(vals.shape[1]):
+                ax.step(ts, vals[:, j], where="post", color=JOINT_COLOURS[j % 7], lw=1.1,
+                        label=f"q{j + 1}")
+        ax.set_yscale("log")
+        ax.set_title(r.label)
+        ax.set_xlabel("time [s]")
+        ax.legend(fontsize=7, ncol=2)
+        ax.grid(alpha=0.3)
+    axes[0, 0].set_ylabel(f"max |jerk| per second [rad/s³] (floor {JERK_FLOOR:g})")
+    fig.suptitle(f"Fig. 9 - maximum joint jerk per 1 s window, {scenario}")
+    return fig
+
+
+def fig10_virtual_constraints(runs: Sequence[FigRun], scenario: str, style: _Style):
+    rs = [r for r in runs if r.scenario == scenario and "vc_magnitude" in r.series
+          and np.isfinite(r.series["vc_magnitude"]).any()]
+    if not rs:
+        return None
+    fig, axes = _figure(3)
+    a, b, c = axes[0]
+    for r in rs:
+        t, m, d = r.trace.t, r.series["vc_magnitude"], r.series["vc_distance"]
+        st = style(r)
+        a.plot(t, m, lw=1.0, label=r.label, **st)
+        b.plot(t, d, lw=1.0, label=r.label, **st)
+        c.plot(d, m, lw=1.0, label=r.label, **st)
+    a.set_xlabel("time [s]")
+    a.set_ylabel("virtual-constraint magnitude [m/s]")
+    b.set_xlabel("time [s]")
+    b.set_ylabel("closest control point to obstacle [m]")
+    c.set_xlabel("closest control point to obstacle [m]")
+    c.set_ylabel("virtual-constraint magnitude [m/s]")
+    for ax in (a, b, c):
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.suptitle(f"Fig. 10 - virtual constraints at the closest control point, {scenario}")
+    return fig
+
+
+def render(runs: Sequence[FigRun], out_dir: str | Path) -> list[Path]:
+    """Draw every figure for the prepared runs; returns the PNG paths (SVGs beside them)."""
+    out = Path(out_dir)
+    style = _Style(runs)
+    scenarios = sorted({r.scenario for r in runs}, key=scenario_key)
+    written: list[Path] = []
+    for s in scenarios:
+        for name, fig in ((f"fig6_manipulability_{s}", fig6_manipulability(runs, s)),
+                          (f"fig7_ee_path_{s}", fig7_ee_path(runs, s, style)),
+                          (f"fig9_jerk_{s}", fig9_jerk(runs, s)),
+                          (f"fig10_virtual_constraints_{s}",
+                           fig10_virtual_constraints(runs, s, style))):
+            if fig is not None:
+                written.append(_save(fig, out, name))
+    if scenarios:
+        written.append(_save(fig8_projection(runs, scenarios, style), out, "fig8_projection"))
+    return sorted(written, key=lambda p: (int(p.stem.split("_")[0][3:]), p.stem))
+
+
+def render_figures(paths: Iterable[str | Path], out_dir: str | Path,
+                   registry=None) -> list[Path]:
+    """Load the runs under ``paths`` and draw every figure into ``out_dir``."""
+    return render(load_fig_runs(paths, registry), out_dir)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``oacfw-figures RUN_DIR... -o OUT``."""
+    ap = argparse.ArgumentParser(
+        prog="oacfw-figures",
+        description="Render the paper's Figs. 6-10 (PNG + SVG) for the runs under RUN_DIR "
+        "(result.json, searched recursively).")
+    ap.add_argument("dirs", nargs="+", help="run or sweep directories")
+    ap.add_argument("-o", "--out", default="figures", help="output directory")
+    args = ap.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(message)s")
+    try:
+        runs = load_fig_runs(args.dirs)
+    except FileNotFoundError as exc:
+        print(f"oacfw-figures: error: {exc}", file=sys.stderr)
+        return 2
+    if not runs:
+        print("oacfw-figures: error: no run with a trace found", file=sys.stderr)
+        return 2
+    for p in render(runs, args.out):
+        print(p)
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,620 @@
+"""The leaderboard: one row per controller (and plant), columns scenario x metric.
+
+Built from any set of run directories (``result.json`` files, found recursively); the
+metric values, units, directions and aggregations are read from the results themselves
+(``RunResult.metric_info``), so no plugin needs to be installed to rebuild a table.
+
+Aggregation across runs of the same controller, plant and scenario (different seeds)
+follows each scalar's declared ``aggregation``: ``mean`` shows mean ± the half-width of
+the 95 % confidence interval of the mean from Student's t distribution
+(``t_{0.975, n-1} s / sqrt(n)``, none for n = 1); ``max``/``min``/``sum`` show the worst,
+best or total value.  ``n`` is the number of runs that contributed.
+
+Run status is never hidden: ``completed`` and ``terminated`` runs (the plant ended the
+episode, e.g. on a self-collision, which is a legitimate benchmark outcome) contribute
+their metrics, and a terminated run is flagged in the status column; ``failed`` runs (an
+exception; their metrics cover a partial episode) and ``invalid`` runs (rejected
+configuration) contribute nothing and are counted in the status column; a cell with no
+contributing run shows the statuses instead of a value.  Expected but absent
+combinations (e.g. a paper controller that is not installed) appear as ``missing``.
+
+Controller compute time is read from ``RunResult.compute_time`` (it is deliberately not a
+metric: it is not deterministic), as ``compute_p50_us``, ``compute_p99_us`` and
+``compute_over_budget`` (fraction of steps slower than the control period; the budget is
+1 ms at 1 kHz).
+
+Outputs (:func:`write_leaderboard`): ``leaderboard.md``, ``leaderboard.csv`` (the table,
+numbers only, one row per controller), ``metrics.csv`` (unit, direction, aggregation of
+every column), ``runs.csv`` (one row per run, every metric) and ``leaderboard.html`` (a
+self-contained page with a sortable table and the figures embedded).
+"""
+
+from __future__ import annotations
+
+import argparse
+import base64
+import csv
+import html
+import logging
+import math
+import sys
+from collections import Counter
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from oacfw.results import MetricInfo, RunResult
+
+log = logging.getLogger("oacfw.leaderboard")
+
+#: Columns shown in the Markdown table and by default in the HTML page (when present);
+#: the CSV files and the HTML page's "all metrics" view carry every metric.
+HEADLINE = (
+    "min_clearance", "collision_time", "max_penetration", "ee_error_rms", "ee_error_max",
+    "path_length_error", "time_stopped", "cp_manip_min", "ee_manip_min", "manip_jumps",
+    "projection_mean", "projection_above_0_9", "jerk_peak", "jerk_rms", "jerk_limit_ratio",
+    "vc_magnitude_max", "joint_limit_hits", "self_collision_steps", "qp_fallbacks",
+    "compute_p99_us",
+)
+
+#: Pseudo-metrics from ``RunResult.compute_time``.
+TIMING_INFO = {
+    "compute_p50_us": MetricInfo(metric="(runner)", unit="us", direction="lower",
+                                 aggregation="mean", description="median controller step time"),
+    "compute_p99_us": MetricInfo(metric="(runner)", unit="us", direction="lower",
+                                 aggregation="mean",
+                                 description="99th percentile controller step time"),
+    "compute_over_budget": MetricInfo(metric="(runner)", unit="1", direction="lower",
+                                      aggregation="mean",
+                                      description="fraction of steps over the control period"),
+}
+
+USABLE = ("completed", "terminated")
+ARROW = {"lower": "↓", "higher": "↑"}
+BASELINE = "baseline"
+
+
+@dataclass
+class Run:
+    """One run found on disk."""
+
+    path: Path
+    result: RunResult
+
+    @property
+    def values(self) -> dict[str, float | None]:
+        v = dict(self.result.metrics)
+        ct = self.result.compute_time
+        if ct is not None:
+            v["compute_p50_us"] = ct.p50_us
+            v["compute_p99_us"] = ct.p99_us
+            n = max(self.result.n_steps, 1)
+            v["compute_over_budget"] = ct.over_budget_steps / n
+        return v
+
+
+@dataclass
+class Cell:
+    """The aggregate of one metric over the runs of one row and scenario."""
+
+    value: float | None = None
+    ci95: float | None = None
+    n: int = 0
+    text: str = "n/a"  # what a reader sees
+
+
+@dataclass
+class Group:
+    """The runs of one (controller, plant, scenario)."""
+
+    runs: list[Run] = field(default_factory=list)
+    expected: bool = False
+
+    @property
+    def statuses(self) -> Counter:
+        return Counter(r.result.status for r in self.runs)
+
+    @property
+    def usable(self) -> list[Run]:
+        return [r for r in self.runs if r.result.status in USABLE]
+
+    def status_text(self) -> str:
+        if not self.runs:
+            return "missing" if self.expected else "—"
+        parts = []
+        for st in ("completed", "terminated", "failed", "invalid"):
+            k = self.statuses.get(st, 0)
+            if not k:
+                continue
+            txt = f"{k} {st}"
+            if st == "terminated":
+                why = Counter(r.result.termination or "?" for r in self.runs
+                              if r.result.status == st)
+                txt += " (" + ", ".join(sorted(why)) + ")"
+            if st in ("failed", "invalid"):
+                why = Counter(r.result.error.type if r.result.error else "?" for r in self.runs
+                              if r.result.status == st)
+                txt += " (" + ", ".join(sorted(why)) + ")"
+            parts.append(txt)
+        return ", ".join(parts)
+
+
+def t_ci95(values: Sequence[float]) -> float | None:
+    """Half-width of the 95 % confidence interval of the mean (Student's t); None if n < 2."""
+    n = len(values)
+    if n < 2:
+        return None
+    from scipy.stats import t as student_t
+
+    mean = sum(values) / n
+    s = math.sqrt(sum((x - mean) ** 2 for x in values) / (n - 1))
+    return float(student_t.ppf(0.975, n - 1) * s / math.sqrt(n))
+
+
+def fmt(x: float | None) -> str:
+    if x is None:
+        return "n/a"
+    if x == 0:
+        return "0"
+    ax = abs(x)
+    if 1e-3 <= ax < 1e5:
+        return f"{x:.4g}"
+    return f"{x:.3e}"
+
+
+def aggregate(group: Group, key: str, info: MetricInfo) -> Cell:
+    """Aggregate one metric over a group's usable runs (see the module docstring)."""
+    if not group.usable:
+        return Cell(text=group.status_text() if group.runs or group.expected else "—")
+    vals = [v for r in group.usable if (v := r.values.get(key)) is not None
+            and math.isfinite(v)]
+    if not vals:
+        return Cell(n=0, text="n/a")
+    n = len(vals)
+    agg = info.aggregation
+    ci = None
+    if agg == "mean":
+        value = sum(vals) / n
+        ci = t_ci95(vals)
+    elif agg == "max":
+        value = max(vals)
+    elif agg == "min":
+        value = min(vals)
+    else:
+        value = sum(vals)
+    text = fmt(value)
+    if ci is not None:
+        text += f" ± {fmt(ci)}"
+    if n > 1 or len(group.runs) > 1:
+        text += f" (n={n})"
+    return Cell(value=value, ci95=ci, n=n, text=text)
+
+
+@dataclass
+class Leaderboard:
+    """The aggregated table (see :func:`build`)."""
+
+    rows: list[tuple[str, str]]  # (controller, plant)
+    scenarios: list[str]
+    metrics: list[str]  # every metric key, declared order
+    info: dict[str, MetricInfo]
+    groups: dict[tuple[str, str, str], Group]
+    runs: list[Run]
+    unreadable: list[tuple[Path, str]]
+    show_plant: bool
+
+    def row_label(self, row: tuple[str, str]) -> str:
+        return f"{row[0]} ({row[1]})" if self.show_plant else row[0]
+
+    def cell(self, row: tuple[str, str], scenario: str, key: str) -> Cell:
+        g = self.groups.get((*row, scenario), Group())
+        return aggregate(g, key, self.info[key])
+
+    def status(self, row: tuple[str, str], scenario: str) -> str:
+        return self.groups.get((*row, scenario), Group()).status_text()
+
+    def n_runs(self, row: tuple[str, str], scenario: str) -> int:
+        return len(self.groups.get((*row, scenario), Group()).runs)
+
+    def headline(self) -> list[str]:
+        return [m for m in HEADLINE if m in self.info] or list(self.metrics)
+
+    def header(self, scenario: str, key: str) -> str:
+        info = self.info[key]
+        return f"{scenario} · {key} [{info.unit}] {ARROW[info.direction]}"
+
+
+# --- discovery -----------------------------------------------------------------------
+def find_results(paths: Iterable[str | Path]) -> list[Path]:
+    """Every ``result.json`` under the given directories (or the files themselves)."""
+    found: set[Path] = set()
+    for p in map(Path, paths):
+        if p.is_file() and p.name == "result.json":
+            found.add(p.resolve())
+        elif p.is_dir():
+            found.update(f.resolve() for f in p.rglob("result.json"))
+        else:
+            raise FileNotFoundError(f"no run directory or result.json at {p}")
+    return sorted(found)
+
+
+def load_runs(paths: Iterable[str | Path]) -> tuple[list[Run], list[tuple[Path, str]]]:
+    """Load every run under ``paths``; unreadable results are returned, not dropped."""
+    runs, bad = [], []
+    for f in find_results(paths):
+        try:
+            runs.append(Run(f.parent, RunResult.load(f)))
+        except Exception as exc:  # a corrupt file must not hide the others
+            bad.append((f, f"{type(exc).__name__}: {exc}"))
+    return runs, bad
+
+
+def _row_order(name: str) -> tuple[int, str]:
+    """Baseline first, then the paper's OACs in the paper's order, then by name."""
+    paper = (BASELINE, "flacco", "ding", "escobedo")
+    return (paper.index(name), name) if name in paper else (len(paper), name)
+
+
+def build(runs: list[Run], unreadable: list[tuple[Path, str]] | None = None,
+          expected_controllers: Sequence[str] = (),
+          expected_scenarios: Sequence[str] = ()) -> Leaderboard:
+    """Aggregate runs into a :class:`Leaderboard`.
+
+    Args:
+        expected_controllers, expected_scenarios: combinations that must appear even
+            without a run (shown as ``missing``), e.g. the paper's matrix.
+    """
+    groups: dict[tuple[str, str, str], Group] = {}
+    info: dict[str, MetricInfo] = {}
+    order: list[str] = []
+    for r in runs:
+        res = r.result
+        key = (res.controller.name, res.plant.name, res.scenario.name)
+        groups.setdefault(key, Group()).runs.append(r)
+        for k, mi in res.metric_info.items():
+            if k not in info:
+                info[k] = mi
+                order.append(k)
+    for k, mi in TIMING_INFO.items():
+        if any(k in r.values for r in runs):
+            info[k] = mi
+            order.append(k)
+    plants = sorted({k[1] for k in groups}) or ["kinematic"]
+    from oacfw.figures import scenario_key
+
+    scenarios = sorted({k[2] for k in groups} | set(expected_scenarios), key=scenario_key)
+    controllers = {k[0] for k in groups} | set(expected_controllers)
+    rows = sorted({(c, p) for c in controllers for p in plants
+                   if any((c, p) == k[:2] for k in groups) or c in expected_controllers},
+                  key=lambda cp: (*_row_order(cp[0]), cp[1]))
+    for c, p in rows:
+        for s in scenarios:
+            g = groups.setdefault((c, p, s), Group())
+            g.expected = c in expected_controllers and s in (expected_scenarios or scenarios)
+    return Leaderboard(rows, scenarios, order, info, groups, runs, list(unreadable or []),
+                       len(plants) > 1)
+
+
+# --- writers -------------------------------------------------------------------------
+def to_markdown(lb: Leaderboard, metrics: Sequence[str] | None = None) -> str:
+    metrics = list(metrics or lb.headline())
+    lines = []
+    for s in lb.scenarios:
+        head = ["controller", "status", *(f"{m} [{lb.info[m].unit}] {ARROW[lb.info[m].direction]}"
+                                          for m in metrics)]
+        lines += [f"### {s}", "", "| " + " | ".join(head) + " |",
+                  "|" + "|".join(["---"] * 2 + ["---:"] * len(metrics)) + "|"]
+        for row in lb.rows:
+            cells = [lb.row_label(row), lb.status(row, s),
+                     *(lb.cell(row, s, m).text for m in metrics)]
+            lines.append("| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |")
+        lines.append("")
+    notes = _notes(lb)
+    if notes:
+        lines += ["", *notes]
+    return "\n".join(lines) + "\n"
+
+
+def _notes(lb: Leaderboard) -> list[str]:
+    notes = [f"{len(lb.runs)} runs; mean ± 95 % CI (Student's t) where a metric aggregates by "
+             "mean over several runs, else the worst/best value; n = contributing runs. "
+             "↑ higher is better, ↓ lower is better. Failed and invalid runs contribute no "
+             "values and are counted in the status column."]
+    for path, err in lb.unreadable:
+        notes.append(f"unreadable result {path}: {err}")
+    return notes
+
+
+def write_csv(lb: Leaderboard, path: Path) -> None:
+    """The table with numbers only: ``<scenario>/<metric>``, ``.../ci95``, ``.../n``."""
+    with path.open("w", newline="") as f:
+        w = csv.writer(f)
+        head = ["controller", "plant"]
+        for s in lb.scenarios:
+            head += [f"{s}/status", f"{s}/runs"]
+            for m in lb.metrics:
+                head += [f"{s}/{m}", f"{s}/{m}/ci95", f"{s}/{m}/n"]
+        w.writerow(head)
+        for row in lb.rows:
+            line: list = [row[0], row[1]]
+            for s in lb.scenarios:
+                line += [lb.status(row, s), lb.n_runs(row, s)]
+                for m in lb.metrics:
+                    c = lb.cell(row, s, m)
+                    line += ["" if c.value is None else repr(c.value),
+                             "" if c.ci95 is None else repr(c.ci95), c.n]
+            w.writerow(line)
+
+
+def write_metrics_csv(lb: Leaderboard, path: Path) -> None:
+    with path.open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["metric", "unit", "direction", "aggregation", "plugin", "description"])
+        for m in lb.metrics:
+            i = lb.info[m]
+            w.writerow([m, i.unit, i.direction, i.aggregation, i.metric, i.description])
+
+
+def write_runs_csv(lb: Leaderboard, path: Path) -> None:
+    with path.open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["run_dir", "controller", "plant", "scenario", "seed", "status",
+                    "termination", "error", *lb.metrics])
+        for r in sorted(lb.runs, key=lambda r: (r.result.controller.name, r.result.scenario.name,
+                                                r.result.seed, str(r.path))):
+            res, vals = r.result, r.values
+            err = f"{res.error.type}: {res.error.message}" if res.error else ""
+            w.writerow([str(r.path), res.controller.name, res.plant.name, res.scenario.name,
+                        res.seed, res.status, res.termination or "", err,
+                        *("" if vals.get(m) is None else repr(vals[m]) for m in lb.metrics)])
+
+
+_CSS = """
+body{font:14px/1.4 system-ui,sans-serif;margin:1.5em;color:#222}
+table{border-collapse:collapse;margin:1em 0}
+th,td{border:1px solid #ccc;padding:3px 6px;white-space:nowrap}
+td.num{text-align:right;font-variant-numeric:tabular-nums}
+th.sortable{cursor:pointer;background:#f4f4f4}
+th.sortable:hover{background:#e4e4ff}
+th[aria-sort=ascending]::after{content:" ▲"}
+th[aria-sort=descending]::after{content:" ▼"}
+td.bad{color:#b00;font-style:italic}
+td.best{font-weight:bold;background:#eaffea}
+.extra{display:none}
+body.all .extra{display:table-cell}
+.figs img{max-width:100%;border:1px solid #ddd;margin:.5em 0}
+small{color:#666}
+"""
+
+_JS = r"""
+(function(){
+  var table = document.getElementById('lb');
+  var tbody = table.tBodies[0];
+  function key(td){
+    var v = td.getAttribute('data-v');
+    return (v === null || v === '') ? null : parseFloat(v);
+  }
+  function sortBy(th, dir){
+    var idx = parseInt(th.getAttribute('data-col'), 10);
+    var rows = Array.prototype.slice.call(tbody.rows);
+    rows.sort(function(a, b){
+      var x = key(a.cells[idx]), y = key(b.cells[idx]);
+      if (x === null && y === null) return a.cells[0].textContent < b.cells[0].textContent ? -1 : 1;
+      if (x === null) return 1;
+      if (y === null) return -1;
+      if (th.getAttribute('data-text') === '1') {
+        var s = a.cells[idx].textContent.localeCompare(b.cells[idx].textContent);
+        return dir === 'asc' ? s : -s;
+      }
+      return dir === 'asc' ? x - y : y - x;
+    });
+    rows.forEach(function(r){ tbody.appendChild(r); });
+    var ths = table.querySelectorAll('th.sortable');
+    for (var i = 0; i < ths.length; i++) ths[i].removeAttribute('aria-sort');
+    th.setAttribute('aria-sort', dir === 'asc' ? 'ascending' : 'descending');
+    document.body.setAttribute('data-sorted', th.getAttribute('data-id') + ':' + dir);
+  }
+  function onClick(ev){
+    var th = ev.currentTarget;
+    var cur = th.getAttribute('aria-sort');
+    var dir;
+    if (cur === 'ascending') dir = 'desc';
+    else if (cur === 'descending') dir = 'asc';
+    else dir = th.getAttribute('data-best') === 'higher' ? 'desc' : 'asc';
+    sortBy(th, dir);
+  }
+  var ths = table.querySelectorAll('th.sortable');
+  for (var i = 0; i < ths.length; i++) ths[i].addEventListener('click', onClick);
+  var box = document.getElementById('all');
+  function showAll(on){
+    document.body.className = on ? 'all' : '';
+    var groups = table.querySelectorAll('th[data-all]');
+    for (var g = 0; g < groups.length; g++)
+      groups[g].colSpan = parseInt(groups[g].getAttribute(on ? 'data-all' : 'data-head'), 10);
+  }
+  box.addEventListener('change', function(){ showAll(box.checked); });
+  var params = new URLSearchParams(window.location.search);
+  if (params.get('all') === '1') { box.checked = true; showAll(true); }
+  var want = params.get('sort');
+  if (want) {
+    for (var j = 0; j < ths.length; j++) {
+      if (ths[j].getAttribute('data-id') === want) {
+        var d = params.get('dir');
+        if (d === 'asc' || d === 'desc') sortBy(ths[j], d); else ths[j].click();
+      }
+    }
+  }
+  document.body.setAttribute('data-ready', '1');
+})();
+"""
+
+
+def _best(lb: Leaderboard, s: str, m: str) -> set[tuple[str, str]]:
+    """Rows holding the best value of a column (ties included)."""
+    info = lb.info[m]
+    vals = {row: c.value for row in lb.rows if (c := lb.cell(row, s, m)).value is not None}
+    if len(vals) < 2:
+        return set()
+    best = max(vals.values()) if info.direction == "higher" else min(vals.values())
+    return {r for r, v in vals.items() if v == best}
+
+
+def to_html(lb: Leaderboard, figures: Sequence[Path] = (), title: str = "oacfw leaderboard",
+            figure_links: Sequence[Path] = ()) -> str:
+    """A self-contained page: inline CSS and JS, PNG figures embedded as data URIs.
+
+    The table sorts by a click on a column header (best first, then toggling); the URL
+    parameters ``?sort=<scenario>/<metric>&dir=asc|desc`` sort on load (``?all=1`` shows
+    every metric, not only the headline ones).
+    """
+    e = html.escape
+    head = set(lb.headline())
+    cols: list[tuple[str, str]] = []  # (scenario, metric | "")
+    for s in lb.scenarios:
+        cols.append((s, ""))
+        cols += [(s, m) for m in lb.metrics]
+    # header rows
+    top = ['<th rowspan="2" class="sortable" data-col="0" data-id="controller" '
+           'data-text="1">controller</th>']
+    sub = []
+    ci = 1
+    for s in lb.scenarios:
+        n_head = 1 + len([m for m in lb.metrics if m in head])
+        n_all = 1 + len(lb.metrics)
+        top.append(f'<th colspan="{n_head}" data-head="{n_head}" data-all="{n_all}">'
+                   f'{e(s)}</th>')
+        for m in ["", *lb.metrics]:
+            if not m:
+                sub.append(f'<th class="sortable" data-col="{ci}" data-id="{e(s)}/status" '
+                           f'data-text="1">status</th>')
+            else:
+                i = lb.info[m]
+                extra = "" if m in head else " extra"
+                sub.append(
+                    f'<th class="sortable{extra}" data-col="{ci}" data-id="{e(s)}/{e(m)}" '
+                    f'data-best="{i.direction}" title="{e(i.description)} ({e(i.metric)}, '
+                    f'{i.aggregation} over runs)">{e(m)}<br><small>[{e(i.unit)}] '
+                    f'{ARROW[i.direction]}</small></th>')
+            ci += 1
+    body = []
+    best = {(s, m): _best(lb, s, m) for s in lb.scenarios for m in lb.metrics}
+    for row in lb.rows:
+        tds = [f'<td data-v="{e(lb.row_label(row))}">{e(lb.row_label(row))}</td>']
+        for s, m in cols:
+            if not m:
+                st = lb.status(row, s)
+                cls = "bad" if any(w in st for w in ("failed", "invalid", "missing")) else ""
+                tds.append(f'<td class="{cls}" data-v="{e(st)}">{e(st)}</td>')
+                continue
+            c = lb.cell(row, s, m)
+            cls = ["num"] + ([] if m in head else ["extra"])
+            if c.value is None and lb.n_runs(row, s) and not lb.groups[(*row, s)].usable:
+                cls.append("bad")
+            if row in best[(s, m)]:
+                cls.append("best")
+            v = "" if c.value is None else repr(c.value)
+            tds.append(f'<td class="{" ".join(cls)}" data-v="{v}">{e(c.text)}</td>')
+        body.append("<tr>" + "".join(tds) + "</tr>")
+    figs = []
+    for f in figures:
+        data = base64.b64encode(Path(f).read_bytes()).decode()
+        svg = Path(f).with_suffix(".svg")
+        link = f' (<a href="{e(svg.name)}">SVG</a>)' if svg.exists() else ""
+        figs.append(f'<figure><img alt="{e(Path(f).stem)}" src="data:image/png;base64,{data}">'
+                    f'<figcaption>{e(Path(f).stem)}{link}</figcaption></figure>')
+    for f in figure_links:
+        figs.append(f'<p><a href="{e(str(f))}">{e(Path(f).name)}</a></p>')
+    notes = "".join(f"<p><small>{e(n)}</small></p>" for n in _notes(lb))
+    # the sub header cells must be in the same order as the data cells: controller first
+    return f"""<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8"><title>{e(title)}</title>
+<link rel="icon" href="data:,">
+<style>{_CSS}</style></head>
+<body>
+<h1>{e(title)}</h1>
+<p><label><input type="checkbox" id="all"> show all metrics</label>
+ <small>click a column header to sort (best first)</small></p>
+<table id="lb"><thead><tr>{"".join(top)}</tr><tr>{"".join(sub)}</tr></thead>
+<tbody>{"".join(body)}</tbody></table>
+{notes}
+<div class="figs">{"".join(figs)}</div>
+<script>{_JS}</script>
+</body></html>
+"""
+
+
+def write_leaderboard(lb: Leaderboard, out_dir: str | Path, figures: Sequence[Path] = (),
+                      title: str = "oacfw leaderboard") -> dict[str, Path]:
+    """Write every output format into ``out_dir``; returns format -> path."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = {"md": out / "leaderboard.md", "csv": out / "leaderboard.csv",
+             "metrics_csv": out / "metrics.csv", "runs_csv": out / "runs.csv",
+             "html": out / "leaderboard.html"}
+    paths["md"].write_text(f"# {title}\n\n" + to_markdown(lb))
+    write_csv(lb, paths["csv"])
+    write_metrics_csv(lb, paths["metrics_csv"])
+    write_runs_csv(lb, paths["runs_csv"])
+    pngs = [Path(f) for f in figures if str(f).endswith(".png")]
+    paths["html"].write_text(to_html(lb, pngs, title))
+    return paths
+
+
+def make_leaderboard(paths: Iterable[str | Path], out_dir: str | Path,
+                     figures: Sequence[Path] = (), expected_controllers: Sequence[str] = (),
+                     expected_scenarios: Sequence[str] = (),
+                     title: str = "oacfw leaderboard") -> dict[str, Path]:
+    """Find runs under ``paths``, aggregate them and write the leaderboard to ``out_dir``."""
+    runs, bad = load_runs(paths)
+    lb = build(runs, bad, expected_controllers, expected_scenarios)
+    return write_leaderboard(lb, out_dir, figures, title)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``oacfw-leaderboard DIR... [-o OUT] [--figures]``."""
+    ap = argparse.ArgumentParser(
+        prog="oacfw-leaderboard",
+        description="Aggregate run directories (result.json, searched recursively) into a "
+        "leaderboard: leaderboard.md, leaderboard.csv, metrics.csv, runs.csv and a "
+        "self-contained leaderboard.html.")
+    ap.add_argument("dirs", nargs="+", help="run or sweep directories")
+    ap.add_argument("-o", "--out", default="leaderboard", help="output directory")
+    ap.add_argument("--figures", action="store_true",
+                    help="also render the paper's figures (oacfw-figures) into OUT/figures and "
+                    "embed them")
+    ap.add_argument("--expect-controllers", default="",
+                    help="comma-separated controllers that must appear (missing if absent)")
+    ap.add_argument("--expect-scenarios", default="",
+                    help="comma-separated scenarios that must appear")
+    ap.add_argument("--title", default="oacfw leaderboard")
+    args = ap.parse_args(argv)
+    try:
+        runs, bad = load_runs(args.dirs)
+    except FileNotFoundError as exc:
+        print(f"oacfw-leaderboard: error: {exc}", file=sys.stderr)
+        return 2
+    if not runs and not bad:
+        print(f"oacfw-leaderboard: error: no result.json under {' '.join(args.dirs)}",
+              file=sys.stderr)
+        return 2
+    figures: list[Path] = []
+    if args.figures:
+        from oacfw.figures import render_figures
+
+        figures = render_figures([r.path for r in runs], Path(args.out) / "figures")
+    split = lambda s: [x for x in s.split(",") if x]  # noqa: E731
+    lb = build(runs, bad, split(args.expect_controllers), split(args.expect_scenarios))
+    paths = write_leaderboard(lb, args.out, figures, args.title)
+    print(to_markdown(lb), end="")
+    print(f"-> {paths['html']}")
+    for path, err in bad:
+        print(f"oacfw-leaderboard: warning: unreadable {path}: {err}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
+
+
+__all__ = ["Leaderboard", "build", "load_runs", "make_leaderboard", "main", "t_ci95",
+           "to_html", "to_markdown", "write_leaderboard"]
