@@ -5,6 +5,7 @@ Skipped as a whole when PyBullet is not installed.  About a minute on a 2-core V
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import shutil
 import subprocess
@@ -15,7 +16,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-pytest.importorskip("pybullet")
+if importlib.util.find_spec("pybullet") is None:  # not importorskip: that prints the banner
+    pytest.skip("pybullet is not installed (pip install 'oacfw[pybullet]')",
+                allow_module_level=True)
 
 from oacfw.errors import OacfwError, ParameterError  # noqa: E402
 from oacfw.params import validate_params  # noqa: E402
