@@ -244,6 +244,18 @@ def test_obstacle_through_the_arm_touches_the_upper_arm(contact_run, robot):
     assert err[steps].max() > 0.01 and err[: steps[0]].max() < 1e-3
 
 
+def test_same_config_gives_identical_trace(contact_run, tmp_path):
+    """PyBullet is deterministic here: a second run (same process) repeats every column,
+    contacts included."""
+    _, first = contact_run
+    _, again = _run(tmp_path, "again", scenario="srdo",
+                    sparams={"obstacle_radius": 0.05, "duration": 6.0})
+    a, b = first.trace, again.trace
+    for key in a.keys():
+        if key != "compute_us":
+            np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+
+
 def test_obstacles_are_kinematic_and_not_pushed():
     plant = _plant()
     try:

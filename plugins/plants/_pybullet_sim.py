@@ -136,10 +136,13 @@ class PandaSim:
         gravity: apply g = 9.81 m/s^2 along -z.
         dt: physics time step [s] (the control period).
         solver_iterations: PyBullet's ``numSolverIterations``.
+        visuals: load the visual meshes (default: only with the GUI).  Only rendering needs
+            them, and skipping them cuts ``loadURDF`` from about 500 ms to 7 ms here.
     """
 
     def __init__(self, gui: bool = False, self_collision: bool = True, exclude: str = "srdf",
-                 gravity: bool = True, dt: float = 1e-3, solver_iterations: int = 50):
+                 gravity: bool = True, dt: float = 1e-3, solver_iterations: int = 50,
+                 visuals: bool | None = None):
         pb = self.pb = import_pybullet()
         if gui:
             if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY")
@@ -167,6 +170,8 @@ class PandaSim:
             flags = pb.URDF_USE_INERTIA_FROM_FILE
             if self_collision:
                 flags |= pb.URDF_USE_SELF_COLLISION
+            if not (gui if visuals is None else visuals):
+                flags |= pb.URDF_IGNORE_VISUAL_SHAPES
             files = panda_files()
             pb.setAdditionalSearchPath(str(files.share), physicsClientId=c)
             self.robot = pb.loadURDF(str(files.urdf), useFixedBase=True, flags=flags,
@@ -179,6 +184,7 @@ class PandaSim:
             self.obstacle_ids: list[int] = []
             self.obstacle_radius: list[float] = []
             self._near_base: list[bool] = []
+            self._obstacle_at: list[tuple[float, float, float]] = []
         except BaseException:
             self.close()
             raise
@@ -238,6 +244,7 @@ class PandaSim:
         self.obstacle_ids.append(body)
         self.obstacle_radius.append(radius)
         self._near_base.append(False)
+        self._obstacle_at.append(PARK)
         return len(self.obstacle_ids) - 1
 
     def add_marker(self, position, radius: float = 0.006, rgba=(0.1, 0.7, 0.2, 1.0)) -> int:
@@ -257,6 +264,9 @@ class PandaSim:
             x, y, z = position[i].tolist()
             if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
                 x, y, z = PARK
+            if self._obstacle_at[i] == (x, y, z):
+                continue  # a resting obstacle costs nothing
+            self._obstacle_at[i] = (x, y, z)
             r = self.obstacle_radius[i]
             bx, by, bz = BASE_SPHERE
             self._near_base[i] = ((x - bx) ** 2 + (y - by) ** 2 + (z - bz) ** 2

@@ -61,7 +61,7 @@ def _scene(trace, gui: bool, obstacle_radius: float, path_markers: int, floor: b
     """A PandaSim showing the run's robot, obstacles and reference path (no collisions)."""
     from oacfw_plugins.plants._pybullet_sim import PandaSim
 
-    sim = PandaSim(gui=gui, self_collision=False, gravity=False)
+    sim = PandaSim(gui=gui, self_collision=False, gravity=False, visuals=True)
     pb = sim.pb
     if floor:
         import pybullet_data
