@@ -117,7 +117,8 @@ def load_fig_runs(paths: Iterable[str | Path], registry=None) -> list[FigRun]:
         except Exception as exc:
             warnings.warn(f"oacfw-figures: metric {name} unavailable: {exc}", stacklevel=2)
     out = []
-    for (c, p, s), r in sorted(chosen.items(), key=lambda kv: (_order(kv[0][0]), kv[0][1:])):
+    for (c, p, s), r in sorted(chosen.items(), key=lambda kv: (
+            _order(kv[0][0]), kv[0][1], scenario_key(kv[0][2]))):
         data = RunData.load(r.path)
         series: dict[str, np.ndarray] = {}
         for m in metrics:
@@ -183,7 +184,8 @@ def fig6_manipulability(runs: Sequence[FigRun], scenario: str):
         ax.set_xlabel("time [s]")
         ax.legend(fontsize=7, loc="best")
         ax.grid(alpha=0.3)
-    axes[0, 0].set_ylabel("manipulability w [m³]")
+    for ax in axes[0]:
+        ax.set_ylabel("manipulability w [m³]")
     fig.suptitle(f"Fig. 6 - manipulability at control points (3x7) and EE (6x7), {scenario}")
     return fig
 
@@ -231,7 +233,8 @@ def fig8_projection(runs: Sequence[FigRun], scenarios: Sequence[str], style: _St
         ax.set_xlabel("time [s]")
         ax.set_ylim(-0.02, 1.05)
         ax.grid(alpha=0.3)
-    axes[0, 0].set_ylabel("|V̂ · v_min| (eq. 19) [1]")
+    for ax in axes[0]:
+        ax.set_ylabel("|V̂ · v_min| (eq. 19) [1]")
     fig.suptitle("Fig. 8 - projection of the avoidance direction on the least-manipulable axis")
     return fig
 
@@ -262,7 +265,8 @@ def fig9_jerk(runs: Sequence[FigRun], scenario: str):
         ax.set_xlabel("time [s]")
         ax.legend(fontsize=7, ncol=2)
         ax.grid(alpha=0.3)
-    axes[0, 0].set_ylabel(f"max |jerk| per second [rad/s³] (floor {JERK_FLOOR:g})")
+    for ax in axes[0]:
+        ax.set_ylabel(f"max |jerk| per second [rad/s³] (floor {JERK_FLOOR:g})")
     fig.suptitle(f"Fig. 9 - maximum joint jerk per 1 s window, {scenario}")
     return fig
 

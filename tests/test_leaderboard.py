@@ -1,0 +1,338 @@
+"""Leaderboard: rows, columns, directions, CIs, statuses, CSV, sweep callback, HTML page."""
+
+from __future__ import annotations
+
+import json
+import os
+import select
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from oac_fixture_runs import ci95, fixture_runs
+
+from oacfw.callbacks import LeaderboardCallback, installed
+from oacfw.leaderboard import build, load_runs, main, to_html, to_markdown, write_leaderboard
+from oacfw.results import RunResult
+
+
+@pytest.fixture(scope="module")
+def runs_dir(tmp_path_factory) -> Path:
+    return fixture_runs(tmp_path_factory)
+
+
+@pytest.fixture(scope="module")
+def board(runs_dir):
+    runs, bad = load_runs([runs_dir])
+    return build(runs, bad)
+
+
+def test_rows_scenarios_and_statuses(board):
+    assert board.rows == [("baseline", "kinematic"), ("ding", "kinematic"),
+                          ("crashing", "kinematic")]
+    assert board.scenarios == ["srdo", "drdo"]  # the paper's order
+    assert not board.show_plant
+    assert board.status(("baseline", "kinematic"), "srdo") == "2 completed"
+    assert board.status(("ding", "kinematic"), "srdo") == "1 completed, 1 invalid (ValueError)"
+    assert board.status(("crashing", "kinematic"), "drdo") == "1 failed (RuntimeError)"
+    assert board.status(("crashing", "kinematic"), "srdo") == "—"
+    assert len(board.runs) == 7
+
+
+def test_failed_run_is_shown_not_dropped(board):
+    cell = board.cell(("crashing", "kinematic"), "drdo", "ee_error_rms")
+    assert cell.value is None and cell.n == 0 and "failed" in cell.text
+    md = to_markdown(board)
+    row = next(line for line in md.splitlines() if line.startswith("| crashing")
+               and "failed" in line)
+    assert row.count("1 failed (RuntimeError)") >= 2  # status column and value cells
+    # an invalid run next to a completed one: the completed one counts, n = 1
+    c = board.cell(("ding", "kinematic"), "srdo", "ee_error_rms")
+    assert c.n == 1 and c.value is not None
+
+
+def test_columns_carry_units_and_directions(board):
+    md = to_markdown(board)
+    head = next(line for line in md.splitlines() if line.startswith("| controller"))
+    for col in ("min_clearance [m] ↑", "ee_error_rms [m] ↓", "jerk_peak [rad/s^3] ↓",
+                "cp_manip_min [m^3] ↑", "compute_p99_us [us] ↓", "projection_mean [1] ↓"):
+        assert col in head
+    assert md.count("### ") == 2
+    assert board.info["min_clearance"].direction == "higher"
+    assert board.info["collision_time"].direction == "lower"
+    # every declared scalar of every run is a column
+    run = RunResult.load(next(iter(sorted(Path(board.runs[0].path).glob("result.json")))))
+    assert set(run.metric_info) <= set(board.metrics)
+
+
+def _seeded_copies(runs_dir: Path, tmp: Path, values: dict[str, list[float]]) -> Path:
+    """Three seeds of ding/srdo whose metrics are replaced by ``values``."""
+    src = RunResult.load(runs_dir / "2_ding_srdo" / "result.json")
+    for seed in range(3):
+        m = dict(src.metrics)
+        m.update({k: v[seed] for k, v in values.items()})
+        d = tmp / f"ding_srdo_s{seed}"
+        d.mkdir(parents=True)
+        src.model_copy(update={"seed": seed, "metrics": m}).save(d / "result.json")
+    return tmp
+
+
+def test_mean_ci_and_other_aggregations(runs_dir, tmp_path):
+    vals = {"ee_error_rms": [1.0, 2.0, 4.0], "min_clearance": [0.3, 0.1, 0.2],
+            "jerk_peak": [5.0, 9.0, 7.0], "collision_time": [0.0, 0.0, 0.0]}
+    runs, bad = load_runs([_seeded_copies(runs_dir, tmp_path, vals)])
+    lb = build(runs, bad)
+    row = ("ding", "kinematic")
+    c = lb.cell(row, "srdo", "ee_error_rms")  # aggregation mean -> mean ± t CI
+    assert c.value == pytest.approx(7.0 / 3.0)
+    assert c.ci95 == pytest.approx(ci95([1.0, 2.0, 4.0]))
+    assert c.ci95 == pytest.approx(3.7946, rel=1e-4)
+    assert c.n == 3 and "±" in c.text and "(n=3)" in c.text
+    c = lb.cell(row, "srdo", "min_clearance")  # aggregation min -> the worst seed
+    assert c.value == 0.1 and c.ci95 is None and c.n == 3
+    c = lb.cell(row, "srdo", "jerk_peak")  # aggregation max
+    assert c.value == 9.0 and c.ci95 is None
+    c = lb.cell(row, "srdo", "collision_time")
+    assert c.value == 0.0 and c.ci95 == 0.0
+
+
+def test_csv_files_load_in_pandas(board, tmp_path):
+    pd = pytest.importorskip("pandas")
+    paths = write_leaderboard(board, tmp_path)
+    df = pd.read_csv(paths["csv"])
+    assert list(df["controller"]) == ["baseline", "ding", "crashing"]
+    assert df.loc[0, "srdo/runs"] == 2 and df.loc[0, "srdo/ee_error_rms/n"] == 2
+    assert df.loc[0, "srdo/ee_error_rms/ci95"] == pytest.approx(0.0)
+    assert pd.isna(df.loc[2, "drdo/ee_error_rms"]) and df.loc[2, "drdo/status"].startswith(
+        "1 failed")
+    meta = pd.read_csv(paths["metrics_csv"]).set_index("metric")
+    assert meta.loc["min_clearance", "direction"] == "higher"
+    assert meta.loc["jerk_peak", "unit"] == "rad/s^3"
+    assert meta.loc["compute_p99_us", "plugin"] == "(runner)"
+    per_run = pd.read_csv(paths["runs_csv"])
+    assert len(per_run) == 7
+    assert set(per_run["status"]) == {"completed", "failed", "invalid"}
+    assert per_run.loc[per_run.status == "failed", "error"].str.contains("crash").all()
+
+
+def test_expected_combinations_appear_as_missing(runs_dir):
+    runs, bad = load_runs([runs_dir])
+    lb = build(runs, bad, expected_controllers=["baseline", "flacco"],
+               expected_scenarios=["srdo", "drdo"])
+    assert ("flacco", "kinematic") in lb.rows
+    assert lb.status(("flacco", "kinematic"), "drdo") == "missing"
+    assert lb.cell(("flacco", "kinematic"), "srdo", "ee_error_rms").text == "missing"
+
+
+def test_unreadable_result_is_reported(runs_dir, tmp_path):
+    shutil.copytree(runs_dir / "0_baseline_srdo", tmp_path / "ok")
+    (tmp_path / "broken").mkdir()
+    (tmp_path / "broken" / "result.json").write_text("{not json")
+    runs, bad = load_runs([tmp_path])
+    assert len(runs) == 1 and len(bad) == 1
+    assert "unreadable result" in to_markdown(build(runs, bad))
+
+
+def test_command_line(runs_dir, tmp_path, capsys):
+    out = tmp_path / "lb"
+    assert main([str(runs_dir), "-o", str(out)]) == 0
+    for f in ("leaderboard.md", "leaderboard.csv", "leaderboard.html", "metrics.csv",
+              "runs.csv"):
+        assert (out / f).stat().st_size > 0
+    assert "| baseline | 2 completed |" in capsys.readouterr().out
+    assert main([str(tmp_path / "nowhere"), "-o", str(out)]) == 2
+
+
+def test_callback_writes_into_the_sweep_dir(runs_dir, tmp_path):
+    sweep = tmp_path / "sweep"
+    shutil.copytree(runs_dir, sweep)
+    paths = LeaderboardCallback(expected_controllers=["baseline"]).write(sweep)
+    assert paths["md"] == sweep / "leaderboard.md" and paths["html"].exists()
+
+
+def test_installed_resolver_keeps_only_installed_plugins():
+    assert installed("controller", "baseline", "no_such_oac") == "baseline"
+    with pytest.raises(ValueError):
+        installed("controller", "no_such_oac")
+
+
+@pytest.mark.slow
+def test_multirun_sweep_writes_the_leaderboard(tmp_path):
+    sweep = tmp_path / "sweep"
+    proc = subprocess.run(
+        [sys.executable, "-m", "oacfw", "-m", "+controller=baseline", "+scenario=srdo,drdo",
+         "scenario.duration=0.3", f"hydra.sweep.dir={sweep}"],
+        capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    md = (sweep / "leaderboard.md").read_text()
+    assert "| baseline | 1 completed |" in md and "### srdo" in md and "### drdo" in md
+    assert (sweep / "leaderboard.html").exists() and (sweep / "runs.csv").exists()
+
+
+# --- the HTML page in headless Chromium (Chrome DevTools Protocol over a pipe) ----------
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+         "--disable-background-networking", "--disable-component-update", "--disable-sync",
+         "--remote-debugging-pipe"]
+
+
+class Browser:
+    """Minimal CDP client: Chromium reads commands on fd 3 and writes on fd 4."""
+
+    def __init__(self, profile: Path):
+        to_r, self._to_w = os.pipe()
+        self._from_r, from_w = os.pipe()
+
+        def fds():
+            os.dup2(to_r, 3)
+            os.dup2(from_w, 4)
+
+        self.proc = subprocess.Popen([CHROMIUM, *FLAGS, f"--user-data-dir={profile}",
+                                      "about:blank"], preexec_fn=fds, pass_fds=(3, 4),
+                                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        os.close(to_r)
+        os.close(from_w)
+        self._buf, self._id, self.events, self.session = b"", 0, [], None
+
+    def _read(self, timeout: float) -> dict | None:
+        while b"\0" not in self._buf:
+            ready, _, _ = select.select([self._from_r], [], [], timeout)
+            if not ready:
+                return None
+            chunk = os.read(self._from_r, 1 << 16)
+            if not chunk:
+                raise RuntimeError("chromium closed the pipe")
+            self._buf += chunk
+        msg, self._buf = self._buf.split(b"\0", 1)
+        return json.loads(msg)
+
+    def send(self, method: str, timeout: float = 30.0, **params) -> dict:
+        self._id += 1
+        msg = {"id": self._id, "method": method, "params": params}
+        if self.session and not method.startswith("Target."):
+            msg["sessionId"] = self.session
+        os.write(self._to_w, json.dumps(msg).encode() + b"\0")
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            m = self._read(max(0.0, end - time.monotonic()))
+            if m is None:
+                break
+            if m.get("id") == self._id:
+                if "error" in m:
+                    raise RuntimeError(f"{method}: {m['error']}")
+                return m.get("result", {})
+            self.events.append(m)
+        raise TimeoutError(method)
+
+    def wait_event(self, method: str, timeout: float = 30.0) -> dict:
+        end = time.monotonic() + timeout
+        for i, e in enumerate(self.events):
+            if e.get("method") == method:
+                return self.events.pop(i)
+        while time.monotonic() < end:
+            m = self._read(max(0.0, end - time.monotonic()))
+            if m is None:
+                break
+            if m.get("method") == method:
+                return m
+            self.events.append(m)
+        raise TimeoutError(method)
+
+    def open(self, url: str) -> None:
+        target = next(t for t in self.send("Target.getTargets")["targetInfos"]
+                      if t["type"] == "page")
+        self.session = self.send("Target.attachToTarget", targetId=target["targetId"],
+                                 flatten=True)["sessionId"]
+        for domain in ("Runtime", "Log", "Page"):
+            self.send(f"{domain}.enable")
+        self.navigate(url)
+
+    def navigate(self, url: str) -> None:
+        self.send("Page.navigate", url=url)
+        self.wait_event("Page.loadEventFired")
+
+    def eval(self, js: str):
+        r = self.send("Runtime.evaluate", expression=js, returnByValue=True)
+        if "exceptionDetails" in r:
+            raise RuntimeError(r["exceptionDetails"])
+        return r["result"].get("value")
+
+    def errors(self) -> list[dict]:
+        self.send("Runtime.evaluate", expression="1")  # flush pending events
+        bad = []
+        for e in self.events:
+            m, p = e.get("method"), e.get("params", {})
+            if m == "Runtime.exceptionThrown":
+                bad.append(p)
+            elif m == "Runtime.consoleAPICalled" and p.get("type") in ("error", "assert"):
+                bad.append(p)
+            elif m == "Log.entryAdded" and p.get("entry", {}).get("level") == "error":
+                bad.append(p)
+        return bad
+
+    def close(self) -> None:
+        try:
+            self.send("Browser.close", timeout=5)
+        except Exception:
+            pass
+        try:
+            self.proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+        os.close(self._to_w)
+        os.close(self._from_r)
+
+
+ROWS = "Array.from(document.querySelectorAll('#lb tbody tr')).map(r => r.cells[0].textContent)"
+
+
+@pytest.mark.skipif(CHROMIUM is None, reason="Debian's chromium is not installed "
+                    "(apt-get install chromium); .ci/run installs it")
+def test_html_sorts_in_headless_chromium(runs_dir, tmp_path):
+    runs, bad = load_runs([runs_dir])
+    html_path = tmp_path / "leaderboard.html"
+    png = tmp_path / "fig.png"
+    png.write_bytes(bytes.fromhex(
+        "89504e470d0a1a0a0000000d4948445200000001000000010806000000"
+        "1f15c4890000000d49444154789c6360000002000154a24f5d0000000049454e44ae426082"))
+    html_path.write_text(to_html(build(runs, bad), [png]))
+    b = Browser(tmp_path / "profile")
+    try:
+        b.open(html_path.as_uri())
+        assert b.eval("document.body.getAttribute('data-ready')") == "1"
+        assert b.eval(ROWS) == ["baseline", "ding", "crashing"]
+        before = b.eval("document.querySelectorAll('#lb tbody tr').length")
+        # ee_error_rms (lower is better): a first click sorts ascending, best first;
+        # crashing has no value on drdo and goes last
+        key = "ee_error_rms"
+        vals = {r.result.controller.name: r.result.metrics.get(key) for r in runs
+                if r.result.scenario.name == "drdo" and r.result.status == "completed"}
+        best_first = sorted(vals, key=vals.get)
+        assert len(set(vals.values())) == 2  # distinct, so one of the two orders reorders
+        b.eval(f"document.querySelector('th[data-id=\"drdo/{key}\"]').click()")
+        assert b.eval(ROWS) == [*best_first, "crashing"]
+        assert b.eval("document.body.getAttribute('data-sorted')") == f"drdo/{key}:asc"
+        b.eval(f"document.querySelector('th[data-id=\"drdo/{key}\"]').click()")
+        assert b.eval(ROWS) == [*best_first[::-1], "crashing"]  # toggled; empty still last
+        # min_clearance is higher-better: a first click puts the largest first
+        b.eval("document.querySelector('th[data-id=\"srdo/min_clearance\"]').click()")
+        mc = {r.result.controller.name: r.result.metrics["min_clearance"] for r in runs
+              if r.result.scenario.name == "srdo" and r.result.status == "completed"}
+        assert b.eval(ROWS)[:2] == sorted(mc, key=mc.get, reverse=True)
+        assert b.eval("document.querySelectorAll('#lb tbody tr').length") == before
+        # the URL parameter sorts on load, through the same click handler
+        b.navigate(html_path.as_uri() + f"?sort=drdo/{key}&dir=desc")
+        assert b.eval(ROWS) == [*best_first[::-1], "crashing"]
+        # "show all metrics" reveals the extra columns
+        hidden = "Array.from(document.querySelectorAll('th.extra')).filter(" \
+                 "t => getComputedStyle(t).display === 'none').length"
+        assert b.eval(hidden) > 0
+        b.eval("var c = document.getElementById('all'); c.click();")
+        assert b.eval(hidden) == 0
+        assert b.eval("document.querySelectorAll('.figs img').length") == 1
+        assert b.errors() == []
+    finally:
+        b.close()
