@@ -183,14 +183,23 @@ def render_frames(run_dir: str, fps: float = 10.0, speed: float = 1.0, width: in
         view, proj = sim.camera(width, height, target=tuple(target), distance=distance,
                                 yaw=yaw, pitch=pitch)
         ks = list(range(0, len(tr), step))
+        if data.result is not None and data.result.termination and ks[-1] != len(tr) - 1:
+            ks.append(len(tr) - 1)  # show the step that ended the run
+        prev = -1
         for k in ks:
             # contacts anywhere since the previous frame, so short touches are not skipped
-            hit = sorted({c for j in range(k - step + 1, k + 1) for c in contacts.get(j, ())})
-            _pose(sim, tr, k, bool(hit))
+            hit = sorted({c for j in range(prev + 1, k + 1) for c in contacts.get(j, ())})
+            prev = k
+            touch = [c for c in hit if "obstacle:" in c]
+            selfc = [c for c in hit if "obstacle:" not in c]
+            _pose(sim, tr, k, bool(touch))
             img = sim.render(width, height, view, proj)
             if label:
-                alert = ("contact: " + ", ".join(hit[:3])) if hit else None
-                img = _label(img, f"{title}   t = {tr.t[k]:5.2f} s", alert)
+                alerts = ([f"contact: {', '.join(touch[:3])}"] if touch else []) + (
+                    [f"self-collision: {', '.join(selfc[:3])}"] if selfc else [])
+                if k == len(tr) - 1 and data.result is not None and data.result.termination:
+                    alerts.append(f"terminated: {data.result.termination.split(':')[0]}")
+                img = _label(img, f"{title}   t = {tr.t[k]:5.2f} s", "; ".join(alerts) or None)
             frames.append(img)
     finally:
         sim.close()
