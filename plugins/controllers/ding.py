@@ -92,6 +92,12 @@ class Ding(QPController):
     of the fastest retreat the eq. (2) box allows (:func:`~oacfw_plugins.controllers._shapes.
     soften`).  If the QP still fails, the base class's safe stop is used and counted.
 
+    **One point per obstacle.**  Only the current closest point is constrained.  When two
+    capsules are almost equally close (e.g. two of the hand's) the closest point alternates
+    between them from step to step and the one not constrained in a step may approach — the
+    control-point discontinuity the paper criticises (section V-A); we keep it, it is the
+    method.
+
     **Degenerate cases and time.**  Invisible obstacles (NaN) are ignored this step (no
     memory).  A closest point with a non-finite normal (cannot happen with coal's
     capsule-sphere distance, but guarded) gets no row.  Nothing is kept between steps.
