@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from oac_synthetic import make_trace, run_of
 
+from oacfw_plugins.metrics._kinematics import smallest_eigenvectors
 from oacfw_plugins.metrics.projection import Projection, ellipsoid_projection
 
 
@@ -65,13 +66,26 @@ def test_inactive_samples_are_ignored(robot, rng):
 
 def test_degenerate_eigenspace():
     # J = 0 (a base point): every direction is least manipulable -> 1
-    assert ellipsoid_projection(np.zeros((1, 3, 7)), np.array([[0.3, 0.4, 0.0]]))[0] == 1.0
+    assert ellipsoid_projection(np.zeros((1, 3, 3)), np.array([[0.3, 0.4, 0.0]]))[0] == 1.0
     # J J^T = diag(1, 1, 4): the minimum eigenspace is the x-y plane
-    J = np.zeros((1, 3, 7))
-    J[0, 0, 0], J[0, 1, 1], J[0, 2, 2] = 1.0, 1.0, 2.0
+    M = np.diag([1.0, 1.0, 4.0])[None]
     d = np.array([[1.0, 1.0, np.sqrt(2.0)]])  # 45 deg out of the plane
-    assert ellipsoid_projection(J, d)[0] == pytest.approx(np.sqrt(0.5))
-    assert np.isnan(ellipsoid_projection(J, np.zeros((1, 3)))[0])
+    assert ellipsoid_projection(M, d)[0] == pytest.approx(np.sqrt(0.5))
+    assert np.isnan(ellipsoid_projection(M, np.zeros((1, 3)))[0])
+
+
+def test_closed_form_eigenvectors_match_eigh(rng):
+    A = rng.normal(size=(2000, 3, 7)) * rng.uniform(0.01, 1.0, (2000, 3, 1))
+    M = A @ A.swapaxes(1, 2)
+    M[:10] = np.diag([1e-8, 0.3, 0.5])  # tiny but distinct smallest eigenvalue
+    v, flagged = smallest_eigenvectors(M)
+    lam, vec = np.linalg.eigh(M)
+    ok = ~flagged
+    assert ok.mean() > 0.99
+    np.testing.assert_allclose(np.abs(np.einsum("ni,ni->n", v[ok], vec[ok, :, 0])), 1.0,
+                               atol=1e-7)
+    # flagged ones are exactly those with (nearly) repeated smallest eigenvalues
+    assert np.all((lam[flagged, 1] - lam[flagged, 0]) <= 1e-6 * lam[flagged, 2] * 1.01)
 
 
 def test_no_active_constraint_gives_nan():

@@ -37,6 +37,14 @@ class TraceKinematics:
     J: np.ndarray
     ee_pos: np.ndarray
     support: np.ndarray
+    _cp_gram: np.ndarray | None = None
+
+    def control_point_gram(self, link: np.ndarray, pos: np.ndarray) -> np.ndarray:
+        """``J_p J_p^T`` (T, K, 3, 3) of the trace's control points (computed once)."""
+        if self._cp_gram is None or self._cp_gram.shape[:2] != link.shape:
+            jp = self.point_jacobians(link, pos)
+            self._cp_gram = jp @ jp.swapaxes(-1, -2)
+        return self._cp_gram
 
     def ee_jacobian(self) -> np.ndarray:
         """EE Jacobian (T, 6, 7) in LOCAL_WORLD_ALIGNED (linear rows at the EE point)."""
@@ -103,6 +111,50 @@ def det3(M: np.ndarray) -> np.ndarray:
     d, e, f = M[..., 1, 0], M[..., 1, 1], M[..., 1, 2]
     g, h, i = M[..., 2, 0], M[..., 2, 1], M[..., 2, 2]
     return a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
+
+
+def smallest_eigenvectors(M: np.ndarray, gap: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
+    """Unit eigenvector of the smallest eigenvalue of symmetric 3x3 matrices, closed form.
+
+    Vectorised (``np.linalg.eigh`` on 10^4-10^5 small matrices costs 0.1-0.2 s, this about
+    10 ms): the smallest eigenvalue from the trigonometric solution of the characteristic
+    cubic, the eigenvector as the largest cross product of two rows of ``M - lambda_min I``.
+    It is accurate when the two smallest eigenvalues are apart; matrices where they are
+    within ``gap`` times the largest are flagged (their minimum axis is ill-conditioned or
+    not unique) for the caller to treat with ``eigh``.
+
+    Args:
+        M: (n, 3, 3) symmetric positive semi-definite.
+
+    Returns:
+        (v_min (n, 3), flagged (n,) bool; v_min is NaN where flagged).
+    """
+    n = M.shape[0]
+    a00, a11, a22 = M[:, 0, 0], M[:, 1, 1], M[:, 2, 2]
+    a01, a02, a12 = M[:, 0, 1], M[:, 0, 2], M[:, 1, 2]
+    q = (a00 + a11 + a22) / 3.0
+    p1 = a01**2 + a02**2 + a12**2
+    p2 = (a00 - q) ** 2 + (a11 - q) ** 2 + (a22 - q) ** 2 + 2.0 * p1
+    p = np.sqrt(p2 / 6.0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        B = (M - q[:, None, None] * np.eye(3)) / p[:, None, None]
+        r = np.clip(det3(B) / 2.0, -1.0, 1.0)
+    phi = np.arccos(np.nan_to_num(r, nan=1.0)) / 3.0
+    l_max = q + 2.0 * p * np.cos(phi)
+    l_min = q + 2.0 * p * np.cos(phi + 2.0 * np.pi / 3.0)
+    l_mid = 3.0 * q - l_max - l_min
+    A = M - l_min[:, None, None] * np.eye(3)
+    c = np.stack([np.cross(A[:, 0], A[:, 1]), np.cross(A[:, 0], A[:, 2]),
+                  np.cross(A[:, 1], A[:, 2])], axis=1)  # (n, 3 candidates, 3)
+    norms = np.linalg.norm(c, axis=2)
+    rows = np.arange(n)
+    best = np.argmax(norms, axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        v = c[rows, best] / norms[rows, best][:, None]
+    flagged = ~((l_mid - l_min) > gap * np.maximum(l_max, 0.0) + 1e-300)
+    flagged |= ~np.isfinite(v).all(axis=1)
+    v[flagged] = np.nan
+    return v, flagged
 
 
 def control_point_switches(trace, switch_speed: float) -> np.ndarray:

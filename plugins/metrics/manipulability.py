@@ -67,8 +67,7 @@ class Manipulability(Metric):
         T, K = link.shape
         w_cp = np.full((T, K), np.nan)
         if used.any():
-            Jp = kin.point_jacobians(link, tr.cp_pos)
-            M = np.einsum("tkin,tkjn->tkij", Jp, Jp)
+            M = kin.control_point_gram(link, tr.cp_pos)
             w_cp = np.where(used, np.sqrt(np.clip(det3(M), 0.0, None)), np.nan)
         sw = control_point_switches(tr, self.params.switch_speed)
         dw = np.zeros((T, K))

@@ -8,7 +8,7 @@ from pydantic import Field
 import oacfw
 from oacfw.metric import Metric, MetricOutput, ScalarSpec
 from oacfw.params import PluginParams
-from oacfw_plugins.metrics._kinematics import trace_kinematics
+from oacfw_plugins.metrics._kinematics import smallest_eigenvectors, trace_kinematics
 
 
 class ProjectionParams(PluginParams):
@@ -20,32 +20,36 @@ class ProjectionParams(PluginParams):
         "smallest one span the minimum eigenspace [1]")
 
 
-def ellipsoid_projection(jp: np.ndarray, direction: np.ndarray,
+def ellipsoid_projection(gram: np.ndarray, direction: np.ndarray,
                          degenerate_tol: float = 1e-9) -> np.ndarray:
     """``|V_hat . v_min|`` of eq. (19) for a batch of points.
 
     Args:
-        jp: translational Jacobians, shape (n, 3, 7).
+        gram: ``J_p J_p^T`` of each point's translational Jacobian, shape (n, 3, 3).
         direction: repulsion/restriction directions, shape (n, 3) (any length; normalised
-            here, NaN for a zero vector).
+            here; NaN for a zero vector).
 
     Returns:
         (n,) values in [0, 1].  ``v_min`` is the unit eigenvector of the smallest
-        eigenvalue of ``J_p J_p^T``.  When that eigenvalue is repeated (within
-        ``degenerate_tol`` of the largest eigenvalue; e.g. a point on the base, J = 0) the
-        minimum axis is not unique and the value is the norm of V_hat's projection onto the
-        whole minimum eigenspace, which is the largest ``|V_hat . v|`` over its unit vectors
-        (1 for J = 0: every direction is least manipulable).
+        eigenvalue of ``J_p J_p^T`` (closed form, see
+        :func:`~oacfw_plugins.metrics._kinematics.smallest_eigenvectors`).  When that
+        eigenvalue is repeated (within ``degenerate_tol`` of the largest eigenvalue; e.g. a
+        point on the base, J = 0) the minimum axis is not unique and the value is the norm
+        of V_hat's projection onto the whole minimum eigenspace, i.e. the largest
+        ``|V_hat . v|`` over its unit vectors (1 for J = 0: every direction is least
+        manipulable).
     """
     norm = np.linalg.norm(direction, axis=-1)
     with np.errstate(invalid="ignore", divide="ignore"):
         v_hat = direction / norm[:, None]
-    M = np.einsum("nik,njk->nij", jp, jp)
-    lam, vec = np.linalg.eigh(M)  # ascending eigenvalues, eigenvectors in columns
-    comp = np.einsum("ni,nij->nj", v_hat, vec)  # V_hat in the eigenbasis
-    tol = degenerate_tol * np.maximum(lam[:, -1], 0.0) + 1e-300
-    in_min = (lam - lam[:, :1]) <= tol[:, None]
-    proj = np.sqrt(np.sum(np.where(in_min, comp**2, 0.0), axis=1))
+    v_min, hard = smallest_eigenvectors(gram)
+    proj = np.abs(np.einsum("ni,ni->n", v_hat, v_min))
+    if hard.any():  # close or repeated smallest eigenvalues: full eigendecomposition
+        lam, vec = np.linalg.eigh(gram[hard])  # ascending, eigenvectors in columns
+        comp = np.einsum("ni,nij->nj", v_hat[hard], vec)  # V_hat in the eigenbasis
+        tol = degenerate_tol * np.maximum(lam[:, -1], 0.0) + 1e-300
+        in_min = (lam - lam[:, :1]) <= tol[:, None]
+        proj[hard] = np.sqrt(np.sum(np.where(in_min, comp**2, 0.0), axis=1))
     proj[~(norm > 0)] = np.nan
     return np.clip(proj, 0.0, 1.0)
 
@@ -84,13 +88,9 @@ class Projection(Metric):
         act = tr.cp_active & (tr.cp_link >= 0)
         proj = np.full((T, K), np.nan)
         if act.any():
-            kin = trace_kinematics(run)
-            t_idx, k_idx = np.nonzero(act)
-            sub = type(kin)(kin.J[t_idx], kin.ee_pos[t_idx], kin.support)
-            jp = sub.point_jacobians(tr.cp_link[t_idx, k_idx][:, None],
-                                     tr.cp_pos[t_idx, k_idx][:, None])[:, 0]
-            proj[t_idx, k_idx] = ellipsoid_projection(jp, tr.cp_dir[t_idx, k_idx],
-                                                      self.params.degenerate_tol)
+            gram = trace_kinematics(run).control_point_gram(tr.cp_link, tr.cp_pos)
+            proj[act] = ellipsoid_projection(gram[act], tr.cp_dir[act],
+                                             self.params.degenerate_tol)
         valid = np.isfinite(proj)
         samples = proj[valid]
         per_step = np.full(T, np.nan)
