@@ -266,8 +266,9 @@ def fig9_jerk(runs: Sequence[FigRun], scenario: str):
         ax.legend(fontsize=7, ncol=2)
         ax.grid(alpha=0.3)
     for ax in axes[0]:
-        ax.set_ylabel(f"max |jerk| per second [rad/s³] (floor {JERK_FLOOR:g})")
-    fig.suptitle(f"Fig. 9 - maximum joint jerk per 1 s window, {scenario}")
+        ax.set_ylabel("max |jerk| per 1 s [rad/s³]")
+    fig.suptitle(f"Fig. 9 - maximum joint jerk per 1 s window, {scenario} (log scale; values "
+                 f"below {JERK_FLOOR:g} rad/s³ drawn at it)")
     return fig
 
 

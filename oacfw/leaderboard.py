@@ -37,6 +37,7 @@ import csv
 import html
 import logging
 import math
+import os
 import sys
 from collections import Counter
 from collections.abc import Iterable, Sequence
@@ -460,12 +461,13 @@ def _best(lb: Leaderboard, s: str, m: str) -> set[tuple[str, str]]:
 
 
 def to_html(lb: Leaderboard, figures: Sequence[Path] = (), title: str = "oacfw leaderboard",
-            figure_links: Sequence[Path] = ()) -> str:
+            base: Path | None = None) -> str:
     """A self-contained page: inline CSS and JS, PNG figures embedded as data URIs.
 
     The table sorts by a click on a column header (best first, then toggling); the URL
     parameters ``?sort=<scenario>/<metric>&dir=asc|desc`` sort on load (``?all=1`` shows
-    every metric, not only the headline ones).
+    every metric, not only the headline ones).  Each embedded figure links to its SVG
+    (relative to ``base``, the page's directory).
     """
     e = html.escape
     head = set(lb.headline())
@@ -519,11 +521,10 @@ def to_html(lb: Leaderboard, figures: Sequence[Path] = (), title: str = "oacfw l
     for f in figures:
         data = base64.b64encode(Path(f).read_bytes()).decode()
         svg = Path(f).with_suffix(".svg")
-        link = f' (<a href="{e(svg.name)}">SVG</a>)' if svg.exists() else ""
+        href = os.path.relpath(svg, base) if base is not None else svg.name
+        link = f' (<a href="{e(Path(href).as_posix())}">SVG</a>)' if svg.exists() else ""
         figs.append(f'<figure><img alt="{e(Path(f).stem)}" src="data:image/png;base64,{data}">'
                     f'<figcaption>{e(Path(f).stem)}{link}</figcaption></figure>')
-    for f in figure_links:
-        figs.append(f'<p><a href="{e(str(f))}">{e(Path(f).name)}</a></p>')
     notes = "".join(f"<p><small>{e(n)}</small></p>" for n in _notes(lb))
     # the sub header cells must be in the same order as the data cells: controller first
     return f"""<!DOCTYPE html>
@@ -556,7 +557,7 @@ def write_leaderboard(lb: Leaderboard, out_dir: str | Path, figures: Sequence[Pa
     write_metrics_csv(lb, paths["metrics_csv"])
     write_runs_csv(lb, paths["runs_csv"])
     pngs = [Path(f) for f in figures if str(f).endswith(".png")]
-    paths["html"].write_text(to_html(lb, pngs, title))
+    paths["html"].write_text(to_html(lb, pngs, title, base=out))
     return paths
 
 

@@ -336,3 +336,15 @@ def test_html_sorts_in_headless_chromium(runs_dir, tmp_path):
         assert b.errors() == []
     finally:
         b.close()
+
+
+def test_html_embeds_figures_and_links_their_svg(board, tmp_path):
+    figs = tmp_path / "figures"
+    figs.mkdir()
+    png = figs / "fig7_ee_path_drdo.png"
+    png.write_bytes(b"\x89PNG\r\n\x1a\nfake")
+    (figs / "fig7_ee_path_drdo.svg").write_text("<svg/>")
+    page = write_leaderboard(board, tmp_path, [png])["html"].read_text()
+    assert 'src="data:image/png;base64,iVBORw0KGgpmYWtl"' in page
+    assert 'href="figures/fig7_ee_path_drdo.svg"' in page
+    assert "<script" in page and "src=\"http" not in page  # self-contained
