@@ -20,6 +20,12 @@ import numpy as np
 
 _EXP_MAX = 700.0  # math.exp overflows above ~709.78
 
+#: Squared norm [m^2] below which a row ``n^T J_p`` is dropped: the point moves less than
+#: 1 mm/s along ``n`` per rad/s of joint speed (it sits on a joint axis it cannot leave along
+#: ``n``, e.g. the top of the shoulder capsule seen from straight above).  Such a row with a
+#: negative bound would demand near-full joint speeds for nothing, or make the QP infeasible.
+G_MIN2 = 1e-6
+
 
 def _logistic(x: float) -> float:
     """``1 / (1 + exp(x))`` without overflow."""

@@ -12,7 +12,8 @@ import oacfw
 from oacfw.controller import QPContext, QPController, QPControllerParams
 from oacfw.distance import DistanceQuery
 from oacfw.types import Obstacles, RobotState
-from oacfw_plugins.controllers._shapes import ding_approach_velocity, repulsion, soften
+from oacfw_plugins.controllers._shapes import (G_MIN2, ding_approach_velocity, repulsion,
+                                               soften)
 
 
 class DingParams(QPControllerParams):
@@ -87,10 +88,15 @@ class Ding(QPController):
     ``-J_c qd <= 0``: the weighted sum of distances must not decrease.
 
     **Feasibility.**  A row with ``xdot_a < 0`` asks for a retreat the joints may not be able
-    to produce (a point on link 1 approached along its axis has a zero row: ``0 <= -0.2``
-    would make the QP infeasible).  Its right-hand side is raised to at most ``soften`` (0.5)
-    of the fastest retreat the eq. (2) box allows (:func:`~oacfw_plugins.controllers._shapes.
-    soften`).  If the QP still fails, the base class's safe stop is used and counted.
+    to produce.  (i) A point that cannot move along ``n_i`` at all — ``|n_i^T J_ci| < 1e-3``
+    m per rad/s, e.g. the top of the shoulder capsule with the obstacle straight above, or
+    a point on link 1 approached along its axis — gets no eq. (12) row (``0 <= -0.2`` would
+    be infeasible, and a near-zero row with a negative bound demands near-full joint speeds
+    for nothing; SRDO hits this case); it still enters eq. (13), whose row is likewise
+    dropped if it is near zero.  (ii) Otherwise the right-hand side is raised to at most
+    ``soften`` (0.5) of the fastest retreat the eq. (2) box allows
+    (:func:`~oacfw_plugins.controllers._shapes.soften`).  If the QP still fails (rows that
+    contradict each other), the base class's safe stop is used and counted.
 
     **One point per obstacle.**  Only the current closest point is constrained.  When two
     capsules are almost equally close (e.g. two of the hand's) the closest point alternates
@@ -104,7 +110,8 @@ class Ding(QPController):
 
     **Diagnostics.**  Slot ``i`` is obstacle ``i``'s closest point (link, position, distance
     always filled for visible obstacles); ``active``, direction ``-n_i`` and magnitude
-    ``-xdot_a`` [m/s] when its eq. (12) row is in the QP.  :attr:`distance_gradient` holds
+    ``-h`` [m/s] (``-xdot_a`` after the feasibility guard) when its eq. (12) row is in the
+    QP.  :attr:`distance_gradient` holds
     this step's ``J_c`` of eq. (13), shape (7,) (zero when no obstacle is within
     ``grad_rho``), :attr:`weights` the ``w_i``.
     """
@@ -167,11 +174,13 @@ class Ding(QPController):
             rx, ry, rz = (point - J[1]).tolist()
             g = np.array((nx, ny, nz, ry * nz - rz * ny, rz * nx - rx * nz,
                           rx * ny - ry * nx)) @ J[0]  # n^T J_c, eq. (12)
-            if xa == xa:
-                ctx.add_row(g, soften(xa, g, ctx.lb, ctx.ub, self._soften))
+            # a point that cannot move along n gets no row (see the docstring)
+            if xa == xa and float(g @ g) >= G_MIN2:
+                h = soften(xa, g, ctx.lb, ctx.ub, self._soften)
+                ctx.add_row(g, h)
                 cp.active[i] = True
                 cp.direction[i] = (-nx, -ny, -nz)
-                cp.magnitude[i] = -xa
+                cp.magnitude[i] = -h
             if w > 0.0:
                 self.weights[i] = w
                 grad = w * g if grad is None else grad + w * g
@@ -179,7 +188,8 @@ class Ding(QPController):
             self.distance_gradient.fill(0.0)
             return
         np.negative(grad, out=self.distance_gradient)  # J_c = sum w_i grad d_i = -sum w_i g_i
-        ctx.add_row(grad, 0.0)  # -J_c qd <= 0
+        if float(grad @ grad) >= G_MIN2 * float(self.weights.max()) ** 2:
+            ctx.add_row(grad, 0.0)  # -J_c qd <= 0
 
 
 @oacfw.hookimpl

@@ -12,7 +12,7 @@ import oacfw
 from oacfw.controller import QPContext, QPController, QPControllerParams
 from oacfw.distance import DistanceQuery
 from oacfw.types import Obstacles, RobotState
-from oacfw_plugins.controllers._shapes import escobedo_approach_velocity, soften
+from oacfw_plugins.controllers._shapes import G_MIN2, escobedo_approach_velocity, soften
 
 
 class EscobedoParams(QPControllerParams):
@@ -96,13 +96,14 @@ class Escobedo(QPController):
     the remembered obstacle, so moving towards it is still restricted while it fades.  An
     obstacle that reappears is used as read.
 
-    **Feasibility.**  As Ding: a retreat row (``xdot_a < 0``) asks at most ``soften`` (0.5) of
-    the fastest retreat the eq. (2) box allows; a remaining QP failure falls back to the
-    base class's counted safe stop.
+    **Feasibility.**  As Ding: a point that cannot move along ``n_i``
+    (``|n_i^T J_ci| < 1e-3`` m per rad/s) gets no row; a retreat row (``xdot_a < 0``) asks at
+    most ``soften`` (0.5) of the fastest retreat the eq. (2) box allows; a remaining QP
+    failure falls back to the base class's counted safe stop.
 
     **Diagnostics.**  Slot ``i`` is obstacle ``i``'s closest point (with the decayed
     distance for a remembered obstacle); ``active``, direction ``-n_i`` and magnitude
-    ``-xdot_a`` [m/s] when its row is in the QP.  :attr:`ee_scale` is eq. (17)'s factor.
+    ``-h`` [m/s] (``-xdot_a`` after the feasibility guard) when its row is in the QP.  :attr:`ee_scale` is eq. (17)'s factor.
     """
 
     name = "escobedo"
@@ -221,10 +222,13 @@ class Escobedo(QPController):
             rx, ry, rz = (point - J[1]).tolist()
             g = np.array((nx, ny, nz, ry * nz - rz * ny, rz * nx - rx * nz,
                           rx * ny - ry * nx)) @ J[0]  # n^T J_c, eq. (12)
-            ctx.add_row(g, soften(xa, g, ctx.lb, ctx.ub, self._soften))
+            if float(g @ g) < G_MIN2:
+                continue  # the point cannot move along n: no meaningful row (see docstring)
+            h = soften(xa, g, ctx.lb, ctx.ub, self._soften)
+            ctx.add_row(g, h)
             cp.active[i] = True
             cp.direction[i] = (-nx, -ny, -nz)
-            cp.magnitude[i] = -xa
+            cp.magnitude[i] = -h
         if d_low < self._d_max:
             self.ee_scale = s = max(d_low, 0.0) / self._d_max
             ctx.xd *= s  # eq. (17)

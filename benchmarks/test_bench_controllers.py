@@ -1,0 +1,101 @@
+"""Speed of one control step of Flacco, Ding and Escobedo, with 1 and 5 obstacles, and the
+floor under it measured in the same run (robot update + EE Jacobian; PIQP update + solve of
+a 7-variable QP with as many rows as the controller uses).
+
+Target (issue 3, this 2-core machine), one obstacle: median <= 75 us, p99 <= 200 us.
+Run: ``python -m pytest benchmarks/test_bench_controllers.py --benchmark-enable -q``.
+
+The step is measured in the configuration of DRDO at t = 3 s with the robot at its start
+configuration: the obstacle is 7 cm from the hand, so every controller's avoidance is active
+(rows / tightened bounds); with 5 obstacles the extra four sit on a 10 cm ring around it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import make_step
+
+from oacfw.qp import QP
+from oacfw.robot import RobotModel
+from oacfw.types import Obstacles
+
+OACS = ("flacco", "ding", "escobedo")
+
+
+def _five(obs: Obstacles) -> Obstacles:
+    c = obs.position[0]
+    ring = [c] + [c + 0.1 * np.array([np.cos(a), np.sin(a), 0.3]) for a in
+                  np.linspace(0, 2 * np.pi, 4, endpoint=False)]
+    n = len(ring)
+    return Obstacles(np.array(ring), np.repeat(obs.velocity, n, 0), np.zeros(n), np.ones(n, bool))
+
+
+def _prepared(registry, name, n_obstacles):
+    ctrl, state, obs, ref = make_step(registry, name)
+    if n_obstacles == 5:
+        obs = _five(obs)
+        ctrl.reset(state, obs)
+    out = ctrl.step(state, obs, ref)  # warm up (first PIQP setup)
+    cp = out.diagnostics.control_points
+    assert out.diagnostics.n_rows > 0 or cp.active.any(), "avoidance must be active"
+    return ctrl, state, obs, ref
+
+
+@pytest.mark.parametrize("n_obstacles", [1, 5])
+@pytest.mark.parametrize("name", OACS)
+def test_controller_step(benchmark, registry, name, n_obstacles):
+    ctrl, state, obs, ref = _prepared(registry, name, n_obstacles)
+    benchmark.group = f"controller step, {n_obstacles} obstacle(s)"
+    benchmark.extra_info["n_rows"] = int(ctrl.diagnostics.n_rows)
+    out = benchmark(ctrl.step, state, obs, ref)
+    assert np.all(np.isfinite(out.qd))
+
+
+@pytest.mark.parametrize("n_obstacles", [1, 5])
+def test_baseline_step_same_inputs(benchmark, registry, n_obstacles):
+    ctrl, state, obs, ref = make_step(registry, "baseline")
+    if n_obstacles == 5:
+        obs = _five(obs)
+        ctrl.reset(state, obs)
+    ctrl.step(state, obs, ref)
+    benchmark.group = f"controller step, {n_obstacles} obstacle(s)"
+    benchmark(ctrl.step, state, obs, ref)
+
+
+def test_floor_robot_update_and_ee_jacobian(benchmark, registry):
+    _, state, _, _ = make_step(registry, "baseline")
+    robot = RobotModel()
+    benchmark.group = "floor"
+
+    def update():
+        robot.update(state.q)
+        return robot.ee_jacobian(3)
+
+    benchmark(update)
+
+
+@pytest.mark.parametrize("rows", [0, 2, 6])
+def test_floor_qp_update_and_solve(benchmark, registry, rows):
+    """PIQP update + solve with ``rows`` active-ish rows (Ding uses N + 1, Escobedo N)."""
+    ctrl, state, obs, ref = make_step(registry, "baseline")
+    ctrl.step(state, obs, ref)
+    J, xd = ctrl.ctx.J, ctrl.ctx.xd
+    H = J.T @ J + 1e-6 * np.eye(7)
+    c = -(xd @ J)
+    qp = QP(7, rows)
+    rng = np.random.default_rng(0)
+    G = rng.normal(size=(rows, 7)) * 0.3
+    h = np.full(rows, -0.01)  # all rows want a small retreat: they bind
+    lb, ub = ctrl.ctx.lb.copy(), ctrl.ctx.ub.copy()
+    sol = qp.solve_rows(H, c, lb, ub, G if rows else None, h if rows else None)
+    assert sol.status.name == "SOLVED"
+    benchmark.group = "floor"
+
+    def solve():
+        if rows:
+            qp.G[:rows] = G
+            qp.h[:rows] = h
+        return qp.solve(H, c, lb, ub, rows)
+
+    benchmark(solve)
