@@ -7,9 +7,11 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import os
 import shutil
 import subprocess
 import sys
+import time
 import warnings
 
 import numpy as np
@@ -457,3 +459,20 @@ def test_animation_renders_a_gif_that_shows_the_contact(contact_run, tmp_path, c
     with pytest.raises(SystemExit):
         pybullet_tools.animate_main([str(data.run_dir), "--fps", "0"])
     assert pybullet_tools.animate_main([str(tmp_path / "nope"), "-o", str(out)]) == 2
+
+
+# --- GUI (opt-in: needs a display, e.g. Xvfb :57 & DISPLAY=:57 OACFW_GUI_TESTS=1) ---------
+_GUI = bool(os.environ.get("OACFW_GUI_TESTS")) and bool(os.environ.get("DISPLAY"))
+
+
+@pytest.mark.skipif(not _GUI, reason="GUI tests are opt-in: set OACFW_GUI_TESTS=1 and DISPLAY")
+def test_gui_run_paces_to_real_time_and_computes_the_same_trace(tmp_path):
+    sp = {"duration": 0.5, "obstacle_delay": 0.0, "obstacle_radius": 0.05}
+    headless, dh = _run(tmp_path, "headless", scenario="srdo", sparams=sp)
+    gui, dg = _run(tmp_path, "gui", scenario="srdo", sparams=sp, pparams={"gui": True})
+    assert gui.status == headless.status == "completed", gui.error
+    np.testing.assert_array_equal(dg.trace.q, dh.trace.q)
+    assert gui.wall_time_s >= 0.5  # paced to the wall clock (0.5 s simulated)
+    t0 = time.perf_counter()
+    assert pybullet_tools.replay_main([str(dg.run_dir), "--speed", "2"]) == 0
+    assert time.perf_counter() - t0 >= 0.25

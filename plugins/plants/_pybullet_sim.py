@@ -223,6 +223,11 @@ class PandaSim:
                                      targetPositions=[0.0, 0.0], forces=[100.0, 100.0],
                                      physicsClientId=c)
 
+    def show_configuration(self, q: np.ndarray) -> None:
+        """Teleport the arm to ``q`` in one call (for viewers: velocities untouched)."""
+        self.pb.resetJointStatesMultiDof(self.robot, self.arm, [[float(v)] for v in q],
+                                         physicsClientId=self.cid)
+
     def link_position(self, link: str) -> np.ndarray:
         """World position of a link frame (the URDF link origin), shape (3,) [m]."""
         st = self.pb.getLinkState(self.robot, self.link_index[link],

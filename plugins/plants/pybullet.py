@@ -28,6 +28,8 @@ class PyBulletParams(PluginParams):
                       "(needs a display); default DIRECT, headless")
     real_time_factor: float = Field(1.0, gt=0.0, le=100.0,
                                     description="with gui: simulated s per wall-clock s")
+    gui_fps: float = Field(30.0, gt=0.0, le=240.0,
+                           description="with gui: how often the GUI shows the state [Hz]")
     gravity: bool = Field(True, description="gravity on (the velocity motors hold the arm)")
     self_collision: bool = Field(True, description="detect robot self-collisions")
     self_collision_exclude: Literal["srdf", "adjacent"] = Field(
@@ -87,6 +89,12 @@ class PyBulletPlant(Plant):
     * ``terminate_on_self_collision`` (default on) ends the run with
       ``terminated = "self_collision: panda_link6-panda_link2 at t=... s"``.
     * ``gui=true`` opens the GUI and paces the loop to ``real_time_factor`` x wall clock.
+      The physics still runs on its own DIRECT server, so a GUI run computes exactly
+      what a headless one does; the GUI is a second server that is shown the state
+      ``gui_fps`` times per second.  (Every call into a GUI server waits for its render
+      loop, about 13 ms each on a software-rendered display here: stepping physics
+      through it at 1 kHz could never keep real time.)  If showing a frame takes longer
+      than the frame budget, the run falls behind real time; the results do not change.
     """
 
     name = "pybullet"
@@ -95,6 +103,7 @@ class PyBulletPlant(Plant):
     def __init__(self, params: PyBulletParams, robot, dt: float):
         super().__init__(params, robot, dt)
         self.sim = None
+        self.viewer = None
         self._radii: tuple[float, ...] | None = None
 
     def _build(self, obstacles: Obstacles) -> None:
@@ -105,12 +114,21 @@ class PyBulletPlant(Plant):
         if self.sim is not None and radii == self._radii:
             return
         self.close()
-        sim = PandaSim(gui=p.gui, self_collision=p.self_collision,
+        sim = PandaSim(gui=False, self_collision=p.self_collision,
                        exclude=p.self_collision_exclude, gravity=p.gravity, dt=self.dt,
                        solver_iterations=p.solver_iterations)
         for r in radii:
             sim.add_obstacle(r)
         self.sim, self._radii = sim, radii
+        if p.gui:
+            try:
+                self.viewer = PandaSim(gui=True, self_collision=False, gravity=False,
+                                       visuals=True)
+                for r in radii:
+                    self.viewer.add_obstacle(r, collide=False)
+            except BaseException:
+                self.close()
+                raise
         pb = sim.pb
         self._pb, self._cid, self._body, self._arm = pb, sim.cid, sim.robot, sim.arm
         self._forces = sim.max_torque.tolist()
@@ -130,6 +148,11 @@ class PyBulletPlant(Plant):
         self._k = 0
         self.events = NO_EVENTS
         self._wall0 = time.perf_counter()
+        self._next_frame = 0.0
+        if self.viewer is not None:
+            self.viewer.set_configuration(q0)
+            if obstacles.count:
+                self.viewer.move_obstacles(obstacles.position)
         r = self.robot
         self._limits = list(zip(r.q_lower.tolist(), r.q_upper.tolist(), r.qd_max.tolist()))
         self._qd_max = r.qd_max.tolist()
@@ -181,11 +204,24 @@ class PyBulletPlant(Plant):
         self._k += 1
         q, qd = self._measure()
         self.events = self._events(t_start)
-        if p.gui:
-            lag = self._k * self.dt / p.real_time_factor - (time.perf_counter() - self._wall0)
-            if lag > 0:
-                time.sleep(lag)
+        if self.viewer is not None:
+            self._show(q, obstacles)
         return RobotState(self._k * self.dt, q, qd)
+
+    def _show(self, q: np.ndarray, obstacles: Obstacles) -> None:
+        """GUI: show the state if a frame is due, then wait for the wall clock."""
+        p = self.params
+        now = time.perf_counter() - self._wall0
+        if now >= self._next_frame:
+            if not self.viewer.pb.isConnected(physicsClientId=self.viewer.cid):
+                raise RunError("the PyBullet GUI window was closed")
+            self.viewer.show_configuration(q)
+            if obstacles.count:
+                self.viewer.move_obstacles(obstacles.position)
+            self._next_frame = now + 1.0 / p.gui_fps
+        lag = self._k * self.dt / p.real_time_factor - (time.perf_counter() - self._wall0)
+        if lag > 0:
+            time.sleep(lag)
 
     def _events(self, t: float) -> PlantEvents:
         found = self.sim.contacts(self.params.contact_threshold)
@@ -203,10 +239,11 @@ class PyBulletPlant(Plant):
         return PlantEvents(contacts=pairs, self_collision=bool(selfc), terminated=reason)
 
     def close(self) -> None:
-        if self.sim is not None:
-            self.sim.close()
-            self.sim = None
-            self._radii = None
+        for sim in (self.sim, self.viewer):
+            if sim is not None:
+                sim.close()
+        self.sim = self.viewer = None
+        self._radii = None
 
 
 @oacfw.hookimpl

@@ -5,7 +5,8 @@ recorded measured configurations and the obstacles at their recorded positions. 
 is simulated: a replay shows exactly what the trace holds, whatever plant produced it.
 
 * ``oacfw-replay RUN_DIR`` opens the PyBullet GUI and plays the run in real time
-  (``--speed``, ``--loop``).  ``--direct`` replays headless instead and checks PyBullet's
+  (``--speed``, ``--fps``, ``--loop``), dropping steps rather than falling behind when the
+  display is slow.  ``--direct`` replays headless instead and checks PyBullet's
   forward kinematics of every replayed configuration against the trace's ``ee_pos``
   (computed by Pinocchio on the same URDF): it prints the largest difference and exits
   with 1 if it exceeds ``--tol`` (1e-6 m).
@@ -72,24 +73,53 @@ def _scene(trace, gui: bool, obstacle_radius: float, path_markers: int, floor: b
         sim.add_obstacle(max(float(r), obstacle_radius), collide=False)
     ref = trace.ee_pos_des
     if path_markers and len(ref) > 1:
-        for k in np.linspace(0, len(ref) - 1, path_markers).round().astype(int):
-            sim.add_marker(ref[k])
+        ks = np.linspace(0, len(ref) - 1, path_markers).round().astype(int)
+        if gui:  # one call (GUI calls are slow); the TinyRenderer does not draw these
+            pb.addUserDebugPoints(ref[ks].tolist(), [[0.1, 0.7, 0.2]] * len(ks), pointSize=4,
+                                  physicsClientId=sim.cid)
+        else:
+            for k in ks:
+                sim.add_marker(ref[k])
     return sim
 
 
 def _pose(sim, trace, k: int, contact: bool) -> None:
-    sim.set_configuration(trace.q[k])
+    sim.show_configuration(trace.q[k])
     if trace.obs_pos.shape[1]:
         sim.move_obstacles(trace.obs_pos[k])
         color = (1.0, 0.55, 0.0, 1.0) if contact else (0.9, 0.1, 0.1, 1.0)
-        for body in sim.obstacle_ids:
-            sim.pb.changeVisualShape(body, -1, rgbaColor=color, physicsClientId=sim.cid)
+        if color != getattr(sim, "_obstacle_color", None):  # GUI calls are slow: only on change
+            for body in sim.obstacle_ids:
+                sim.pb.changeVisualShape(body, -1, rgbaColor=color, physicsClientId=sim.cid)
+            sim._obstacle_color = color
 
 
 # --- replay ---------------------------------------------------------------------------
-def replay(run_dir: str, direct: bool = False, speed: float = 1.0, stride: int = 1,
+def _gui_frames(n: int, dt: float, speed: float, fps: float):
+    """Step indices to show in real time: the step due now, at most ``fps`` per second,
+    skipping steps when showing one takes longer than the frame budget."""
+    wall0 = time.perf_counter()
+    last = -1
+    while True:
+        k = int((time.perf_counter() - wall0) * speed / dt)
+        if k >= n:
+            if last < n - 1:
+                yield n - 1
+            return
+        if k > last:
+            yield k
+            last = k
+        time.sleep(1.0 / fps)
+
+
+def replay(run_dir: str, direct: bool = False, speed: float = 1.0, fps: float = 60.0,
            loop: bool = False, obstacle_radius: float = 0.01) -> float:
-    """Replay a run; returns the largest |PyBullet FK - trace ee_pos| over the frames [m]."""
+    """Replay a run; returns the largest |PyBullet FK - trace ee_pos| over the steps [m]
+    (with ``direct``; 0 in the GUI).
+
+    ``direct``: every step, headless.  Otherwise in the GUI in real time (x ``speed``),
+    up to ``fps`` frames per second, until the end (or the window closes, with ``loop``).
+    """
     data = _load(run_dir)
     tr = data.trace
     contacts = _contacts_by_step(tr)
@@ -98,17 +128,17 @@ def replay(run_dir: str, direct: bool = False, speed: float = 1.0, stride: int =
     worst = 0.0
     try:
         while True:
-            wall0 = time.perf_counter()
-            for k in range(0, len(tr), max(1, stride)):
-                _pose(sim, tr, k, k in contacts)
-                err = float(np.linalg.norm(sim.link_position("panda_hand_tcp") - tr.ee_pos[k]))
-                worst = max(worst, err)
-                if not direct:
-                    if not sim.pb.isConnected(physicsClientId=sim.cid):
-                        return worst  # the user closed the window
-                    lag = tr.t[k] / speed - (time.perf_counter() - wall0)
-                    if lag > 0:
-                        time.sleep(lag)
+            frames = range(len(tr)) if direct else _gui_frames(len(tr), tr.dt, speed, fps)
+            prev = -1
+            for k in frames:
+                if not direct and not sim.pb.isConnected(physicsClientId=sim.cid):
+                    return worst  # the user closed the window
+                hit = any(j in contacts for j in range(prev + 1, k + 1))
+                prev = k
+                _pose(sim, tr, k, hit)
+                if direct:  # (each GUI call waits for a frame: no FK check there)
+                    fk = sim.link_position("panda_hand_tcp")
+                    worst = max(worst, float(np.linalg.norm(fk - tr.ee_pos[k])))
             if direct or not loop:
                 break
     finally:
@@ -122,7 +152,7 @@ def replay_main(argv: Sequence[str] | None = None) -> int:
         prog="oacfw-replay", description="Replay a finished oacfw run in the PyBullet GUI.")
     ap.add_argument("run_dir", help="a run directory (holding result.json and trace.npz)")
     ap.add_argument("--speed", type=float, default=1.0, help="playback speed (1 = real time)")
-    ap.add_argument("--stride", type=int, default=10, help="show every N-th step (default 10)")
+    ap.add_argument("--fps", type=float, default=60.0, help="GUI frames per second (default 60)")
     ap.add_argument("--loop", action="store_true", help="play until the window is closed")
     ap.add_argument("--direct", action="store_true",
                     help="no GUI: replay headless and check PyBullet FK against the trace")
@@ -131,16 +161,17 @@ def replay_main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--obstacle-radius", type=float, default=0.01,
                     help="drawn radius of point obstacles [m]")
     args = ap.parse_args(argv)
-    if args.speed <= 0 or args.stride < 1:
-        ap.error("--speed must be > 0 and --stride >= 1")
+    if args.speed <= 0 or args.fps <= 0:
+        ap.error("--speed and --fps must be > 0")
     try:
         worst = replay(args.run_dir, direct=args.direct, speed=args.speed,
-                       stride=1 if args.direct else args.stride, loop=args.loop,
+                       fps=args.fps, loop=args.loop,
                        obstacle_radius=args.obstacle_radius)
     except OacfwError as exc:
         print(f"oacfw-replay: error: {exc}", file=sys.stderr)
         return 2
-    print(f"max |EE(PyBullet FK) - trace ee_pos| = {worst:.3e} m")
+    if args.direct:
+        print(f"max |EE(PyBullet FK) - trace ee_pos| = {worst:.3e} m")
     if args.direct and worst > args.tol:
         print(f"oacfw-replay: FK differs by more than --tol {args.tol:g} m", file=sys.stderr)
         return 1
