@@ -178,3 +178,23 @@ def test_ee_approach_velocity_never_exceeds_xdot_a(robot, gradient):
     # moves between capsules and the distance can creep into the retreat band (the
     # control-point discontinuity of section V-A), but it is pushed back from there
     assert d.min() > 0.15 and d[-1] > 0.15
+
+
+@pytest.mark.parametrize("name", ["ding", "escobedo"])
+def test_no_row_for_a_point_that_cannot_move_along_the_normal(registry, name):
+    """Obstacle straight above the shoulder, upper arm tilted back: the closest point is the
+    top of link 2's capsule, which no joint can move vertically (n^T J_c = 0).  A row
+    ``0 qd <= xdot_a < 0`` would be infeasible (Ding in SRDO used to hit the iteration cap
+    here); the controllers drop it and solve."""
+    robot = RobotModel()
+    q = Q_READY.copy()
+    q[1] = -1.5
+    cls = registry.get("controller", name).cls
+    ctrl = cls(cls.Params(), RobotModel(), 1e-3)
+    obs = _obstacles([[0.0, 0.0, 0.333 + 0.09 + 0.1]])
+    out = _step(ctrl, q, obs, _reference(robot, q))
+    cp = out.diagnostics.control_points
+    assert cp.link[0] == 2 and cp.distance[0] == pytest.approx(0.1)
+    assert np.abs(robot.point_jacobian(2, cp.position[0].copy()).T @ [0, 0, 1]).max() < 1e-12
+    assert out.diagnostics.n_rows == 0 and not cp.active[0]
+    assert out.diagnostics.status.name == "SOLVED"

@@ -80,20 +80,31 @@ class Flacco(QPController):
 
     **Eqs. (8)-(10), at the static control points** (:data:`CONTROL_POINTS`): five points
     fixed on the links, at the midpoints of capsule axes of ``panda_collision.urdf`` (upper
-    arm, elbow, forearm x2, wrist; none near the base, following section V-B; the authors'
-    code placed seven at fixed fractions of the segments between joint origins).  For each
-    point ``p``: the closest visible obstacle by ``d = |p - c| - R``, ``r = v(p, o_min) /
-    V_max`` (eq. 8, so eq. 6 with the same ``V_max, rho, alpha``), and ``s = J_p^T d_hat r``
-    (eq. 9) with ``J_p`` the point's 3x7 translational Jacobian (the paper's ``J_p^T``; the
-    authors' code used the pseudo-inverse, which we do not) and ``d_hat`` from ``p`` to the
-    obstacle.  Eq. (10): ``s_i >= 0`` (joint i moves ``p`` towards the obstacle, or not at
-    all) caps the upper bound at ``V_max,i (1 - r)``, else the lower bound at ``-V_max,i (1 -
-    r)``, where ``V_max,i`` is joint i's velocity limit (libfranka's).  Only points with
-    ``r > 0`` restrict.  Bounds of all points and eq. (2) are intersected (the most
-    restrictive wins); a joint whose bounds cross stops (``lb = ub``, see
-    :class:`~oacfw.controller.QPController`).  Since ``v(0) = V_max/(1+e^-alpha)``, the
-    bound towards an obstacle at the point is ``V_max,i e^-alpha/(1+e^-alpha)`` (0.25 % of
-    the joint limit for alpha = 6), not exactly 0.
+    arm, elbow, forearm, wrist, flange; none near the base, following section V-B).  The
+    authors' code placed seven at fixed fractions of the segments between joint origins; we
+    keep the paper's five (Fig. 6) and put one on the flange (link 7) rather than a second on
+    the forearm, because the hand is what the DRDO obstacle meets.  For each point ``p``:
+    its closest visible obstacle by ``d = |p - c| - R``, ``r = v(p, o_min) / V_max``
+    (eq. 8, i.e. eq. 6 with the same ``V_max, rho, alpha``), and ``s = J_p^T d_hat r``
+    (eq. 9) with ``J_p`` the point's 3x7 translational Jacobian (the paper's transpose; the
+    authors' code used the pseudo-inverse) and ``d_hat`` from ``p`` to the obstacle.
+    Eq. (10): ``s_i > 0`` (positive motion of joint i moves ``p`` towards the obstacle) caps
+    the upper bound at ``V_max,i (1 - r)``, ``s_i < 0`` the lower bound at ``-V_max,i (1 -
+    r)``; ``V_max,i`` is joint i's velocity limit (libfranka's).  Interpretation of
+    ``s_i = 0``: the printed ``s_i >= 0`` would also cap the upper bound of every joint that
+    does not move ``p`` at all (the joints beyond the point's link, whose Jacobian columns
+    are exactly zero); we leave those free (``|s_i| <= 1e-12``), the constraint has no
+    influence on them.  Only points with ``r > 0`` restrict.  The bounds of all points and
+    eq. (2) are intersected (the most restrictive wins); a joint whose bounds cross stops
+    (``lb = ub``, see :class:`~oacfw.controller.QPController`).  Since ``v(0) = V_max/(1 +
+    e^-alpha)``, the bound towards an obstacle at the point is ``V_max,i e^-alpha/(1 +
+    e^-alpha)`` (0.25 % of the joint limit for alpha = 6), not exactly 0.  Eq. (10) only
+    *limits* motion towards an obstacle: a body point is never pushed away, so an obstacle
+    moving into a robot that holds still (SRDO, whose obstacle never comes within rho of
+    the EE) is not avoided — by construction, not by accident.
+
+    **Main task.**  ``lambda0 = 0`` by default: the paper gives Flacco eq. (3) only (eq. 11's
+    damping is introduced with Ding); the authors' code used 0.1, ``controller.lambda0=0.1``.
 
     **Degenerate cases.**  An obstacle within 1e-9 m of a control point has no direction:
     both bounds of every joint are capped at ``V_max,i (1 - r)``.  An obstacle at the EE
@@ -101,7 +112,8 @@ class Flacco(QPController):
     with ``p``) the last valid repulsion direction of the episode is reused (none: no
     repulsion).  Invisible obstacles (NaN) are ignored: the paper gives Flacco no memory.
 
-    **Between steps** nothing else is kept: each step uses the current readings.
+    **Between steps** only that last repulsion direction is kept; everything else uses the
+    current readings.
 
     **Diagnostics.**  Slots 0-4 are the static points (always reported, ``active`` when
     ``r > 0``; direction away from their closest obstacle; magnitude ``v(p, o_min)`` [m/s]),
