@@ -107,13 +107,12 @@ class PyBulletPlant(Plant):
         self._radii: tuple[float, ...] | None = None
 
     def _build(self, obstacles: Obstacles) -> None:
+        """Start the physics server (and the GUI viewer) with one body per obstacle."""
         from oacfw_plugins.plants._pybullet_sim import PandaSim
 
         p = self.params
         radii = tuple(max(float(r), p.min_obstacle_radius) for r in obstacles.radius)
-        if self.sim is not None and radii == self._radii:
-            return
-        self.close()
+        self.close()  # a fresh server per episode (~40 ms): no contact cache carried over
         sim = PandaSim(gui=False, self_collision=p.self_collision,
                        exclude=p.self_collision_exclude, gravity=p.gravity, dt=self.dt,
                        solver_iterations=p.solver_iterations)
