@@ -159,6 +159,7 @@ def _save(fig, out: Path, name: str) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     png = out / f"{name}.png"
     fig.savefig(png, dpi=110)
+    fig.set_layout_engine("none")  # keep the layout just computed: it costs most of a save
     fig.savefig(out / f"{name}.svg")
     return png
 

@@ -348,3 +348,27 @@ def test_html_embeds_figures_and_links_their_svg(board, tmp_path):
     assert 'src="data:image/png;base64,iVBORw0KGgpmYWtl"' in page
     assert 'href="figures/fig7_ee_path_drdo.svg"' in page
     assert "<script" in page and "src=\"http" not in page  # self-contained
+
+
+@pytest.mark.slow
+def test_paper_experiment_writes_leaderboard_and_figures(tmp_path):
+    from oacfw.registry import default_registry
+
+    sweep = tmp_path / "paper"
+    proc = subprocess.run(
+        [sys.executable, "-m", "oacfw", "-m", "+experiment=paper", "scenario.duration=0.05",
+         f"hydra.sweep.dir={sweep}"], capture_output=True, text=True, timeout=600, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    have = set(default_registry().names("controller"))
+    paper = ["baseline", "flacco", "ding", "escobedo"]
+    runs = sorted(p.name for p in sweep.iterdir() if (p / "result.json").exists())
+    assert len(runs) == 2 * len([c for c in paper if c in have])
+    md = (sweep / "leaderboard.md").read_text()
+    for c in paper:  # every paper controller has a row: run, or "missing"
+        expect = f"| {c} | 1 completed |" if c in have else f"| {c} | missing |"
+        assert md.count(expect) == 2, (c, md)
+    figs = {p.name for p in (sweep / "figures").iterdir()}
+    for stem in ("fig6_manipulability_drdo", "fig7_ee_path_drdo", "fig8_projection",
+                 "fig9_jerk_drdo", "fig10_virtual_constraints_srdo"):
+        assert {f"{stem}.png", f"{stem}.svg"} <= figs
+    assert "data:image/png;base64" in (sweep / "leaderboard.html").read_text()

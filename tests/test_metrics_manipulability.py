@@ -87,7 +87,9 @@ def test_matches_closed_form_dh_and_pinocchio(robot, rng):
         Jee = pin.computeFrameJacobian(robot.model, data, q, robot.ee_frame,
                                        pin.LOCAL_WORLD_ALIGNED)
         w_ee_pin[k] = manipulability(Jee)
-    tr = make_trace(n, q=qs, K=1, cp_link=links[:, None], cp_pos=pos)
+    active = np.ones((n, 1), bool)
+    active[::3] = False  # statistics only over samples where the constraint acts
+    tr = make_trace(n, q=qs, K=1, cp_link=links[:, None], cp_pos=pos, cp_active=active)
     out = Manipulability().compute(run_of(tr))
     np.testing.assert_allclose(out.series["cp_manipulability"][:, 0], w_dh, rtol=1e-8)
     np.testing.assert_allclose(out.series["cp_manipulability"][:, 0], w_pin, rtol=1e-8)
@@ -95,8 +97,9 @@ def test_matches_closed_form_dh_and_pinocchio(robot, rng):
     # TCP (Pinocchio frame Jacobian) agree.
     np.testing.assert_allclose(out.series["ee_manipulability"], w_ee_dh, rtol=1e-8)
     np.testing.assert_allclose(out.series["ee_manipulability"], w_ee_pin, rtol=1e-8)
-    assert out.scalars["cp_manip_min"] == pytest.approx(w_dh.min())
-    assert out.scalars["cp_manip_mean"] == pytest.approx(w_dh.mean())
+    assert out.scalars["cp_manip_min"] == pytest.approx(w_dh[active[:, 0]].min())
+    assert out.scalars["cp_manip_mean"] == pytest.approx(w_dh[active[:, 0]].mean())
+    assert w_dh[active[:, 0]].mean() != pytest.approx(w_dh.mean())
     assert out.scalars["ee_manip_min"] == pytest.approx(w_ee_dh.min())
     assert out.scalars["ee_manip_mean"] == pytest.approx(w_ee_dh.mean())
 

@@ -35,8 +35,13 @@ class Manipulability(Metric):
       manipulability *jump* when ``|w(t) - w(t-1)| > jump_rel * max(w(t), w(t-1))``.
       The paper's Fig. 6 shows such jumps for Ding and Escobedo and none for Flacco.
 
-    Control-point statistics are over the (step, slot) samples where the slot is used;
-    NaN when a controller reports no control point (the baseline).
+    ``cp_manip_min``/``cp_manip_mean`` are over the (step, slot) samples where a constraint
+    *acts* (``cp_active``): the manipulability available where the avoidance asks for
+    motion, which is what the paper's argument is about (a constraint on a proximal,
+    poorly manipulable point conflicts with the main task).  NaN when no constraint ever
+    acts (the baseline).  Note that every point on links 1-3 of the Panda has w = 0
+    exactly: joints 1-3 intersect at the shoulder, so such a point can only move on a
+    sphere around it (rank-2 translational Jacobian).  The series cover every used slot.
 
     Series: ``ee_manipulability`` (T,), ``cp_manipulability`` (T, K) (NaN where unused),
     ``cp_switch`` (T, K) bool.
@@ -48,9 +53,9 @@ class Manipulability(Metric):
         ScalarSpec("ee_manip_min", "m^3", "higher", "min", "smallest EE manipulability (6x7)"),
         ScalarSpec("ee_manip_mean", "m^3", "higher", "mean", "mean EE manipulability (6x7)"),
         ScalarSpec("cp_manip_min", "m^3", "higher", "min",
-                   "smallest control-point manipulability (3x7)"),
+                   "smallest manipulability (3x7) of an active control point"),
         ScalarSpec("cp_manip_mean", "m^3", "higher", "mean",
-                   "mean control-point manipulability (3x7)"),
+                   "mean manipulability (3x7) of active control points"),
         ScalarSpec("manip_jumps", "events", "lower", "mean",
                    "control-point switches that change w by > jump_rel"),
         ScalarSpec("manip_jump_max", "m^3", "lower", "max",
@@ -75,7 +80,7 @@ class Manipulability(Metric):
         at_switch = dw[sw]
         big = np.fmax(w_cp[1:], w_cp[:-1])[sw[1:]] if T > 1 else np.zeros(0)
         n_jumps = int(np.count_nonzero(at_switch > self.params.jump_rel * big))
-        samples = w_cp[used]
+        samples = w_cp[used & tr.cp_active]
         nan = float("nan")
         return MetricOutput(
             {
