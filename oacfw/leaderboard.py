@@ -587,6 +587,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                     help="comma-separated controllers that must appear (missing if absent)")
     ap.add_argument("--expect-scenarios", default="",
                     help="comma-separated scenarios that must appear")
+    ap.add_argument("--metrics", default="",
+                    help="comma-separated metrics for the printed Markdown table, or 'all' "
+                    "(default: the headline metrics; the files always carry every metric)")
     ap.add_argument("--title", default="oacfw leaderboard")
     args = ap.parse_args(argv)
     try:
@@ -606,7 +609,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     split = lambda s: [x for x in s.split(",") if x]  # noqa: E731
     lb = build(runs, bad, split(args.expect_controllers), split(args.expect_scenarios))
     paths = write_leaderboard(lb, args.out, figures, args.title)
-    print(to_markdown(lb), end="")
+    if args.metrics == "all":
+        shown = lb.metrics
+    else:
+        shown = split(args.metrics)
+        unknown = [m for m in shown if m not in lb.info]
+        if unknown:
+            print(f"oacfw-leaderboard: error: unknown metric(s) {', '.join(unknown)}; known: "
+                  f"{', '.join(lb.metrics)}", file=sys.stderr)
+            return 2
+    print(to_markdown(lb, shown or None), end="")
     print(f"-> {paths['html']}")
     for path, err in bad:
         print(f"oacfw-leaderboard: warning: unreadable {path}: {err}", file=sys.stderr)

@@ -372,3 +372,26 @@ def test_paper_experiment_writes_leaderboard_and_figures(tmp_path):
                  "fig9_jerk_drdo", "fig10_virtual_constraints_srdo"):
         assert {f"{stem}.png", f"{stem}.svg"} <= figs
     assert "data:image/png;base64" in (sweep / "leaderboard.html").read_text()
+
+
+def test_one_row_per_controller_and_plant_when_several(runs_dir, tmp_path):
+    for plant in ("kinematic", "pybullet"):
+        src = RunResult.load(runs_dir / "0_baseline_srdo" / "result.json")
+        info = src.plant.model_copy(update={"name": plant})
+        d = tmp_path / plant
+        d.mkdir()
+        src.model_copy(update={"plant": info}).save(d / "result.json")
+    runs, bad = load_runs([tmp_path])
+    lb = build(runs, bad)
+    assert lb.show_plant and lb.rows == [("baseline", "kinematic"), ("baseline", "pybullet")]
+    md = to_markdown(lb)
+    assert "| baseline (kinematic) | 1 completed |" in md
+    assert "| baseline (pybullet) | 1 completed |" in md
+
+
+def test_command_line_metric_selection(runs_dir, tmp_path, capsys):
+    assert main([str(runs_dir), "-o", str(tmp_path), "--metrics", "jerk_peak,min_clearance"]) == 0
+    head = next(line for line in capsys.readouterr().out.splitlines()
+                if line.startswith("| controller"))
+    assert head == ("| controller | status | jerk_peak [rad/s^3] ↓ | min_clearance [m] ↑ |")
+    assert main([str(runs_dir), "-o", str(tmp_path), "--metrics", "nope"]) == 2
