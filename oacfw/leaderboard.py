@@ -220,6 +220,11 @@ class Leaderboard:
     def headline(self) -> list[str]:
         return [m for m in HEADLINE if m in self.info] or list(self.metrics)
 
+    def ordered_metrics(self) -> list[str]:
+        """The headline metrics in :data:`HEADLINE` order, then the others as declared."""
+        head = self.headline()
+        return head + [m for m in self.metrics if m not in head]
+
     def header(self, scenario: str, key: str) -> str:
         info = self.info[key]
         return f"{scenario} · {key} [{info.unit}] {ARROW[info.direction]}"
@@ -333,14 +338,14 @@ def write_csv(lb: Leaderboard, path: Path) -> None:
         head = ["controller", "plant"]
         for s in lb.scenarios:
             head += [f"{s}/status", f"{s}/runs"]
-            for m in lb.metrics:
+            for m in lb.ordered_metrics():
                 head += [f"{s}/{m}", f"{s}/{m}/ci95", f"{s}/{m}/n"]
         w.writerow(head)
         for row in lb.rows:
             line: list = [row[0], row[1]]
             for s in lb.scenarios:
                 line += [lb.status(row, s), lb.n_runs(row, s)]
-                for m in lb.metrics:
+                for m in lb.ordered_metrics():
                     c = lb.cell(row, s, m)
                     line += ["" if c.value is None else repr(c.value),
                              "" if c.ci95 is None else repr(c.ci95), c.n]
@@ -381,6 +386,8 @@ th[aria-sort=ascending]::after{content:" ▲"}
 th[aria-sort=descending]::after{content:" ▼"}
 td.bad{color:#b00;font-style:italic}
 td.best{font-weight:bold;background:#eaffea}
+.wrap{overflow-x:auto;max-width:100%}
+#lb tbody td:first-child,#lb thead tr:first-child th:first-child{position:sticky;left:0;background:#fff}
 .extra{display:none}
 body.all .extra{display:table-cell}
 .figs img{max-width:100%;border:1px solid #ddd;margin:.5em 0}
@@ -471,10 +478,11 @@ def to_html(lb: Leaderboard, figures: Sequence[Path] = (), title: str = "oacfw l
     """
     e = html.escape
     head = set(lb.headline())
+    metrics = lb.ordered_metrics()
     cols: list[tuple[str, str]] = []  # (scenario, metric | "")
     for s in lb.scenarios:
         cols.append((s, ""))
-        cols += [(s, m) for m in lb.metrics]
+        cols += [(s, m) for m in metrics]
     # header rows
     top = ['<th rowspan="2" class="sortable" data-col="0" data-id="controller" '
            'data-text="1">controller</th>']
@@ -485,7 +493,7 @@ def to_html(lb: Leaderboard, figures: Sequence[Path] = (), title: str = "oacfw l
         n_all = 1 + len(lb.metrics)
         top.append(f'<th colspan="{n_head}" data-head="{n_head}" data-all="{n_all}">'
                    f'{e(s)}</th>')
-        for m in ["", *lb.metrics]:
+        for m in ["", *metrics]:
             if not m:
                 sub.append(f'<th class="sortable" data-col="{ci}" data-id="{e(s)}/status" '
                            f'data-text="1">status</th>')
@@ -535,8 +543,8 @@ def to_html(lb: Leaderboard, figures: Sequence[Path] = (), title: str = "oacfw l
 <h1>{e(title)}</h1>
 <p><label><input type="checkbox" id="all"> show all metrics</label>
  <small>click a column header to sort (best first)</small></p>
-<table id="lb"><thead><tr>{"".join(top)}</tr><tr>{"".join(sub)}</tr></thead>
-<tbody>{"".join(body)}</tbody></table>
+<div class="wrap"><table id="lb"><thead><tr>{"".join(top)}</tr><tr>{"".join(sub)}</tr></thead>
+<tbody>{"".join(body)}</tbody></table></div>
 {notes}
 <div class="figs">{"".join(figs)}</div>
 <script>{_JS}</script>
