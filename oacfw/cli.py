@@ -92,6 +92,9 @@ def _spec_dict(cfg) -> dict:
     }
 
 
+_PER_JOINT = re.compile(r"_q[1-7]$")
+
+
 def _format_result(result, out_dir: str) -> str:
     head = (f"{result.controller.name} on {result.scenario.name} ({result.plant.name}): "
             f"{result.status}")
@@ -105,12 +108,17 @@ def _format_result(result, out_dir: str) -> str:
         lines.append(f"  {result.n_steps} steps, wall {result.wall_time_s:.2f} s, controller "
                      f"step p50 {ct.p50_us:.0f} us / p99 {ct.p99_us:.0f} us, "
                      f"QP fallbacks {result.qp_fallbacks}")
+    detail = [k for k in result.metrics if _PER_JOINT.search(k)]
     for key, val in result.metrics.items():
+        if key in detail:
+            continue
         info = result.metric_info.get(key)
         arrow = {"lower": "↓", "higher": "↑"}.get(info.direction, "") if info else ""
         unit = f" [{info.unit}]" if info else ""
         shown = "n/a" if val is None else f"{val:.6g}"
         lines.append(f"  {key:28s} {shown:>12s}{unit} {arrow}")
+    if detail:
+        lines.append(f"  (+{len(detail)} per-joint values in result.json)")
     lines.append(f"  -> {out_dir}")
     return "\n".join(lines)
 
