@@ -7,8 +7,8 @@ speeds in [m/s].
 * :func:`repulsion` — eq. (6), Flacco's sigmoid magnitude (also Ding's eq. 13 weights).
 * :func:`ding_approach_velocity` — Ding's stepwise approach velocity for eq. (12).
 * :func:`escobedo_approach_velocity` — eqs. (15)-(16).
-* :func:`point_row` — the row ``n^T J_p`` of a point fixed on a link, from the link's 6xn
-  Jacobian, without forming ``J_p``.
+* :func:`point_rows` — the rows ``n^T J_p`` of points fixed on links, from joint 7's 6x7
+  Jacobian alone, without forming any ``J_p``.
 * :func:`soften` — the feasibility guard for rows with a negative right-hand side.
 """
 
@@ -107,31 +107,43 @@ def escobedo_approach_velocity(d: float, v_max: float, alpha: float, d_crit: flo
     return v_max * _logistic(-alpha * (2.0 * (d - d_crit) / (d_notice - d_crit) - 1.0))
 
 
-def point_row(jac6: np.ndarray, origin: np.ndarray, point: np.ndarray,
-              n: tuple[float, float, float]) -> np.ndarray:
-    """``n^T J_p``, shape (7,), for a point fixed on the body of a joint.
+def point_rows(jac7: np.ndarray, origin7: list, links: list, points: list,
+               normals: list) -> np.ndarray:
+    """Rows ``n_k^T J_k``, shape (K, 7), for points ``p_k`` fixed on links ``links[k]``.
 
-    ``J_p = J_v - [r]x J_w`` with ``r = point - origin`` (see
-    :func:`oacfw.robot.skew_cross_jacobian`), so ``n^T J_p = [n ; r x n]^T J6``: one
-    6-vector times the joint's 6x7 LOCAL_WORLD_ALIGNED Jacobian, no 3x7 matrix formed.
+    All Panda joints are revolute, so column i of a point's Jacobian is
+    ``z_i x (p - o_i)`` for the joints up to its link and 0 beyond; from joint 7's 6x7
+    LOCAL_WORLD_ALIGNED Jacobian ``[v_i ; z_i]`` (``v_i = z_i x (o_7 - o_i)``) that is
+    ``v_i + z_i x (p - o_7)``.  Hence ``n^T J_p = [n ; (p - o_7) x n]^T J7`` with the columns
+    beyond the point's link set to 0: one matmul for all points, no per-link Jacobian.
 
     Args:
-        jac6: the joint's Jacobian (6, 7), rows (v, omega).
-        origin: the joint origin (3,) [m]; point: the point (3,) [m], world frame.
-        n: the direction, a unit 3-tuple.
+        jac7: joint 7's Jacobian (6, 7), rows (v, omega).
+        origin7: joint 7's origin [m], 3 floats.
+        links: Pinocchio joint index (1..7) of each point's body.
+        points: world positions [m], K 3-lists; normals: unit directions, K 3-lists.
     """
-    rx, ry, rz = (point - origin).tolist()
-    nx, ny, nz = n
-    w = np.array((nx, ny, nz, ry * nz - rz * ny, rz * nx - rx * nz, rx * ny - ry * nx))
-    return w @ jac6
+    ox, oy, oz = origin7
+    w = []
+    for (px, py, pz), (nx, ny, nz) in zip(points, normals):
+        rx, ry, rz = px - ox, py - oy, pz - oz
+        w.append((nx, ny, nz, ry * nz - rz * ny, rz * nx - rx * nz, rx * ny - ry * nx))
+    rows = np.array(w) @ jac7
+    for k, j in enumerate(links):
+        if j < 7:
+            rows[k, j:] = 0.0
+    return rows
 
 
-def box_min(g: np.ndarray, lb: np.ndarray, ub: np.ndarray) -> float:
+def box_min(g: list, lb: list, ub: list) -> float:
     """``min g . qd`` over the box ``lb <= qd <= ub`` (<= 0 when the box contains 0)."""
-    return float(np.minimum(g * lb, g * ub).sum())
+    total = 0.0
+    for gi, lo, hi in zip(g, lb, ub):
+        total += gi * lo if gi > 0.0 else gi * hi
+    return total
 
 
-def soften(h: float, g: np.ndarray, lb: np.ndarray, ub: np.ndarray, fraction: float) -> float:
+def soften(h: float, g: list, lb: list, ub: list, fraction: float) -> float:
     """Feasibility guard for a row ``g . qd <= h`` with ``h < 0`` (a required retreat).
 
     A retreat faster than what the joints can produce inside the eq. (2) box makes the QP

@@ -12,8 +12,8 @@ import oacfw
 from oacfw.controller import QPContext, QPController, QPControllerParams
 from oacfw.distance import DistanceQuery
 from oacfw.types import Obstacles, RobotState
-from oacfw_plugins.controllers._shapes import (G_MIN2, ding_approach_velocity, repulsion,
-                                               soften)
+from oacfw_plugins.controllers._shapes import (G_MIN2, ding_approach_velocity, point_rows,
+                                               repulsion, soften)
 
 
 class DingParams(QPControllerParams):
@@ -149,47 +149,60 @@ class Ding(QPController):
         robot, cp = self.robot, ctx.control_points
         out = self._dq.compute(obs.position, obs.radius, obs.visible)
         dist = out.distance.tolist()
-        links = out.link.tolist()
-        normals = out.normal.tolist()
-        steps, grho, galpha = self._steps, self._grho, self._galpha
-        grad = None
-        self.weights.fill(0.0)
-        jac: dict = {}
-        for i in range(n):
+        weights = self.weights
+        weights.fill(0.0)
+        self.distance_gradient.fill(0.0)
+        seen = [i for i in range(n) if dist[i] < math.inf]  # visible this step
+        if not seen:
+            return
+        links, pts, nrm = out.link.tolist(), out.point.tolist(), out.normal.tolist()
+        _report(cp, out, seen, n)
+        steps, grho, galpha, use_grad = self._steps, self._grho, self._galpha, self._grad
+        use, xas, ws = [], [], []
+        for i in seen:
             d = dist[i]
-            if not math.isfinite(d):
-                continue
-            j = links[i]
-            point = out.point[i]
-            cp.link[i], cp.obstacle[i], cp.distance[i] = j, i, d
-            cp.position[i] = point
             xa = ding_approach_velocity(d, *steps)
-            w = repulsion(d, 1.0, grho, galpha) if self._grad else 0.0
-            nx, ny, nz = normals[i]
-            if (xa != xa and w == 0.0) or not math.isfinite(nx + ny + nz):
-                continue
-            J = jac.get(j)
-            if J is None:
-                J = jac[j] = (robot.joint_jacobian(j), robot.joint_origin(j))
-            rx, ry, rz = (point - J[1]).tolist()
-            g = np.array((nx, ny, nz, ry * nz - rz * ny, rz * nx - rx * nz,
-                          rx * ny - ry * nx)) @ J[0]  # n^T J_c, eq. (12)
-            # a point that cannot move along n gets no row (see the docstring)
-            if xa == xa and float(g @ g) >= G_MIN2:
-                h = soften(xa, g, ctx.lb, ctx.ub, self._soften)
-                ctx.add_row(g, h)
+            w = repulsion(d, 1.0, grho, galpha) if use_grad else 0.0
+            if (xa == xa or w > 0.0) and math.isfinite(sum(nrm[i])):
+                use.append(i)
+                xas.append(xa)
+                ws.append(w)
+        if not use:
+            return
+        G = point_rows(robot.joint_jacobian(7), robot.joint_origin(7).tolist(),
+                       [links[i] for i in use], [pts[i] for i in use], [nrm[i] for i in use])
+        Gl = G.tolist()
+        lb, ub = ctx.lb.tolist(), ctx.ub.tolist()
+        for k, i in enumerate(use):
+            xa, g = xas[k], Gl[k]
+            # eq. (12); a point that cannot move along n gets no row (see the docstring)
+            if xa == xa and sum(v * v for v in g) >= G_MIN2:
+                h = soften(xa, g, lb, ub, self._soften)
+                ctx.add_row(G[k], h)
+                nx, ny, nz = nrm[i]
                 cp.active[i] = True
                 cp.direction[i] = (-nx, -ny, -nz)
                 cp.magnitude[i] = -h
-            if w > 0.0:
-                self.weights[i] = w
-                grad = w * g if grad is None else grad + w * g
-        if grad is None:
-            self.distance_gradient.fill(0.0)
+            weights[i] = ws[k]
+        if not any(ws):
             return
-        np.negative(grad, out=self.distance_gradient)  # J_c = sum w_i grad d_i = -sum w_i g_i
-        if float(grad @ grad) >= G_MIN2 * float(self.weights.max()) ** 2:
+        grad = np.array(ws) @ G  # sum_i w_i n_i^T J_ci
+        np.negative(grad, out=self.distance_gradient)  # J_c of eq. (13) = sum_i w_i grad_q d_i
+        if float(grad @ grad) >= G_MIN2 * max(ws) ** 2:
             ctx.add_row(grad, 0.0)  # -J_c qd <= 0
+
+
+def _report(cp, out, seen: list, n: int) -> None:
+    """Copy obstacle ``i``'s closest point into control-point slot ``i`` (visible ones)."""
+    if len(seen) == n:
+        np.copyto(cp.link, out.link)
+        np.copyto(cp.position, out.point)
+        np.copyto(cp.distance, out.distance)
+        cp.obstacle[:] = seen
+        return
+    for i in seen:
+        cp.link[i], cp.obstacle[i], cp.distance[i] = out.link[i], i, out.distance[i]
+        cp.position[i] = out.point[i]
 
 
 @oacfw.hookimpl

@@ -12,7 +12,9 @@ import oacfw
 from oacfw.controller import QPContext, QPController, QPControllerParams
 from oacfw.distance import DistanceQuery
 from oacfw.types import Obstacles, RobotState
-from oacfw_plugins.controllers._shapes import G_MIN2, escobedo_approach_velocity, soften
+from oacfw_plugins.controllers._shapes import (G_MIN2, escobedo_approach_velocity, point_rows,
+                                               soften)
+from oacfw_plugins.controllers.ding import _report
 
 
 class EscobedoParams(QPControllerParams):
@@ -189,49 +191,55 @@ class Escobedo(QPController):
         pos, rad, use = self._effective(obs, ctx.state.t)
         out = self._dq.compute(pos, rad, use)
         dist = out.distance.tolist()
-        links = out.link.tolist()
-        normals = out.normal.tolist()
+        seen = [i for i in range(n) if dist[i] < math.inf]  # visible or remembered
+        if not seen:
+            return
         off = self._offset
-        shape = self._shape
-        jac: dict = {}
+        if use is not None:  # remembered obstacles: distances grow with the decay
+            for i in seen:
+                dist[i] += off[i]
+        _report(cp, out, seen, n)
+        if use is not None:
+            for i in seen:
+                cp.distance[i] = dist[i]
         # eq. (17): the EE's distance to the nearest (possibly remembered) obstacle
         ex, ey, ez = robot.ee_position().tolist()
-        cl = pos.tolist()
-        radius = rad.tolist()
+        cl, radius = pos.tolist(), rad.tolist()
         d_low = math.inf
-        for i in range(n):
-            d = dist[i]
-            if not math.isfinite(d):
-                continue
-            d += off[i]
+        for i in seen:
             cx, cy, cz = cl[i]
             de = math.sqrt((ex - cx) ** 2 + (ey - cy) ** 2 + (ez - cz) ** 2) - radius[i] + off[i]
             if de < d_low:
                 d_low = de
-            j = links[i]
-            point = out.point[i]
-            cp.link[i], cp.obstacle[i], cp.distance[i] = j, i, d
-            cp.position[i] = point
-            xa = escobedo_approach_velocity(d, *shape)
-            nx, ny, nz = normals[i]
-            if xa != xa or not math.isfinite(nx + ny + nz):
-                continue
-            J = jac.get(j)
-            if J is None:
-                J = jac[j] = (robot.joint_jacobian(j), robot.joint_origin(j))
-            rx, ry, rz = (point - J[1]).tolist()
-            g = np.array((nx, ny, nz, ry * nz - rz * ny, rz * nx - rx * nz,
-                          rx * ny - ry * nx)) @ J[0]  # n^T J_c, eq. (12)
-            if float(g @ g) < G_MIN2:
-                continue  # the point cannot move along n: no meaningful row (see docstring)
-            h = soften(xa, g, ctx.lb, ctx.ub, self._soften)
-            ctx.add_row(g, h)
-            cp.active[i] = True
-            cp.direction[i] = (-nx, -ny, -nz)
-            cp.magnitude[i] = -h
         if d_low < self._d_max:
             self.ee_scale = s = max(d_low, 0.0) / self._d_max
             ctx.xd *= s  # eq. (17)
+        # eqs. (12), (15)-(16)
+        shape = self._shape
+        nrm = out.normal.tolist()
+        rows, xas = [], []
+        for i in seen:
+            xa = escobedo_approach_velocity(dist[i], *shape)
+            if xa == xa and math.isfinite(sum(nrm[i])):
+                rows.append(i)
+                xas.append(xa)
+        if not rows:
+            return
+        links, pts = out.link.tolist(), out.point.tolist()
+        G = point_rows(robot.joint_jacobian(7), robot.joint_origin(7).tolist(),
+                       [links[i] for i in rows], [pts[i] for i in rows], [nrm[i] for i in rows])
+        Gl = G.tolist()
+        lb, ub = ctx.lb.tolist(), ctx.ub.tolist()
+        for k, i in enumerate(rows):
+            g = Gl[k]
+            if sum(v * v for v in g) < G_MIN2:
+                continue  # the point cannot move along n: no meaningful row (see docstring)
+            h = soften(xas[k], g, lb, ub, self._soften)
+            ctx.add_row(G[k], h)
+            nx, ny, nz = nrm[i]
+            cp.active[i] = True
+            cp.direction[i] = (-nx, -ny, -nz)
+            cp.magnitude[i] = -h
 
 
 @oacfw.hookimpl

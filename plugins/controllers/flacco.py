@@ -193,6 +193,7 @@ class Flacco(QPController):
         dist_out = [math.inf] * (K + 1)
         obs_out = [-1] * (K + 1)
         mag_out = [0.0] * (K + 1)
+        dir_out = [(0.0, 0.0, 0.0)] * K
         dist_out[K], obs_out[K] = d_min, i_min
         rep = (0.0, 0.0, 0.0)
         if v_min > 0.0:
@@ -207,10 +208,12 @@ class Flacco(QPController):
                 mag_out[K] = v_min
         self.repulsive_velocity[:] = rep
         # --- eqs. (8)-(10) at the static points ----------------------------------------
+        # J_p of a point on link j = (J_v7 - [p - o7]x J_w7) with the columns beyond j zeroed
+        # (all joints are revolute), so one 6x7 Jacobian serves every point: s = w^T J7,
+        # w = [d_hat ; (p - o7) x d_hat]; one matmul for all active points.
         pts = P.tolist()
-        lb = ub = None
-        qmax = self._qd_max
-        jac: dict = {}
+        W, meta = [], []
+        o7 = None
         for k in range(K):
             px, py, pz = pts[k]
             best, ib, braw, bx, by, bz = math.inf, -1, 0.0, 0.0, 0.0, 0.0
@@ -230,47 +233,45 @@ class Flacco(QPController):
             mag_out[k] = v
             if not self._body:
                 continue
-            if lb is None:
-                lb, ub = ctx.lb.tolist(), ctx.ub.tolist()
             lim = 1.0 - v / vmax  # 1 - r, eq. (8)
+            j = self._points[k][0]
             if braw < _EPS:  # the obstacle is at the point: every direction approaches it
-                for i in range(7):
-                    b = qmax[i] * lim
-                    if b < ub[i]:
-                        ub[i] = b
-                    if -b > lb[i]:
-                        lb[i] = -b
+                W.append((0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
+                meta.append((j, lim, True))
                 continue
             dx, dy, dz = bx / braw, by / braw, bz / braw  # d_hat, from p to the obstacle
-            cp.direction[k] = (-dx, -dy, -dz)
-            j = self._points[k][0]
-            J6 = jac.get(j)
-            if J6 is None:
-                J6 = jac[j] = (robot.joint_jacobian(j), robot.joint_origin(j).tolist())
-            s = _row(J6[0], J6[1], pts[k], dx, dy, dz)  # eq. (9) up to the factor r > 0
-            for i in range(7):
-                b = qmax[i] * lim
-                si = s[i]
-                if si > _S0:
-                    if b < ub[i]:
-                        ub[i] = b
-                elif si < -_S0 and -b > lb[i]:
-                    lb[i] = -b
-        if lb is not None:
+            dir_out[k] = (-dx, -dy, -dz)
+            if o7 is None:
+                ox, oy, oz = o7 = robot.joint_origin(7).tolist()
+            rx, ry, rz = px - ox, py - oy, pz - oz
+            W.append((dx, dy, dz, ry * dz - rz * dy, rz * dx - rx * dz, rx * dy - ry * dx))
+            meta.append((j, lim, False))
+        if W:
+            S = (np.array(W) @ robot.joint_jacobian(7)).tolist()  # eq. (9) up to r > 0
+            lb, ub, qmax = ctx.lb.tolist(), ctx.ub.tolist(), self._qd_max
+            for (j, lim, both), s in zip(meta, S):
+                for i in range(j):  # joints beyond the point's link do not move it
+                    b = qmax[i] * lim
+                    si = s[i]
+                    if both or si > _S0:
+                        if b < ub[i]:
+                            ub[i] = b
+                    if (both or si < -_S0) and -b > lb[i]:
+                        lb[i] = -b
+                if both:
+                    for i in range(j, 7):
+                        b = qmax[i] * lim
+                        if b < ub[i]:
+                            ub[i] = b
+                        if -b > lb[i]:
+                            lb[i] = -b
             ctx.lb[:] = lb
             ctx.ub[:] = ub
+        cp.direction[:K] = dir_out
         cp.distance[:] = dist_out
         cp.obstacle[:] = obs_out
         cp.magnitude[:] = mag_out
         np.greater(cp.magnitude, 0.0, out=cp.active)
-
-
-def _row(J6: np.ndarray, origin: list, point: list, nx: float, ny: float,
-         nz: float) -> list[float]:
-    """``J_p^T n`` as a list (eq. 9 up to the factor r), from the joint's 6x7 Jacobian."""
-    rx, ry, rz = point[0] - origin[0], point[1] - origin[1], point[2] - origin[2]
-    w = np.array((nx, ny, nz, ry * nz - rz * ny, rz * nx - rx * nz, rx * ny - ry * nx))
-    return (w @ J6).tolist()
 
 
 def _pivot(ax: float, ay: float, az: float, u, min_speed: float):
