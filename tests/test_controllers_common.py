@@ -236,3 +236,22 @@ def test_flacco_in_srdo_cannot_push_the_static_body_away(episodes):
 def test_fallbacks_are_counted_in_the_results(episodes):
     for (name, scenario), r in episodes.items():
         assert r.qp_fallbacks is not None and r.qp_fallbacks <= 20, (name, scenario)
+
+
+def test_point_rows_from_joint7_equal_the_point_jacobians(rng):
+    """The shared row helper: n^T J_p from joint 7's Jacobian with columns masked beyond the
+    point's link equals n^T of the point's own Jacobian (robot.point_jacobian)."""
+    from oacfw_plugins.controllers._shapes import point_rows
+
+    for _ in range(20):
+        q = rng.uniform(ROBOT.q_lower, ROBOT.q_upper)
+        ROBOT.update(q)
+        links = [int(j) for j in rng.integers(1, 8, 4)]
+        pts = [ROBOT.point_on_link(j, rng.normal(0, 0.1, 3)) for j in links]
+        nrm = [v / np.linalg.norm(v) for v in rng.normal(size=(4, 3))]
+        rows = point_rows(ROBOT.joint_jacobian(7), ROBOT.joint_origin(7).tolist(), links,
+                          [p.tolist() for p in pts], [n.tolist() for n in nrm])
+        for k, j in enumerate(links):
+            np.testing.assert_allclose(rows[k], nrm[k] @ ROBOT.point_jacobian(j, pts[k]),
+                                       atol=1e-12)
+            assert np.all(rows[k, j:] == 0.0)
