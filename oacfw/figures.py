@@ -119,7 +119,11 @@ def load_fig_runs(paths: Iterable[str | Path], registry=None) -> list[FigRun]:
     out = []
     for (c, p, s), r in sorted(chosen.items(), key=lambda kv: (
             _order(kv[0][0]), kv[0][1], scenario_key(kv[0][2]))):
-        data = RunData.load(r.path)
+        try:
+            data = RunData.load(r.path)
+        except Exception as exc:  # a corrupt trace must not lose the other runs' figures
+            warnings.warn(f"oacfw-figures: skipping {r.path}: {exc}", stacklevel=2)
+            continue
         series: dict[str, np.ndarray] = {}
         for m in metrics:
             try:

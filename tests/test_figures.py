@@ -123,3 +123,15 @@ def test_command_writes_png_and_svg(tmp_path_factory, tmp_path, capsys):
     for p in pngs:
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
         assert p.with_suffix(".svg").read_text().lstrip().startswith("<?xml")
+
+
+def test_corrupt_trace_is_skipped_with_a_warning(tmp_path_factory, tmp_path):
+    import shutil
+
+    root = fixture_runs(tmp_path_factory)
+    for name in ("0_baseline_srdo", "2_ding_srdo"):
+        shutil.copytree(root / name, tmp_path / name)
+    (tmp_path / "2_ding_srdo" / "trace.npz").write_bytes(b"not a zip")
+    with pytest.warns(UserWarning, match="skipping"):
+        runs = F.load_fig_runs([tmp_path], registry())
+    assert [r.controller for r in runs] == ["baseline"]
