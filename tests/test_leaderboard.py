@@ -242,8 +242,14 @@ class Browser:
         raise TimeoutError(method)
 
     def open(self, url: str) -> None:
-        target = next(t for t in self.send("Target.getTargets")["targetInfos"]
-                      if t["type"] == "page")
+        end = time.monotonic() + 20.0
+        while True:  # the first page may appear a moment after the pipe is up
+            pages = [t for t in self.send("Target.getTargets")["targetInfos"]
+                     if t["type"] == "page"]
+            if pages or time.monotonic() > end:
+                break
+            time.sleep(0.1)
+        target = pages[0]
         self.session = self.send("Target.attachToTarget", targetId=target["targetId"],
                                  flatten=True)["sessionId"]
         for domain in ("Runtime", "Log", "Page"):
