@@ -401,3 +401,12 @@ def test_command_line_metric_selection(runs_dir, tmp_path, capsys):
                 if line.startswith("| controller"))
     assert head == ("| controller | status | jerk_peak [rad/s^3] ↓ | min_clearance [m] ↑ |")
     assert main([str(runs_dir), "-o", str(tmp_path), "--metrics", "nope"]) == 2
+
+
+def test_callback_failure_is_logged_not_raised(tmp_path, caplog):
+    from omegaconf import OmegaConf
+
+    cfg = OmegaConf.create({"hydra": {"sweep": {"dir": str(tmp_path / "nowhere")}}})
+    with caplog.at_level("ERROR", logger="oacfw.callbacks"):
+        LeaderboardCallback().on_multirun_end(config=cfg)
+    assert "oacfw-leaderboard" in caplog.text and not (tmp_path / "nowhere").exists()
