@@ -410,3 +410,17 @@ def test_callback_failure_is_logged_not_raised(tmp_path, caplog):
     with caplog.at_level("ERROR", logger="oacfw.callbacks"):
         LeaderboardCallback().on_multirun_end(config=cfg)
     assert "oacfw-leaderboard" in caplog.text and not (tmp_path / "nowhere").exists()
+
+
+def test_terminated_run_contributes_and_is_flagged(runs_dir, tmp_path):
+    src = RunResult.load(runs_dir / "3_ding_drdo" / "result.json")
+    d = tmp_path / "t"
+    d.mkdir()
+    src.model_copy(update={"status": "terminated", "termination": "self_collision"}).save(
+        d / "result.json")
+    runs, bad = load_runs([tmp_path])
+    lb = build(runs, bad)
+    row = ("ding", "kinematic")
+    assert lb.status(row, "drdo") == "1 terminated (self_collision)"
+    assert lb.cell(row, "drdo", "ee_error_rms").value == src.metrics["ee_error_rms"]
+    assert "1 terminated (self_collision)" in to_markdown(lb)
