@@ -19,9 +19,9 @@ contributing run shows the statuses instead of a value.  Expected but absent
 combinations (e.g. a paper controller that is not installed) appear as ``missing``.
 
 Controller compute time is read from ``RunResult.compute_time`` (it is deliberately not a
-metric: it is not deterministic), as ``compute_p50_us``, ``compute_p99_us`` and
-``compute_over_budget`` (fraction of steps slower than the control period; the budget is
-1 ms at 1 kHz).
+metric: it is not deterministic), as ``compute_p50_us``, ``compute_p99_us``,
+``compute_p99_budget`` (p99 over the control period; the budget is 1 ms at 1 kHz) and
+``compute_over_budget`` (fraction of steps slower than the control period).
 
 Outputs (:func:`write_leaderboard`): ``leaderboard.md``, ``leaderboard.csv`` (the table,
 numbers only, one row per controller), ``metrics.csv`` (unit, direction, aggregation of
@@ -65,6 +65,10 @@ TIMING_INFO = {
     "compute_p99_us": MetricInfo(metric="(runner)", unit="us", direction="lower",
                                  aggregation="mean",
                                  description="99th percentile controller step time"),
+    "compute_p99_budget": MetricInfo(metric="(runner)", unit="1", direction="lower",
+                                     aggregation="mean",
+                                     description="99th percentile step time / control period "
+                                     "(1 = the 1 ms budget at 1 kHz)"),
     "compute_over_budget": MetricInfo(metric="(runner)", unit="1", direction="lower",
                                       aggregation="mean",
                                       description="fraction of steps over the control period"),
@@ -89,6 +93,7 @@ class Run:
         if ct is not None:
             v["compute_p50_us"] = ct.p50_us
             v["compute_p99_us"] = ct.p99_us
+            v["compute_p99_budget"] = ct.p99_us / ct.budget_us if ct.budget_us > 0 else None
             n = max(self.result.n_steps, 1)
             v["compute_over_budget"] = ct.over_budget_steps / n
         return v
@@ -387,7 +392,8 @@ th[aria-sort=descending]::after{content:" ▼"}
 td.bad{color:#b00;font-style:italic}
 td.best{font-weight:bold;background:#eaffea}
 .wrap{overflow-x:auto;max-width:100%}
-#lb tbody td:first-child,#lb thead tr:first-child th:first-child{position:sticky;left:0;background:#fff}
+#lb tbody td:first-child,#lb thead tr:first-child th:first-child{
+  position:sticky;left:0;background:#fff}
 .extra{display:none}
 body.all .extra{display:table-cell}
 .figs img{max-width:100%;border:1px solid #ddd;margin:.5em 0}

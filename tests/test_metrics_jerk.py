@@ -38,10 +38,10 @@ def test_quintic_minimum_jerk_profile_within_tolerance():
     qd = (A / D * (30 * s**2 - 60 * s**3 + 30 * s**4))[:, None]
     _, _, jerk = joint_jerk(qd, DT)
     expected = A / D**3 * (60 - 360 * s + 360 * s**2)
-    # Away from the ends (half a window + 2 gradient stencils, 27 samples) the SG fit of order 3 leaves an
-    # O(d4v/dt4 (window/2)^2) error: measured 7.5e-6, asserted < 1e-4 rad/s^3.  Within half
-    # a window of the ends the polynomial fit of mode "interp" is one-sided: measured 0.022,
-    # asserted < 0.075 rad/s^3 (1 % of the 7.5 rad/s^3 peak).
+    # Away from the ends (half a window + 2 gradient stencils, 27 samples) the SG fit of
+    # order 3 leaves an O(d4v/dt4 (window/2)^2) error: measured 7.5e-6, asserted < 1e-4
+    # rad/s^3.  Within half a window of the ends the polynomial fit of mode "interp" is
+    # one-sided: measured 0.022, asserted < 0.075 rad/s^3 (1 % of the 7.5 rad/s^3 peak).
     assert np.max(np.abs(jerk[27:-27, 0] - expected[27:-27])) < 1e-4
     assert np.max(np.abs(jerk[:, 0] - expected)) < 0.075
     assert np.argmax(np.abs(jerk[:, 0])) in (0, len(t) - 1)
