@@ -132,7 +132,6 @@ class Flacco(QPController):
         self._qd_max = robot.qd_max.tolist()
         self._ee_joint = int(robot.model.frames[robot.ee_frame].parentJoint)
         self._points = _static_points(robot)  # [(joint, local (3,))]
-        self._joints = sorted({j for j, _ in self._points})
 
     def n_control_points(self, n_obstacles: int) -> int:
         return len(self._points) + 1
