@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, event, given, settings
+from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from oacfw.robot import Q_READY, RobotModel
@@ -139,7 +139,7 @@ def _build(scene, flacco_points):
 def test_any_scene_gives_finite_commands_within_eq2(registry, name):
     ctrl = _make(registry, name)
     points = _anchor_points(registry)
-    statuses = []
+    statuses, active = [], []
 
     @settings(max_examples=120, deadline=None, suppress_health_check=list(HealthCheck))
     @given(scene=scenes())
@@ -159,10 +159,16 @@ def test_any_scene_gives_finite_commands_within_eq2(registry, name):
             d = out.diagnostics
             assert isinstance(d.status, SolveStatus)
             statuses.append(d.status)
-            if d.status is not SolveStatus.SOLVED:
-                event(f"{name}: {d.status.name}")
+            m = d.n_rows
+            if d.status is SolveStatus.FALLBACK:  # retreats relaxed to holds, re-solved
+                assert np.all(ctrl.ctx.h[:m] >= 0.0)
+                assert np.all(ctrl.ctx.G[:m] @ out.qd <= ctrl.ctx.h[:m] + 1e-6)
+            elif d.status is not SolveStatus.SOLVED:
                 assert np.all(out.qd == 0.0)  # the documented safe stop
+            else:
+                assert np.all(ctrl.ctx.G[:m] @ out.qd <= ctrl.ctx.h[:m] + 1e-6)
             cp = d.control_points
+            active.append(bool(cp.active.any()))
             for arr in (cp.position, cp.direction, cp.magnitude):
                 assert np.all(np.isfinite(arr))
             norms = np.linalg.norm(cp.direction, axis=1)
@@ -171,13 +177,18 @@ def test_any_scene_gives_finite_commands_within_eq2(registry, name):
 
     check()
     assert statuses.count(SolveStatus.SOLVED) > 0.5 * len(statuses)
+    assert 0.2 * len(active) < sum(active) < len(active)  # the scenes do exercise avoidance
+    print(name, {s.name: statuses.count(s) for s in set(statuses)}, sum(active), len(active))
 
 
+@pytest.mark.parametrize("relax", [True, False])
 @pytest.mark.parametrize("name", ["ding", "escobedo"])
-def test_an_infeasible_step_falls_back_to_a_counted_stop(registry, name):
+def test_an_infeasible_step_falls_back_and_is_counted(registry, name, relax):
     """Two obstacles on opposite sides of the hand, both inside the retreat band: the two
-    retreat rows contradict each other, the QP is infeasible, the step stops safely."""
-    ctrl = _make(registry, name)
+    retreat rows contradict each other and the QP is infeasible.  Default: re-solved with
+    the retreats relaxed to holds (neither obstacle is approached), status FALLBACK;
+    ``relax=False``: the safe stop."""
+    ctrl = _make(registry, name, relax=relax)
     q = Q_READY.copy()
     ROBOT.update(q)
     hand = ROBOT.point_on_link(7, np.array([0.0, 0.0, 0.137]))
@@ -185,10 +196,20 @@ def test_an_infeasible_step_falls_back_to_a_counted_stop(registry, name):
     ref = TaskReference(ROBOT.ee_position().copy(), np.eye(3), np.zeros(3), np.zeros(3))
     state = RobotState(0.0, q, np.zeros(7))
     ctrl.reset(state, obs)
+    ref.linear_velocity[:] = (0.0, 0.3, 0.0)  # the task pulls the hand into one of them
     out = ctrl.step(state, obs, ref)
-    assert out.diagnostics.n_rows >= 2
-    assert out.diagnostics.status is not SolveStatus.SOLVED
-    assert np.all(out.qd == 0.0)
+    d = out.diagnostics
+    assert d.n_rows >= 2
+    if not relax:
+        assert d.status not in (SolveStatus.SOLVED, SolveStatus.FALLBACK)
+        assert np.all(out.qd == 0.0)
+        return
+    assert d.status is SolveStatus.FALLBACK
+    m = d.n_rows
+    np.testing.assert_array_equal(ctrl.ctx.h[:m], 0.0)
+    assert np.all(ctrl.ctx.G[:m] @ out.qd <= 1e-6)  # approaches neither obstacle ...
+    assert np.linalg.norm(out.qd) > 1e-3  # ... but does not freeze
+    assert np.all(d.control_points.magnitude == 0.0)
 
 
 # --- behaviour in the paper's scenarios ---------------------------------------------------------

@@ -12,6 +12,7 @@ import oacfw
 from oacfw.controller import QPContext, QPController, QPControllerParams
 from oacfw.distance import DistanceQuery
 from oacfw.types import Obstacles, RobotState
+from oacfw_plugins.controllers._relax import RelaxRetreats
 from oacfw_plugins.controllers._shapes import (G_MIN2, ding_approach_velocity, point_rows,
                                                repulsion, soften)
 
@@ -42,6 +43,9 @@ class DingParams(QPControllerParams):
                               "of eq. 13 [1]")
     soften: float = Field(0.5, ge=0.0, le=1.0, description="a retreat row never asks more "
                           "than this fraction of the fastest retreat eq. 2 allows [1]")
+    relax: bool = Field(True, description="if a step's QP fails, retry it once with every "
+                        "retreat row relaxed to hold (h = 0), as the authors' code does; off: "
+                        "the base class's safe stop")
 
     @model_validator(mode="after")
     def _ordered(self):
@@ -51,7 +55,7 @@ class DingParams(QPControllerParams):
         return self
 
 
-class Ding(QPController):
+class Ding(RelaxRetreats, QPController):
     r"""Approach-velocity rows at dynamic control points (eq. 12) and a gradient row (eq. 13).
 
     Control law, one QP per step (eq. 1)::
@@ -95,8 +99,11 @@ class Ding(QPController):
     for nothing; SRDO hits this case); it still enters eq. (13), whose row is likewise
     dropped if it is near zero.  (ii) Otherwise the right-hand side is raised to at most
     ``soften`` (0.5) of the fastest retreat the eq. (2) box allows
-    (:func:`~oacfw_plugins.controllers._shapes.soften`).  If the QP still fails (rows that
-    contradict each other), the base class's safe stop is used and counted.
+    (:func:`~oacfw_plugins.controllers._shapes.soften`).  (iii) If the QP still fails (rows
+    that contradict each other, e.g. obstacles on opposite sides of the hand), it is solved
+    once more with every retreat relaxed to a hold (``h = 0``), as the authors' code does
+    (:mod:`~oacfw_plugins.controllers._relax`; status FALLBACK, counted); only if that fails
+    too does the base class's safe stop ``qd = 0`` stand (``relax=False``: at once).
 
     **One point per obstacle.**  Only the current closest point is constrained.  When two
     capsules are almost equally close (e.g. two of the hand's) the closest point alternates
@@ -127,6 +134,7 @@ class Ding(QPController):
         self._grad = bool(p.gradient)
         self._grho, self._galpha = float(p.grad_rho), float(p.grad_alpha)
         self._soften = float(p.soften)
+        self._relax = bool(p.relax)
 
     def max_rows(self, n_obstacles: int) -> int:
         return n_obstacles + (1 if n_obstacles else 0)
@@ -142,6 +150,7 @@ class Ding(QPController):
         self.weights = np.zeros(n)
 
     def avoid(self, ctx: QPContext) -> None:
+        self._row_slot = []
         obs = ctx.obstacles
         n = obs.count
         if n == 0:
@@ -179,6 +188,7 @@ class Ding(QPController):
             if xa == xa and sum(v * v for v in g) >= G_MIN2:
                 h = soften(xa, g, lb, ub, self._soften)
                 ctx.add_row(G[k], h)
+                self._row_slot.append(i)
                 nx, ny, nz = nrm[i]
                 cp.active[i] = True
                 cp.direction[i] = (-nx, -ny, -nz)
@@ -190,6 +200,7 @@ class Ding(QPController):
         np.negative(grad, out=self.distance_gradient)  # J_c of eq. (13) = sum_i w_i grad_q d_i
         if float(grad @ grad) >= G_MIN2 * max(ws) ** 2:
             ctx.add_row(grad, 0.0)  # -J_c qd <= 0
+            self._row_slot.append(-1)
 
 
 def _report(cp, out, seen: list, n: int) -> None:

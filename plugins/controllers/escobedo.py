@@ -12,6 +12,7 @@ import oacfw
 from oacfw.controller import QPContext, QPController, QPControllerParams
 from oacfw.distance import DistanceQuery
 from oacfw.types import Obstacles, RobotState
+from oacfw_plugins.controllers._relax import RelaxRetreats
 from oacfw_plugins.controllers._shapes import (G_MIN2, escobedo_approach_velocity, point_rows,
                                                soften)
 from oacfw_plugins.controllers.ding import _report
@@ -43,6 +44,9 @@ class EscobedoParams(QPControllerParams):
                               "linearly and is forgotten after this time [s]; 0 = at once")
     soften: float = Field(0.5, ge=0.0, le=1.0, description="a retreat row never asks more "
                           "than this fraction of the fastest retreat eq. 2 allows [1]")
+    relax: bool = Field(True, description="if a step's QP fails, retry it once with every "
+                        "retreat row relaxed to hold (h = 0), as the authors' code does; off: "
+                        "the base class's safe stop")
 
     @model_validator(mode="after")
     def _ordered(self):
@@ -54,7 +58,7 @@ class EscobedoParams(QPControllerParams):
         return self
 
 
-class Escobedo(QPController):
+class Escobedo(RelaxRetreats, QPController):
     r"""Mid-joint main task (eq. 14), sigmoid approach rows (eqs. 12, 15-16), EE slow-down (17).
 
     Control law, one QP per step (eq. 1)::
@@ -100,8 +104,9 @@ class Escobedo(QPController):
 
     **Feasibility.**  As Ding: a point that cannot move along ``n_i``
     (``|n_i^T J_ci| < 1e-3`` m per rad/s) gets no row; a retreat row (``xdot_a < 0``) asks at
-    most ``soften`` (0.5) of the fastest retreat the eq. (2) box allows; a remaining QP
-    failure falls back to the base class's counted safe stop.
+    most ``soften`` (0.5) of the fastest retreat the eq. (2) box allows; a QP that still
+    fails is solved once more with the retreats relaxed to holds (``h = 0``, the authors'
+    code; status FALLBACK, counted), and only then does the base class's safe stop stand.
 
     **Diagnostics.**  Slot ``i`` is obstacle ``i``'s closest point (with the decayed
     distance for a remembered obstacle); ``active``, direction ``-n_i`` and magnitude
@@ -121,6 +126,7 @@ class Escobedo(QPController):
         self._decay = float(p.decay_time)
         self._recede = max(float(p.d_notice), float(p.d_max))  # [m] over decay_time
         self._soften = float(p.soften)
+        self._relax = bool(p.relax)
         self._q_mid = 0.5 * (robot.q_lower + robot.q_upper)
 
     def max_rows(self, n_obstacles: int) -> int:
@@ -177,6 +183,7 @@ class Escobedo(QPController):
         return pos, self._mem_r, use
 
     def avoid(self, ctx: QPContext) -> None:
+        self._row_slot = []
         robot = self.robot
         if self._k > 0.0:
             ctx.k = self._k
@@ -236,6 +243,7 @@ class Escobedo(QPController):
                 continue  # the point cannot move along n: no meaningful row (see docstring)
             h = soften(xas[k], g, lb, ub, self._soften)
             ctx.add_row(G[k], h)
+            self._row_slot.append(i)
             nx, ny, nz = nrm[i]
             cp.active[i] = True
             cp.direction[i] = (-nx, -ny, -nz)
