@@ -36,8 +36,9 @@ from oacfw_plugins.scenarios.srdo import SRDO  # noqa: E402
 
 DT = 1e-3
 #: Documented parity tolerance: the baseline's EE path on PyBullet stays within 1 mm of
-#: its path on the kinematic plant (measured: 0.17 mm; the difference is the velocity
-#: motors' steady-state error under gravity, ~1e-3 rad/s, corrected by the task feedback).
+#: its path on the kinematic plant.  Measured: 8e-6 m with the default Dantzig solver,
+#: 1.7e-4 m with PGS (its velocity motors lag by ~1e-3 rad/s under gravity, which the
+#: task feedback corrects).
 PARITY_TOL = 1e-3
 #: A configuration where the hand's mesh hull penetrates panda_link2's by about 2 cm.
 Q_SELF_COLLISION = np.array([0.044, 0.034, 0.851, -2.73, 0.581, 0.538, -0.078])
@@ -68,7 +69,9 @@ def parity_runs(tmp_path_factory):
     """The baseline on DRDO without obstacle, 10 s, on both plants."""
     tmp = tmp_path_factory.mktemp("parity")
     none = {"obstacle_enabled": False}
-    return {p: _run(tmp, p, plant=p, sparams=none) for p in ("kinematic", "pybullet")}
+    runs = {p: _run(tmp, p, plant=p, sparams=none) for p in ("kinematic", "pybullet")}
+    runs["pybullet-pgs"] = _run(tmp, "pgs", sparams=none, pparams={"solver": "pgs"})
+    return runs
 
 
 @pytest.fixture(scope="module")
@@ -84,7 +87,12 @@ def test_plugin_import_is_lazy_and_pybullet_import_is_quiet():
     code = ("import sys, oacfw_plugins.plants.pybullet as m\n"
             "assert 'pybullet' not in sys.modules, 'plugin import loaded pybullet'\n"
             "from oacfw_plugins.plants._pybullet_sim import import_pybullet\n"
-            "import_pybullet(); assert 'pybullet' in sys.modules\n")
+            "import_pybullet(); assert 'pybullet' in sys.modules\n"
+            "from oacfw.robot import RobotModel, Q_READY\n"
+            "from oacfw.types import Obstacles\n"
+            "for solver in ('dantzig', 'pgs'):\n"
+            "    p = m.PyBulletPlant(m.PyBulletParams(solver=solver), RobotModel(), 1e-3)\n"
+            "    p.reset(Q_READY, Obstacles.empty()); p.close()\n")
     proc = subprocess.run([sys.executable, "-W", "ignore", "-c", code], capture_output=True,
                           text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
@@ -195,8 +203,9 @@ def test_command_is_clipped_to_eq2_bounds_at_a_limit(robot):
 
 
 # --- parity with the kinematic plant ---------------------------------------------------
-def test_parity_with_kinematic_plant_on_drdo_circle(parity_runs):
-    (rk, dk), (rp, dp) = parity_runs["kinematic"], parity_runs["pybullet"]
+@pytest.mark.parametrize("which", ["pybullet", "pybullet-pgs"])
+def test_parity_with_kinematic_plant_on_drdo_circle(parity_runs, which):
+    (rk, dk), (rp, dp) = parity_runs["kinematic"], parity_runs[which]
     assert rk.status == rp.status == "completed"
     assert rp.plant.name == "pybullet" and len(dp.trace) == len(dk.trace) == 10000
     diff = np.linalg.norm(dp.trace.ee_pos - dk.trace.ee_pos, axis=1)

@@ -56,6 +56,38 @@ class PyBulletMissing(OacfwError):
     """PyBullet is not installed but a PyBullet feature was asked for."""
 
 
+class _Quiet:
+    """Point file descriptors 1 and 2 at /dev/null (C-level prints of PyBullet)."""
+
+    def __enter__(self):
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except Exception:  # a closed or replaced stream: nothing to flush
+                pass
+        self.saved = []
+        try:
+            null = os.open(os.devnull, os.O_WRONLY)
+            for fd in (1, 2):
+                self.saved.append((fd, os.dup(fd)))
+                os.dup2(null, fd)
+            os.close(null)
+        except OSError:  # no real file descriptors (embedded interpreter): stay loud
+            self.__exit__()
+        return self
+
+    def __exit__(self, *exc):
+        try:
+            ctypes.CDLL(None).fflush(None)
+        except Exception:  # not a POSIX libc: the text may show, nothing else changes
+            pass
+        for fd, copy in self.saved:
+            os.dup2(copy, fd)
+            os.close(copy)
+        self.saved = []
+        return False
+
+
 def import_pybullet():
     """Import and return the ``pybullet`` module, without its build banner.
 
@@ -72,34 +104,13 @@ def import_pybullet():
     if sys.modules.get("pybullet") is not None:  # imported already: no banner to hide
         _pb = sys.modules["pybullet"]
         return _pb
-    for stream in (sys.stdout, sys.stderr):
-        try:
-            stream.flush()
-        except Exception:  # a closed or replaced stream: nothing to flush
-            pass
-    saved = []
     try:
-        null = os.open(os.devnull, os.O_WRONLY)
-        for fd in (1, 2):
-            saved.append((fd, os.dup(fd)))
-            os.dup2(null, fd)
-        os.close(null)
-    except OSError:  # no real file descriptors (embedded interpreter): import loudly
-        saved = []
-    try:
-        import pybullet
+        with _Quiet():
+            import pybullet
     except ImportError as exc:
         raise PyBulletMissing(
             "plant 'pybullet' needs PyBullet, which is not installed: "
             "pip install 'oacfw[pybullet]' (or pip install pybullet)") from exc
-    finally:
-        try:
-            ctypes.CDLL(None).fflush(None)
-        except Exception:  # not a POSIX libc: the banner may show, nothing else changes
-            pass
-        for fd, copy in saved:
-            os.dup2(copy, fd)
-            os.close(copy)
     _pb = pybullet
     return _pb
 
@@ -136,13 +147,16 @@ class PandaSim:
         gravity: apply g = 9.81 m/s^2 along -z.
         dt: physics time step [s] (the control period).
         solver_iterations: PyBullet's ``numSolverIterations``.
+        solver: ``"pgs"``, Bullet's default projected Gauss-Seidel (sequential impulse)
+            with ``solver_iterations``, or ``"dantzig"``, the MLCP solver with Dantzig's
+            pivoting method (falls back to PGS when it fails).
         visuals: load the visual meshes (default: only with the GUI).  Only rendering needs
             them, and skipping them cuts ``loadURDF`` from about 500 ms to 7 ms here.
     """
 
     def __init__(self, gui: bool = False, self_collision: bool = True, exclude: str = "srdf",
                  gravity: bool = True, dt: float = 1e-3, solver_iterations: int = 50,
-                 visuals: bool | None = None):
+                 visuals: bool | None = None, solver: str = "pgs"):
         pb = self.pb = import_pybullet()
         if gui:
             if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY")
@@ -166,6 +180,13 @@ class PandaSim:
             pb.setTimeStep(dt, physicsClientId=c)
             pb.setPhysicsEngineParameter(numSolverIterations=int(solver_iterations),
                                          physicsClientId=c)
+            if solver == "dantzig":
+                with _Quiet():  # PyBullet prints "switched solver" from C
+                    pb.setPhysicsEngineParameter(
+                        constraintSolverType=pb.CONSTRAINT_SOLVER_LCP_DANTZIG,
+                        numNonContactInnerIterations=2, physicsClientId=c)
+            elif solver != "pgs":
+                raise ValueError(f"solver must be 'dantzig' or 'pgs', got {solver!r}")
             pb.setGravity(0.0, 0.0, -9.81 if gravity else 0.0, physicsClientId=c)
             flags = pb.URDF_USE_INERTIA_FROM_FILE
             if self_collision:

@@ -53,8 +53,12 @@ class PyBulletParams(PluginParams):
     velocity_gain: float = Field(
         1.0, gt=0.0, le=1.0, description="PyBullet velocity-motor gain (1 = remove the "
         "whole velocity error in one step, torque permitting)")
+    solver: Literal["dantzig", "pgs"] = Field(
+        "dantzig", description="constraint solver: 'dantzig' (MLCP, exact for the 7 motors: "
+        "velocity error ~1e-5 rad/s, faster here) or 'pgs' (Bullet's default iterative one)")
     solver_iterations: int = Field(50, ge=1, le=1000,
-                                   description="PyBullet numSolverIterations")
+                                   description="PyBullet numSolverIterations (PGS, and the "
+                                   "Dantzig solver's fallback)")
 
 
 class PyBulletPlant(Plant):
@@ -68,6 +72,11 @@ class PyBulletPlant(Plant):
       command as target velocity and the URDF effort limits as maximum torques (87 Nm for
       joints 1-4, 12 Nm for 5-7, the Panda's datasheet torques); fingers held closed.
       There is no position loop in the plant: the controller's task feedback closes it.
+      The motors are solved by Bullet's MLCP solver with Dantzig pivoting (``solver``),
+      which holds the commanded velocities to ~1e-5 rad/s against gravity (open loop,
+      4 s of the DRDO commands: q within 5e-5 rad of the kinematic plant's) and is faster
+      here than the default PGS solver (50 iterations: ~1e-3 rad/s lag, 2e-3 rad drift);
+      ``velocity_gain`` 1 asks for the whole velocity error to go in one step.
       With ``clip_to_bounds`` the command is first clipped to the eq. (2) bounds at the
       measured q, as the kinematic plant does.
     * **Measured** q and qd come back from ``getJointStates`` after each step.
@@ -115,7 +124,7 @@ class PyBulletPlant(Plant):
         self.close()  # a fresh server per episode (~40 ms): no contact cache carried over
         sim = PandaSim(gui=False, self_collision=p.self_collision,
                        exclude=p.self_collision_exclude, gravity=p.gravity, dt=self.dt,
-                       solver_iterations=p.solver_iterations)
+                       solver_iterations=p.solver_iterations, solver=p.solver)
         for r in radii:
             sim.add_obstacle(r)
         self.sim, self._radii = sim, radii
