@@ -135,9 +135,7 @@ def test_motor_torques_are_the_urdf_effort_limits():
         # a step to full speed from rest is torque-limited: the measured velocity lags
         cmd = np.array([2.0, 0.0, 0.0, 0.0, 0.0, 0.0, 2.5])
         state = plant.step(cmd, Obstacles.empty())
-        pb = plant.sim.pb
-        torques = np.array([pb.getJointState(plant.sim.robot, j, physicsClientId=plant.sim.cid)[3]
-                            for j in plant.sim.arm])
+        torques = _torques(plant)
         assert np.all(np.abs(torques) <= plant.sim.max_torque + 1e-6)
         assert abs(torques[0]) == pytest.approx(87.0) and abs(torques[6]) == pytest.approx(12.0)
         assert 0.0 < state.qd[0] < 0.5 * cmd[0]
@@ -145,25 +143,36 @@ def test_motor_torques_are_the_urdf_effort_limits():
         plant.close()
 
 
-def test_gravity_is_held_by_the_velocity_motors():
-    plant = _plant()
+def _torques(plant) -> np.ndarray:
+    pb, sim = plant.sim.pb, plant.sim
+    return np.array([pb.getJointState(sim.robot, j, physicsClientId=sim.cid)[3]
+                     for j in sim.arm])
+
+
+@pytest.mark.parametrize("solver, tol", [("dantzig", 1e-9), ("pgs", 1e-3)])
+def test_gravity_is_held_by_the_velocity_motors(solver, tol):
+    plant = _plant(solver=solver)
     try:
         plant.reset(Q_READY, Obstacles.empty())
         for _ in range(1000):
             state = plant.step(np.zeros(7), Obstacles.empty())
         assert state.t == pytest.approx(1.0)
-        # no position loop in the plant: the velocity motors' residual under gravity
-        # (~5e-4 rad/s) integrates to < 1 mrad in 1 s
-        assert np.abs(state.q - Q_READY).max() < 1e-3
-        assert np.abs(state.q - Q_READY).max() > 0.0  # it is simulated, not copied
+        # no position loop in the plant: Dantzig holds the zero velocity exactly, PGS
+        # leaves ~5e-4 rad/s, i.e. < 1 mrad in 1 s
+        assert np.abs(state.q - Q_READY).max() < tol
+        tau = _torques(plant)
+        # the motors carry the arm: shoulder and elbow torques of several Nm
+        assert abs(tau[1]) > 1.0 and abs(tau[3]) > 1.0
+        assert np.all(np.abs(tau) <= plant.sim.max_torque + 1e-9)
     finally:
         plant.close()
-    free = _plant(gravity=False)
+    free = _plant(gravity=False, solver=solver)
     try:
         free.reset(Q_READY, Obstacles.empty())
         for _ in range(200):
             state = free.step(np.zeros(7), Obstacles.empty())
         assert np.abs(state.q - Q_READY).max() < 1e-6
+        assert np.abs(_torques(free)).max() < 1e-3
     finally:
         free.close()
 
