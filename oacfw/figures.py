@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import re
 import sys
 import warnings
 from collections.abc import Iterable, Sequence
@@ -85,25 +86,28 @@ def scenario_key(name: str) -> tuple[int, str]:
 
 def _order(name: str) -> tuple[int, str]:
     order = list(KNOWN_COLOURS)
-    return (order.index(name), name) if name in order else (len(order), name)
+    base = name.split(" [")[0]
+    return (order.index(base), name) if base in order else (len(order), name)
 
 
 def load_fig_runs(paths: Iterable[str | Path], registry=None) -> list[FigRun]:
     """Load runs, keep the lowest seed per (controller, plant, scenario), compute series."""
-    from oacfw.leaderboard import load_runs
+    from oacfw.leaderboard import load_runs, variant_keys
     from oacfw.registry import default_registry
     from oacfw.trace import RunData
 
     runs, bad = load_runs(paths)
     for p, err in bad:
         log.warning("skipping unreadable %s: %s", p, err)
+    # parameter variants of a plugin are told apart as in the leaderboard
+    ckey, skey = variant_keys(runs, "controller"), variant_keys(runs, "scenario")
     rank = {"completed": 0, "terminated": 0, "failed": 1}
     chosen: dict[tuple[str, str, str], object] = {}
     for r in runs:
         res = r.result
         if res.trace_file is None or not (r.path / res.trace_file).exists():
             continue
-        key = (res.controller.name, res.plant.name, res.scenario.name)
+        key = (ckey[id(r)], res.plant.name, skey[id(r)])
         old = chosen.get(key)
         score = (rank.get(res.status, 2), res.seed, str(r.path))
         if old is None or score < (rank.get(old.result.status, 2), old.result.seed,
@@ -118,7 +122,7 @@ def load_fig_runs(paths: Iterable[str | Path], registry=None) -> list[FigRun]:
             warnings.warn(f"oacfw-figures: metric {name} unavailable: {exc}", stacklevel=2)
     out = []
     for (c, p, s), r in sorted(chosen.items(), key=lambda kv: (
-            _order(kv[0][0]), kv[0][1], scenario_key(kv[0][2]))):
+            _order(kv[0][0]), kv[0][1], scenario_key(kv[0][2].split(" [")[0]), kv[0][2])):
         try:
             data = RunData.load(r.path)
         except Exception as exc:  # a corrupt trace must not lose the other runs' figures
@@ -161,6 +165,7 @@ def _figure(ncols: int, nrows: int = 1, width: float = 4.2, height: float = 3.2,
 
 def _save(fig, out: Path, name: str) -> Path:
     out.mkdir(parents=True, exist_ok=True)
+    name = re.sub(r"[^A-Za-z0-9_.=+-]+", "_", name).strip("_")  # variant keys in names
     png = out / f"{name}.png"
     fig.savefig(png, dpi=110)
     fig.set_layout_engine("none")  # keep the layout just computed: it costs most of a save
@@ -307,7 +312,8 @@ def render(runs: Sequence[FigRun], out_dir: str | Path) -> list[Path]:
     """Draw every figure for the prepared runs; returns the PNG paths (SVGs beside them)."""
     out = Path(out_dir)
     style = _Style(runs)
-    scenarios = sorted({r.scenario for r in runs}, key=scenario_key)
+    scenarios = sorted({r.scenario for r in runs},
+                       key=lambda s: (scenario_key(s.split(" [")[0]), s))
     written: list[Path] = []
     for s in scenarios:
         for name, fig in ((f"fig6_manipulability_{s}", fig6_manipulability(runs, s)),

@@ -4,6 +4,8 @@ Built from any set of run directories (``result.json`` files, found recursively)
 metric values, units, directions and aggregations are read from the results themselves
 (``RunResult.metric_info``), so no plugin needs to be installed to rebuild a table.
 
+Runs of the same plugin with different parameters are different rows (or scenario columns)
+labelled with the differing parameters, e.g. ``flacco [rho=0.3]`` (:func:`variant_keys`).
 Aggregation across runs of the same controller, plant and scenario (different seeds)
 follows each scalar's declared ``aggregation``: ``mean`` shows mean ± the half-width of
 the 95 % confidence interval of the mean from Student's t distribution
@@ -35,6 +37,7 @@ import argparse
 import base64
 import csv
 import html
+import json
 import logging
 import math
 import os
@@ -260,10 +263,51 @@ def load_runs(paths: Iterable[str | Path]) -> tuple[list[Run], list[tuple[Path, 
     return runs, bad
 
 
+def _fmt_param(v) -> str:
+    if isinstance(v, float):
+        return f"{v:g}"
+    if isinstance(v, (list, tuple, dict)):
+        return json.dumps(v, separators=(",", ":"))
+    return str(v)
+
+
+def variant_keys(runs: Sequence[Run], kind: str) -> dict[int, str]:
+    """Display key of each run's ``kind`` plugin: its name, plus the parameters that differ.
+
+    Runs of the same plugin with different parameters (a parameter sweep) must not be
+    averaged together as if they were seeds: the parameters whose values differ among the
+    runs of a plugin are appended, e.g. ``flacco [rho=0.3]``.  An ``invalid`` run carries
+    only the raw parameters it was given; they are all shown.
+
+    Returns:
+        ``id(run)`` -> key.
+    """
+    by_name: dict[str, list[Run]] = {}
+    for r in runs:
+        by_name.setdefault(getattr(r.result, kind).name, []).append(r)
+    out: dict[int, str] = {}
+    for name, rs in by_name.items():
+        valid = [r for r in rs if r.result.status != "invalid"]
+        params = [getattr(r.result, kind).params for r in valid]
+        keys = sorted({k for p in params for k in p
+                       if len({json.dumps(q.get(k), sort_keys=True) for q in params}) > 1})
+        for r in rs:
+            p = getattr(r.result, kind).params
+            shown = keys if r.result.status != "invalid" else sorted(p)
+            var = ", ".join(f"{k}={_fmt_param(p.get(k))}" for k in shown)
+            out[id(r)] = f"{name} [{var}]" if var else name
+    return out
+
+
+def _base(key: str) -> str:
+    return key.split(" [", 1)[0]
+
+
 def _row_order(name: str) -> tuple[int, str]:
     """Baseline first, then the paper's OACs in the paper's order, then by name."""
     paper = (BASELINE, "flacco", "ding", "escobedo")
-    return (paper.index(name), name) if name in paper else (len(paper), name)
+    base = _base(name)
+    return (paper.index(base), name) if base in paper else (len(paper), name)
 
 
 def build(runs: list[Run], unreadable: list[tuple[Path, str]] | None = None,
@@ -278,9 +322,10 @@ def build(runs: list[Run], unreadable: list[tuple[Path, str]] | None = None,
     groups: dict[tuple[str, str, str], Group] = {}
     info: dict[str, MetricInfo] = {}
     order: list[str] = []
+    ckey, skey = variant_keys(runs, "controller"), variant_keys(runs, "scenario")
     for r in runs:
         res = r.result
-        key = (res.controller.name, res.plant.name, res.scenario.name)
+        key = (ckey[id(r)], res.plant.name, skey[id(r)])
         groups.setdefault(key, Group()).runs.append(r)
         for k, mi in res.metric_info.items():
             if k not in info:
@@ -293,15 +338,18 @@ def build(runs: list[Run], unreadable: list[tuple[Path, str]] | None = None,
     plants = sorted({k[1] for k in groups}) or ["kinematic"]
     from oacfw.figures import scenario_key
 
-    scenarios = sorted({k[2] for k in groups} | set(expected_scenarios), key=scenario_key)
-    controllers = {k[0] for k in groups} | set(expected_controllers)
-    rows = sorted({(c, p) for c in controllers for p in plants
-                   if any((c, p) == k[:2] for k in groups) or c in expected_controllers},
+    have_s = {_base(k[2]) for k in groups}
+    scenarios = sorted({k[2] for k in groups} | (set(expected_scenarios) - have_s),
+                       key=lambda s: (scenario_key(_base(s)), s))
+    have_c = {_base(k[0]) for k in groups}
+    absent = set(expected_controllers) - have_c
+    rows = sorted({k[:2] for k in groups} | {(c, p) for c in absent for p in plants},
                   key=lambda cp: (*_row_order(cp[0]), cp[1]))
     for c, p in rows:
         for s in scenarios:
             g = groups.setdefault((c, p, s), Group())
-            g.expected = c in expected_controllers and s in (expected_scenarios or scenarios)
+            g.expected = (_base(c) in expected_controllers
+                          and _base(s) in (expected_scenarios or scenarios))
     return Leaderboard(rows, scenarios, order, info, groups, runs, list(unreadable or []),
                        len(plants) > 1)
 

@@ -135,3 +135,23 @@ def test_corrupt_trace_is_skipped_with_a_warning(tmp_path_factory, tmp_path):
     with pytest.warns(UserWarning, match="skipping"):
         runs = F.load_fig_runs([tmp_path], registry())
     assert [r.controller for r in runs] == ["baseline"]
+
+
+def test_parameter_variants_are_drawn_apart(tmp_path_factory, tmp_path):
+    import shutil
+
+    from oacfw.results import RunResult
+
+    root = fixture_runs(tmp_path_factory)
+    for i, rho in enumerate((0.25, 0.3)):
+        d = tmp_path / f"v{i}"
+        shutil.copytree(root / "3_ding_drdo", d)
+        res = RunResult.load(d / "result.json")
+        info = res.controller.model_copy(update={"params": {**res.controller.params,
+                                                            "grad_rho": rho}})
+        res.model_copy(update={"controller": info}).save(d / "result.json")
+    runs = F.load_fig_runs([tmp_path], registry())
+    assert [r.label for r in runs] == ["ding [grad_rho=0.25]", "ding [grad_rho=0.3]"]
+    fig = F.fig7_ee_path(runs, "drdo", F._Style(runs))
+    colours = [ln.get_color() for ln in fig.get_axes()[0].get_lines()[1:3]]
+    assert colours[0] != colours[1]

@@ -31,12 +31,15 @@ def board(runs_dir):
 
 
 def test_rows_scenarios_and_statuses(board):
+    # the rejected configuration is a row of its own, labelled with its parameters
     assert board.rows == [("baseline", "kinematic"), ("ding", "kinematic"),
-                          ("crashing", "kinematic")]
+                          ("ding [d_r=-1]", "kinematic"), ("crashing", "kinematic")]
     assert board.scenarios == ["srdo", "drdo"]  # the paper's order
     assert not board.show_plant
     assert board.status(("baseline", "kinematic"), "srdo") == "2 completed"
-    assert board.status(("ding", "kinematic"), "srdo") == "1 completed, 1 invalid (ValueError)"
+    assert board.status(("ding", "kinematic"), "srdo") == "1 completed"
+    assert board.status(("ding [d_r=-1]", "kinematic"), "srdo") == "1 invalid (ValueError)"
+    assert board.status(("ding [d_r=-1]", "kinematic"), "drdo") == "—"
     assert board.status(("crashing", "kinematic"), "drdo") == "1 failed (RuntimeError)"
     assert board.status(("crashing", "kinematic"), "srdo") == "—"
     assert len(board.runs) == 7
@@ -49,9 +52,8 @@ def test_failed_run_is_shown_not_dropped(board):
     row = next(line for line in md.splitlines() if line.startswith("| crashing")
                and "failed" in line)
     assert row.count("1 failed (RuntimeError)") >= 2  # status column and value cells
-    # an invalid run next to a completed one: the completed one counts, n = 1
-    c = board.cell(("ding", "kinematic"), "srdo", "ee_error_rms")
-    assert c.n == 1 and c.value is not None
+    c = board.cell(("ding [d_r=-1]", "kinematic"), "srdo", "ee_error_rms")
+    assert c.value is None and c.text == "1 invalid (ValueError)"
 
 
 def test_columns_carry_units_and_directions(board):
@@ -103,10 +105,10 @@ def test_csv_files_load_in_pandas(board, tmp_path):
     pd = pytest.importorskip("pandas")
     paths = write_leaderboard(board, tmp_path)
     df = pd.read_csv(paths["csv"])
-    assert list(df["controller"]) == ["baseline", "ding", "crashing"]
+    assert list(df["controller"]) == ["baseline", "ding", "ding [d_r=-1]", "crashing"]
     assert df.loc[0, "srdo/runs"] == 2 and df.loc[0, "srdo/ee_error_rms/n"] == 2
     assert df.loc[0, "srdo/ee_error_rms/ci95"] == pytest.approx(0.0)
-    assert pd.isna(df.loc[2, "drdo/ee_error_rms"]) and df.loc[2, "drdo/status"].startswith(
+    assert pd.isna(df.loc[3, "drdo/ee_error_rms"]) and df.loc[3, "drdo/status"].startswith(
         "1 failed")
     meta = pd.read_csv(paths["metrics_csv"]).set_index("metric")
     assert meta.loc["min_clearance", "direction"] == "higher"
@@ -309,20 +311,21 @@ def test_html_sorts_in_headless_chromium(runs_dir, tmp_path):
     try:
         b.open(html_path.as_uri())
         assert b.eval("document.body.getAttribute('data-ready')") == "1"
-        assert b.eval(ROWS) == ["baseline", "ding", "crashing"]
+        assert b.eval(ROWS) == ["baseline", "ding", "ding [d_r=-1]", "crashing"]
         before = b.eval("document.querySelectorAll('#lb tbody tr').length")
         # ee_error_rms (lower is better): a first click sorts ascending, best first;
-        # crashing has no value on drdo and goes last
+        # rows without a drdo value go last
         key = "ee_error_rms"
         vals = {r.result.controller.name: r.result.metrics.get(key) for r in runs
                 if r.result.scenario.name == "drdo" and r.result.status == "completed"}
         best_first = sorted(vals, key=vals.get)
         assert len(set(vals.values())) == 2  # distinct, so one of the two orders reorders
         b.eval(f"document.querySelector('th[data-id=\"drdo/{key}\"]').click()")
-        assert b.eval(ROWS) == [*best_first, "crashing"]
+        empty = ["crashing", "ding [d_r=-1]"]  # no drdo value: last, by name
+        assert b.eval(ROWS) == [*best_first, *empty]
         assert b.eval("document.body.getAttribute('data-sorted')") == f"drdo/{key}:asc"
         b.eval(f"document.querySelector('th[data-id=\"drdo/{key}\"]').click()")
-        assert b.eval(ROWS) == [*best_first[::-1], "crashing"]  # toggled; empty still last
+        assert b.eval(ROWS) == [*best_first[::-1], *empty]  # toggled; empty still last
         # min_clearance is higher-better: a first click puts the largest first
         b.eval("document.querySelector('th[data-id=\"srdo/min_clearance\"]').click()")
         mc = {r.result.controller.name: r.result.metrics["min_clearance"] for r in runs
@@ -331,7 +334,7 @@ def test_html_sorts_in_headless_chromium(runs_dir, tmp_path):
         assert b.eval("document.querySelectorAll('#lb tbody tr').length") == before
         # the URL parameter sorts on load, through the same click handler
         b.navigate(html_path.as_uri() + f"?sort=drdo/{key}&dir=desc")
-        assert b.eval(ROWS) == [*best_first[::-1], "crashing"]
+        assert b.eval(ROWS) == [*best_first[::-1], *empty]
         # "show all metrics" reveals the extra columns
         hidden = "Array.from(document.querySelectorAll('th.extra')).filter(" \
                  "t => getComputedStyle(t).display === 'none').length"
@@ -424,3 +427,18 @@ def test_terminated_run_contributes_and_is_flagged(runs_dir, tmp_path):
     assert lb.status(row, "drdo") == "1 terminated (self_collision)"
     assert lb.cell(row, "drdo", "ee_error_rms").value == src.metrics["ee_error_rms"]
     assert "1 terminated (self_collision)" in to_markdown(lb)
+
+
+def test_parameter_variants_are_separate_rows(runs_dir, tmp_path):
+    src = RunResult.load(runs_dir / "0_baseline_srdo" / "result.json")
+    for i, lam in enumerate((0.0, 0.1, 0.1)):
+        info = src.controller.model_copy(
+            update={"params": {**src.controller.params, "lambda0": lam}})
+        d = tmp_path / f"r{i}"
+        d.mkdir()
+        src.model_copy(update={"controller": info, "seed": i}).save(d / "result.json")
+    lb = build(*load_runs([tmp_path]), expected_controllers=["baseline"])
+    assert sorted(lb.rows) == [("baseline [lambda0=0.1]", "kinematic"),
+                               ("baseline [lambda0=0]", "kinematic")]  # not "missing" either
+    assert lb.cell(("baseline [lambda0=0.1]", "kinematic"), "srdo", "ee_error_rms").n == 2
+    assert lb.cell(("baseline [lambda0=0]", "kinematic"), "srdo", "ee_error_rms").n == 1
