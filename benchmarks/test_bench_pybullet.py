@@ -88,15 +88,17 @@ def test_pybullet_drdo_episode_10s(benchmark, controller):
                                 iterations=1)
     assert result.status in ("completed", "terminated"), result.error
     kin = dict(spec, plant={"name": "kinematic"})
-    t0 = time.perf_counter()
-    run(kin, registry=reg)
-    kinematic_s = time.perf_counter() - t0
-    mean = benchmark.stats.stats.mean
+    kinematic_s = np.inf
+    for _ in range(2):  # the same episode on the kinematic plant, for the plant's share
+        t0 = time.perf_counter()
+        run(kin, registry=reg)
+        kinematic_s = min(kinematic_s, time.perf_counter() - t0)
+    mean = benchmark.stats.stats.min  # the least disturbed round (shared 2-core machine)
     simulated = result.n_steps * 1e-3
     benchmark.extra_info.update(
         status=result.status, termination=result.termination, simulated_s=simulated,
         real_time_factor=simulated / mean, kinematic_episode_s=kinematic_s,
         pybullet_extra_s=mean - kinematic_s,
         controller_p50_us=result.compute_time.p50_us if result.compute_time else None)
-    print(f"\n{controller}: {result.status} after {simulated:.2f} s simulated, episode "
+    print(f"\n{controller}: {result.status} after {simulated:.2f} s simulated, best episode "
           f"{mean:.2f} s ({simulated / mean:.1f}x real time; kinematic plant {kinematic_s:.2f} s)")
