@@ -30,7 +30,7 @@ from oacfw.runner import run  # noqa: E402
 from oacfw.trace import RunData  # noqa: E402
 from oacfw.types import Obstacles  # noqa: E402
 from oacfw_plugins.plants import pybullet_tools  # noqa: E402
-from oacfw_plugins.plants._pybullet_sim import PandaSim  # noqa: E402
+from oacfw_plugins.plants._pybullet_sim import PandaSim, srdf_disabled_pairs  # noqa: E402
 from oacfw_plugins.plants.pybullet import PyBulletParams, PyBulletPlant  # noqa: E402
 from oacfw_plugins.scenarios.srdo import SRDO  # noqa: E402
 
@@ -370,6 +370,36 @@ def test_self_collision_is_detected_and_ends_the_episode(exclude, robot):
     # the capsule model (which encloses the meshes) agrees that these links overlap
     assert _capsule_distance(robot, Q_SELF_COLLISION, "panda_hand", "panda_link2") < 0.0
     assert _capsule_distance(robot, Q_READY, "panda_hand", "panda_link2") > 0.05
+
+
+def test_srdf_exclusions_lose_no_contact_and_are_needed(robot):
+    """The 22 'Never' pairs of the SRDF never touch inside the joint limits (so excluding
+    them, the default, loses nothing), while without the Adjacent/Default exclusions the
+    arm would be 'in self-collision' at its ready posture."""
+    srdf, adjacent = PandaSim(exclude="srdf"), PandaSim(exclude="adjacent")
+    raw = PandaSim(exclude="adjacent")
+    try:
+        for a, b in srdf_disabled_pairs("adjacent"):  # undo the filtering on `raw`
+            raw.pb.setCollisionFilterPair(raw.robot, raw.robot, raw.link_index[a],
+                                          raw.link_index[b], 1, physicsClientId=raw.cid)
+        raw.set_configuration(Q_READY)
+        fake = {(c.link_a, c.other) for c in raw.detect()}
+        assert ("panda_hand", "panda_link7") in fake or ("panda_rightfinger",
+                                                          "panda_leftfinger") in fake
+        rng = np.random.default_rng(7)
+        hits = 0
+        for _ in range(300):
+            q = rng.uniform(robot.q_lower, robot.q_upper)
+            found = []
+            for sim in (srdf, adjacent):
+                sim.set_configuration(q)
+                found.append({(c.link_a, c.other) for c in sim.detect()})
+            assert found[0] == found[1], q
+            hits += bool(found[0])
+        assert hits > 5  # random configurations do collide, and both filters see it
+    finally:
+        for sim in (srdf, adjacent, raw):
+            sim.close()
 
 
 def test_self_collision_without_termination_and_disabled():

@@ -20,8 +20,10 @@ Geometry:
   (reasons Adjacent, Default and Never), ``"adjacent"`` only the 13 Adjacent/Default pairs
   (links that touch by construction, e.g. panda_link7-panda_hand through the massless
   panda_link8, or the two closed fingers).  On 2000 random configurations inside the joint
-  limits both give exactly the same contacts (the Never pairs never touched), and
-  ``"srdf"`` is about 10 % cheaper per step.
+  limits both give exactly the same contacts (the Never pairs never touched; the tests
+  repeat this on 300), and ``"srdf"`` is cheaper: ``stepSimulation`` of the moving arm
+  costs 44 us here with it, 55 us with ``"adjacent"``, 43 us without self-collision
+  (Dantzig solver; 72/82/71 us with PGS).
 * Obstacles are mass-0 spheres (Bullet's static bodies: they collide with the robot but
   no contact moves them), teleported each step with ``resetBasePositionAndOrientation``.
 """
