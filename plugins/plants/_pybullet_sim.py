@@ -164,8 +164,9 @@ class PandaSim:
             if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY")
                                                          or os.environ.get("WAYLAND_DISPLAY")):
                 raise OacfwError(
-                    "the PyBullet GUI needs a display (DISPLAY is not set); run headless "
-                    "(plant.gui=false) and look at the run with oacfw-animate RUN_DIR -o run.gif")
+                    "the PyBullet GUI needs a display (DISPLAY is not set); headless, run "
+                    "with plant.gui=false and look at the run with "
+                    "oacfw-animate RUN_DIR -o run.gif (or check it with oacfw-replay --direct)")
             self.cid = pb.connect(pb.GUI)
         else:
             self.cid = pb.connect(pb.DIRECT)
