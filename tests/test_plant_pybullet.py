@@ -22,7 +22,7 @@ if importlib.util.find_spec("pybullet") is None:  # not importorskip: that print
     pytest.skip("pybullet is not installed (pip install 'oacfw[pybullet]')",
                 allow_module_level=True)
 
-from oacfw.errors import OacfwError, ParameterError  # noqa: E402
+from oacfw.errors import OacfwError, ParameterError, RunError  # noqa: E402
 from oacfw.params import validate_params  # noqa: E402
 from oacfw.registry import Registry  # noqa: E402
 from oacfw.robot import Q_READY, RobotModel  # noqa: E402
@@ -205,8 +205,9 @@ def test_command_is_clipped_to_eq2_bounds_at_a_limit(robot):
         for _ in range(100):
             state = plant.step(np.array([0, 0, 0, 2.0, 0, 0, 0]), Obstacles.empty())
         assert state.q[3] <= robot.q_upper[3] + 1e-4
-        with pytest.raises(Exception, match="non-finite"):
-            plant.step(np.full(7, np.nan), Obstacles.empty())
+        for bad in (np.full(7, np.nan), np.array([np.inf, -np.inf, 0, 0, 0, 0, 0])):
+            with pytest.raises(RunError, match="non-finite"):
+                plant.step(bad, Obstacles.empty())
     finally:
         plant.close()
 

@@ -196,7 +196,7 @@ class PyBulletPlant(Plant):
         if self.sim is None:
             raise RunError("PyBulletPlant.step before reset")
         cmd = qd_command.tolist()
-        if not math.isfinite(math.fsum(cmd)):  # NaN or inf anywhere
+        if not math.isfinite(sum(cmd)):  # NaN or inf anywhere (inf - inf is NaN too)
             raise RunError(f"non-finite joint velocity command {cmd}")
         p = self.params
         if p.clip_to_bounds:
