@@ -4,8 +4,6 @@ keep a larger clearance than the baseline in the paper's scenarios."""
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -91,7 +89,7 @@ def test_escobedo_default_mid_joint_term_still_tracks(registry):
     np.testing.assert_allclose(ROBOT.ee_jacobian(3) @ qd, ref.linear_velocity, atol=2e-3)
 
 
-# --- any input: finite, inside eq. 2, failures counted ---------------------------------------------
+# --- any input: finite, inside eq. 2, failures counted ----------------------------------------
 def _anchor_points(registry):
     """Points an obstacle can coincide with: joint origins, EE, Flacco's static points."""
     flacco = _make(registry, "flacco")

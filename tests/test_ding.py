@@ -108,7 +108,8 @@ def test_eq13_gradient_matches_finite_differences(robot, rng):
         centres = []
         for j in rng.choice(np.arange(3, 8), 3, replace=False):
             v = rng.normal(size=3)
-            centres.append(fd_robot.joint_origin(int(j)) + rng.uniform(0.15, 0.3) * v / np.linalg.norm(v))
+            centres.append(fd_robot.joint_origin(int(j))
+                           + rng.uniform(0.15, 0.3) * v / np.linalg.norm(v))
         obs = _obstacles(centres, radius=rng.uniform(0.0, 0.05, 3))
         ref = _reference(fd_robot, q)
         _step(ctrl, q, obs, ref)
@@ -173,7 +174,8 @@ def test_ee_approach_velocity_never_exceeds_xdot_a(robot, gradient):
     if gradient:  # eq. 13 with one obstacle: its distance may not decrease within grad_rho
         assert np.all(approach[d < 0.4] <= 1e-6)
     else:  # the row is binding (the task pulls the EE on): it approaches at xdot_a
-        assert np.any(np.isclose(approach[inside], bound[inside], atol=1e-4) & (bound[inside] > 0.05))
+        binding = np.isclose(approach[inside], bound[inside], atol=1e-4)
+        assert np.any(binding & (bound[inside] > 0.05))
     # the row holds the *current* closest point only; as the hand turns, the closest point
     # moves between capsules and the distance can creep into the retreat band (the
     # control-point discontinuity of section V-A), but it is pushed back from there

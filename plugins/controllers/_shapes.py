@@ -85,9 +85,12 @@ def escobedo_approach_velocity(d: float, v_max: float, alpha: float, d_crit: flo
 
     ::
 
-        d < d_notice and d <  d_repulse :  V_a - V_max,  V_a = V_max / (1 + e^{-alpha (2 d/d_crit - 1)})
-        d < d_notice and d >= d_repulse :  V_b,          V_b = V_max / (1 + e^{-alpha (2 (d - d_crit)/(d_notice - d_crit) - 1)})
+        d < d_notice and d <  d_repulse :  V_a - V_max
+        d < d_notice and d >= d_repulse :  V_b
         otherwise                       :  drop the restriction
+
+        V_a = V_max / (1 + e^{-alpha (2 d / d_crit - 1)})
+        V_b = V_max / (1 + e^{-alpha (2 (d - d_crit) / (d_notice - d_crit) - 1)})
 
     Interpretation (sign of the exponent): the paper prints ``e^{+alpha(...)}``.  With a
     positive steepness ``alpha`` that makes ``V_a - V_max`` fall from ~0 at contact to

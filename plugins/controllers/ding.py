@@ -76,9 +76,9 @@ class Ding(RelaxRetreats, QPController):
     so ``n_i^T J_ci qd`` is the point's approach velocity and a negative ``xdot_a`` demands
     a retreat — the sign of the authors' code.
 
-    **Eq. (12)'s stepwise xdot_a** (:func:`~oacfw_plugins.controllers._shapes.
-    ding_approach_velocity`): ``xdot_r = -0.2 m/s`` below ``d_r = 0.17 m``, rising linearly
-    to 0 at ``d_0l = 0.22``, 0 up to ``d_0u = 0.25``, rising linearly to ``xdot_a = 0.2 m/s``
+    **Eq. (12)'s stepwise xdot_a**
+    (:func:`~oacfw_plugins.controllers._shapes.ding_approach_velocity`): ``xdot_r = -0.2
+    m/s`` below ``d_r = 0.17 m``, rising linearly to 0 at ``d_0l = 0.22``, 0 up to ``d_0u = 0.25``, rising linearly to ``xdot_a = 0.2 m/s``
     at ``d_a = 0.30``; no row at or beyond ``d_a`` (a jump from 0.2 m/s to unrestricted,
     as published).
 

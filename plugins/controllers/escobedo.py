@@ -73,12 +73,13 @@ class Escobedo(RelaxRetreats, QPController):
     a gain of 2 1/s, our defaults.  With ``k`` this small the term barely perturbs the
     task (``k << sigma(J J^T)``) but steers the null space towards the middle of the range.
 
-    **Eqs. (12), (15)-(16).**  Dynamic control points exactly as :class:`~oacfw_plugins.
-    controllers.ding.Ding`'s (closest capsule point ``c_i`` per obstacle, base excluded,
-    ``J_ci`` of ``c_i`` fixed on its link, ``n_i`` from ``c_i`` towards the obstacle, signed
+    **Eqs. (12), (15)-(16).**  Dynamic control points exactly as
+    :class:`~oacfw_plugins.controllers.ding.Ding`'s (closest capsule point ``c_i`` per
+    obstacle, base excluded, ``J_ci`` of ``c_i`` fixed on its link, ``n_i`` from ``c_i`` towards the obstacle, signed
     surface distance ``d_i``; one point per obstacle, with the same step-to-step alternation
-    between nearly equidistant capsules).  ``xdot_a`` from :func:`~oacfw_plugins.controllers._shapes.
-    escobedo_approach_velocity` — with the exponent's sign of the authors' code (see there):
+    between nearly equidistant capsules).  ``xdot_a`` from
+    :func:`~oacfw_plugins.controllers._shapes.escobedo_approach_velocity` — with the
+    exponent's sign of the authors' code (see there):
     about ``-V_max`` at contact, 0 at ``d_crit`` (sign change), about ``+V_max`` near
     ``d_notice``; rows are dropped at ``d >= d_notice``.  ``d_repulse`` is not given by the
     paper: default ``d_crit`` (0.12 m; the authors' code has only the two thresholds).
@@ -110,7 +111,8 @@ class Escobedo(RelaxRetreats, QPController):
 
     **Diagnostics.**  Slot ``i`` is obstacle ``i``'s closest point (with the decayed
     distance for a remembered obstacle); ``active``, direction ``-n_i`` and magnitude
-    ``-h`` [m/s] (``-xdot_a`` after the feasibility guard) when its row is in the QP.  :attr:`ee_scale` is eq. (17)'s factor.
+    ``-h`` [m/s] (``-xdot_a`` after the feasibility guard) when its row is in the QP.
+    :attr:`ee_scale` is eq. (17)'s factor.
     """
 
     name = "escobedo"
