@@ -78,9 +78,9 @@ class Ding(RelaxRetreats, QPController):
 
     **Eq. (12)'s stepwise xdot_a**
     (:func:`~oacfw_plugins.controllers._shapes.ding_approach_velocity`): ``xdot_r = -0.2
-    m/s`` below ``d_r = 0.17 m``, rising linearly to 0 at ``d_0l = 0.22``, 0 up to ``d_0u = 0.25``, rising linearly to ``xdot_a = 0.2 m/s``
-    at ``d_a = 0.30``; no row at or beyond ``d_a`` (a jump from 0.2 m/s to unrestricted,
-    as published).
+    m/s`` below ``d_r = 0.17 m``, rising linearly to 0 at ``d_0l = 0.22``, 0 up to
+    ``d_0u = 0.25``, rising linearly to ``xdot_a = 0.2 m/s`` at ``d_a = 0.30``; no row at or
+    beyond ``d_a`` (a jump from 0.2 m/s to unrestricted, as published).
 
     **Eq. (13).**  ``grad_q d_i = -n_i^T J_ci`` analytically (the distance's derivative
     w.r.t. the robot point is ``-n_i``; envelope theorem for the closest point — the

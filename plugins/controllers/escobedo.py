@@ -75,9 +75,9 @@ class Escobedo(RelaxRetreats, QPController):
 
     **Eqs. (12), (15)-(16).**  Dynamic control points exactly as
     :class:`~oacfw_plugins.controllers.ding.Ding`'s (closest capsule point ``c_i`` per
-    obstacle, base excluded, ``J_ci`` of ``c_i`` fixed on its link, ``n_i`` from ``c_i`` towards the obstacle, signed
-    surface distance ``d_i``; one point per obstacle, with the same step-to-step alternation
-    between nearly equidistant capsules).  ``xdot_a`` from
+    obstacle, base excluded, ``J_ci`` of ``c_i`` fixed on its link, ``n_i`` from ``c_i``
+    towards the obstacle, signed surface distance ``d_i``; one point per obstacle, with the
+    same step-to-step alternation between nearly equidistant capsules).  ``xdot_a`` from
     :func:`~oacfw_plugins.controllers._shapes.escobedo_approach_velocity` — with the
     exponent's sign of the authors' code (see there):
     about ``-V_max`` at contact, 0 at ``d_crit`` (sign change), about ``+V_max`` near
