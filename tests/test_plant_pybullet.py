@@ -525,3 +525,21 @@ def test_gui_run_paces_to_real_time_and_computes_the_same_trace(tmp_path):
     t0 = time.perf_counter()
     assert pybullet_tools.replay_main([str(dg.run_dir), "--speed", "2"]) == 0
     assert time.perf_counter() - t0 >= 0.25
+
+
+@pytest.mark.skipif(shutil.which("ffmpeg") is None, reason="MP4 needs ffmpeg on the PATH")
+def test_animation_writes_mp4_with_ffmpeg(contact_run, tmp_path):
+    _, data = contact_run
+    frames, rate = pybullet_tools.render_frames(str(data.run_dir), fps=2, width=81,
+                                                height=61, floor=False)
+    out = pybullet_tools.write_animation(frames, rate, tmp_path / "run.mp4")
+    head = out.read_bytes()[:12]
+    assert head[4:8] == b"ftyp"  # an MP4 container
+    if shutil.which("ffprobe"):
+        probe = subprocess.run(["ffprobe", "-v", "error", "-count_frames", "-show_entries",
+                                "stream=nb_read_frames,width,height", "-of", "csv=p=0",
+                                str(out)], capture_output=True, text=True, check=True)
+        width, height, n = (int(v) for v in probe.stdout.strip().split(","))
+        assert (width, height, n) == (82, 62, len(frames))  # padded to even sizes
+    with pytest.raises(OacfwError, match="unknown animation format"):
+        pybullet_tools.write_animation(frames, rate, tmp_path / "run.avi")
