@@ -81,7 +81,9 @@ class PyBulletPlant(Plant):
       measured q, as the kinematic plant does.
     * **Measured** q and qd come back from ``getJointStates`` after each step.
     * Obstacles are mass-0 (static) spheres teleported each step to the state passed to
-      :meth:`step`; they collide with the robot and are never pushed.  A sphere of radius
+      :meth:`step`; they collide with the robot and are never pushed.  Being teleported,
+      they act on the arm through penetration recovery (the solver sees their overlap,
+      not their velocity), which pushes the arm out within a few steps.  A sphere of radius
       0 is degenerate, so an obstacle collides with radius
       ``max(radius, min_obstacle_radius)`` (default 1 cm).  Relation to the trace's
       ``clearance`` (capsule model, with the scenario's own radius ``r``): the capsules
