@@ -9,7 +9,6 @@ the fallback and the diagnostics once; a subclass only writes its avoidance term
 
 from __future__ import annotations
 
-import math
 from abc import ABC, abstractmethod
 from typing import ClassVar
 
@@ -188,14 +187,11 @@ class QPController(Controller):
         sol = self.qp.solve(H, c, lb, ub, m)
         d = self.diagnostics
         d.n_rows, d.iterations, d.status = m, sol.iterations, sol.status
-        x = sol.x
-        if sol.status is SolveStatus.SOLVED and math.isfinite(x.sum()):
-            qd = np.minimum(np.maximum(x, lb), ub)
+        if sol.status is SolveStatus.SOLVED:
+            qd = np.minimum(np.maximum(sol.x, lb), ub)
             d.bounds_active = sol.active_bounds()
             d.n_rows_active = sol.active_rows(m)
         else:
-            if sol.status is SolveStatus.SOLVED:
-                d.status = SolveStatus.NUMERICS
             qd = np.zeros(7)  # fallback: safe stop, inside eq. (2) whatever q is
             d.bounds_active = np.zeros(7, bool)
             d.n_rows_active = 0
