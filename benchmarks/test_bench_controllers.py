@@ -5,9 +5,11 @@ a 7-variable QP with as many rows as the controller uses).
 Target (issue 3, this 2-core machine), one obstacle: median <= 75 us, p99 <= 200 us.
 Run: ``python -m pytest benchmarks/test_bench_controllers.py --benchmark-enable -q``.
 
-The step is measured in the configuration of DRDO at t = 3 s with the robot at its start
-configuration: the obstacle is 7 cm from the hand, so every controller's avoidance is active
-(rows / tightened bounds); with 5 obstacles the extra four sit on a 10 cm ring around it.
+The step is measured in DRDO at t = 1.4 s with the robot at its start configuration: the
+obstacle is 11 cm from the hand, so every controller's avoidance is active (Ding's and
+Escobedo's rows, Flacco's tightened bounds); with 5 obstacles the extra four sit on a 10 cm
+ring around it (3-11 cm from the robot).  Every benchmarked step solves its QP at the first
+attempt (asserted), so no fallback path is timed.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from oacfw.robot import RobotModel
 from oacfw.types import Obstacles
 
 OACS = ("flacco", "ding", "escobedo")
+T = 1.4  # [s] DRDO time of the benchmarked inputs
 
 
 def _five(obs: Obstacles) -> Obstacles:
@@ -32,13 +35,14 @@ def _five(obs: Obstacles) -> Obstacles:
 
 
 def _prepared(registry, name, n_obstacles):
-    ctrl, state, obs, ref = make_step(registry, name)
+    ctrl, state, obs, ref = make_step(registry, name, t=T)
     if n_obstacles == 5:
         obs = _five(obs)
         ctrl.reset(state, obs)
     out = ctrl.step(state, obs, ref)  # warm up (first PIQP setup)
     cp = out.diagnostics.control_points
     assert out.diagnostics.n_rows > 0 or cp.active.any(), "avoidance must be active"
+    assert out.diagnostics.status.name == "SOLVED"
     return ctrl, state, obs, ref
 
 
@@ -54,7 +58,7 @@ def test_controller_step(benchmark, registry, name, n_obstacles):
 
 @pytest.mark.parametrize("n_obstacles", [1, 5])
 def test_baseline_step_same_inputs(benchmark, registry, n_obstacles):
-    ctrl, state, obs, ref = make_step(registry, "baseline")
+    ctrl, state, obs, ref = make_step(registry, "baseline", t=T)
     if n_obstacles == 5:
         obs = _five(obs)
         ctrl.reset(state, obs)
