@@ -93,6 +93,8 @@ def test_rows_appear_only_within_d_a_and_the_gradient_only_within_grad_rho(robot
             if d < 0.30:
                 assert cp.magnitude[0] == pytest.approx(-xa(d))
                 np.testing.assert_allclose(ctrl.ctx.h[0], xa(d), atol=1e-12)
+                away = cp.position[0] - obs.position[0]  # from the obstacle to the point
+                assert cp.direction[0] @ away == pytest.approx(np.linalg.norm(away))
             seen.add(expected)
     assert seen == {0, 1, 2}
 
