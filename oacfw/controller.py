@@ -17,7 +17,7 @@ import pinocchio as pin
 from pydantic import Field
 
 from oacfw.params import PluginParams, check_constructor
-from oacfw.qp import QP
+from oacfw.qp import QP, QPSolution
 from oacfw.robot import RobotModel, manipulability
 from oacfw.types import (ControlOutput, ControlPoints, Diagnostics, Obstacles, RobotState,
                          SolveStatus, TaskReference)
@@ -121,9 +121,10 @@ class QPController(Controller):
 
         H = J^T J + (mu + k + regularization) I,   c = -J^T xd - k qd_mid
 
-    If the solve fails (infeasible, iteration cap, numerical trouble) the command is the
-    documented fallback, a safe stop ``qd = 0`` (always inside eq. 2), and the step's
-    diagnostics carry the failing status so the runner counts it.  The solution is clipped
+    If the solve fails (infeasible, iteration cap, numerical trouble) :meth:`recover` may
+    supply another solution (reported as FALLBACK); otherwise the command is the documented
+    fallback, a safe stop ``qd = 0`` (always inside eq. 2), and the step's diagnostics carry
+    the failing status.  The runner counts both as ``qp_fallbacks``.  The solution is clipped
     to ``[lb, ub]`` to remove the interior-point tolerance, so eq. (2) holds exactly.
     """
 
@@ -139,6 +140,20 @@ class QPController(Controller):
 
     def avoid(self, ctx: QPContext) -> None:
         """Write the avoidance terms of this step into ``ctx`` (default: none)."""
+
+    def recover(self, ctx: QPContext, H: np.ndarray, c: np.ndarray) -> QPSolution | None:
+        """Called when this step's QP was not solved; default ``None``: the safe stop.
+
+        A controller with its own fallback (e.g. relaxing its rows) changes ``ctx`` and
+        returns ``self.qp.solve(H, c, ctx.lb, ctx.ub, ctx.n_rows)``.  If that solution is
+        SOLVED it is used and the step reports :attr:`SolveStatus.FALLBACK` (counted).
+
+        Args:
+            ctx: this step's workspace, as the failed solve saw it.
+            H: (7, 7) objective matrix of this step.
+            c: (7,) linear term of this step.
+        """
+        return None
 
     def reset(self, state: RobotState, obstacles: Obstacles) -> None:
         n = obstacles.count
@@ -187,7 +202,14 @@ class QPController(Controller):
         sol = self.qp.solve(H, c, lb, ub, m)
         d = self.diagnostics
         d.n_rows, d.iterations, d.status = m, sol.iterations, sol.status
-        if sol.status is SolveStatus.SOLVED:
+        ok = sol.status is SolveStatus.SOLVED
+        if not ok:
+            alt = self.recover(ctx, H, c)
+            if alt is not None:
+                d.iterations += alt.iterations
+                if alt.status is SolveStatus.SOLVED:
+                    sol, ok, d.status = alt, True, SolveStatus.FALLBACK
+        if ok:
             qd = np.minimum(np.maximum(sol.x, lb), ub)
             d.bounds_active = sol.active_bounds()
             d.n_rows_active = sol.active_rows(m)

@@ -44,6 +44,16 @@ class Infeasible(QPController):
         ctx.add_row(-g, -1.0)  # qd0 >= 1
 
 
+class Recovering(Infeasible):
+    """Infeasible rows, then a recover() that drops them: the step uses the second solve."""
+
+    name = "recovering"
+
+    def recover(self, ctx, H, c):
+        ctx.n_rows = 0
+        return self.qp.solve(H, c, ctx.lb, ctx.ub, 0)
+
+
 class NaNCommand(QPController):
     name = "nan_command"
 
@@ -67,7 +77,7 @@ def test_registry():
     base = default_registry()
     for spec in base:
         reg.register(spec.kind, spec.cls, spec.distribution, spec.version)
-    for cls in (Exploding, Infeasible, NaNCommand):
+    for cls in (Exploding, Infeasible, Recovering, NaNCommand):
         reg.register("controller", cls)
     reg.register("metric", BrokenMetric)
     return reg
@@ -122,6 +132,14 @@ def test_solver_failures_fall_back_to_a_safe_stop_and_are_counted(tmp_path, test
     tr = Trace.load(tmp_path / "trace.npz")
     assert not tr.qd_cmd.any()  # qd = 0 every step
     assert np.all(tr.status == int(oacfw.types.SolveStatus.INFEASIBLE))
+
+
+def test_a_controller_fallback_solution_is_used_and_counted(tmp_path, test_registry):
+    result = run(_spec("recovering"), tmp_path, registry=test_registry)
+    assert result.qp_fallbacks == result.n_steps
+    tr = Trace.load(tmp_path / "trace.npz")
+    assert np.all(tr.status == int(oacfw.types.SolveStatus.FALLBACK))
+    assert result.metrics["ee_error_max"] < 1e-3  # it tracked: the recovered QP was used
 
 
 def test_a_non_finite_command_fails_the_run_in_the_plant(tmp_path, test_registry):

@@ -14,15 +14,12 @@ if even the relaxed solve fails, the base class's safe stop stands.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
-
-from oacfw.types import ControlOutput, SolveStatus
 
 
 class RelaxRetreats:
-    """Mixin placed before :class:`~oacfw.controller.QPController` in the bases.
+    """Mixin placed before :class:`~oacfw.controller.QPController` in the bases; it
+    implements :meth:`~oacfw.controller.QPController.recover`.
 
     The subclass sets ``self._relax`` (bool) and records, for each row it adds, the
     control-point slot it belongs to in ``self._row_slot`` (-1 for a row of no slot), so the
@@ -31,35 +28,17 @@ class RelaxRetreats:
 
     _relax = True
 
-    def step(self, state, obstacles, reference) -> ControlOutput:
-        out = super().step(state, obstacles, reference)
-        d = out.diagnostics
-        ctx = self.ctx
+    def recover(self, ctx, H, c):
+        """Relax every retreat row (``h < 0``) to a hold (``h = 0``) and solve again."""
         m = ctx.n_rows
-        if d.status is SolveStatus.SOLVED or not self._relax or m == 0:
-            return out
+        if not self._relax or m == 0:
+            return None
         h = ctx.h[:m]
         if not (h < 0.0).any():
-            return out
+            return None
         cp = ctx.control_points
         for r, hr in enumerate(h.tolist()):
             if hr < 0.0 and self._row_slot[r] >= 0:
                 cp.magnitude[self._row_slot[r]] = 0.0
         np.maximum(h, 0.0, out=h)
-        # the base class's objective (eqs. 3, 11, 14), unchanged
-        J = ctx.J
-        H = J.T @ J
-        H.flat[::8] += ctx.mu + ctx.k + self.params.regularization
-        c = ctx.xd @ J
-        if ctx.k:
-            c += ctx.k * ctx.qd_mid
-        np.negative(c, out=c)
-        sol = self.qp.solve(H, c, ctx.lb, ctx.ub, m)
-        d.iterations += sol.iterations
-        x = sol.x
-        if sol.status is not SolveStatus.SOLVED or not math.isfinite(x.sum()):
-            return out  # the safe stop of the first attempt
-        d.status = SolveStatus.FALLBACK
-        d.bounds_active = sol.active_bounds()
-        d.n_rows_active = sol.active_rows(m)
-        return ControlOutput(np.minimum(np.maximum(x, ctx.lb), ctx.ub), d)
+        return self.qp.solve(H, c, ctx.lb, ctx.ub, m)
