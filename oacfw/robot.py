@@ -163,6 +163,9 @@ class RobotModel:
         self._limits = np.stack([self.q_lower, self.q_upper])
         self._bound_lo = np.stack([-self.qd_max, np.zeros(7)])
         self._bound_hi = np.stack([np.zeros(7), self.qd_max])
+        self._lo_list, self._hi_list = self.q_lower.tolist(), self.q_upper.tolist()
+        self._qd_list = self.qd_max.tolist()
+        self._clip_dt = 0.0
         self.qdd_max = QDD_MAX.copy()
         self.jerk_max = JERK_MAX.copy()
         self.ee_frame = self.model.getFrameId(EE_FRAME)
@@ -240,6 +243,36 @@ class RobotModel:
         out *= 1.0 / dt
         np.maximum(out, self._bound_lo, out=out)
         np.minimum(out, self._bound_hi, out=out)
+        return out
+
+    def clip_velocity(self, q: list[float], qd: list[float], dt: float) -> list[float]:
+        """Clip a command to the :meth:`joint_velocity_bounds` at ``q``, in plain floats.
+
+        Plants call this every step on 7 values, where Python floats beat numpy's per-call
+        overhead.  Fast path: every joint more than ``qd_max dt`` from its limits and every
+        command within ``qd_max`` means nothing to clip.
+
+        Args:
+            q: joint positions [rad], 7 floats.
+            qd: commanded joint velocities [rad/s], 7 floats.
+            dt: control period [s].
+
+        Returns:
+            The clipped command (``qd`` itself when nothing was clipped).
+        """
+        if dt != self._clip_dt:
+            self._clip_dt = dt
+            self._safe_lo = (self.q_lower + self.qd_max * dt).tolist()
+            self._safe_hi = (self.q_upper - self.qd_max * dt).tolist()
+        if all(a < x < b for a, x, b in zip(self._safe_lo, q, self._safe_hi)) and all(
+                -m <= v <= m for v, m in zip(qd, self._qd_list)):
+            return qd
+        inv_dt = 1.0 / dt
+        out = []
+        for v, x, lo, hi, vmax in zip(qd, q, self._lo_list, self._hi_list, self._qd_list):
+            lb = min(max((lo - x) * inv_dt, -vmax), 0.0)
+            ub = max(min((hi - x) * inv_dt, vmax), 0.0)
+            out.append(lb if v < lb else ub if v > ub else v)
         return out
 
     # --- inverse kinematics -----------------------------------------------------------

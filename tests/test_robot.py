@@ -227,3 +227,18 @@ def test_capsules_are_a_conservative_envelope_of_the_meshes(robot, rng):
     assert len(diffs) > 30
     assert diffs.min() > -1e-3  # capsules enclose the meshes
     assert diffs.max() < 0.07  # and are at most 7 cm fatter
+
+
+def test_float_clip_agrees_with_the_numpy_eq2_bounds(robot, rng):
+    dt = 1e-3
+    for _ in range(200):
+        q = rng.uniform(robot.q_lower - 0.01, robot.q_upper + 0.01)
+        near = rng.random(7) < 0.5  # half the joints within a few steps of a limit
+        q[near] = np.where(rng.random(near.sum()) < 0.5, robot.q_lower[near],
+                           robot.q_upper[near]) + rng.uniform(-3e-3, 3e-3, near.sum())
+        cmd = rng.uniform(-3.0, 3.0, 7)
+        lb, ub = robot.joint_velocity_bounds(q, dt)
+        clipped = robot.clip_velocity(q.tolist(), cmd.tolist(), dt)
+        np.testing.assert_allclose(clipped, np.minimum(np.maximum(cmd, lb), ub), atol=1e-12)
+    small = [0.1] * 7
+    assert robot.clip_velocity(Q_READY.tolist(), small, dt) is small  # fast path: untouched

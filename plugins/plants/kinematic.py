@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 import oacfw
@@ -23,22 +25,23 @@ class KinematicPlant(Plant):
     name = "kinematic"
 
     def reset(self, q0: np.ndarray, obstacles: Obstacles) -> RobotState:
-        self.q = np.array(q0, float)
-        self.t = 0.0
+        self._q = [float(v) for v in q0]
+        self._lo, self._hi = self.robot.q_lower.tolist(), self.robot.q_upper.tolist()
         self._k = 0
-        self._bounds = np.zeros((2, 7))
-        return RobotState(0.0, self.q.copy(), np.zeros(7))
+        return RobotState(0.0, np.array(self._q), np.zeros(7))
 
     def step(self, qd_command: np.ndarray, obstacles: Obstacles) -> RobotState:
-        if not np.all(np.isfinite(qd_command)):
-            raise RunError(f"non-finite joint velocity command {qd_command.tolist()}")
-        lb, ub = self.robot.joint_velocity_bounds(self.q, self.dt, self._bounds)
-        qd = np.minimum(np.maximum(qd_command, lb), ub)
-        self.q += self.dt * qd
-        # the bounds leave no overshoot; this only removes floating-point round-off
-        np.minimum(np.maximum(self.q, self.robot.q_lower, out=self.q), self.robot.q_upper, out=self.q)
+        # 7 values: plain floats are several times cheaper here than numpy calls
+        cmd = qd_command.tolist()
+        if not math.isfinite(sum(cmd)):  # NaN or inf anywhere (inf - inf is NaN too)
+            raise RunError(f"non-finite joint velocity command {cmd}")
+        robot, dt = self.robot, self.dt
+        qd = robot.clip_velocity(self._q, cmd, dt)
+        # the bounds leave no overshoot; min/max only remove floating-point round-off
+        self._q = [min(max(x + dt * v, lo), hi) for x, v, lo, hi in
+                   zip(self._q, qd, self._lo, self._hi)]
         self._k += 1
-        return RobotState(self._k * self.dt, self.q.copy(), qd)
+        return RobotState(self._k * dt, np.array(self._q), np.array(qd))
 
 
 @oacfw.hookimpl

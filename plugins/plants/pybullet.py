@@ -163,36 +163,12 @@ class PyBulletPlant(Plant):
             self.viewer.set_configuration(q0)
             if obstacles.count:
                 self.viewer.move_obstacles(obstacles.position)
-        r = self.robot
-        self._limits = list(zip(r.q_lower.tolist(), r.q_upper.tolist(), r.qd_max.tolist()))
-        self._qd_max = r.qd_max.tolist()
-        self._safe_lo = (r.q_lower + r.qd_max * self.dt).tolist()
-        self._safe_hi = (r.q_upper - r.qd_max * self.dt).tolist()
         return RobotState(0.0, *self._measure())
 
     def _measure(self) -> tuple[np.ndarray, np.ndarray]:
         states = self._pb.getJointStates(self._body, self._arm, physicsClientId=self._cid)
         self._q = [s[0] for s in states]
         return np.array(self._q), np.array([s[1] for s in states])
-
-    def _clip(self, qd: list[float]) -> list[float]:
-        """Eq. (2) bounds at the measured q, as :meth:`RobotModel.joint_velocity_bounds`
-        computes them (plain floats: 7 values are cheaper in Python than in numpy).
-
-        Fast path: when every joint is more than ``qd_max dt`` from its limits and every
-        command within ``qd_max``, the bounds are ``+-qd_max`` and nothing is clipped.
-        """
-        q = self._q
-        if all(a < x < b for a, x, b in zip(self._safe_lo, q, self._safe_hi)) and all(
-                -m <= v <= m for v, m in zip(qd, self._qd_max)):
-            return qd
-        inv_dt = 1.0 / self.dt
-        out = []
-        for v, x, (lo, hi, vmax) in zip(qd, q, self._limits):
-            lb = min(max((lo - x) * inv_dt, -vmax), 0.0)
-            ub = max(min((hi - x) * inv_dt, vmax), 0.0)
-            out.append(lb if v < lb else ub if v > ub else v)
-        return out
 
     def step(self, qd_command: np.ndarray, obstacles: Obstacles) -> RobotState:
         if self.sim is None:
@@ -202,7 +178,7 @@ class PyBulletPlant(Plant):
             raise RunError(f"non-finite joint velocity command {cmd}")
         p = self.params
         if p.clip_to_bounds:
-            cmd = self._clip(cmd)
+            cmd = self.robot.clip_velocity(self._q, cmd, self.dt)
         if obstacles.count:
             self.sim.move_obstacles(obstacles.position)
         pb = self._pb
