@@ -54,14 +54,15 @@ def check_overrides(argv: Sequence[str], registry: Registry) -> None:
             registry.get(kind, name)
     if any(re.match(r"^\+{0,2}experiment=", a) for a in argv):
         return  # an experiment config (conf/experiment/) chooses the plugins; Hydra checks
+    if any(a in _INFO_FLAGS or a.startswith(("--info", "--cfg")) for a in argv):
+        return  # Hydra's help and config printing need no run
     for kind in ("controller", "scenario"):
-        if kind not in given and not any(a.startswith(("--", "hydra.")) and "help" in a for a in argv):
-            if any(a in ("--help", "-h", "--cfg", "--info") or a.startswith("--info") for a in argv):
-                continue
+        if kind not in given:
             known = ", ".join(registry.names(kind))
             raise ConfigError(f"No {kind} chosen. Add +{kind}=<name>; known {kind}s: {known}.")
 
 
+_INFO_FLAGS = ("--help", "-h", "--hydra-help", "--cfg", "-c", "--info", "-i")
 _PARAM = re.compile(r"^(controller|scenario|plant)\.[A-Za-z_][\w.]*=")
 
 
