@@ -28,19 +28,17 @@ metric: it is not deterministic), as ``compute_p50_us``, ``compute_p99_us``,
 Outputs (:func:`write_leaderboard`): ``leaderboard.md``, ``leaderboard.csv`` (the table,
 numbers only, one row per controller), ``metrics.csv`` (unit, direction, aggregation of
 every column), ``runs.csv`` (one row per run, every metric) and ``leaderboard.html`` (a
-self-contained page with a sortable table and the figures embedded).
+self-contained page with a sortable table and the figures embedded, built by
+:mod:`oacfw.leaderboard_html`).
 """
 
 from __future__ import annotations
 
 import argparse
-import base64
 import csv
-import html
 import json
 import logging
 import math
-import os
 import sys
 from collections import Counter
 from collections.abc import Iterable, Sequence
@@ -428,184 +426,6 @@ def write_runs_csv(lb: Leaderboard, path: Path) -> None:
                         *("" if vals.get(m) is None else repr(vals[m]) for m in lb.metrics)])
 
 
-_CSS = """
-body{font:14px/1.4 system-ui,sans-serif;margin:1.5em;color:#222}
-table{border-collapse:collapse;margin:1em 0}
-th,td{border:1px solid #ccc;padding:3px 6px;white-space:nowrap}
-td.num{text-align:right;font-variant-numeric:tabular-nums}
-th.sortable{cursor:pointer;background:#f4f4f4}
-th.sortable:hover{background:#e4e4ff}
-th[aria-sort=ascending]::after{content:" ▲"}
-th[aria-sort=descending]::after{content:" ▼"}
-td.bad{color:#b00;font-style:italic}
-td.best{font-weight:bold;background:#eaffea}
-.wrap{overflow-x:auto;max-width:100%}
-#lb tbody td:first-child,#lb thead tr:first-child th:first-child{
-  position:sticky;left:0;background:#fff}
-.extra{display:none}
-body.all .extra{display:table-cell}
-.figs img{max-width:100%;border:1px solid #ddd;margin:.5em 0}
-small{color:#666}
-"""
-
-_JS = r"""
-(function(){
-  var table = document.getElementById('lb');
-  var tbody = table.tBodies[0];
-  function key(td){
-    var v = td.getAttribute('data-v');
-    return (v === null || v === '') ? null : parseFloat(v);
-  }
-  function sortBy(th, dir){
-    var idx = parseInt(th.getAttribute('data-col'), 10);
-    var rows = Array.prototype.slice.call(tbody.rows);
-    rows.sort(function(a, b){
-      var x = key(a.cells[idx]), y = key(b.cells[idx]);
-      if (x === null && y === null) return a.cells[0].textContent < b.cells[0].textContent ? -1 : 1;
-      if (x === null) return 1;
-      if (y === null) return -1;
-      if (th.getAttribute('data-text') === '1') {
-        var s = a.cells[idx].textContent.localeCompare(b.cells[idx].textContent);
-        return dir === 'asc' ? s : -s;
-      }
-      return dir === 'asc' ? x - y : y - x;
-    });
-    rows.forEach(function(r){ tbody.appendChild(r); });
-    var ths = table.querySelectorAll('th.sortable');
-    for (var i = 0; i < ths.length; i++) ths[i].removeAttribute('aria-sort');
-    th.setAttribute('aria-sort', dir === 'asc' ? 'ascending' : 'descending');
-    document.body.setAttribute('data-sorted', th.getAttribute('data-id') + ':' + dir);
-  }
-  function onClick(ev){
-    var th = ev.currentTarget;
-    var cur = th.getAttribute('aria-sort');
-    var dir;
-    if (cur === 'ascending') dir = 'desc';
-    else if (cur === 'descending') dir = 'asc';
-    else dir = th.getAttribute('data-best') === 'higher' ? 'desc' : 'asc';
-    sortBy(th, dir);
-  }
-  var ths = table.querySelectorAll('th.sortable');
-  for (var i = 0; i < ths.length; i++) ths[i].addEventListener('click', onClick);
-  var box = document.getElementById('all');
-  function showAll(on){
-    document.body.className = on ? 'all' : '';
-    var groups = table.querySelectorAll('th[data-all]');
-    for (var g = 0; g < groups.length; g++)
-      groups[g].colSpan = parseInt(groups[g].getAttribute(on ? 'data-all' : 'data-head'), 10);
-  }
-  box.addEventListener('change', function(){ showAll(box.checked); });
-  var params = new URLSearchParams(window.location.search);
-  if (params.get('all') === '1') { box.checked = true; showAll(true); }
-  var want = params.get('sort');
-  if (want) {
-    for (var j = 0; j < ths.length; j++) {
-      if (ths[j].getAttribute('data-id') === want) {
-        var d = params.get('dir');
-        if (d === 'asc' || d === 'desc') sortBy(ths[j], d); else ths[j].click();
-      }
-    }
-  }
-  document.body.setAttribute('data-ready', '1');
-})();
-"""
-
-
-def _best(lb: Leaderboard, s: str, m: str) -> set[tuple[str, str]]:
-    """Rows holding the best value of a column (ties included)."""
-    info = lb.info[m]
-    vals = {row: c.value for row in lb.rows if (c := lb.cell(row, s, m)).value is not None}
-    if len(vals) < 2:
-        return set()
-    best = max(vals.values()) if info.direction == "higher" else min(vals.values())
-    return {r for r, v in vals.items() if v == best}
-
-
-def to_html(lb: Leaderboard, figures: Sequence[Path] = (), title: str = "oacfw leaderboard",
-            base: Path | None = None) -> str:
-    """A self-contained page: inline CSS and JS, PNG figures embedded as data URIs.
-
-    The table sorts by a click on a column header (best first, then toggling); the URL
-    parameters ``?sort=<scenario>/<metric>&dir=asc|desc`` sort on load (``?all=1`` shows
-    every metric, not only the headline ones).  Each embedded figure links to its SVG
-    (relative to ``base``, the page's directory).
-    """
-    e = html.escape
-    head = set(lb.headline())
-    metrics = lb.ordered_metrics()
-    cols: list[tuple[str, str]] = []  # (scenario, metric | "")
-    for s in lb.scenarios:
-        cols.append((s, ""))
-        cols += [(s, m) for m in metrics]
-    # header rows
-    top = ['<th rowspan="2" class="sortable" data-col="0" data-id="controller" '
-           'data-text="1">controller</th>']
-    sub = []
-    ci = 1
-    for s in lb.scenarios:
-        n_head = 1 + len([m for m in lb.metrics if m in head])
-        n_all = 1 + len(lb.metrics)
-        top.append(f'<th colspan="{n_head}" data-head="{n_head}" data-all="{n_all}">'
-                   f'{e(s)}</th>')
-        for m in ["", *metrics]:
-            if not m:
-                sub.append(f'<th class="sortable" data-col="{ci}" data-id="{e(s)}/status" '
-                           f'data-text="1">status</th>')
-            else:
-                i = lb.info[m]
-                extra = "" if m in head else " extra"
-                sub.append(
-                    f'<th class="sortable{extra}" data-col="{ci}" data-id="{e(s)}/{e(m)}" '
-                    f'data-best="{i.direction}" title="{e(i.description)} ({e(i.metric)}, '
-                    f'{i.aggregation} over runs)">{e(m)}<br><small>[{e(i.unit)}] '
-                    f'{ARROW[i.direction]}</small></th>')
-            ci += 1
-    body = []
-    best = {(s, m): _best(lb, s, m) for s in lb.scenarios for m in lb.metrics}
-    for row in lb.rows:
-        tds = [f'<td data-v="{e(lb.row_label(row))}">{e(lb.row_label(row))}</td>']
-        for s, m in cols:
-            if not m:
-                st = lb.status(row, s)
-                cls = "bad" if any(w in st for w in ("failed", "invalid", "missing")) else ""
-                tds.append(f'<td class="{cls}" data-v="{e(st)}">{e(st)}</td>')
-                continue
-            c = lb.cell(row, s, m)
-            cls = ["num"] + ([] if m in head else ["extra"])
-            if c.value is None and lb.n_runs(row, s) and not lb.groups[(*row, s)].usable:
-                cls.append("bad")
-            if row in best[(s, m)]:
-                cls.append("best")
-            v = "" if c.value is None else repr(c.value)
-            tds.append(f'<td class="{" ".join(cls)}" data-v="{v}">{e(c.text)}</td>')
-        body.append("<tr>" + "".join(tds) + "</tr>")
-    figs = []
-    for f in figures:
-        data = base64.b64encode(Path(f).read_bytes()).decode()
-        svg = Path(f).with_suffix(".svg")
-        href = os.path.relpath(svg, base) if base is not None else svg.name
-        link = f' (<a href="{e(Path(href).as_posix())}">SVG</a>)' if svg.exists() else ""
-        figs.append(f'<figure><img alt="{e(Path(f).stem)}" src="data:image/png;base64,{data}">'
-                    f'<figcaption>{e(Path(f).stem)}{link}</figcaption></figure>')
-    notes = "".join(f"<p><small>{e(n)}</small></p>" for n in _notes(lb))
-    # the sub header cells must be in the same order as the data cells: controller first
-    return f"""<!DOCTYPE html>
-<html lang="en"><head><meta charset="utf-8"><title>{e(title)}</title>
-<link rel="icon" href="data:,">
-<style>{_CSS}</style></head>
-<body>
-<h1>{e(title)}</h1>
-<p><label><input type="checkbox" id="all"> show all metrics</label>
- <small>click a column header to sort (best first)</small></p>
-<div class="wrap"><table id="lb"><thead><tr>{"".join(top)}</tr><tr>{"".join(sub)}</tr></thead>
-<tbody>{"".join(body)}</tbody></table></div>
-{notes}
-<div class="figs">{"".join(figs)}</div>
-<script>{_JS}</script>
-</body></html>
-"""
-
-
 def write_leaderboard(lb: Leaderboard, out_dir: str | Path, figures: Sequence[Path] = (),
                       title: str = "oacfw leaderboard") -> dict[str, Path]:
     """Write every output format into ``out_dir``; returns format -> path."""
@@ -618,6 +438,8 @@ def write_leaderboard(lb: Leaderboard, out_dir: str | Path, figures: Sequence[Pa
     write_csv(lb, paths["csv"])
     write_metrics_csv(lb, paths["metrics_csv"])
     write_runs_csv(lb, paths["runs_csv"])
+    from oacfw.leaderboard_html import to_html  # it imports this module
+
     pngs = [Path(f) for f in figures if str(f).endswith(".png")]
     paths["html"].write_text(to_html(lb, pngs, title, base=out))
     return paths
@@ -692,4 +514,4 @@ if __name__ == "__main__":  # pragma: no cover
 
 
 __all__ = ["Leaderboard", "build", "load_runs", "make_leaderboard", "main", "t_ci95",
-           "to_html", "to_markdown", "write_leaderboard"]
+           "to_markdown", "write_leaderboard"]

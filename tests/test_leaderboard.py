@@ -15,7 +15,8 @@ import pytest
 from oac_fixture_runs import ci95, fixture_runs
 
 from oacfw.callbacks import LeaderboardCallback, installed
-from oacfw.leaderboard import build, load_runs, main, to_html, to_markdown, write_leaderboard
+from oacfw.leaderboard import build, load_runs, main, to_markdown, write_leaderboard
+from oacfw.leaderboard_html import to_html
 from oacfw.results import RunResult
 
 
