@@ -161,6 +161,7 @@ class QPController(Controller):
         self.qp = QP(7, rows)
         self.ctx = QPContext(self.robot, self.qp, self.n_control_points(n), self.dt)
         self.diagnostics = Diagnostics(self.ctx.control_points)
+        self._diag, self._diag_eye = 0.0, np.zeros((7, 7))
 
     @property
     def max_control_points(self) -> int:
@@ -194,7 +195,10 @@ class QPController(Controller):
         lb, ub, m = ctx.lb, ctx.ub, ctx.n_rows
         np.minimum(lb, ub, out=lb)  # a bound tightened past the other one: that joint stops
         H = J.T @ J
-        H.flat[::8] += ctx.mu + ctx.k + p.regularization
+        diag = ctx.mu + ctx.k + p.regularization
+        if diag != self._diag:  # mu changes only near singularities: rebuild rarely
+            self._diag, self._diag_eye = diag, diag * np.eye(7)
+        H += self._diag_eye
         c = ctx.xd @ J
         if ctx.k:
             c += ctx.k * ctx.qd_mid

@@ -52,7 +52,7 @@ class QPSolution:
 
     def active_bounds(self, tol: float = ACTIVE_TOL) -> np.ndarray:
         """Variables whose bound binds (positive multiplier), shape (n,) bool."""
-        return (self.z_lower > tol) | (self.z_upper > tol)
+        return np.maximum(self.z_lower, self.z_upper) > tol
 
     def active_rows(self, m: int, tol: float = ACTIVE_TOL) -> int:
         """Number of the first ``m`` rows that bind."""
