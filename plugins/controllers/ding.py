@@ -10,11 +10,10 @@ from pydantic import Field, model_validator
 
 import oacfw
 from oacfw.controller import QPContext, QPController, QPControllerParams
-from oacfw.distance import DistanceQuery
 from oacfw.types import Obstacles, RobotState
+from oacfw_plugins.controllers._capsules import ClosestCapsule, usable
 from oacfw_plugins.controllers._relax import RelaxRetreats
-from oacfw_plugins.controllers._shapes import (G_MIN2, ding_approach_velocity, point_rows,
-                                               repulsion, soften)
+from oacfw_plugins.controllers._shapes import _EXP_MAX, G_MIN2, point_rows, soften
 
 
 class DingParams(QPControllerParams):
@@ -145,75 +144,121 @@ class Ding(RelaxRetreats, QPController):
     def reset(self, state: RobotState, obstacles: Obstacles) -> None:
         super().reset(state, obstacles)
         n = obstacles.count
-        self._dq = DistanceQuery(self.robot, n, include_base=False)
+        self._dq = ClosestCapsule(self.robot)
         self.distance_gradient = np.zeros(7)
         self.weights = np.zeros(n)
 
     def avoid(self, ctx: QPContext) -> None:
-        self._row_slot = []
+        # 1 kHz: plain floats and lists; numpy only for whole arrays (each call ~1 us here)
+        self._row_slot = row_slot = []
         obs = ctx.obstacles
         n = obs.count
         if n == 0:
             return
-        robot, cp = self.robot, ctx.control_points
-        out = self._dq.compute(obs.position, obs.radius, obs.visible)
-        dist = out.distance.tolist()
-        weights = self.weights
-        weights.fill(0.0)
+        self.weights.fill(0.0)
         self.distance_gradient.fill(0.0)
-        seen = [i for i in range(n) if dist[i] < math.inf]  # visible this step
-        if not seen:
-            return
-        links, pts, nrm = out.link.tolist(), out.point.tolist(), out.normal.tolist()
-        _report(cp, out, seen, n)
-        steps, grho, galpha, use_grad = self._steps, self._grho, self._galpha, self._grad
-        use, xas, ws = [], [], []
-        for i in seen:
-            d = dist[i]
-            xa = ding_approach_velocity(d, *steps)
-            w = repulsion(d, 1.0, grho, galpha) if use_grad else 0.0
-            if (xa == xa or w > 0.0) and math.isfinite(sum(nrm[i])):
-                use.append(i)
-                xas.append(xa)
-                ws.append(w)
+        use = usable(obs.visible.tolist(), obs.position.tolist())
         if not use:
             return
+        robot, cp = self.robot, ctx.control_points
+        dist, pts, nrm, links = self._dq.compute(obs.position, obs.radius.tolist(), use)
+        seen = [k for k in range(len(use)) if dist[k] < math.inf]
+        if not seen:
+            return
+        _report(cp, use, seen, dist, pts, links, n)
+        d_r, d_0l, d_0u, d_a, xdot_r, xdot_a = self._steps
+        two_rho, galpha, use_grad = 2.0 / self._grho, self._galpha, self._grad
+        grho = self._grho
+        act, xas, ws = [], [], []  # act: positions in ``use`` of the points that enter G
+        for k in seen:
+            d = dist[k]
+            # ding_approach_velocity(d, *steps), inlined
+            if d < d_r:
+                xa = xdot_r
+            elif d < d_0l:
+                xa = xdot_r * (d_0l - d) / (d_0l - d_r)
+            elif d < d_0u:
+                xa = 0.0
+            elif d < d_a:
+                xa = xdot_a * (d - d_0u) / (d_a - d_0u)
+            else:
+                xa = math.nan
+            # repulsion(d, 1.0, grad_rho, grad_alpha), inlined
+            w = 0.0
+            if use_grad and d < grho:
+                x = (d * two_rho - 1.0) * galpha
+                w = 0.0 if x > _EXP_MAX else 1.0 / (1.0 + math.exp(x))
+            if (xa == xa or w > 0.0) and math.isfinite(sum(nrm[k])):
+                act.append(k)
+                xas.append(xa)
+                ws.append(w)
+        if not act:
+            return
         G = point_rows(robot.joint_jacobian(7), robot.joint_origin(7).tolist(),
-                       [links[i] for i in use], [pts[i] for i in use], [nrm[i] for i in use])
+                       [links[k] for k in act], [pts[k] for k in act], [nrm[k] for k in act])
         Gl = G.tolist()
-        lb, ub = ctx.lb.tolist(), ctx.ub.tolist()
-        for k, i in enumerate(use):
-            xa, g = xas[k], Gl[k]
+        lb = ub = None
+        keep, hs, wl = [], [], [0.0] * n
+        dirs = None
+        soft = self._soften
+        for r, k in enumerate(act):
+            xa, g = xas[r], Gl[r]
+            i = use[k]
             # eq. (12); a point that cannot move along n gets no row (see the docstring)
             if xa == xa and sum(v * v for v in g) >= G_MIN2:
-                h = soften(xa, g, lb, ub, self._soften)
-                ctx.add_row(G[k], h)
-                self._row_slot.append(i)
-                nx, ny, nz = nrm[i]
-                cp.active[i] = True
-                cp.direction[i] = (-nx, -ny, -nz)
-                cp.magnitude[i] = -h
-            weights[i] = ws[k]
-        if not any(ws):
-            return
-        grad = np.array(ws) @ G  # sum_i w_i n_i^T J_ci
-        np.negative(grad, out=self.distance_gradient)  # J_c of eq. (13) = sum_i w_i grad_q d_i
-        if float(grad @ grad) >= G_MIN2 * max(ws) ** 2:
-            ctx.add_row(grad, 0.0)  # -J_c qd <= 0
-            self._row_slot.append(-1)
+                if xa < 0.0:
+                    if lb is None:
+                        lb, ub = ctx.lb.tolist(), ctx.ub.tolist()
+                    h = soften(xa, g, lb, ub, soft)
+                else:
+                    h = xa
+                keep.append(r)
+                hs.append(h)
+                row_slot.append(i)
+                if dirs is None:
+                    dirs, mags = [(0.0, 0.0, 0.0)] * n, [0.0] * n
+                nx, ny, nz = nrm[k]
+                dirs[i] = (-nx, -ny, -nz)
+                mags[i] = -h
+            wl[i] = ws[r]
+        if dirs is not None:
+            cp.direction[:] = dirs
+            cp.magnitude[:] = mags
+            cp.active[row_slot] = True
+        self.weights[:] = wl
+        m = len(keep)
+        grad_row = False
+        if any(ws):
+            grad = np.array(ws) @ G  # sum_i w_i n_i^T J_ci
+            np.negative(grad, out=self.distance_gradient)  # J_c of eq. (13) = sum_i w_i grad_q d_i
+            if float(grad @ grad) >= G_MIN2 * max(ws) ** 2:
+                grad_row = True  # -J_c qd <= 0
+        # the rows, written straight into the solver's buffers (what ctx.add_row does)
+        if m + grad_row > ctx.max_rows:
+            raise IndexError(f"more than max_rows={ctx.max_rows} rows added; "
+                             "raise the controller's max_rows()")
+        if m:
+            ctx.G[:m] = G if m == len(act) else G[keep]
+            ctx.h[:m] = hs
+        if grad_row:
+            ctx.G[m] = grad
+            ctx.h[m] = 0.0
+            row_slot.append(-1)
+        ctx.n_rows = m + grad_row
 
 
-def _report(cp, out, seen: list, n: int) -> None:
-    """Copy obstacle ``i``'s closest point into control-point slot ``i`` (visible ones)."""
-    if len(seen) == n:
-        np.copyto(cp.link, out.link)
-        np.copyto(cp.position, out.point)
-        np.copyto(cp.distance, out.distance)
-        cp.obstacle[:] = seen
+def _report(cp, use: list, seen: list, dist: list, pts: list, links: list, n: int) -> None:
+    """Copy obstacle ``use[k]``'s closest point into its slot, for ``k`` in ``seen``."""
+    if len(seen) == n:  # every obstacle has a point: whole-array writes
+        cp.link[:] = links
+        cp.position[:] = pts
+        cp.distance[:] = dist
+        cp.obstacle[:] = use
         return
-    for i in seen:
-        cp.link[i], cp.obstacle[i], cp.distance[i] = out.link[i], i, out.distance[i]
-        cp.position[i] = out.point[i]
+    for k in seen:
+        i = use[k]
+        cp.link[i], cp.obstacle[i], cp.distance[i] = links[k], i, dist[k]
+        cp.position[i] = pts[k]
 
 
 @oacfw.hookimpl

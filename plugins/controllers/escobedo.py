@@ -10,11 +10,10 @@ from pydantic import Field, model_validator
 
 import oacfw
 from oacfw.controller import QPContext, QPController, QPControllerParams
-from oacfw.distance import DistanceQuery
 from oacfw.types import Obstacles, RobotState
+from oacfw_plugins.controllers._capsules import ClosestCapsule, usable
 from oacfw_plugins.controllers._relax import RelaxRetreats
-from oacfw_plugins.controllers._shapes import (G_MIN2, escobedo_approach_velocity, point_rows,
-                                               soften)
+from oacfw_plugins.controllers._shapes import _EXP_MAX, G_MIN2, point_rows, soften
 from oacfw_plugins.controllers.ding import _report
 
 
@@ -130,6 +129,7 @@ class Escobedo(RelaxRetreats, QPController):
         self._soften = float(p.soften)
         self._relax = bool(p.relax)
         self._q_mid = 0.5 * (robot.q_lower + robot.q_upper)
+        self._ee = robot.data.oMf[robot.ee_frame]  # reference: the EE placement, kept current
 
     def max_rows(self, n_obstacles: int) -> int:
         return n_obstacles
@@ -140,52 +140,60 @@ class Escobedo(RelaxRetreats, QPController):
     def reset(self, state: RobotState, obstacles: Obstacles) -> None:
         super().reset(state, obstacles)
         n = obstacles.count
-        self._dq = DistanceQuery(self.robot, n, include_base=False)
-        self._mem = np.full((n, 3), np.nan)  # last reading of each obstacle [m]
-        self._mem_r = np.zeros(n)
+        self._dq = ClosestCapsule(self.robot)
+        self._mem: list = [None] * n  # last reading of each obstacle [m] (3-list; None: none)
+        self._mem_r = [0.0] * n
         self._gone = [math.nan] * n  # time each remembered obstacle vanished [s]
         self._pos = np.full((n, 3), np.nan)  # effective positions this step
         self._offset = [0.0] * n  # decay distance added this step [m]
         self.ee_scale = 1.0
 
     def _effective(self, obs: Obstacles, t: float):
-        """Positions, radii and decay offsets to use this step (remembered obstacles)."""
+        """Positions (numpy (N, 3) and lists), radii and decay offsets to use this step.
+
+        Returns ``(pos, centres, radii, use)``: ``use`` lists the obstacles to query, visible
+        or remembered; ``centres[i]`` is None for an obstacle that is neither.
+        """
         n = obs.count
         vis = obs.visible.tolist()
-        finite = np.isfinite(obs.position[:, 0]).tolist()
+        cl = obs.position.tolist()
+        live = usable(vis, cl)
         off = self._offset
-        if all(vis) and all(finite):
-            np.copyto(self._mem, obs.position)
-            np.copyto(self._mem_r, obs.radius)
+        if len(live) == n:  # every obstacle read this step
+            self._mem = cl  # a fresh list: our own copy of the readings
+            self._mem_r = rad = obs.radius.tolist()
             for i in range(n):
                 off[i] = 0.0
                 self._gone[i] = math.nan
-            return obs.position, obs.radius, None
-        pos, gone = self._pos, self._gone
-        use = [False] * n
+            return obs.position, cl, rad, live
+        mem, mem_r, gone = self._mem, self._mem_r, self._gone
+        radius = obs.radius.tolist()
+        use = []
         for i in range(n):
-            if vis[i] and finite[i]:
-                self._mem[i] = obs.position[i]
-                self._mem_r[i] = obs.radius[i]
+            if vis[i] and math.isfinite(cl[i][0]):
+                mem[i] = cl[i]
+                mem_r[i] = radius[i]
                 gone[i] = math.nan
                 off[i] = 0.0
-                use[i] = True
+                use.append(i)
                 continue
-            if not math.isfinite(self._mem[i, 0]):
-                continue  # never seen
+            if mem[i] is None:
+                continue  # never seen, or forgotten
             if gone[i] != gone[i]:
                 gone[i] = t
             tau = t - gone[i]
             if tau < self._decay:
                 off[i] = self._recede * tau / self._decay
-                use[i] = True
+                use.append(i)
             else:
-                self._mem[i] = np.nan  # forgotten
-        pos[:] = self._mem
-        return pos, self._mem_r, use
+                mem[i] = None  # forgotten
+        nan3 = [math.nan] * 3
+        self._pos[:] = [nan3 if m is None else m for m in mem]
+        return self._pos, mem, mem_r, use
 
     def avoid(self, ctx: QPContext) -> None:
-        self._row_slot = []
+        # 1 kHz: plain floats and lists; numpy only for whole arrays (each call ~1 us here)
+        self._row_slot = row_slot = []
         robot = self.robot
         if self._k > 0.0:
             ctx.k = self._k
@@ -197,25 +205,22 @@ class Escobedo(RelaxRetreats, QPController):
         if n == 0:
             return
         cp = ctx.control_points
-        pos, rad, use = self._effective(obs, ctx.state.t)
-        out = self._dq.compute(pos, rad, use)
-        dist = out.distance.tolist()
-        seen = [i for i in range(n) if dist[i] < math.inf]  # visible or remembered
+        pos, cl, radius, use = self._effective(obs, ctx.state.t)
+        if not use:
+            return
+        dist, pts, nrm, links = self._dq.compute(pos, radius, use)
+        seen = [k for k in range(len(use)) if dist[k] < math.inf]  # visible or remembered
         if not seen:
             return
         off = self._offset
-        if use is not None:  # remembered obstacles: distances grow with the decay
-            for i in seen:
-                dist[i] += off[i]
-        _report(cp, out, seen, n)
-        if use is not None:
-            for i in seen:
-                cp.distance[i] = dist[i]
+        for k in seen:  # remembered obstacles: distances grow with the decay
+            dist[k] += off[use[k]]
+        _report(cp, use, seen, dist, pts, links, n)
         # eq. (17): the EE's distance to the nearest (possibly remembered) obstacle
-        ex, ey, ez = robot.ee_position().tolist()
-        cl, radius = pos.tolist(), rad.tolist()
+        ex, ey, ez = self._ee.translation.tolist()
         d_low = math.inf
-        for i in seen:
+        for k in seen:
+            i = use[k]
             cx, cy, cz = cl[i]
             de = math.sqrt((ex - cx) ** 2 + (ey - cy) ** 2 + (ez - cz) ** 2) - radius[i] + off[i]
             if de < d_low:
@@ -223,33 +228,61 @@ class Escobedo(RelaxRetreats, QPController):
         if d_low < self._d_max:
             self.ee_scale = s = max(d_low, 0.0) / self._d_max
             ctx.xd *= s  # eq. (17)
-        # eqs. (12), (15)-(16)
-        shape = self._shape
-        nrm = out.normal.tolist()
+        # eqs. (12), (15)-(16): escobedo_approach_velocity, inlined
+        v_max, alpha, d_crit, d_notice, d_repulse = self._shape
+        band = d_notice - d_crit
         rows, xas = [], []
-        for i in seen:
-            xa = escobedo_approach_velocity(dist[i], *shape)
-            if xa == xa and math.isfinite(sum(nrm[i])):
-                rows.append(i)
+        for k in seen:
+            d = dist[k]
+            if not d < d_notice:
+                continue  # NaN: no row
+            if d < d_repulse:
+                x = -alpha * (2.0 * d / d_crit - 1.0)
+                xa = v_max * (0.0 if x > _EXP_MAX else 1.0 / (1.0 + math.exp(x))) - v_max
+            else:
+                x = -alpha * (2.0 * (d - d_crit) / band - 1.0)
+                xa = v_max * (0.0 if x > _EXP_MAX else 1.0 / (1.0 + math.exp(x)))
+            if xa == xa and math.isfinite(sum(nrm[k])):
+                rows.append(k)
                 xas.append(xa)
         if not rows:
             return
-        links, pts = out.link.tolist(), out.point.tolist()
         G = point_rows(robot.joint_jacobian(7), robot.joint_origin(7).tolist(),
-                       [links[i] for i in rows], [pts[i] for i in rows], [nrm[i] for i in rows])
+                       [links[k] for k in rows], [pts[k] for k in rows], [nrm[k] for k in rows])
         Gl = G.tolist()
-        lb, ub = ctx.lb.tolist(), ctx.ub.tolist()
-        for k, i in enumerate(rows):
-            g = Gl[k]
+        lb = ub = None
+        keep, hs = [], []
+        dirs, mags = [(0.0, 0.0, 0.0)] * n, [0.0] * n
+        soft = self._soften
+        for r, k in enumerate(rows):
+            g = Gl[r]
             if sum(v * v for v in g) < G_MIN2:
                 continue  # the point cannot move along n: no meaningful row (see docstring)
-            h = soften(xas[k], g, lb, ub, self._soften)
-            ctx.add_row(G[k], h)
-            self._row_slot.append(i)
-            nx, ny, nz = nrm[i]
-            cp.active[i] = True
-            cp.direction[i] = (-nx, -ny, -nz)
-            cp.magnitude[i] = -h
+            h = xas[r]
+            if h < 0.0:
+                if lb is None:
+                    lb, ub = ctx.lb.tolist(), ctx.ub.tolist()
+                h = soften(h, g, lb, ub, soft)
+            i = use[k]
+            keep.append(r)
+            hs.append(h)
+            row_slot.append(i)
+            nx, ny, nz = nrm[k]
+            dirs[i] = (-nx, -ny, -nz)
+            mags[i] = -h
+        m = len(keep)
+        if not m:
+            return
+        # the rows, written straight into the solver's buffers (what ctx.add_row does)
+        if m > ctx.max_rows:
+            raise IndexError(f"more than max_rows={ctx.max_rows} rows added; "
+                             "raise the controller's max_rows()")
+        ctx.G[:m] = G if m == len(rows) else G[keep]
+        ctx.h[:m] = hs
+        ctx.n_rows = m
+        cp.direction[:] = dirs
+        cp.magnitude[:] = mags
+        cp.active[row_slot] = True
 
 
 @oacfw.hookimpl
