@@ -11,7 +11,7 @@ from pydantic import Field
 import oacfw
 from oacfw.controller import QPContext, QPController, QPControllerParams
 from oacfw.types import Obstacles, RobotState
-from oacfw_plugins.controllers._shapes import repulsion
+from oacfw_plugins.controllers._shapes import _EXP_MAX
 
 #: The static control points along the chain: (capsule of ``panda_collision.urdf``, fraction
 #: along its axis from the end at local -z (0) to the end at +z (1)).  Five points, as in the
@@ -140,36 +140,38 @@ class Flacco(QPController):
         super().reset(state, obstacles)
         self._last_dir: tuple[float, float, float] | None = None
         self._K = len(self._points)
-        self._P = np.zeros((self._K, 3))
-        self._links = np.array([j for j, _ in self._points] + [self._ee_joint], np.int64)
+        data = self.robot.data  # placements as references into the Data, current after update
+        self._frames = [(data.oMi[j], local) for j, local in self._points]
+        self._ee = data.oMf[self.robot.ee_frame]
+        self._o7 = data.oMi[7]
+        self._links = [j for j, _ in self._points] + [self._ee_joint]
         self.repulsive_velocity = np.zeros(3)  # V of eq. (5) this step [m/s]
 
     # ------------------------------------------------------------------------------------
     def avoid(self, ctx: QPContext) -> None:
         # 1 kHz: plain floats and lists; numpy only for whole arrays (each call ~1 us here)
-        robot, obs, cp = self.robot, ctx.obstacles, ctx.control_points
-        oMi, P, K = robot.data.oMi, self._P, self._K
-        for k, (j, local) in enumerate(self._points):
-            P[k] = oMi[j].act(local)
-        np.copyto(cp.link, self._links)
-        cp.position[:K] = P
-        ee = robot.ee_position()
-        cp.position[K] = ee
+        obs, cp, K = ctx.obstacles, ctx.control_points, self._K
+        pts = [M.act(local).tolist() for M, local in self._frames]
+        ee = self._ee.translation.tolist()
+        cp.link[:] = self._links
+        cp.position[:] = pts + [ee]
         n = obs.count
         if n == 0:
             self.repulsive_velocity.fill(0.0)
             return
-        vmax, rho, alpha = self._vmax, self._rho, self._alpha
-        radius = obs.radius.tolist()
-        cl = obs.position.tolist()
         vis = obs.visible.tolist()
+        cl = obs.position.tolist()
         live = [i for i in range(n) if vis[i] and math.isfinite(cl[i][0])]
         if not live:
             self.repulsive_velocity.fill(0.0)
             return
+        vmax, rho, alpha = self._vmax, self._rho, self._alpha
+        two_rho = 2.0 / rho
+        radius = obs.radius.tolist()
         # --- eqs. (5)-(7) at the EE ---------------------------------------------------
-        ex, ey, ez = ee.tolist()
+        ex, ey, ez = ee
         vel = obs.velocity.tolist() if self._pivot else None
+        pmin = self._pmin
         sx = sy = sz = 0.0
         d_min, i_min = math.inf, -1
         for i in live:
@@ -179,40 +181,60 @@ class Flacco(QPController):
             d = dist - radius[i]
             if d < d_min:
                 d_min, i_min = d, i
-            if d >= rho or dist < _EPS:
+            if not d < rho or dist < _EPS:  # (a NaN d adds v = 0: nothing)
                 continue
-            v = repulsion(d, vmax, rho, alpha)
+            x = (d * two_rho - 1.0) * alpha  # repulsion(d, ...), inlined
+            v = vmax * (0.0 if x > _EXP_MAX else 1.0 / (1.0 + math.exp(x)))
             ax, ay, az = ax / dist, ay / dist, az / dist
-            if vel is not None:
-                ax, ay, az = _pivot(ax, ay, az, vel[i], self._pmin)
+            if vel is not None:  # the pivot algorithm (see the class docstring)
+                ux, uy, uz = vel[i]
+                if math.isfinite(ux):
+                    speed = math.sqrt(ux * ux + uy * uy + uz * uz)
+                    if speed > pmin:
+                        ux, uy, uz = ux / speed, uy / speed, uz / speed
+                        along = ax * ux + ay * uy + az * uz
+                        if along > 0.0:  # the obstacle approaches p
+                            bx, by, bz = ax - along * ux, ay - along * uy, az - along * uz
+                            nb = math.sqrt(bx * bx + by * by + bz * bz)
+                            if nb >= 1e-6:  # else head-on: no unique normal, keep fleeing
+                                ax, ay, az = bx / nb, by / nb, bz / nb
             sx += v * ax
             sy += v * ay
             sz += v * az
-        v_min = repulsion(d_min, vmax, rho, alpha)
+        v_min = 0.0  # repulsion(d_min, ...), inlined
+        if d_min < rho:
+            x = (d_min * two_rho - 1.0) * alpha
+            v_min = vmax * (0.0 if x > _EXP_MAX else 1.0 / (1.0 + math.exp(x)))
         dist_out = [math.inf] * (K + 1)
         obs_out = [-1] * (K + 1)
         mag_out = [0.0] * (K + 1)
-        dir_out = [(0.0, 0.0, 0.0)] * K
+        dir_out = [(0.0, 0.0, 0.0)] * (K + 1)
         dist_out[K], obs_out[K] = d_min, i_min
-        rep = (0.0, 0.0, 0.0)
+        rep = None
         if v_min > 0.0:
             norm = math.sqrt(sx * sx + sy * sy + sz * sz)
             if norm > 1e-12:
                 self._last_dir = (sx / norm, sy / norm, sz / norm)
             if self._last_dir is not None:
-                ux, uy, uz = self._last_dir
+                ux, uy, uz = dir_out[K] = self._last_dir
                 rep = (v_min * ux, v_min * uy, v_min * uz)
-                ctx.xd[:3] += rep
-                cp.direction[K] = self._last_dir
+                xd = ctx.xd
+                if xd.shape[0] == 3:
+                    xd += rep
+                else:
+                    xd[:3] += rep
                 mag_out[K] = v_min
-        self.repulsive_velocity[:] = rep
+        if rep is None:
+            self.repulsive_velocity.fill(0.0)
+        else:
+            self.repulsive_velocity[:] = rep
         # --- eqs. (8)-(10) at the static points ----------------------------------------
         # J_p of a point on link j = (J_v7 - [p - o7]x J_w7) with the columns beyond j zeroed
         # (all joints are revolute), so one 6x7 Jacobian serves every point: s = w^T J7,
         # w = [d_hat ; (p - o7) x d_hat]; one matmul for all active points.
-        pts = P.tolist()
         W, meta = [], []
         o7 = None
+        body = self._body
         for k in range(K):
             px, py, pz = pts[k]
             best, ib, braw, bx, by, bz = math.inf, -1, 0.0, 0.0, 0.0, 0.0
@@ -226,11 +248,12 @@ class Flacco(QPController):
             dist_out[k], obs_out[k] = best, ib
             if best >= rho:
                 continue
-            v = repulsion(best, vmax, rho, alpha)
+            x = (best * two_rho - 1.0) * alpha  # repulsion(best, ...), inlined
+            v = vmax * (0.0 if x > _EXP_MAX else 1.0 / (1.0 + math.exp(x)))
             if v <= 0.0:
                 continue
             mag_out[k] = v
-            if not self._body:
+            if not body:
                 continue
             lim = 1.0 - v / vmax  # 1 - r, eq. (8)
             j = self._points[k][0]
@@ -241,12 +264,12 @@ class Flacco(QPController):
             dx, dy, dz = bx / braw, by / braw, bz / braw  # d_hat, from p to the obstacle
             dir_out[k] = (-dx, -dy, -dz)
             if o7 is None:
-                ox, oy, oz = o7 = robot.joint_origin(7).tolist()
+                ox, oy, oz = o7 = self._o7.translation.tolist()
             rx, ry, rz = px - ox, py - oy, pz - oz
             W.append((dx, dy, dz, ry * dz - rz * dy, rz * dx - rx * dz, rx * dy - ry * dx))
             meta.append((j, lim, False))
         if W:
-            S = (np.array(W) @ robot.joint_jacobian(7)).tolist()  # eq. (9) up to r > 0
+            S = (np.array(W) @ self.robot.joint_jacobian(7)).tolist()  # eq. (9) up to r > 0
             lb, ub, qmax = ctx.lb.tolist(), ctx.ub.tolist(), self._qd_max
             for (j, lim, both), s in zip(meta, S):
                 for i in range(j):  # joints beyond the point's link do not move it
@@ -264,32 +287,12 @@ class Flacco(QPController):
                             ub[i] = b
                         if -b > lb[i]:
                             lb[i] = -b
-            ctx.lb[:] = lb
-            ctx.ub[:] = ub
-        cp.direction[:K] = dir_out
+            ctx.bounds[:] = (lb, ub)
+        cp.direction[:] = dir_out
         cp.distance[:] = dist_out
         cp.obstacle[:] = obs_out
         cp.magnitude[:] = mag_out
         np.greater(cp.magnitude, 0.0, out=cp.active)
-
-
-def _pivot(ax: float, ay: float, az: float, u, min_speed: float):
-    """Pivot the away direction ``a`` normal to the obstacle velocity ``u`` if it approaches."""
-    ux, uy, uz = u
-    if not math.isfinite(ux):
-        return ax, ay, az
-    speed = math.sqrt(ux * ux + uy * uy + uz * uz)
-    if speed <= min_speed:
-        return ax, ay, az
-    ux, uy, uz = ux / speed, uy / speed, uz / speed
-    along = ax * ux + ay * uy + az * uz
-    if along <= 0.0:  # the obstacle is not approaching p
-        return ax, ay, az
-    bx, by, bz = ax - along * ux, ay - along * uy, az - along * uz
-    nb = math.sqrt(bx * bx + by * by + bz * bz)
-    if nb < 1e-6:  # head-on: no unique normal, keep fleeing
-        return ax, ay, az
-    return bx / nb, by / nb, bz / nb
 
 
 def _static_points(robot) -> list[tuple[int, np.ndarray]]:
