@@ -25,6 +25,8 @@ import pinocchio as pin
 
 from oacfw.distance import _POINT
 
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
 
 class ClosestCapsule:
     """Per-obstacle closest point on the robot's capsules, base capsule excluded.
@@ -47,33 +49,53 @@ class ClosestCapsule:
         self._gm, self._gd = gm, pin.GeometryData(gm)
         self._pose = self._gd.oMg[oid]  # reference, reset to the identity by every update
         self._results = [self._gd.distanceResults[k] for k in range(len(caps))]  # references
+        self._o7 = robot.data.oMi[7]  # reference: joint 7's placement, current after update
 
-    def compute(self, position, radius: list, use: list[int]):
+    def jacobian7(self):
+        """Joint 7's 6x7 LOCAL_WORLD_ALIGNED Jacobian (:meth:`RobotModel.joint_jacobian`)."""
+        rob = self.robot
+        return pin.getJointJacobian(rob.model, rob.data, 7, _LWA)
+
+    def origin7(self) -> list:
+        """Joint 7's origin [m], 3 floats (:meth:`RobotModel.joint_origin`)."""
+        return self._o7.translation.tolist()
+
+    def compute(self, position, radius: list, use: list[int], reach: float | list = math.inf):
         """Closest points of the obstacles ``use`` (indices into ``position``/``radius``).
 
         Args:
             position: obstacle centres (N, 3) [m] (numpy; rows are passed to coal).
             radius: obstacle radii [m], N floats.
             use: indices of the obstacles to query (visible, finite position).
+            reach: the normal is read only for distances below this [m] (a float, or one
+                per entry of ``use``); beyond it the caller needs none (``None``).  Distances
+                within 1e-9 m above ``reach`` still get their normal, so a caller comparing
+                ``d + offset < threshold`` with ``reach = threshold - offset`` loses nothing
+                to round-off.
 
         Returns:
-            ``(distance, point, normal, link)``: four lists aligned with ``use``; signed
-            surface distance [m], closest robot point [m] (3-list), the robot's outward unit
-            normal there (3-list), Pinocchio joint index of its body.
+            ``(distance, point, normal, link, seen)``: four lists aligned with ``use`` --
+            signed surface distance [m], closest robot point [m] (3-list), the robot's
+            outward unit normal there (3-list or None), Pinocchio joint index of its body --
+            and the positions ``k`` in ``use`` with a finite distance.
         """
         rob, gm, gd = self.robot, self._gm, self._gd
         pin.updateGeometryPlacements(rob.model, rob.data, gm, gd)
         pose, results, parent = self._pose, self._results, self._parent
-        dist, pts, nrm, link = [], [], [], []
-        for i in use:
+        dist, pts, nrm, link, seen = [], [], [], [], []
+        one = not isinstance(reach, list)
+        for k, i in enumerate(use):
             pose.translation = position[i]
-            k = pin.computeDistances(gm, gd)
-            res = results[k]
-            dist.append(res.min_distance + _POINT - radius[i])
+            c = pin.computeDistances(gm, gd)
+            res = results[c]
+            d = res.min_distance + _POINT - radius[i]
+            dist.append(d)
             pts.append(res.getNearestPoint1().tolist())
-            nrm.append(res.normal.tolist())
-            link.append(parent[k])
-        return dist, pts, nrm, link
+            nrm.append(res.normal.tolist() if d < (reach if one else reach[k]) + 1e-9 else None)
+            link.append(parent[c])
+            if d < math.inf:
+                seen.append(k)
+        return dist, pts, nrm, link, seen
 
 
 def usable(visible: list, position: list) -> list[int]:

@@ -134,6 +134,8 @@ class Ding(RelaxRetreats, QPController):
         self._grho, self._galpha = float(p.grad_rho), float(p.grad_alpha)
         self._soften = float(p.soften)
         self._relax = bool(p.relax)
+        # [m] distances below which a point enters eq. (12) or (13): its normal is needed
+        self._reach = max(float(p.d_a), float(p.grad_rho)) if p.gradient else float(p.d_a)
 
     def max_rows(self, n_obstacles: int) -> int:
         return n_obstacles + (1 if n_obstacles else 0)
@@ -155,15 +157,17 @@ class Ding(RelaxRetreats, QPController):
         n = obs.count
         if n == 0:
             return
-        self.weights.fill(0.0)
-        self.distance_gradient.fill(0.0)
         use = usable(obs.visible.tolist(), obs.position.tolist())
         if not use:
+            self.weights.fill(0.0)
+            self.distance_gradient.fill(0.0)
             return
-        robot, cp = self.robot, ctx.control_points
-        dist, pts, nrm, links = self._dq.compute(obs.position, obs.radius.tolist(), use)
-        seen = [k for k in range(len(use)) if dist[k] < math.inf]
+        cp = ctx.control_points
+        dist, pts, nrm, links, seen = self._dq.compute(obs.position, obs.radius.tolist(), use,
+                                                       self._reach)
         if not seen:
+            self.weights.fill(0.0)
+            self.distance_gradient.fill(0.0)
             return
         _report(cp, use, seen, dist, pts, links, n)
         d_r, d_0l, d_0u, d_a, xdot_r, xdot_a = self._steps
@@ -193,8 +197,10 @@ class Ding(RelaxRetreats, QPController):
                 xas.append(xa)
                 ws.append(w)
         if not act:
+            self.weights.fill(0.0)
+            self.distance_gradient.fill(0.0)
             return
-        G = point_rows(robot.joint_jacobian(7), robot.joint_origin(7).tolist(),
+        G = point_rows(self._dq.jacobian7(), self._dq.origin7(),
                        [links[k] for k in act], [pts[k] for k in act], [nrm[k] for k in act])
         Gl = G.tolist()
         lb = ub = None
@@ -233,16 +239,19 @@ class Ding(RelaxRetreats, QPController):
             np.negative(grad, out=self.distance_gradient)  # J_c of eq. (13) = sum_i w_i grad_q d_i
             if float(grad @ grad) >= G_MIN2 * max(ws) ** 2:
                 grad_row = True  # -J_c qd <= 0
+                hs.append(0.0)
+        else:
+            self.distance_gradient.fill(0.0)
         # the rows, written straight into the solver's buffers (what ctx.add_row does)
         if m + grad_row > ctx.max_rows:
             raise IndexError(f"more than max_rows={ctx.max_rows} rows added; "
                              "raise the controller's max_rows()")
         if m:
             ctx.G[:m] = G if m == len(act) else G[keep]
-            ctx.h[:m] = hs
+        if hs:
+            ctx.h[:len(hs)] = hs
         if grad_row:
             ctx.G[m] = grad
-            ctx.h[m] = 0.0
             row_slot.append(-1)
         ctx.n_rows = m + grad_row
 

@@ -151,8 +151,10 @@ class Escobedo(RelaxRetreats, QPController):
     def _effective(self, obs: Obstacles, t: float):
         """Positions (numpy (N, 3) and lists), radii and decay offsets to use this step.
 
-        Returns ``(pos, centres, radii, use)``: ``use`` lists the obstacles to query, visible
-        or remembered; ``centres[i]`` is None for an obstacle that is neither.
+        Returns ``(pos, centres, radii, use, read)``: ``use`` lists the obstacles to query,
+        visible or remembered; ``centres[i]`` is None for an obstacle that is neither;
+        ``read`` is this step's readings, the very ``centres`` list when every obstacle was
+        read (no decay offsets).
         """
         n = obs.count
         vis = obs.visible.tolist()
@@ -165,7 +167,7 @@ class Escobedo(RelaxRetreats, QPController):
             for i in range(n):
                 off[i] = 0.0
                 self._gone[i] = math.nan
-            return obs.position, cl, rad, live
+            return obs.position, cl, rad, live, cl
         mem, mem_r, gone = self._mem, self._mem_r, self._gone
         radius = obs.radius.tolist()
         use = []
@@ -189,12 +191,11 @@ class Escobedo(RelaxRetreats, QPController):
                 mem[i] = None  # forgotten
         nan3 = [math.nan] * 3
         self._pos[:] = [nan3 if m is None else m for m in mem]
-        return self._pos, mem, mem_r, use
+        return self._pos, mem, mem_r, use, cl
 
     def avoid(self, ctx: QPContext) -> None:
         # 1 kHz: plain floats and lists; numpy only for whole arrays (each call ~1 us here)
         self._row_slot = row_slot = []
-        robot = self.robot
         if self._k > 0.0:
             ctx.k = self._k
             np.subtract(self._q_mid, ctx.state.q, out=ctx.qd_mid)
@@ -205,14 +206,15 @@ class Escobedo(RelaxRetreats, QPController):
         if n == 0:
             return
         cp = ctx.control_points
-        pos, cl, radius, use = self._effective(obs, ctx.state.t)
+        pos, cl, radius, use, obs_cl = self._effective(obs, ctx.state.t)
         if not use:
             return
-        dist, pts, nrm, links = self._dq.compute(pos, radius, use)
-        seen = [k for k in range(len(use)) if dist[k] < math.inf]  # visible or remembered
-        if not seen:
+        off, d_notice = self._offset, self._shape[3]
+        # the normals are needed for the rows only, i.e. below d_notice after the decay
+        reach = d_notice if cl is obs_cl else [d_notice - off[i] for i in use]
+        dist, pts, nrm, links, seen = self._dq.compute(pos, radius, use, reach)
+        if not seen:  # (visible or remembered, with a finite distance)
             return
-        off = self._offset
         for k in seen:  # remembered obstacles: distances grow with the decay
             dist[k] += off[use[k]]
         _report(cp, use, seen, dist, pts, links, n)
@@ -247,7 +249,7 @@ class Escobedo(RelaxRetreats, QPController):
                 xas.append(xa)
         if not rows:
             return
-        G = point_rows(robot.joint_jacobian(7), robot.joint_origin(7).tolist(),
+        G = point_rows(self._dq.jacobian7(), self._dq.origin7(),
                        [links[k] for k in rows], [pts[k] for k in rows], [nrm[k] for k in rows])
         Gl = G.tolist()
         lb = ub = None
