@@ -13,7 +13,7 @@ from oacfw.controller import QPContext, QPController, QPControllerParams
 from oacfw.types import Obstacles, RobotState
 from oacfw_plugins.controllers._capsules import ClosestCapsule, usable
 from oacfw_plugins.controllers._relax import RelaxRetreats
-from oacfw_plugins.controllers._shapes import _EXP_MAX, G_MIN2, point_rows, soften
+from oacfw_plugins.controllers._shapes import _EXP_MAX, G_MIN2, point_rows
 
 
 class DingParams(QPControllerParams):
@@ -211,13 +211,17 @@ class Ding(RelaxRetreats, QPController):
             xa, g = xas[r], Gl[r]
             i = use[k]
             # eq. (12); a point that cannot move along n gets no row (see the docstring)
-            if xa == xa and sum(v * v for v in g) >= G_MIN2:
-                if xa < 0.0:
+            g0, g1, g2, g3, g4, g5, g6 = g
+            if xa == xa and (g0 * g0 + g1 * g1 + g2 * g2 + g3 * g3 + g4 * g4 + g5 * g5
+                             + g6 * g6) >= G_MIN2:
+                h = xa
+                if h < 0.0:  # soften(h, g, lb, ub, soft), inlined
                     if lb is None:
                         lb, ub = ctx.lb.tolist(), ctx.ub.tolist()
-                    h = soften(xa, g, lb, ub, soft)
-                else:
-                    h = xa
+                    total = 0.0  # box_min(g, lb, ub)
+                    for gi, lo, hi in zip(g, lb, ub):
+                        total += gi * lo if gi > 0.0 else gi * hi
+                    h = max(h, soft * total)
                 keep.append(r)
                 hs.append(h)
                 row_slot.append(i)
@@ -230,7 +234,9 @@ class Ding(RelaxRetreats, QPController):
         if dirs is not None:
             cp.direction[:] = dirs
             cp.magnitude[:] = mags
-            cp.active[row_slot] = True
+            active = cp.active
+            for i in row_slot:
+                active[i] = True
         self.weights[:] = wl
         m = len(keep)
         grad_row = False

@@ -13,7 +13,7 @@ from oacfw.controller import QPContext, QPController, QPControllerParams
 from oacfw.types import Obstacles, RobotState
 from oacfw_plugins.controllers._capsules import ClosestCapsule, usable
 from oacfw_plugins.controllers._relax import RelaxRetreats
-from oacfw_plugins.controllers._shapes import _EXP_MAX, G_MIN2, point_rows, soften
+from oacfw_plugins.controllers._shapes import _EXP_MAX, G_MIN2, point_rows
 from oacfw_plugins.controllers.ding import _report
 
 
@@ -258,13 +258,17 @@ class Escobedo(RelaxRetreats, QPController):
         soft = self._soften
         for r, k in enumerate(rows):
             g = Gl[r]
-            if sum(v * v for v in g) < G_MIN2:
+            g0, g1, g2, g3, g4, g5, g6 = g
+            if (g0 * g0 + g1 * g1 + g2 * g2 + g3 * g3 + g4 * g4 + g5 * g5 + g6 * g6) < G_MIN2:
                 continue  # the point cannot move along n: no meaningful row (see docstring)
             h = xas[r]
-            if h < 0.0:
+            if h < 0.0:  # soften(h, g, lb, ub, soft), inlined
                 if lb is None:
                     lb, ub = ctx.lb.tolist(), ctx.ub.tolist()
-                h = soften(h, g, lb, ub, soft)
+                total = 0.0  # box_min(g, lb, ub)
+                for gi, lo, hi in zip(g, lb, ub):
+                    total += gi * lo if gi > 0.0 else gi * hi
+                h = max(h, soft * total)
             i = use[k]
             keep.append(r)
             hs.append(h)
@@ -284,7 +288,9 @@ class Escobedo(RelaxRetreats, QPController):
         ctx.n_rows = m
         cp.direction[:] = dirs
         cp.magnitude[:] = mags
-        cp.active[row_slot] = True
+        active = cp.active
+        for i in row_slot:
+            active[i] = True
 
 
 @oacfw.hookimpl
