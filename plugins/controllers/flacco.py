@@ -168,17 +168,17 @@ class Flacco(QPController):
         vmax, rho, alpha = self._vmax, self._rho, self._alpha
         two_rho = 2.0 / rho
         radius = obs.radius.tolist()
+        olist = [(*cl[i], radius[i], i) for i in live]  # (cx, cy, cz, R, index)
         # --- eqs. (5)-(7) at the EE ---------------------------------------------------
         ex, ey, ez = ee
         vel = obs.velocity.tolist() if self._pivot else None
         pmin = self._pmin
         sx = sy = sz = 0.0
         d_min, i_min = math.inf, -1
-        for i in live:
-            cx, cy, cz = cl[i]
+        for cx, cy, cz, ri, i in olist:
             ax, ay, az = ex - cx, ey - cy, ez - cz
             dist = math.sqrt(ax * ax + ay * ay + az * az)
-            d = dist - radius[i]
+            d = dist - ri
             if d < d_min:
                 d_min, i_min = d, i
             if not d < rho or dist < _EPS:  # (a NaN d adds v = 0: nothing)
@@ -238,11 +238,10 @@ class Flacco(QPController):
         for k in range(K):
             px, py, pz = pts[k]
             best, ib, braw, bx, by, bz = math.inf, -1, 0.0, 0.0, 0.0, 0.0
-            for i in live:
-                cx, cy, cz = cl[i]
+            for cx, cy, cz, ri, i in olist:
                 ax, ay, az = cx - px, cy - py, cz - pz
                 raw = math.sqrt(ax * ax + ay * ay + az * az)
-                d = raw - radius[i]
+                d = raw - ri
                 if d < best:
                     best, ib, braw, bx, by, bz = d, i, raw, ax, ay, az
             dist_out[k], obs_out[k] = best, ib
