@@ -6,6 +6,7 @@ import math
 from typing import ClassVar
 
 import numpy as np
+import pinocchio as pin
 from pydantic import Field
 
 import oacfw
@@ -26,6 +27,7 @@ CONTROL_POINTS: tuple[tuple[str, float], ...] = (
 )
 
 _EPS = 1e-9  # [m] below this an obstacle coincides with a point: no direction is defined
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 _S0 = 1e-12  # |s_i| [m/s per rad/s] below which joint i does not move the point at all
 
 
@@ -267,23 +269,27 @@ class Flacco(QPController):
             rx, ry, rz = px - ox, py - oy, pz - oz
             W.append((dx, dy, dz, ry * dz - rz * dy, rz * dx - rx * dz, rx * dy - ry * dx))
             meta.append((j, lim, False))
-        if W:
-            S = (np.array(W) @ self.robot.joint_jacobian(7)).tolist()  # eq. (9) up to r > 0
+        if W:  # eq. (9) up to r > 0
+            rob = self.robot
+            S = (np.array(W) @ pin.getJointJacobian(rob.model, rob.data, 7, _LWA)).tolist()
             lb, ub, qmax = ctx.lb.tolist(), ctx.ub.tolist(), self._qd_max
             for (j, lim, both), s in zip(meta, S):
-                for i in range(j):  # joints beyond the point's link do not move it
-                    b = qmax[i] * lim
-                    si = s[i]
-                    if both or si > _S0:
-                        if b < ub[i]:
-                            ub[i] = b
-                    if (both or si < -_S0) and -b > lb[i]:
-                        lb[i] = -b
-                if both:
-                    for i in range(j, 7):
+                if both:  # every joint, both bounds
+                    for i in range(7):
                         b = qmax[i] * lim
                         if b < ub[i]:
                             ub[i] = b
+                        if -b > lb[i]:
+                            lb[i] = -b
+                    continue
+                for i in range(j):  # joints beyond the point's link do not move it
+                    si = s[i]
+                    if si > _S0:
+                        b = qmax[i] * lim
+                        if b < ub[i]:
+                            ub[i] = b
+                    elif si < -_S0:
+                        b = qmax[i] * lim
                         if -b > lb[i]:
                             lb[i] = -b
             ctx.bounds[:] = (lb, ub)
