@@ -219,10 +219,21 @@ def run(spec: RunSpec | Mapping[str, Any], out_dir: str | Path | None = None,
 
 
 def invalid_result(spec_like: Mapping[str, Any], error: Exception) -> RunResult:
-    """A result for a run whose configuration was rejected (nothing ran)."""
+    """A result for a run whose configuration was rejected (nothing ran).
+
+    For a :class:`~oacfw.errors.ParameterError`, ``params`` of each plugin hold only the
+    rejected values (``{}`` for a plugin whose parameters were not at fault), so tables
+    label the run by what was wrong with it; otherwise they hold the raw values given.
+    """
+    bad: dict[str, dict[str, Any]] = {}
+    for path, value, _ in getattr(error, "problems", []):
+        kind, _, field = path.partition(".")
+        bad.setdefault(kind, {})[field] = value
+
     def info(kind: str) -> PluginInfo:
         c = spec_like.get(kind) or {}
-        return PluginInfo(kind=kind, name=str(c.get("name", "?")), params=dict(c.get("params", {})))
+        params = bad.get(kind, {}) if bad else dict(c.get("params", {}))
+        return PluginInfo(kind=kind, name=str(c.get("name", "?")), params=params)
 
     return RunResult(
         oacfw_version=oacfw.__version__,

@@ -171,3 +171,15 @@ def test_unknown_schema_version_is_refused(tmp_path):
     (tmp_path / "result.json").write_text(json.dumps(raw))
     with pytest.raises(TraceError, match="schema_version 99"):
         RunResult.load(tmp_path / "result.json")
+
+
+def test_an_invalid_result_names_only_the_rejected_parameters():
+    from oacfw.runner import invalid_result
+
+    spec = {"controller": {"name": "baseline", "params": {"lambda0": 0.1}},
+            "scenario": {"name": "srdo", "params": {"duration": 1.0, "circle_radius": 0.2}}}
+    with pytest.raises(ParameterError) as exc:
+        run(spec)
+    result = invalid_result(spec, exc.value)
+    assert result.status == "invalid" and result.error.phase == "config"
+    assert result.scenario.params == {"circle_radius": 0.2} and result.controller.params == {}
