@@ -3,7 +3,9 @@ floor under it measured in the same run (robot update + EE Jacobian; PIQP update
 a 7-variable QP with as many rows as the controller uses).
 
 Target (issue 3, this 2-core machine), one obstacle: median <= 75 us, p99 <= 200 us.
-Run: ``python -m pytest benchmarks/test_bench_controllers.py --benchmark-enable -q``.
+Run: ``python -m pytest benchmarks/test_bench_controllers.py --benchmark-enable -q``; the
+table shows medians, each step benchmark's 99th percentile [us] is stored in its
+``extra_info["p99_us"]`` (``--benchmark-json``).
 
 The step is measured in DRDO at t = 1.4 s with the robot at its start configuration: the
 obstacle is 11 cm from the hand, so every controller's avoidance is active (Ding's and
@@ -46,6 +48,13 @@ def _prepared(registry, name, n_obstacles):
     return ctrl, state, obs, ref
 
 
+def _record_p99(benchmark) -> None:
+    """Store the 99th percentile of the timed rounds [us] (nothing when benchmarks are off)."""
+    stats = getattr(getattr(benchmark, "stats", None), "stats", None)
+    if stats is not None and stats.data:  # per-call durations [s]
+        benchmark.extra_info["p99_us"] = round(float(np.percentile(stats.data, 99)) * 1e6, 1)
+
+
 @pytest.mark.parametrize("n_obstacles", [1, 5])
 @pytest.mark.parametrize("name", OACS)
 def test_controller_step(benchmark, registry, name, n_obstacles):
@@ -53,6 +62,7 @@ def test_controller_step(benchmark, registry, name, n_obstacles):
     benchmark.group = f"controller step, {n_obstacles} obstacle(s)"
     benchmark.extra_info["n_rows"] = int(ctrl.diagnostics.n_rows)
     out = benchmark(ctrl.step, state, obs, ref)
+    _record_p99(benchmark)
     assert np.all(np.isfinite(out.qd))
 
 
@@ -65,6 +75,7 @@ def test_baseline_step_same_inputs(benchmark, registry, n_obstacles):
     ctrl.step(state, obs, ref)
     benchmark.group = f"controller step, {n_obstacles} obstacle(s)"
     benchmark(ctrl.step, state, obs, ref)
+    _record_p99(benchmark)
 
 
 def test_floor_robot_update_and_ee_jacobian(benchmark, registry):
