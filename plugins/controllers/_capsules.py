@@ -10,10 +10,12 @@ computes (same capsules, same coal calls, same arithmetic), with fewer Python/py
   ``GeometryData`` (fetched once), so a query is ``translation = p`` +
   ``computeDistances`` + three reads;
 * results are returned as lists of floats, which the controllers use directly, instead of
-  being written element by element into numpy buffers.
+  being written element by element into numpy buffers;
+* the normal is read only for the obstacles close enough to need it (``reach``).
 
 The capsule-sphere distance of coal is analytic (no GJK warm start), so sharing one
-``GeometryData`` between the obstacles gives bit-identical results.
+``GeometryData`` between the obstacles gives bit-identical results
+(``benchmarks/test_bench_controllers.py`` checks it against ``DistanceQuery``).
 """
 
 from __future__ import annotations

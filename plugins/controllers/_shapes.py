@@ -10,6 +10,10 @@ speeds in [m/s].
 * :func:`point_rows` — the rows ``n^T J_p`` of points fixed on links, from joint 7's 6x7
   Jacobian alone, without forming any ``J_p``.
 * :func:`soften` — the feasibility guard for rows with a negative right-hand side.
+
+These functions define the shapes (and the tests check the controllers against them); the
+controllers' per-obstacle loops inline :func:`repulsion`, the approach velocities and
+:func:`soften` with the very same floating-point expressions, to save the Python calls.
 """
 
 from __future__ import annotations

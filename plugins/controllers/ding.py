@@ -65,10 +65,12 @@ class Ding(RelaxRetreats, QPController):
              -J_c qd <= 0,  J_c = sum_i w_i grad_q d_i  over d_i < grad_rho     (eq. 13)
 
     **Dynamic control points.**  For each visible obstacle ``i`` the control point is the
-    closest point ``c_i`` of the robot's capsule model (:class:`oacfw.distance.DistanceQuery`,
-    base capsule excluded since no joint moves it), ``d_i`` the signed surface-to-surface
-    distance, and ``J_ci`` the 3x7 translational Jacobian of ``c_i`` *as a point fixed on its
-    link* (the point changes between steps; within a step it moves with the link).  The
+    closest point ``c_i`` of the robot's capsule model (as
+    :class:`oacfw.distance.DistanceQuery` computes it, here by
+    :class:`~oacfw_plugins.controllers._capsules.ClosestCapsule`; base capsule excluded
+    since no joint moves it), ``d_i`` the signed surface-to-surface distance, and ``J_ci``
+    the 3x7 translational Jacobian of ``c_i`` *as a point fixed on its link* (the point
+    changes between steps; within a step it moves with the link).  The
     paper's ``d_hat`` ("the unit vector of the distance between an obstacle and control
     point") is taken from the point towards the obstacle, ``n_i`` (the capsule's outward
     normal at ``c_i``, also the direction when the obstacle's centre is inside the capsule),
