@@ -24,7 +24,6 @@ from oacfw.distance import DistanceQuery
 from oacfw.qp import QP
 from oacfw.robot import RobotModel
 from oacfw.types import Obstacles
-from oacfw_plugins.controllers._capsules import ClosestCapsule
 
 OACS = ("flacco", "ding", "escobedo")
 T = 1.4  # [s] DRDO time of the benchmarked inputs
@@ -120,6 +119,8 @@ def test_floor_qp_update_and_solve(benchmark, registry, rows):
 
 def test_closest_capsule_is_the_distance_query():
     """The controllers' fast closest points equal DistanceQuery's bit for bit (not timed)."""
+    from oacfw_plugins.controllers._capsules import ClosestCapsule
+
     robot, rng = RobotModel(), np.random.default_rng(3)
     n = 4
     dq, fast = DistanceQuery(robot, n, include_base=False), ClosestCapsule(robot)
