@@ -20,7 +20,6 @@ import numpy as np
 import pytest
 from conftest import make_step
 
-from oacfw.distance import DistanceQuery
 from oacfw.qp import QP
 from oacfw.robot import RobotModel
 from oacfw.types import Obstacles
@@ -115,23 +114,3 @@ def test_floor_qp_update_and_solve(benchmark, registry, rows):
         return qp.solve(H, c, lb, ub, rows)
 
     benchmark(solve)
-
-
-def test_closest_capsule_is_the_distance_query():
-    """The controllers' fast closest points equal DistanceQuery's bit for bit (not timed)."""
-    from oacfw_plugins.controllers._capsules import ClosestCapsule
-
-    robot, rng = RobotModel(), np.random.default_rng(3)
-    n = 4
-    dq, fast = DistanceQuery(robot, n, include_base=False), ClosestCapsule(robot)
-    for _ in range(300):
-        robot.update(rng.uniform(robot.q_lower, robot.q_upper))
-        pos = rng.normal([0.3, 0.0, 0.5], 0.3, size=(n, 3))
-        rad = rng.uniform(0.0, 0.1, n) * (rng.random(n) < 0.5)
-        ref = dq.compute(pos, rad)
-        dist, pts, nrm, link, seen = fast.compute(pos, rad.tolist(), list(range(n)))
-        assert dist == ref.distance.tolist() and pts == ref.point.tolist()
-        assert nrm == ref.normal.tolist() and link == ref.link.tolist() and seen == list(range(n))
-        far = fast.compute(pos, rad.tolist(), [1, 3], reach=0.2)  # normals only below reach
-        assert far[0] == [dist[1], dist[3]]
-        assert far[2] == [nrm[i] if dist[i] < 0.2 + 1e-9 else None for i in (1, 3)]

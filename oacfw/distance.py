@@ -50,9 +50,16 @@ class ClosestPoints:
 class DistanceQuery:
     """Reusable distance computation for a fixed number of obstacles.
 
+    One coal ``GeometryModel`` holds the robot's capsules and a single query sphere; the
+    capsule placements are updated once per call (they depend on the robot only) and the
+    sphere is moved to each obstacle in turn.  Capsule-sphere distances are analytic in
+    coal (no warm start), so sharing the ``GeometryData`` between obstacles is exact.  The
+    sphere's placement and the pair results are held as references into it, so one
+    obstacle costs a translation write, ``computeDistances`` and a few reads.
+
     Args:
         robot: the model whose current kinematics (:meth:`RobotModel.update`) are used.
-        n_obstacles: number of obstacle slots N.
+        n_obstacles: number of obstacle slots N of :meth:`compute`'s buffer.
         include_base: include the fixed base capsule (``panda_link0``).  Controllers pass
             ``False`` since no joint velocity can move the base away from an obstacle.
     """
@@ -60,20 +67,17 @@ class DistanceQuery:
     def __init__(self, robot: RobotModel, n_obstacles: int, include_base: bool = True):
         self.robot = robot
         caps = [g for g in robot.capsules.geometryObjects if include_base or g.parentJoint != 0]
-        self._parent = np.array([g.parentJoint for g in caps], np.int64)
-        self._models, self._datas, self._ids = [], [], []
-        for _ in range(n_obstacles):
-            gm = pin.GeometryModel()
-            for g in caps:
-                gm.addGeometryObject(g)
-            oid = gm.addGeometryObject(
-                pin.GeometryObject("obstacle", 0, pin.SE3.Identity(), coal.Sphere(_POINT)))
-            for i in range(len(caps)):
-                gm.addCollisionPair(pin.CollisionPair(i, oid))
-            self._models.append(gm)
-            self._datas.append(pin.GeometryData(gm))
-            self._ids.append(oid)
-        self._pose = pin.SE3.Identity()
+        self._parent = [int(g.parentJoint) for g in caps]
+        gm = pin.GeometryModel()
+        for g in caps:
+            gm.addGeometryObject(g)
+        oid = gm.addGeometryObject(
+            pin.GeometryObject("obstacle", 0, pin.SE3.Identity(), coal.Sphere(_POINT)))
+        for i in range(len(caps)):
+            gm.addCollisionPair(pin.CollisionPair(i, oid))
+        self._gm, self._gd = gm, pin.GeometryData(gm)
+        self._pose = self._gd.oMg[oid]  # reference; every placement update resets it
+        self._results = [self._gd.distanceResults[k] for k in range(len(caps))]  # references
         self.out = ClosestPoints.allocate(n_obstacles)
 
     def compute(self, position: np.ndarray, radius: np.ndarray,
@@ -82,22 +86,59 @@ class DistanceQuery:
 
         The returned object is this query's buffer, overwritten by the next call.
         """
-        out, rob, pose = self.out, self.robot, self._pose
-        for i, gm in enumerate(self._models):
+        out, rob = self.out, self.robot
+        pin.updateGeometryPlacements(rob.model, rob.data, self._gm, self._gd)
+        gm, gd, pose, results, parent = self._gm, self._gd, self._pose, self._results, self._parent
+        for i in range(out.distance.shape[0]):
             p = position[i]
             if (visible is not None and not visible[i]) or not math.isfinite(p[0]):
                 out.distance[i], out.link[i] = math.inf, -1
                 continue
-            gd = self._datas[i]
-            pin.updateGeometryPlacements(rob.model, rob.data, gm, gd)
             pose.translation = p
-            gd.oMg[self._ids[i]] = pose
-            k = pin.computeDistances(gm, gd)
-            res = gd.distanceResults[k]
+            c = pin.computeDistances(gm, gd)
+            res = results[c]
             # coal's normal points from the robot into the obstacle when separated and
             # along the robot's outward normal when penetrating: the gradient we want.
             out.distance[i] = res.min_distance + _POINT - radius[i]
             out.point[i] = res.getNearestPoint1()
             out.normal[i] = res.normal
-            out.link[i] = self._parent[k]
+            out.link[i] = parent[c]
         return out
+
+    def closest_lists(self, position: np.ndarray, radius: list[float], use: list[int],
+                      reach: float | list[float] = math.inf):
+        """The same closest points as plain Python lists, for a controller's 1 kHz loop.
+
+        Args:
+            position: obstacle centres (N, 3) [m] (rows are passed to coal).
+            radius: obstacle radii [m], N floats.
+            use: indices of the obstacles to query (visible, finite position).
+            reach: the normal is read only for distances below this [m] (a float, or one
+                per entry of ``use``); beyond it the caller needs none (``None``).
+                Distances within 1e-9 m above ``reach`` still get their normal, so a
+                caller comparing ``d + offset < threshold`` with ``reach = threshold -
+                offset`` loses nothing to round-off.
+
+        Returns:
+            ``(distance, point, normal, link, seen)``: four lists aligned with ``use`` --
+            signed surface distance [m], closest robot point [m] (3-list), the robot's
+            outward unit normal there (3-list or None), Pinocchio joint index of its body --
+            and the positions ``k`` in ``use`` with a finite distance.
+        """
+        rob, gm, gd = self.robot, self._gm, self._gd
+        pin.updateGeometryPlacements(rob.model, rob.data, gm, gd)
+        pose, results, parent = self._pose, self._results, self._parent
+        dist, pts, nrm, link, seen = [], [], [], [], []
+        one = not isinstance(reach, list)
+        for k, i in enumerate(use):
+            pose.translation = position[i]
+            c = pin.computeDistances(gm, gd)
+            res = results[c]
+            d = res.min_distance + _POINT - radius[i]
+            dist.append(d)
+            pts.append(res.getNearestPoint1().tolist())
+            nrm.append(res.normal.tolist() if d < (reach if one else reach[k]) + 1e-9 else None)
+            link.append(parent[c])
+            if d < math.inf:
+                seen.append(k)
+        return dist, pts, nrm, link, seen

@@ -190,6 +190,29 @@ def test_distance_gradient_wrt_robot_point_is_minus_normal(robot, rng):
         np.testing.assert_allclose(grad, fd, atol=1e-5)
 
 
+def test_many_obstacles_and_the_list_interface_match_single_queries(robot, rng):
+    """One GeometryData serves every obstacle in turn: results equal one query per
+    obstacle, and ``closest_lists`` (the controllers' float interface) equals ``compute``."""
+    n = 4
+    many = DistanceQuery(robot, n, include_base=False)
+    singles = [DistanceQuery(robot, 1, include_base=False) for _ in range(n)]
+    for _ in range(100):
+        robot.update(random_q(robot, rng, margin=0.0))
+        pos = rng.normal([0.3, 0.0, 0.5], 0.3, size=(n, 3))
+        rad = rng.uniform(0.0, 0.1, n) * (rng.random(n) < 0.5)
+        ref = many.compute(pos, rad)
+        for i, q1 in enumerate(singles):
+            one = q1.compute(pos[i:i + 1], rad[i:i + 1])
+            assert one.distance[0] == ref.distance[i] and one.link[0] == ref.link[i]
+            np.testing.assert_array_equal(one.point[0], ref.point[i])
+        dist, pts, nrm, link, seen = many.closest_lists(pos, rad.tolist(), list(range(n)))
+        assert dist == ref.distance.tolist() and pts == ref.point.tolist()
+        assert nrm == ref.normal.tolist() and link == ref.link.tolist() and seen == list(range(n))
+        far = many.closest_lists(pos, rad.tolist(), [1, 3], reach=0.2)  # normals below reach
+        assert far[0] == [dist[1], dist[3]]
+        assert far[2] == [nrm[i] if dist[i] < 0.2 + 1e-9 else None for i in (1, 3)]
+
+
 def test_invisible_obstacle_has_infinite_distance(robot):
     robot.update(Q_READY)
     query = DistanceQuery(robot, 2)

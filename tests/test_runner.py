@@ -10,7 +10,7 @@ import pytest
 import oacfw
 from oacfw.controller import QPController
 from oacfw.errors import ParameterError, TraceError, UnknownPluginError
-from oacfw.metric import Metric, MetricOutput, ScalarSpec
+from oacfw.metric import Metric, ScalarSpec
 from oacfw.registry import Registry, default_registry
 from oacfw.results import RunResult
 from oacfw.runner import run

@@ -162,3 +162,8 @@ def soften(h: float, g: list, lb: list, ub: list, fraction: float) -> float:
     if h >= 0.0:
         return h
     return max(h, fraction * box_min(g, lb, ub))
+
+
+def usable(visible: list, position: list) -> list[int]:
+    """Indices of the obstacles with a reading: visible and a finite position."""
+    return [i for i, (v, p) in enumerate(zip(visible, position)) if v and math.isfinite(p[0])]

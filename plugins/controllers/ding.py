@@ -10,10 +10,10 @@ from pydantic import Field, model_validator
 
 import oacfw
 from oacfw.controller import QPContext, QPController, QPControllerParams
+from oacfw.distance import DistanceQuery
 from oacfw.types import Obstacles, RobotState
-from oacfw_plugins.controllers._capsules import ClosestCapsule, usable
 from oacfw_plugins.controllers._relax import RelaxRetreats
-from oacfw_plugins.controllers._shapes import _EXP_MAX, G_MIN2, point_rows
+from oacfw_plugins.controllers._shapes import _EXP_MAX, G_MIN2, point_rows, usable
 
 
 class DingParams(QPControllerParams):
@@ -67,7 +67,7 @@ class Ding(RelaxRetreats, QPController):
     **Dynamic control points.**  For each visible obstacle ``i`` the control point is the
     closest point ``c_i`` of the robot's capsule model (as
     :class:`oacfw.distance.DistanceQuery` computes it, here by
-    :class:`~oacfw_plugins.controllers._capsules.ClosestCapsule`; base capsule excluded
+    :meth:`oacfw.distance.DistanceQuery.closest_lists`; base capsule excluded
     since no joint moves it), ``d_i`` the signed surface-to-surface distance, and ``J_ci``
     the 3x7 translational Jacobian of ``c_i`` *as a point fixed on its link* (the point
     changes between steps; within a step it moves with the link).  The
@@ -148,7 +148,8 @@ class Ding(RelaxRetreats, QPController):
     def reset(self, state: RobotState, obstacles: Obstacles) -> None:
         super().reset(state, obstacles)
         n = obstacles.count
-        self._dq = ClosestCapsule(self.robot)
+        self._dq = DistanceQuery(self.robot, n, include_base=False)
+        self._o7 = self.robot.data.oMi[7]  # reference: joint 7's placement after update
         self.distance_gradient = np.zeros(7)
         self.weights = np.zeros(n)
 
@@ -165,7 +166,7 @@ class Ding(RelaxRetreats, QPController):
             self.distance_gradient.fill(0.0)
             return
         cp = ctx.control_points
-        dist, pts, nrm, links, seen = self._dq.compute(obs.position, obs.radius.tolist(), use,
+        dist, pts, nrm, links, seen = self._dq.closest_lists(obs.position, obs.radius.tolist(), use,
                                                        self._reach)
         if not seen:
             self.weights.fill(0.0)
@@ -202,7 +203,7 @@ class Ding(RelaxRetreats, QPController):
             self.weights.fill(0.0)
             self.distance_gradient.fill(0.0)
             return
-        G = point_rows(self._dq.jacobian7(), self._dq.origin7(),
+        G = point_rows(self.robot.joint_jacobian(7), self._o7.translation.tolist(),
                        [links[k] for k in act], [pts[k] for k in act], [nrm[k] for k in act])
         Gl = G.tolist()
         lb = ub = None

@@ -10,10 +10,10 @@ from pydantic import Field, model_validator
 
 import oacfw
 from oacfw.controller import QPContext, QPController, QPControllerParams
+from oacfw.distance import DistanceQuery
 from oacfw.types import Obstacles, RobotState
-from oacfw_plugins.controllers._capsules import ClosestCapsule, usable
 from oacfw_plugins.controllers._relax import RelaxRetreats
-from oacfw_plugins.controllers._shapes import _EXP_MAX, G_MIN2, point_rows
+from oacfw_plugins.controllers._shapes import _EXP_MAX, G_MIN2, point_rows, usable
 from oacfw_plugins.controllers.ding import _report
 
 
@@ -140,7 +140,8 @@ class Escobedo(RelaxRetreats, QPController):
     def reset(self, state: RobotState, obstacles: Obstacles) -> None:
         super().reset(state, obstacles)
         n = obstacles.count
-        self._dq = ClosestCapsule(self.robot)
+        self._dq = DistanceQuery(self.robot, n, include_base=False)
+        self._o7 = self.robot.data.oMi[7]  # reference: joint 7's placement after update
         self._mem: list = [None] * n  # last reading of each obstacle [m] (3-list; None: none)
         self._mem_r = [0.0] * n
         self._gone = [math.nan] * n  # time each remembered obstacle vanished [s]
@@ -212,7 +213,7 @@ class Escobedo(RelaxRetreats, QPController):
         off, d_notice = self._offset, self._shape[3]
         # the normals are needed for the rows only, i.e. below d_notice after the decay
         reach = d_notice if cl is obs_cl else [d_notice - off[i] for i in use]
-        dist, pts, nrm, links, seen = self._dq.compute(pos, radius, use, reach)
+        dist, pts, nrm, links, seen = self._dq.closest_lists(pos, radius, use, reach)
         if not seen:  # (visible or remembered, with a finite distance)
             return
         for k in seen:  # remembered obstacles: distances grow with the decay
@@ -249,7 +250,7 @@ class Escobedo(RelaxRetreats, QPController):
                 xas.append(xa)
         if not rows:
             return
-        G = point_rows(self._dq.jacobian7(), self._dq.origin7(),
+        G = point_rows(self.robot.joint_jacobian(7), self._o7.translation.tolist(),
                        [links[k] for k in rows], [pts[k] for k in rows], [nrm[k] for k in rows])
         Gl = G.tolist()
         lb = ub = None
