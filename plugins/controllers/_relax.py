@@ -15,6 +15,19 @@ if even the relaxed solve fails, the base class's safe stop stands.
 from __future__ import annotations
 
 import numpy as np
+from pydantic import Field
+
+from oacfw.controller import QPControllerParams
+
+
+class RestrictionParams(QPControllerParams):
+    """Feasibility parameters shared by the controllers with approach-velocity rows."""
+
+    soften: float = Field(0.5, ge=0.0, le=1.0, description="a retreat row never asks more "
+                          "than this fraction of the fastest retreat eq. 2 allows [1]")
+    relax: bool = Field(True, description="if a step's QP fails, retry it once with every "
+                        "retreat row relaxed to hold (h = 0), as the authors' code does; off: "
+                        "the base class's safe stop")
 
 
 class RelaxRetreats:

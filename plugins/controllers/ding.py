@@ -9,14 +9,14 @@ import numpy as np
 from pydantic import Field, model_validator
 
 import oacfw
-from oacfw.controller import QPContext, QPController, QPControllerParams
+from oacfw.controller import QPContext, QPController
 from oacfw.distance import DistanceQuery
 from oacfw.types import Obstacles, RobotState
-from oacfw_plugins.controllers._relax import RelaxRetreats
+from oacfw_plugins.controllers._relax import RelaxRetreats, RestrictionParams
 from oacfw_plugins.controllers._shapes import _EXP_MAX, G_MIN2, point_rows, usable
 
 
-class DingParams(QPControllerParams):
+class DingParams(RestrictionParams):
     """Ding's stepwise approach velocity (eq. 12) and the eq. (13) gradient weights.
 
     ``mu`` of eq. (11) is the base rule ``lambda0 (1 - w/w0)^2`` for ``w < w0`` (the
@@ -40,11 +40,6 @@ class DingParams(QPControllerParams):
                             "eq. 13: radius of its region of surveillance [m]")
     grad_alpha: float = Field(6.0, gt=0.0, le=100.0, description="alpha of the eq. 6 weights "
                               "of eq. 13 [1]")
-    soften: float = Field(0.5, ge=0.0, le=1.0, description="a retreat row never asks more "
-                          "than this fraction of the fastest retreat eq. 2 allows [1]")
-    relax: bool = Field(True, description="if a step's QP fails, retry it once with every "
-                        "retreat row relaxed to hold (h = 0), as the authors' code does; off: "
-                        "the base class's safe stop")
 
     @model_validator(mode="after")
     def _ordered(self):

@@ -9,15 +9,15 @@ import numpy as np
 from pydantic import Field, model_validator
 
 import oacfw
-from oacfw.controller import QPContext, QPController, QPControllerParams
+from oacfw.controller import QPContext, QPController
 from oacfw.distance import DistanceQuery
 from oacfw.types import Obstacles, RobotState
-from oacfw_plugins.controllers._relax import RelaxRetreats
+from oacfw_plugins.controllers._relax import RelaxRetreats, RestrictionParams
 from oacfw_plugins.controllers._shapes import _EXP_MAX, G_MIN2, point_rows, usable
 from oacfw_plugins.controllers.ding import _report
 
 
-class EscobedoParams(QPControllerParams):
+class EscobedoParams(RestrictionParams):
     """Eqs. (14)-(17) and the decay of vanished obstacles.
 
     ``mu`` of eq. (14)'s second term is the base rule ``lambda0 (1 - w/w0)^2`` for
@@ -41,11 +41,6 @@ class EscobedoParams(QPControllerParams):
                                   "- q) of eq. 14 [1/s]")
     decay_time: float = Field(0.5, ge=0.0, le=60.0, description="a vanished obstacle recedes "
                               "linearly and is forgotten after this time [s]; 0 = at once")
-    soften: float = Field(0.5, ge=0.0, le=1.0, description="a retreat row never asks more "
-                          "than this fraction of the fastest retreat eq. 2 allows [1]")
-    relax: bool = Field(True, description="if a step's QP fails, retry it once with every "
-                        "retreat row relaxed to hold (h = 0), as the authors' code does; off: "
-                        "the base class's safe stop")
 
     @model_validator(mode="after")
     def _ordered(self):
