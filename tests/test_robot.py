@@ -252,7 +252,7 @@ def test_capsules_are_a_conservative_envelope_of_the_meshes(robot, rng):
     assert diffs.max() < 0.07  # and are at most 7 cm fatter
 
 
-def test_float_clip_agrees_with_the_numpy_eq2_bounds(robot, rng):
+def test_eq2_bounds_and_float_clip_agree_with_the_formula_near_and_far_from_limits(robot, rng):
     dt = 1e-3
     for _ in range(200):
         q = rng.uniform(robot.q_lower - 0.01, robot.q_upper + 0.01)
@@ -261,6 +261,10 @@ def test_float_clip_agrees_with_the_numpy_eq2_bounds(robot, rng):
                            robot.q_upper[near]) + rng.uniform(-3e-3, 3e-3, near.sum())
         cmd = rng.uniform(-3.0, 3.0, 7)
         lb, ub = robot.joint_velocity_bounds(q, dt)
+        np.testing.assert_allclose(lb, np.clip((robot.q_lower - q) / dt, -robot.qd_max, 0),
+                                   atol=1e-12)
+        np.testing.assert_allclose(ub, np.clip((robot.q_upper - q) / dt, 0, robot.qd_max),
+                                   atol=1e-12)
         clipped = robot.clip_velocity(q.tolist(), cmd.tolist(), dt)
         np.testing.assert_allclose(clipped, np.minimum(np.maximum(cmd, lb), ub), atol=1e-12)
     small = [0.1] * 7
