@@ -17,7 +17,8 @@ from __future__ import annotations
 import numpy as np
 from pydantic import Field
 
-from oacfw.controller import QPControllerParams
+from oacfw.controller import QPController, QPControllerParams
+from oacfw.distance import DistanceQuery
 
 
 class RestrictionParams(QPControllerParams):
@@ -55,3 +56,21 @@ class RelaxRetreats:
                 cp.magnitude[self._row_slot[r]] = 0.0
         np.maximum(h, 0.0, out=h)
         return self.qp.solve(H, c, ctx.lb, ctx.ub, m)
+
+
+class RestrictionController(RelaxRetreats, QPController):
+    """Base of Ding and Escobedo: one dynamic control point per obstacle (its closest point
+    on the robot's capsules, base excluded), eq. (12) rows, and the relaxed re-solve.
+
+    After :meth:`reset`: ``_dq`` is the closest-point query and ``_o7`` a reference to
+    joint 7's placement (current after each :meth:`RobotModel.update`), from which
+    :func:`~oacfw_plugins.controllers._shapes.point_rows` builds the rows.
+    """
+
+    def n_control_points(self, n_obstacles: int) -> int:
+        return n_obstacles
+
+    def reset(self, state, obstacles) -> None:
+        super().reset(state, obstacles)
+        self._dq = DistanceQuery(self.robot, obstacles.count, include_base=False)
+        self._o7 = self.robot.data.oMi[7]

@@ -9,10 +9,9 @@ import numpy as np
 from pydantic import Field, model_validator
 
 import oacfw
-from oacfw.controller import QPContext, QPController
-from oacfw.distance import DistanceQuery
+from oacfw.controller import QPContext
 from oacfw.types import Obstacles, RobotState
-from oacfw_plugins.controllers._relax import RelaxRetreats, RestrictionParams
+from oacfw_plugins.controllers._relax import RestrictionController, RestrictionParams
 from oacfw_plugins.controllers._shapes import _EXP_MAX, G_MIN2, point_rows, usable
 
 
@@ -49,7 +48,7 @@ class DingParams(RestrictionParams):
         return self
 
 
-class Ding(RelaxRetreats, QPController):
+class Ding(RestrictionController):
     r"""Approach-velocity rows at dynamic control points (eq. 12) and a gradient row (eq. 13).
 
     Control law, one QP per step (eq. 1)::
@@ -137,14 +136,9 @@ class Ding(RelaxRetreats, QPController):
     def max_rows(self, n_obstacles: int) -> int:
         return n_obstacles + (1 if n_obstacles else 0)
 
-    def n_control_points(self, n_obstacles: int) -> int:
-        return n_obstacles
-
     def reset(self, state: RobotState, obstacles: Obstacles) -> None:
         super().reset(state, obstacles)
         n = obstacles.count
-        self._dq = DistanceQuery(self.robot, n, include_base=False)
-        self._o7 = self.robot.data.oMi[7]  # reference: joint 7's placement after update
         self.distance_gradient = np.zeros(7)
         self.weights = np.zeros(n)
 

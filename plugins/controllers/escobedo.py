@@ -9,10 +9,9 @@ import numpy as np
 from pydantic import Field, model_validator
 
 import oacfw
-from oacfw.controller import QPContext, QPController
-from oacfw.distance import DistanceQuery
+from oacfw.controller import QPContext
 from oacfw.types import Obstacles, RobotState
-from oacfw_plugins.controllers._relax import RelaxRetreats, RestrictionParams
+from oacfw_plugins.controllers._relax import RestrictionController, RestrictionParams
 from oacfw_plugins.controllers._shapes import _EXP_MAX, G_MIN2, point_rows, usable
 from oacfw_plugins.controllers.ding import _report
 
@@ -52,7 +51,7 @@ class EscobedoParams(RestrictionParams):
         return self
 
 
-class Escobedo(RelaxRetreats, QPController):
+class Escobedo(RestrictionController):
     r"""Mid-joint main task (eq. 14), sigmoid approach rows (eqs. 12, 15-16), EE slow-down (17).
 
     Control law, one QP per step (eq. 1)::
@@ -129,14 +128,9 @@ class Escobedo(RelaxRetreats, QPController):
     def max_rows(self, n_obstacles: int) -> int:
         return n_obstacles
 
-    def n_control_points(self, n_obstacles: int) -> int:
-        return n_obstacles
-
     def reset(self, state: RobotState, obstacles: Obstacles) -> None:
         super().reset(state, obstacles)
         n = obstacles.count
-        self._dq = DistanceQuery(self.robot, n, include_base=False)
-        self._o7 = self.robot.data.oMi[7]  # reference: joint 7's placement after update
         self._mem: list = [None] * n  # last reading of each obstacle [m] (3-list; None: none)
         self._mem_r = [0.0] * n
         self._gone = [math.nan] * n  # time each remembered obstacle vanished [s]
