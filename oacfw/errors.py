@@ -31,9 +31,10 @@ class UnknownPluginError(ConfigError, LookupError):
         self.suggestions = difflib.get_close_matches(str(name), self.known, n=3, cutoff=0.5)
         hint = f" Did you mean {self.suggestions[0]!r}?" if self.suggestions else ""
         listing = ", ".join(self.known) if self.known else "(none installed)"
+        how = "metrics=[<name>,...]" if kind == "metric" else f"+{kind}=<name>"
         super().__init__(
             f"Unknown {kind} {name!r}.{hint} Known {kind}s: {listing}. "
-            f"Choose one with +{kind}=<name>; `oacfw-plugins` lists every installed plugin "
+            f"Choose with {how}; `oacfw-plugins` lists every installed plugin "
             f"and the distribution that provides it."
         )
 

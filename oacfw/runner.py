@@ -20,10 +20,8 @@ from oacfw.registry import PluginSpec, Registry, default_registry
 from oacfw.results import ErrorInfo, MetricInfo, PluginInfo, RunResult, TimingStats
 from oacfw.robot import RobotModel
 from oacfw.trace import RunData, Trace, TraceRecorder
-from oacfw.types import Obstacles, SolveStatus
+from oacfw.types import FALLBACK_STATUSES, Obstacles
 
-_FAILED = (SolveStatus.MAX_ITER, SolveStatus.INFEASIBLE, SolveStatus.NUMERICS,
-           SolveStatus.FALLBACK)
 
 
 class PluginChoice(BaseModel):
@@ -205,7 +203,7 @@ def run(spec: RunSpec | Mapping[str, Any], out_dir: str | Path | None = None,
         result_kw.update(
             n_steps=len(trace), end_time_s=float(trace.t[-1] + dt),
             compute_time=_timing(trace.compute_us, dt),
-            qp_fallbacks=int(np.isin(st, [int(s) for s in _FAILED]).sum()),
+            qp_fallbacks=int(np.isin(st, [int(s) for s in FALLBACK_STATUSES]).sum()),
             trace_file="trace.npz" if out is not None and spec.save_trace else None,
         )
         values, infos, errors = score(RunData(trace, None, out), res.metrics)

@@ -113,6 +113,11 @@ class SolveStatus(IntEnum):
     NOT_APPLICABLE = 5  # the controller does not solve an optimisation
 
 
+#: outcomes whose command came from a controller's fallback (counted as ``qp_fallbacks``)
+FALLBACK_STATUSES = (SolveStatus.MAX_ITER, SolveStatus.INFEASIBLE, SolveStatus.NUMERICS,
+                     SolveStatus.FALLBACK)
+
+
 @dataclass(slots=True)
 class ControlPoints:
     """Where a controller applied its virtual constraints this step.

@@ -217,7 +217,7 @@ def episodes(registry):
     for name in ("baseline", *OACS):
         for scenario in ("srdo", "drdo"):
             r = run({"controller": {"name": name}, "scenario": {"name": scenario},
-                     "metrics": ["clearance"], "save_trace": False}, registry=registry)
+                     "metrics": ["safety"], "save_trace": False}, registry=registry)
             assert r.status == "completed", (name, scenario, r.error)
             res[name, scenario] = r
     return res

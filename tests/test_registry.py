@@ -21,7 +21,7 @@ TINY = Path(__file__).parent / "data" / "tiny_oac_plugin"
 
 def test_builtins_are_discovered_through_entry_points(registry):
     for kind, name in [("controller", "baseline"), ("scenario", "srdo"), ("scenario", "drdo"),
-                       ("plant", "kinematic"), ("metric", "tracking")]:
+                       ("plant", "kinematic"), ("metric", "safety")]:
         spec = registry.get(kind, name)
         assert spec.distribution == "oacfw" and spec.version == oacfw.__version__
 

@@ -8,12 +8,8 @@ from pydantic import Field
 import oacfw
 from oacfw.metric import Metric, MetricOutput, ScalarSpec
 from oacfw.params import PluginParams
-from oacfw.types import SolveStatus
+from oacfw.types import FALLBACK_STATUSES
 from oacfw_plugins.metrics._kinematics import control_point_switches
-
-#: solve outcomes that mean the controller's fallback produced the command
-FALLBACK_STATUSES = (SolveStatus.MAX_ITER, SolveStatus.INFEASIBLE, SolveStatus.NUMERICS,
-                     SolveStatus.FALLBACK)
 
 
 class SafetyParams(PluginParams):
@@ -27,11 +23,13 @@ class SafetyParams(PluginParams):
 
 
 class Safety(Metric):
-    """Collision, motion and controller-health statistics of a run.
+    """Safety, task and controller-health statistics of a run.
 
-    * ``collision_time``: time in collision [s]; a step is in collision when any
-      robot-obstacle clearance is < 0 or the plant reported a robot-obstacle contact (the
-      ``clearance`` metric counts the same steps as ``collision_steps``).
+    * ``min_clearance``: smallest signed robot-surface to obstacle-surface clearance [m]
+      on the capsule model (:mod:`oacfw.distance`), every obstacle, visible or not; NaN
+      without obstacles.
+    * ``collision_steps`` / ``collision_time``: steps / time [s] in collision; a step is in
+      collision when any clearance is < 0 or the plant reported a robot-obstacle contact.
     * ``max_penetration``: ``max(0, -clearance)`` [m]; NaN without obstacles.
     * ``self_collision_steps``: steps the plant reported a self-collision.
     * ``path_length``: length of the EE path [m]; ``path_length_error``: its difference
@@ -52,12 +50,18 @@ class Safety(Metric):
     identical for the same config and seed.  The runner stores it in
     ``RunResult.compute_time`` and the leaderboard reads it from there.
 
-    Series: ``in_collision``, ``stopped``, ``at_joint_limit`` (T,) bool, ``ee_speed`` (T,).
+    * ``ee_error_rms`` / ``ee_error_max``: EE position error ``|p_des - p|`` [m] over the
+      whole run, transients included (an OAC that leaves the path pays for it).
+
+    Series: ``clearance``, ``ee_error``, ``ee_speed`` (T,); ``in_collision``, ``stopped``,
+    ``at_joint_limit`` (T,) bool.
     """
 
     name = "safety"
     Params = SafetyParams
     scalars = (
+        ScalarSpec("min_clearance", "m", "higher", "min", "smallest robot-obstacle clearance"),
+        ScalarSpec("collision_steps", "steps", "lower", "mean", "steps in collision"),
         ScalarSpec("collision_time", "s", "lower", "mean", "time in collision"),
         ScalarSpec("max_penetration", "m", "lower", "max", "deepest robot-obstacle overlap"),
         ScalarSpec("self_collision_steps", "steps", "lower", "mean",
@@ -71,6 +75,8 @@ class Safety(Metric):
                    "arrivals of a joint at a position limit"),
         ScalarSpec("qp_fallbacks", "steps", "lower", "mean", "steps that used the fallback"),
         ScalarSpec("cp_switches", "events", "lower", "mean", "control-point jumps"),
+        ScalarSpec("ee_error_rms", "m", "lower", "mean", "RMS EE position error"),
+        ScalarSpec("ee_error_max", "m", "lower", "max", "largest EE position error"),
     )
 
     def compute(self, run) -> MetricOutput:
@@ -97,6 +103,8 @@ class Safety(Metric):
         switches = control_point_switches(tr, p.switch_speed)
         return MetricOutput(
             {
+                "min_clearance": float(per_step.min()) if has_obs else nan,
+                "collision_steps": float(np.count_nonzero(in_coll)),
                 "collision_time": float(np.count_nonzero(in_coll)) * dt,
                 "max_penetration": float(max(0.0, -per_step.min())) if has_obs else nan,
                 "self_collision_steps": float(np.count_nonzero(tr.self_collision)),
@@ -106,8 +114,10 @@ class Safety(Metric):
                 "joint_limit_hits": float(arrivals),
                 "qp_fallbacks": float(np.count_nonzero(fallbacks)),
                 "cp_switches": float(np.count_nonzero(switches)),
+                "ee_error_rms": float(np.sqrt(np.mean(err**2))),
+                "ee_error_max": float(err.max()),
             },
-            {"in_collision": in_coll, "stopped": stopped, "at_joint_limit": at_lim.any(axis=1),
+            {"clearance": per_step, "ee_error": err, "in_collision": in_coll, "stopped": stopped, "at_joint_limit": at_lim.any(axis=1),
              "ee_speed": speed},
         )
 
