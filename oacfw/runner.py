@@ -154,7 +154,7 @@ def run(spec: RunSpec | Mapping[str, Any], out_dir: str | Path | None = None,
         controller = c_spec.cls(c_par, RobotModel(), dt)
         plant = p_spec.cls(p_par, RobotModel(), dt)
         obs = scenario.obstacles(0.0)
-        n_obs = obs.count
+        n_obs, obs_radius = obs.count, obs.radius.copy()
         seen = Obstacles(obs.position.copy(), obs.velocity.copy(), obs.radius.copy(),
                          obs.visible.copy())
         state = plant.reset(q0, obs)
@@ -194,11 +194,10 @@ def run(spec: RunSpec | Mapping[str, Any], out_dir: str | Path | None = None,
     if recorder is not None and recorder.n:
         meta = {"dt": dt, "controller": c_spec.name, "scenario": s_spec.name,
                 "plant": p_spec.name, "seed": spec.seed}
-        radius = scenario.obstacles(0.0).radius
         if out is not None and spec.save_trace:
-            trace = recorder.save(out / "trace.npz", radius, meta)
+            trace = recorder.save(out / "trace.npz", obs_radius, meta)
         else:
-            trace = Trace(recorder.arrays(radius, meta))
+            trace = Trace(recorder.arrays(obs_radius, meta))
         st = trace.status
         result_kw.update(
             n_steps=len(trace), end_time_s=float(trace.t[-1] + dt),

@@ -66,17 +66,14 @@ class Obstacles:
         """An obstacle set with no obstacle."""
         return Obstacles(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), np.zeros(0, bool))
 
-    def velocity_known(self, i: int) -> bool:
-        """Whether obstacle ``i``'s velocity is known this step."""
-        return bool(self.visible[i]) and bool(np.isfinite(self.velocity[i, 0]))
-
 
 @dataclass(slots=True)
 class TaskReference:
     """The main task at one step: desired end-effector pose and velocity.
 
-    The controllers turn it into the desired task velocity of eq. (3) with
-    :meth:`desired_velocity`, so every controller tracks with the same law and gains.
+    The QP controllers turn it into the desired task velocity of eq. (3) with
+    :func:`oacfw.controller.desired_task_velocity`, so they all track with the same law
+    and gains.
 
     Attributes:
         position: desired EE position, shape (3,) [m].
@@ -150,11 +147,10 @@ class ControlPoints:
     @staticmethod
     def allocate(k: int) -> ControlPoints:
         """Zeroed buffers for ``k`` control points (all slots unused)."""
-        cp = ControlPoints(
+        return ControlPoints(
             np.full(k, -1, np.int64), np.zeros((k, 3)), np.zeros((k, 3)), np.zeros(k),
             np.full(k, np.inf), np.full(k, -1, np.int64), np.zeros(k, bool),
         )
-        return cp
 
     @property
     def size(self) -> int:
