@@ -162,6 +162,8 @@ class QPController(Controller):
         self.ctx = QPContext(self.robot, self.qp, self.n_control_points(n), self.dt)
         self.diagnostics = Diagnostics(self.ctx.control_points)
         self._diag, self._diag_eye = 0.0, np.zeros((7, 7))
+        # eq. (2) alone always has lb <= 0 <= ub; only avoidance terms can cross them
+        self._avoids = type(self).avoid is not QPController.avoid
 
     @property
     def max_control_points(self) -> int:
@@ -193,7 +195,8 @@ class QPController(Controller):
         self.avoid(ctx)
 
         lb, ub, m = ctx.lb, ctx.ub, ctx.n_rows
-        np.minimum(lb, ub, out=lb)  # a bound tightened past the other one: that joint stops
+        if self._avoids:  # a bound tightened past the other one: that joint stops
+            np.minimum(lb, ub, out=lb)
         H = J.T @ J
         diag = ctx.mu + ctx.k + p.regularization
         if diag != self._diag:  # mu changes only near singularities: rebuild rarely
@@ -214,7 +217,8 @@ class QPController(Controller):
                 if alt.status is SolveStatus.SOLVED:
                     sol, ok, d.status = alt, True, SolveStatus.FALLBACK
         if ok:
-            qd = np.minimum(np.maximum(sol.x, lb), ub)
+            qd = np.maximum(sol.x, lb)  # sol.x is the solver's read-only buffer: copy
+            np.minimum(qd, ub, out=qd)
             d.bounds_active = sol.active_bounds()
             d.n_rows_active = sol.active_rows(m)
         else:
@@ -228,11 +232,13 @@ def desired_task_velocity(robot: RobotModel, ref: TaskReference) -> np.ndarray:
     """xd of eq. (3): feed-forward plus proportional feedback on the EE error.
 
     ``xd = [v_ref + Kp (p_ref - p) ; w_ref + Ko log3(R_ref R^T)]`` (world frame), truncated
-    to the first 3 rows for ``space == "position"``.  Shape (m,).
+    to the first 3 rows for ``space == "position"``.  Shape (m,), a new array.
     """
-    err = ref.position - robot.ee_position()
-    v = ref.linear_velocity + ref.position_gain * err
+    # three-vector arithmetic in floats: half the cost of four numpy calls at 1 kHz
+    (px, py, pz), (rx, ry, rz) = robot.ee_position().tolist(), ref.position.tolist()
+    (vx, vy, vz), g = ref.linear_velocity.tolist(), ref.position_gain
+    v = [vx + g * (rx - px), vy + g * (ry - py), vz + g * (rz - pz)]
     if ref.space == "position":
-        return v
+        return np.array(v)
     rot_err = pin.log3(ref.rotation @ robot.ee_rotation().T)
     return np.concatenate([v, ref.angular_velocity + ref.orientation_gain * rot_err])

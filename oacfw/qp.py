@@ -2,10 +2,19 @@
 
     min_qd 1/2 qd^T H qd + c^T qd   s.t.   G qd <= h,   lb <= qd <= ub
 
-The solver workspace is set up once and updated every step.  PIQP's ``update()`` cannot
-change the number of rows (it prints "G has wrong dimensions" and then solves the old
-problem), so the workspace always holds ``max_rows`` rows: unused rows are ``0 qd <= 1``,
-which is always satisfied and well scaled.
+PIQP's ``update()`` cannot change the number of rows (it prints "G has wrong dimensions"
+and then solves the old problem), so :class:`QP` keeps one PIQP workspace per row count
+``m`` in use, each set up on its first use with exactly ``m`` rows and updated afterwards
+(setup costs about one solve, and a controller uses only a few distinct counts).  The
+``m = 0`` workspace has no ``G`` at all.  Compared with padding to a fixed maximum with
+inert rows, every iteration factorises only the rows that exist.
+
+Settings: ``eps_abs`` 1e-9 with no relative tolerance (velocities are O(1) rad/s, so an
+absolute tolerance is what a user reads), and no Ruiz preconditioning
+(``preconditioner_iter = 0``): the problem is already well scaled -- H = J^T J + mu I has
+entries O(0.01-1), bounds O(1) rad/s, rows are unit directions times Jacobians -- and
+equilibrating it every step cost 5 us and one interior-point iteration.
+``tests/test_qp.py`` checks the answers against PIQP with its default settings.
 """
 
 from __future__ import annotations
@@ -18,6 +27,7 @@ import piqp
 from oacfw.errors import OacfwError
 from oacfw.types import SolveStatus
 
+_SOLVED = piqp.Status.PIQP_SOLVED
 _STATUS = {
     piqp.Status.PIQP_SOLVED: SolveStatus.SOLVED,
     piqp.Status.PIQP_MAX_ITER_REACHED: SolveStatus.MAX_ITER,
@@ -30,17 +40,22 @@ _STATUS = {
 #: ~1e-6 inside a binding bound, so comparing x with the bound would miss it
 ACTIVE_TOL = 1e-7
 
+_NO_ROWS = np.zeros(0)
+
 
 @dataclass(slots=True)
 class QPSolution:
     """Result of one solve.
+
+    The arrays are read-only views of the solver's result, valid until the next solve
+    with the same row count: copy what you keep.
 
     Attributes:
         x: minimiser, shape (n,); meaningless unless ``status`` is SOLVED.
         status: solver outcome.
         iterations: interior-point iterations.
         z_lower, z_upper: multipliers of ``lb <= x`` and ``x <= ub``, shape (n,).
-        z_rows: multipliers of the rows, shape (max_rows,) (inert rows have ~0).
+        z_rows: multipliers of the rows in use, shape (m,).
     """
 
     x: np.ndarray
@@ -54,9 +69,10 @@ class QPSolution:
         """Variables whose bound binds (positive multiplier), shape (n,) bool."""
         return np.maximum(self.z_lower, self.z_upper) > tol
 
-    def active_rows(self, m: int, tol: float = ACTIVE_TOL) -> int:
-        """Number of the first ``m`` rows that bind."""
-        return int(np.count_nonzero(self.z_rows[:m] > tol)) if m else 0
+    def active_rows(self, m: int | None = None, tol: float = ACTIVE_TOL) -> int:
+        """Number of the first ``m`` rows (default: all rows in use) that bind."""
+        z = self.z_rows if m is None else self.z_rows[:m]
+        return int(np.count_nonzero(z > tol)) if z.shape[0] else 0
 
 
 class QP:
@@ -73,17 +89,24 @@ class QP:
         if n < 1 or max_rows < 0:
             raise OacfwError(f"QP needs n >= 1 and max_rows >= 0, got n={n}, max_rows={max_rows}")
         self.n, self.max_rows = n, max_rows
-        rows = max(max_rows, 1)  # PIQP wants G; one inert row when the problem has none
-        #: row buffer (max_rows, n), F-ordered for PIQP; callers write rows [0, m)
-        self.G = np.zeros((rows, n), order="F")
+        self.eps_abs, self.max_iter = eps_abs, max_iter
+        #: row buffer (max_rows, n); callers write rows [0, m) before :meth:`solve`
+        self.G = np.zeros((max_rows, n))
         #: right-hand sides (max_rows,)
-        self.h = np.ones(rows)
-        self._m = 0
-        self._h_l = np.full(rows, -np.inf)
-        self._solver = piqp.DenseSolver()
-        s = self._solver.settings
-        s.eps_abs, s.eps_rel, s.max_iter, s.verbose = eps_abs, 0.0, max_iter, False
-        self._ready = False
+        self.h = np.zeros(max_rows)
+        self._solvers: list[piqp.DenseSolver | None] = [None] * (max_rows + 1)
+
+    def _setup(self, m: int, H, c, lb, ub) -> piqp.DenseSolver:
+        s = piqp.DenseSolver()
+        st = s.settings
+        st.eps_abs, st.eps_rel, st.max_iter, st.verbose = self.eps_abs, 0.0, self.max_iter, False
+        st.preconditioner_iter = 0
+        if m:
+            s.setup(H, c, None, None, self.G[:m], np.full(m, -np.inf), self.h[:m], lb, ub)
+        else:
+            s.setup(H, c, None, None, None, None, None, lb, ub)
+        self._solvers[m] = s
+        return s
 
     def solve(self, H: np.ndarray, c: np.ndarray, lb: np.ndarray, ub: np.ndarray,
               m: int = 0) -> QPSolution:
@@ -101,22 +124,18 @@ class QP:
         """
         if not 0 <= m <= self.max_rows:
             raise OacfwError(f"QP got {m} rows but was built for at most {self.max_rows}")
-        s = self._solver
-        if m < self._m:  # rows used last time but not now become inert
-            self.G[m:self._m] = 0.0
-            self.h[m:self._m] = 1.0
-        if not self._ready:
-            s.setup(H.T, c, None, None, self.G, self._h_l, self.h, lb, ub)
-            self._ready = True
-        elif m or self._m:
-            s.update(P=H.T, c=c, G=self.G, h_u=self.h, x_l=lb, x_u=ub)
+        s = self._solvers[m]
+        if s is None:
+            s = self._setup(m, H.T, c, lb, ub)
+        elif m:
+            s.update(P=H.T, c=c, G=self.G[:m], h_u=self.h[:m], x_l=lb, x_u=ub)
         else:
             s.update(P=H.T, c=c, x_l=lb, x_u=ub)
-        self._m = m
         status = s.solve()
         res = s.result
-        return QPSolution(res.x, _STATUS.get(status, SolveStatus.NUMERICS), res.info.iter,
-                          res.z_bl, res.z_bu, res.z_u)
+        return QPSolution(res.x, SolveStatus.SOLVED if status == _SOLVED else
+                          _STATUS.get(status, SolveStatus.NUMERICS), res.info.iter,
+                          res.z_bl, res.z_bu, res.z_u if m else _NO_ROWS)
 
     def solve_rows(self, H: np.ndarray, c: np.ndarray, lb: np.ndarray, ub: np.ndarray,
                    G: np.ndarray | None = None, h: np.ndarray | None = None) -> QPSolution:

@@ -48,7 +48,7 @@ def test_active_bounds_and_rows_are_satisfied(rng):
 
 
 def test_changing_the_number_of_rows_between_steps_gives_the_right_answer(rng):
-    """PIQP's update() cannot change the row count; inert rows must make that invisible."""
+    """PIQP's update() cannot change the row count; one workspace per count hides that."""
     qp = QP(7, 5)
     J, xd, H, c = _task(rng)
     box = np.full(7, 10.0)
@@ -96,3 +96,35 @@ def test_multipliers_flag_exactly_the_binding_constraints():
     np.testing.assert_allclose(sol.x, [1.0, 0.2, 0, 0, 0, 0, -1.0], atol=1e-6)
     assert sol.active_bounds().tolist() == [True, False, False, False, False, False, True]
     assert sol.active_rows(2) == 1
+
+
+def test_answers_match_piqp_with_its_default_settings(rng):
+    """Our settings (no preconditioning, absolute tolerance only) change no answer."""
+    import piqp
+
+    qp = QP(7, 6)
+    for _ in range(40):
+        m = int(rng.integers(0, 7))
+        J, xd, H, c = _task(rng, m=int(rng.choice([3, 6])), mu=10.0 ** rng.uniform(-6, -1))
+        c *= rng.uniform(1, 30)
+        lb, ub = -rng.uniform(0.01, 2.6, 7), rng.uniform(0.01, 2.6, 7)
+        G = rng.normal(size=(m, 7)) * 10.0 ** rng.uniform(-2, 0)
+        h = rng.uniform(0.0, 0.2, m)
+        sol = qp.solve_rows(H, c, lb, ub, G if m else None, h if m else None)
+        ref = piqp.DenseSolver()
+        ref.settings.verbose = False
+        if m:
+            ref.setup(H, c, None, None, G, np.full(m, -np.inf), h, lb, ub)
+        else:
+            ref.setup(H, c, None, None, None, None, None, lb, ub)
+        assert (ref.solve() == piqp.Status.PIQP_SOLVED) == (sol.status is SolveStatus.SOLVED)
+        if sol.status is SolveStatus.SOLVED:
+            # with mu down to 1e-6 the optimum is flat along J's null space: compare the
+            # objective and feasibility, and x where H is well conditioned
+            f = lambda x: 0.5 * x @ H @ x + c @ x  # noqa: E731
+            assert f(sol.x) == pytest.approx(f(ref.result.x), rel=1e-8, abs=1e-8)
+            assert np.all(sol.x >= lb - 1e-8) and np.all(sol.x <= ub + 1e-8)
+            assert np.all(G @ sol.x <= h + 1e-8)
+            if np.linalg.eigvalsh(H)[0] > 1e-3:
+                np.testing.assert_allclose(sol.x, ref.result.x, atol=1e-5)
+            assert sol.z_rows.shape == (m,)
