@@ -95,6 +95,8 @@ class QP:
         #: right-hand sides (max_rows,)
         self.h = np.zeros(max_rows)
         self._solvers: list[piqp.DenseSolver | None] = [None] * (max_rows + 1)
+        # per row count: (x, z_bl, z_bu, z_u, info), live views of that solver's result
+        self._views: list[tuple | None] = [None] * (max_rows + 1)
 
     def _setup(self, m: int, H, c, lb, ub) -> piqp.DenseSolver:
         s = piqp.DenseSolver()
@@ -106,6 +108,10 @@ class QP:
         else:
             s.setup(H, c, None, None, None, None, None, lb, ub)
         self._solvers[m] = s
+        # PIQP's result vectors keep their memory across update()/solve() (a test checks
+        # it), so their numpy views are taken once: reading them anew costs 1.6 us each
+        r = s.result
+        self._views[m] = (r.x, r.z_bl, r.z_bu, r.z_u if m else _NO_ROWS, r.info)
         return s
 
     def solve(self, H: np.ndarray, c: np.ndarray, lb: np.ndarray, ub: np.ndarray,
@@ -132,10 +138,9 @@ class QP:
         else:
             s.update(P=H.T, c=c, x_l=lb, x_u=ub)
         status = s.solve()
-        res = s.result
-        return QPSolution(res.x, SolveStatus.SOLVED if status == _SOLVED else
-                          _STATUS.get(status, SolveStatus.NUMERICS), res.info.iter,
-                          res.z_bl, res.z_bu, res.z_u if m else _NO_ROWS)
+        x, z_bl, z_bu, z_u, info = self._views[m]
+        return QPSolution(x, SolveStatus.SOLVED if status == _SOLVED else
+                          _STATUS.get(status, SolveStatus.NUMERICS), info.iter, z_bl, z_bu, z_u)
 
     def solve_rows(self, H: np.ndarray, c: np.ndarray, lb: np.ndarray, ub: np.ndarray,
                    G: np.ndarray | None = None, h: np.ndarray | None = None) -> QPSolution:

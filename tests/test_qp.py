@@ -128,3 +128,19 @@ def test_answers_match_piqp_with_its_default_settings(rng):
             if np.linalg.eigvalsh(H)[0] > 1e-3:
                 np.testing.assert_allclose(sol.x, ref.result.x, atol=1e-5)
             assert sol.z_rows.shape == (m,)
+
+
+def test_solutions_read_the_solvers_current_result(rng):
+    """QP keeps numpy views of PIQP's result; they must follow every later solve."""
+    qp = QP(7, 2)
+    box = np.full(7, 10.0)
+    for m in (0, 2, 0, 2, 2):
+        J, xd, H, c = _task(rng)
+        G, h = rng.normal(size=(m, 7)), rng.uniform(0.0, 0.1, m)
+        sol = qp.solve_rows(H, c, -box, box, G if m else None, h if m else None)
+        res = qp._solvers[m].result
+        np.testing.assert_array_equal(sol.x, res.x)
+        np.testing.assert_array_equal(sol.z_upper, res.z_bu)
+        assert sol.iterations == res.info.iter
+        fresh = QP(7, m).solve_rows(H, c, -box, box, G if m else None, h if m else None)
+        np.testing.assert_allclose(sol.x, fresh.x, atol=1e-9)
