@@ -77,32 +77,46 @@ class DistanceQuery:
             gm.addCollisionPair(pin.CollisionPair(i, oid))
         self._gm, self._gd = gm, pin.GeometryData(gm)
         self._pose = self._gd.oMg[oid]  # reference; every placement update resets it
+        # reference to the sphere's placement in the model, which placement updates copy
+        self._placement = gm.geometryObjects[oid].placement
+        self._last_point = [[0.0, 0.0, 0.0]] * n_obstacles  # (rows are replaced, not mutated)
         self._results = [self._gd.distanceResults[k] for k in range(len(caps))]  # references
         self.out = ClosestPoints.allocate(n_obstacles)
+        self._n = n_obstacles
 
     def compute(self, position: np.ndarray, radius: np.ndarray,
-                visible: np.ndarray | None = None) -> ClosestPoints:
+                visible: np.ndarray | None = None, normals: bool = True) -> ClosestPoints:
         """Closest points for obstacles at ``position`` (N, 3) [m] with ``radius`` (N,) [m].
 
-        The returned object is this query's buffer, overwritten by the next call.
+        The returned object is this query's buffer, overwritten by the next call.  An
+        obstacle that is not visible, or whose position is not finite, gets distance
+        ``inf`` and link -1 (its point and normal keep their last values).
+
+        Args:
+            normals: also fill ``out.normal``; ``False`` leaves it untouched (a caller that
+                needs only distances and points saves reading it).
         """
         out, rob = self.out, self.robot
         pin.updateGeometryPlacements(rob.model, rob.data, self._gm, self._gd)
         gm, gd, pose, results, parent = self._gm, self._gd, self._pose, self._results, self._parent
-        for i in range(out.distance.shape[0]):
+        dist, point, link = out.distance, out.point, out.link
+        vis = None if visible is None else visible.tolist()
+        rad = radius.tolist()
+        for i in range(dist.shape[0]):  # (iterating over a numpy array costs ~1.5 us more)
             p = position[i]
-            if (visible is not None and not visible[i]) or not math.isfinite(p[0]):
-                out.distance[i], out.link[i] = math.inf, -1
+            if (vis is not None and not vis[i]) or not math.isfinite(p[0]):
+                dist[i], link[i] = math.inf, -1
                 continue
             pose.translation = p
             c = pin.computeDistances(gm, gd)
             res = results[c]
             # coal's normal points from the robot into the obstacle when separated and
             # along the robot's outward normal when penetrating: the gradient we want.
-            out.distance[i] = res.min_distance + _POINT - radius[i]
-            out.point[i] = res.getNearestPoint1()
-            out.normal[i] = res.normal
-            out.link[i] = parent[c]
+            dist[i] = res.min_distance + _POINT - rad[i]
+            point[i] = res.getNearestPoint1()
+            if normals:
+                out.normal[i] = res.normal
+            link[i] = parent[c]
         return out
 
     def closest_lists(self, position: np.ndarray, radius: list[float], use: list[int],
@@ -142,3 +156,51 @@ class DistanceQuery:
             if d < math.inf:
                 seen.append(k)
         return dist, pts, nrm, link, seen
+
+    def clearance_lists(self, q: np.ndarray, position: np.ndarray,
+                        radius: list[float]) -> tuple[list[float], list[int], list[float]]:
+        """Forward kinematics at ``q``, then :meth:`compute`'s distances, links and points
+        as plain lists (no normals): what a 1 kHz trace records of the ground truth.
+
+        The first obstacle rides on the same Pinocchio call as the forward kinematics and
+        the capsule placements (its sphere is placed in the model, which the placement
+        update copies), so one obstacle costs one call.  Updates the robot's joint
+        placements (``data.oMi``), not its frames or Jacobians.
+
+        Args:
+            q: joint positions, shape (7,) [rad].
+            position: obstacle centres (N, 3) [m].
+            radius: obstacle radii [m], N floats.
+
+        Returns:
+            ``(distance, link, point)``: signed surface distances [m] (N), joint indices of
+            the closest bodies (N), closest robot points [m] flattened (3N).  An obstacle
+            with a non-finite position gets ``inf``, -1 and its last point (as
+            :meth:`compute`).
+        """
+        rob, gm, gd, results, parent = self.robot, self._gm, self._gd, self._results, self._parent
+        model, data = rob.model, rob.data
+        dist, link, point, last = [], [], [], self._last_point
+        fk_done = False
+        for i in range(self._n):
+            p = position[i]
+            if not math.isfinite(p[0]):
+                dist.append(math.inf)
+                link.append(-1)
+                point += last[i]
+                continue
+            if fk_done:
+                self._pose.translation = p
+                c = pin.computeDistances(gm, gd)
+            else:  # FK + capsule and sphere placements + distances in one call
+                self._placement.translation = p
+                c = pin.computeDistances(model, data, gm, gd, q)
+                fk_done = True
+            res = results[c]
+            dist.append(res.min_distance + _POINT - radius[i])
+            link.append(parent[c])
+            last[i] = nearest = res.getNearestPoint1().tolist()
+            point += nearest
+        if not fk_done:
+            pin.forwardKinematics(model, data, q)
+        return dist, link, point

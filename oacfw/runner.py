@@ -20,7 +20,7 @@ from oacfw.registry import PluginSpec, Registry, default_registry
 from oacfw.results import ErrorInfo, MetricInfo, PluginInfo, RunResult, TimingStats
 from oacfw.robot import RobotModel
 from oacfw.trace import RunData, Trace, TraceRecorder
-from oacfw.types import FALLBACK_STATUSES, Obstacles
+from oacfw.types import FALLBACK_STATUSES, NO_EVENTS, Obstacles
 
 
 
@@ -68,18 +68,18 @@ class Resolved:
 def _perceive(obs: Obstacles, buf: Obstacles) -> Obstacles:
     """The controller's view: invisible obstacles have NaN position and velocity.
 
-    When every obstacle is visible the scenario's own (fresh) object is passed as is.
+    When every obstacle is visible the scenario's own object is passed as is.
     """
-    if obs.visible.all():
+    visible = obs.visible.tolist()  # 1 kHz: a list test is cheaper than numpy's .all()
+    if False not in visible:
         return obs
     np.copyto(buf.position, obs.position)
     np.copyto(buf.velocity, obs.velocity)
     np.copyto(buf.radius, obs.radius)
     np.copyto(buf.visible, obs.visible)
     hidden = ~obs.visible
-    if hidden.any():
-        buf.position[hidden] = np.nan
-        buf.velocity[hidden] = np.nan
+    buf.position[hidden] = np.nan
+    buf.velocity[hidden] = np.nan
     return buf
 
 
@@ -160,25 +160,27 @@ def run(spec: RunSpec | Mapping[str, Any], out_dir: str | Path | None = None,
         state = plant.reset(q0, obs)
         controller.reset(state, _perceive(obs, seen))
         n_steps = int(round(scenario.duration / dt))
-        recorder = TraceRecorder(n_steps, n_obs, controller.max_control_points)
         query = DistanceQuery(observer, n_obs, include_base=True)
+        recorder = TraceRecorder(n_steps, n_obs, controller.max_control_points)
         clock = time.perf_counter_ns
+        record = recorder.record
         phase = "episode"
         for k in range(n_steps):
             t = state.t
             obs = scenario.obstacles(t)
             ref = scenario.reference(t)
+            view = _perceive(obs, seen)
             t0 = clock()
-            cmd = controller.step(state, _perceive(obs, seen), ref)
+            cmd = controller.step(state, view, ref)
             us = (clock() - t0) * 1e-3
-            observer.update(state.q)
-            closest = query.compute(obs.position, obs.radius) if n_obs else None
-            recorder.record(state, obs, ref, cmd, observer, closest, us)
+            record(state, obs, ref, cmd, us)
             state = plant.step(cmd.qd, obs)
-            recorder.record_events(plant.events)
-            if plant.events.terminated:
-                status, termination = "terminated", plant.events.terminated
-                break
+            events = plant.events
+            if events is not NO_EVENTS:
+                recorder.record_events(events)
+                if events.terminated:
+                    status, termination = "terminated", events.terminated
+                    break
         k = None
     except ConfigError:
         raise
@@ -192,6 +194,7 @@ def run(spec: RunSpec | Mapping[str, Any], out_dir: str | Path | None = None,
 
     result_kw: dict[str, Any] = dict(status=status, termination=termination, error=error)
     if recorder is not None and recorder.n:
+        recorder.add_ground_truth(observer, query, obs_radius.tolist())
         meta = {"dt": dt, "controller": c_spec.name, "scenario": s_spec.name,
                 "plant": p_spec.name, "seed": spec.seed}
         if out is not None and spec.save_trace:

@@ -29,7 +29,9 @@ class Scenario(ABC):
 
     Subclasses set ``name`` and ``Params`` and implement :meth:`initial_configuration`,
     :meth:`reference` and :meth:`obstacles`.  ``reference``/``obstacles`` are pure
-    functions of time after :meth:`reset`, so a run is reproducible from its seed.
+    functions of time after :meth:`reset`, so a run is reproducible from its seed.  Their
+    results may be one reused object, overwritten by the next call (the ownership rule of
+    :mod:`oacfw.types`): the built-in scenarios do so, since they run at 1 kHz.
 
     Args:
         params: validated instance of ``Params``.

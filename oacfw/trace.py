@@ -38,14 +38,17 @@ from __future__ import annotations
 
 import functools
 import json
+import struct
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import pinocchio as pin
 
 from oacfw.errors import TraceError
 
 if TYPE_CHECKING:
+    from oacfw.distance import DistanceQuery
     from oacfw.results import RunResult
     from oacfw.robot import RobotModel
 
@@ -53,77 +56,135 @@ TRACE_VERSION = 1
 DETERMINISTIC_EXCLUDE = ("compute_us",)
 
 
+def _columns(n_obstacles: int, n_points: int) -> list[tuple[str, tuple[int, ...], type]]:
+    """The per-step columns in the order :meth:`TraceRecorder.record` writes a row."""
+    N, K = n_obstacles, n_points
+    point_cols = [("cp_link", (K,), np.int64), ("cp_pos", (K, 3), float),
+                  ("cp_dir", (K, 3), float), ("cp_mag", (K,), float), ("cp_dist", (K,), float),
+                  ("cp_obs", (K,), np.int64), ("cp_active", (K,), bool)]
+    return [("t", (), float), ("q", (7,), float), ("qd", (7,), float),
+            ("qd_cmd", (7,), float), ("ee_pos_des", (3,), float), ("ee_rot_des", (3, 3), float),
+            ("obs_pos", (N, 3), float), ("obs_vel", (N, 3), float), ("obs_visible", (N,), bool),
+            *point_cols, ("n_rows", (), np.int64), ("n_rows_active", (), np.int64),
+            ("bounds_active", (7,), bool), ("status", (), np.int64),
+            ("iterations", (), np.int64), ("compute_us", (), float)]
+
+
 class TraceRecorder:
-    """Preallocated trace buffers for ``n_steps`` steps."""
+    """Preallocated trace buffer for ``n_steps`` steps.
+
+    A step is one row of a float64 matrix, packed by a single ``struct`` call from the
+    plain-float values of its inputs (at 1 kHz one call beats one numpy write per column
+    several times over); :meth:`columns` splits the rows into the named columns.  Integer
+    and boolean columns travel as float64, which holds them exactly (|value| < 2**53).
+
+    The ground-truth columns that follow from the recorded ``q`` and ``obs_pos`` alone
+    (``ee_pos``, ``ee_rot``, ``clearance``, ``closest_link``, ``closest_point``) are not
+    recorded in the loop: :meth:`add_ground_truth` computes them for every recorded step.
+    """
 
     def __init__(self, n_steps: int, n_obstacles: int, n_points: int):
-        T, N, K = n_steps, n_obstacles, n_points
-        z = np.zeros
-        self.a: dict[str, np.ndarray] = {
-            "t": z(T), "q": z((T, 7)), "qd": z((T, 7)), "qd_cmd": z((T, 7)),
-            "ee_pos": z((T, 3)), "ee_pos_des": z((T, 3)),
-            "ee_rot": z((T, 3, 3)), "ee_rot_des": z((T, 3, 3)),
-            "obs_pos": z((T, N, 3)), "obs_vel": z((T, N, 3)), "obs_visible": z((T, N), bool),
-            "clearance": z((T, N)), "closest_link": z((T, N), np.int64),
-            "closest_point": z((T, N, 3)),
-            "cp_link": z((T, K), np.int64), "cp_pos": z((T, K, 3)), "cp_dir": z((T, K, 3)),
-            "cp_mag": z((T, K)), "cp_dist": z((T, K)), "cp_obs": z((T, K), np.int64),
-            "cp_active": z((T, K), bool),
-            "n_rows": z(T, np.int64), "n_rows_active": z(T, np.int64),
-            "bounds_active": z((T, 7), bool), "status": z(T, np.int64),
-            "iterations": z(T, np.int64), "in_contact": z(T, bool),
-            "self_collision": z(T, bool), "compute_us": z(T),
-        }
+        self._cols: dict[str, tuple[int, tuple[int, ...], type]] = {}  # key: offset, shape, dtype
+        width = 0
+        for key, shape, dtype in _columns(n_obstacles, n_points):
+            self._cols[key] = (width, shape, dtype)
+            width += int(np.prod(shape))
+        self._rows = np.zeros((n_steps, width))
+        self._stride = 8 * width  # [bytes] per row
+        self._pack = struct.Struct(f"={width}d").pack_into
+        self._points = n_points > 0
+        self._in_contact = np.zeros(n_steps, bool)
+        self._self_collision = np.zeros(n_steps, bool)
+        self._truth: dict[str, np.ndarray] = {}
+        self.n_obstacles = n_obstacles
         self.contacts: list[tuple[int, str, str]] = []
         self.n = 0
 
-    def record(self, state, obstacles, reference, out, robot, closest, compute_us: float) -> None:
+    def record(self, state, obstacles, reference, out, compute_us: float) -> None:
         """Append one step (see the module docstring for what each argument fills)."""
-        a, k = self.a, self.n
-        a["t"][k] = state.t
-        a["q"][k] = state.q
-        a["qd"][k] = state.qd
-        a["qd_cmd"][k] = out.qd
-        a["ee_pos"][k] = robot.ee_position()
-        a["ee_rot"][k] = robot.ee_rotation()
-        a["ee_pos_des"][k] = reference.position
-        a["ee_rot_des"][k] = reference.rotation
-        if obstacles.count:
-            a["obs_pos"][k] = obstacles.position
-            a["obs_vel"][k] = obstacles.velocity
-            a["obs_visible"][k] = obstacles.visible
-            a["clearance"][k] = closest.distance
-            a["closest_link"][k] = closest.link
-            a["closest_point"][k] = closest.point
+        d0, d1, d2 = reference.rotation.tolist()
+        row = [state.t, *state.q.tolist(), *state.qd.tolist(), *out.qd.tolist(),
+               *reference.position.tolist(), *d0, *d1, *d2,
+               *obstacles.position.ravel().tolist(), *obstacles.velocity.ravel().tolist(),
+               *obstacles.visible.tolist()]
         d = out.diagnostics
-        cp = d.control_points
-        if cp.size:
-            a["cp_link"][k] = cp.link
-            a["cp_pos"][k] = cp.position
-            a["cp_dir"][k] = cp.direction
-            a["cp_mag"][k] = cp.magnitude
-            a["cp_dist"][k] = cp.distance
-            a["cp_obs"][k] = cp.obstacle
-            a["cp_active"][k] = cp.active
-        a["n_rows"][k] = d.n_rows
-        a["n_rows_active"][k] = d.n_rows_active
-        a["bounds_active"][k] = d.bounds_active
-        a["status"][k] = d.status
-        a["iterations"][k] = d.iterations
-        a["compute_us"][k] = compute_us
-        self.n = k + 1
+        if self._points:
+            cp = d.control_points
+            row += cp.link.tolist()
+            row += cp.position.ravel().tolist()
+            row += cp.direction.ravel().tolist()
+            row += cp.magnitude.tolist()
+            row += cp.distance.tolist()
+            row += cp.obstacle.tolist()
+            row += cp.active.tolist()
+        self._pack(self._rows, self.n * self._stride, *row, d.n_rows, d.n_rows_active,
+                   *d.bounds_active.tolist(), d.status, d.iterations, compute_us)
+        self.n += 1
 
     def record_events(self, events) -> None:
         """Attach the plant's events of the step just recorded."""
         k = self.n - 1
         if events.contacts:
-            self.a["in_contact"][k] = any(not o.startswith("panda_") for _, o in events.contacts)
+            self._in_contact[k] = any(not o.startswith("panda_") for _, o in events.contacts)
             self.contacts.extend((k, link, other) for link, other in events.contacts)
-        self.a["self_collision"][k] = events.self_collision
+        if events.self_collision:  # the buffer starts all False
+            self._self_collision[k] = True
+
+    def add_ground_truth(self, robot: RobotModel, query: DistanceQuery,
+                         radius: list[float]) -> None:
+        """Compute the EE pose and the clearance columns of every recorded step.
+
+        One tight pass after the episode over the recorded ``q`` and ``obs_pos``: the same
+        calls the loop would make, but out of the control loop (whose cache misses made
+        them about twice as slow there).
+
+        Args:
+            robot: a model for this pass (its ``Data`` is overwritten).
+            query: a :class:`~oacfw.distance.DistanceQuery` on ``robot`` for N obstacles,
+                with the base capsule.
+            radius: obstacle radii [m], N floats.
+        """
+        n, N = self.n, self.n_obstacles
+        qs, pos = self._block("q"), self._block("obs_pos")
+        width = 12 + 5 * N
+        rows = np.zeros((n, width))
+        pack, stride = struct.Struct(f"={width}d").pack_into, 8 * width
+        model, data, frame = robot.model, robot.data, robot.ee_frame
+        clearance, place = query.clearance_lists, pin.updateFramePlacement
+        for k in range(n):
+            dist, link, point = clearance(qs[k], pos[k], radius)
+            (r0, r1, r2, _) = place(model, data, frame).homogeneous.tolist()
+            pack(rows, k * stride, *r0, *r1, *r2, *dist, *link, *point)
+        ee = rows[:, :12].reshape(n, 3, 4)
+        self._truth = {
+            "ee_pos": np.ascontiguousarray(ee[:, :, 3]),
+            "ee_rot": np.ascontiguousarray(ee[:, :, :3]),
+            "clearance": rows[:, 12:12 + N].copy(),
+            "closest_link": rows[:, 12 + N:12 + 2 * N].astype(np.int64),
+            "closest_point": rows[:, 12 + 2 * N:].reshape(n, N, 3).copy(),
+        }
+
+    def _block(self, key: str) -> np.ndarray:
+        """View of column ``key`` of the recorded rows, shape (n, *shape), as float64."""
+        j, shape, _ = self._cols[key]
+        return self._rows[:self.n, j:j + int(np.prod(shape))].reshape((self.n, *shape))
+
+    def columns(self) -> dict[str, np.ndarray]:
+        """The recorded steps as named columns (new arrays, shapes of the module docstring),
+        with the ground truth once :meth:`add_ground_truth` has run."""
+        out = {}
+        for key, (_, _, dtype) in self._cols.items():
+            block = self._block(key)
+            # a contiguous copy; exact since every value is a float64 or a small integer
+            out[key] = block != 0.0 if dtype is bool else block.astype(dtype)
+        out["in_contact"] = self._in_contact[:self.n].copy()
+        out["self_collision"] = self._self_collision[:self.n].copy()
+        out.update(self._truth)
+        return out
 
     def arrays(self, obs_radius: np.ndarray, meta: dict[str, Any]) -> dict[str, np.ndarray]:
         """The recorded rows (truncated to the steps actually run) plus constants."""
-        out = {key: v[: self.n] for key, v in self.a.items()}
+        out = self.columns()
         out["obs_radius"] = np.asarray(obs_radius, float)
         steps = [c[0] for c in self.contacts]
         out["contact_step"] = np.array(steps, np.int64)

@@ -35,13 +35,16 @@ class KinematicPlant(Plant):
         cmd = qd_command.tolist()
         if not math.isfinite(sum(cmd)):  # NaN or inf anywhere (inf - inf is NaN too)
             raise RunError(f"non-finite joint velocity command {cmd}")
-        robot, dt = self.robot, self.dt
-        qd = robot.clip_velocity(self._q, cmd, dt)
-        # the bounds leave no overshoot; min/max only remove floating-point round-off
-        self._q = [min(max(x + dt * v, lo), hi) for x, v, lo, hi in
-                   zip(self._q, qd, self._lo, self._hi)]
+        dt = self.dt
+        qd = self.robot.clip_velocity(self._q, cmd, dt)
+        # the bounds leave no overshoot; the clamp only removes floating-point round-off
+        # (conditional expressions: min()/max() calls cost ~0.3 us each here)
+        self._q = q = [lo if (y := x + dt * v) < lo else hi if y > hi else y
+                       for x, v, lo, hi in zip(self._q, qd, self._lo, self._hi)]
         self._k += 1
-        return RobotState(self._k * dt, np.array(self._q), np.array(qd))
+        # an unclipped command is the measured velocity: copy it rather than rebuild it
+        qd_out = np.array(qd_command, float) if qd is cmd else np.array(qd)
+        return RobotState(self._k * dt, np.array(q), qd_out)
 
 
 @oacfw.hookimpl

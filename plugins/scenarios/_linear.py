@@ -49,10 +49,23 @@ class LinearObstacleScenario(Scenario):
         length = float(np.linalg.norm(self._b - self._a))
         self._travel = length / p.obstacle_speed
         self._u = (self._b - self._a) / length if length > 0 else np.zeros(3)
-        self._radius = np.array([p.obstacle_radius])
         self._forward = self._u * p.obstacle_speed
-        self._still, self._unknown = np.zeros(3), np.full(3, np.nan)
         self.rotation = np.eye(3)
+        # 1 kHz: the law is evaluated in Python floats (a numpy call costs ~1 us here) and
+        # written into one reused Obstacles (the ownership rule of oacfw.types allows it)
+        self._a_l, self._b_l, self._u_l = self._a.tolist(), self._b.tolist(), self._u.tolist()
+        self._fwd_l = self._forward.tolist()
+        self._back_l = (-self._forward).tolist()
+        self._obs = Obstacles(np.zeros((1, 3)), np.zeros((1, 3)),
+                              np.array([p.obstacle_radius]), np.ones(1, bool))
+        self._pos, self._vel = self._obs.position[0], self._obs.velocity[0]  # row views
+        self._vis = self._obs.visible
+        self._empty = Obstacles.empty()
+        if not p.velocity_known:
+            self._vel[:] = np.nan
+        # constant part of the reference; subclasses write into its position/velocity
+        self._ref = TaskReference(np.zeros(3), self.rotation, np.zeros(3), np.zeros(3),
+                                  p.task_space, p.position_gain, p.orientation_gain)
 
     @property
     def n_obstacles(self) -> int:
@@ -64,27 +77,46 @@ class LinearObstacleScenario(Scenario):
         return robot.inverse_kinematics(self.reference(0.0).position, self.rotation, Q_READY)
 
     def obstacles(self, t: float) -> Obstacles:
+        """The obstacle at ``t`` [s]; the returned object is reused by the next call."""
         p = self.params
         if not p.obstacle_enabled:
-            return Obstacles.empty()
+            return self._empty
         s = t - p.obstacle_delay
-        speed, visible, vel = p.obstacle_speed, True, self._still
+        speed, visible, vel = p.obstacle_speed, True, None
         if s <= 0.0:
-            pos = self._a
+            pos = self._a_l
         elif s < self._travel:
-            pos, vel = self._a + self._u * (speed * s), self._forward
+            d = speed * s
+            (ax, ay, az), (ux, uy, uz) = self._a_l, self._u_l
+            pos, vel = [ax + ux * d, ay + uy * d, az + uz * d], self._fwd_l
         elif p.after_end == "return":
             back = min(s - self._travel, self._travel)
-            pos = self._b - self._u * (speed * back)
-            vel = -self._forward if s - self._travel < self._travel else self._still
+            d = speed * back
+            (bx, by, bz), (ux, uy, uz) = self._b_l, self._u_l
+            pos = [bx - ux * d, by - uy * d, bz - uz * d]
+            vel = self._back_l if s - self._travel < self._travel else None
         else:
-            pos, visible = self._b, p.after_end == "hold"
-        if not p.velocity_known:
-            vel = self._unknown
-        return Obstacles(pos.reshape(1, 3).copy(), vel.reshape(1, 3).copy(),
-                         self._radius.copy(), np.array([visible]))
+            pos, visible = self._b_l, p.after_end == "hold"
+        out, row = self._pos, pos
+        out[0], out[1], out[2] = row
+        if p.velocity_known:  # else the NaN row written once at construction
+            v = self._vel
+            if vel is None:
+                v[0] = v[1] = v[2] = 0.0
+            else:
+                v[0], v[1], v[2] = vel
+        self._vis[0] = visible
+        return self._obs
 
-    def _reference(self, position, velocity) -> TaskReference:
-        p = self.params
-        return TaskReference(position, self.rotation, velocity, np.zeros(3), p.task_space,
-                             p.position_gain, p.orientation_gain)
+    def _reference(self, position: list[float], velocity: list[float] | None) -> TaskReference:
+        """The reused reference with ``position`` [m] and ``velocity`` [m/s] (3 floats each,
+        ``None`` = zero) written in; the orientation is :attr:`rotation`."""
+        ref = self._ref
+        ref.rotation = self.rotation  # rebound by initial_configuration
+        pos, vel = ref.position, ref.linear_velocity
+        pos[0], pos[1], pos[2] = position
+        if velocity is None:
+            vel[0] = vel[1] = vel[2] = 0.0
+        else:
+            vel[0], vel[1], vel[2] = velocity
+        return ref

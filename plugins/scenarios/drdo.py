@@ -47,8 +47,10 @@ class DRDO(LinearObstacleScenario):
         self._c = np.array(p.circle_center, float)
         self._omega = p.speed / p.circle_radius
         self._sign = -1.0 if p.clockwise else 1.0
+        self._c_l = self._c.tolist()
 
     def reference(self, t: float):
+        """The circle point at ``t`` [s]; the returned object is reused by the next call."""
         p, w, T = self.params, self._omega, self.params.ramp_time
         if T > 0 and t < T:
             u = t / T
@@ -58,9 +60,10 @@ class DRDO(LinearObstacleScenario):
         theta = p.start_angle + self._sign * theta
         rate *= self._sign
         c, s, r = math.cos(theta), math.sin(theta), p.circle_radius
-        pos = self._c + np.array([r * c, r * s, 0.0])
-        vel = np.array([-r * s * rate, r * c * rate, 0.0])
-        return self._reference(pos, vel)
+        cx, cy, cz = self._c_l
+        # floats, not numpy (1 kHz); the same operations as c + [r c, r s, 0] elementwise
+        return self._reference([cx + r * c, cy + r * s, cz + 0.0],
+                               [-r * s * rate, r * c * rate, 0.0])
 
 
 @oacfw.hookimpl

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import numpy as np
 from pydantic import Field
 
 import oacfw
@@ -31,10 +30,11 @@ class SRDO(LinearObstacleScenario):
 
     def __init__(self, params: SRDOParams):
         super().__init__(params)
-        self._p = np.array(params.ee_position, float)
+        self._p = [float(v) for v in params.ee_position]
 
     def reference(self, t: float):
-        return self._reference(self._p, np.zeros(3))
+        """The held EE position; the returned object is reused by the next call."""
+        return self._reference(self._p, None)
 
 
 @oacfw.hookimpl
