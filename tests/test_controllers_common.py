@@ -257,9 +257,10 @@ def test_fallbacks_are_counted_in_the_results(episodes):
         assert r.qp_fallbacks is not None and r.qp_fallbacks <= 20, (name, scenario)
 
 
-def test_point_rows_from_joint7_equal_the_point_jacobians(rng):
-    """The shared row helper: n^T J_p from joint 7's Jacobian with columns masked beyond the
-    point's link equals n^T of the point's own Jacobian (robot.point_jacobian)."""
+def test_point_rows_from_the_world_jacobian_equal_the_point_jacobians(rng):
+    """The shared row helper: n^T J_p from the WORLD joint Jacobian (data.J) with columns
+    masked beyond the point's link equals n^T of the point's own Jacobian
+    (robot.point_jacobian)."""
     from oacfw_plugins.controllers._shapes import point_rows
 
     for _ in range(20):
@@ -268,9 +269,24 @@ def test_point_rows_from_joint7_equal_the_point_jacobians(rng):
         links = [int(j) for j in rng.integers(1, 8, 4)]
         pts = [ROBOT.point_on_link(j, rng.normal(0, 0.1, 3)) for j in links]
         nrm = [v / np.linalg.norm(v) for v in rng.normal(size=(4, 3))]
-        rows = point_rows(ROBOT.joint_jacobian(7), ROBOT.joint_origin(7).tolist(), links,
-                          [p.tolist() for p in pts], [n.tolist() for n in nrm])
+        rows = np.array(point_rows(ROBOT.data.J.tolist(), links, [p.tolist() for p in pts],
+                                   [n.tolist() for n in nrm]))
         for k, j in enumerate(links):
             np.testing.assert_allclose(rows[k], nrm[k] @ ROBOT.point_jacobian(j, pts[k]),
                                        atol=1e-12)
             assert np.all(rows[k, j:] == 0.0)
+
+
+def test_joint_placements_is_a_live_view_of_every_joint_placement(rng):
+    """The strided view Flacco places its points with follows data.oMi after each update."""
+    from oacfw_plugins.controllers._shapes import joint_placements
+
+    robot = RobotModel()
+    blk = joint_placements(robot.data)
+    assert blk is not None and blk.shape == (robot.model.njoints, 4, 3)
+    for _ in range(5):
+        robot.update(rng.uniform(robot.q_lower, robot.q_upper))
+        for j in range(robot.model.njoints):
+            M = robot.data.oMi[j]
+            np.testing.assert_array_equal(blk[j, :3].T, M.rotation)
+            np.testing.assert_array_equal(blk[j, 3], M.translation)

@@ -62,8 +62,8 @@ class RestrictionController(RelaxRetreats, QPController):
     """Base of Ding and Escobedo: one dynamic control point per obstacle (its closest point
     on the robot's capsules, base excluded), eq. (12) rows, and the relaxed re-solve.
 
-    After :meth:`reset`: ``_dq`` is the closest-point query and ``_o7`` a reference to
-    joint 7's placement (current after each :meth:`RobotModel.update`), from which
+    After :meth:`reset`: ``_dq`` is the closest-point query and ``_jac`` a live view of the
+    WORLD joint Jacobian (current after each :meth:`RobotModel.update`), from which
     :func:`~oacfw_plugins.controllers._shapes.point_rows` builds the rows.
     """
 
@@ -73,4 +73,41 @@ class RestrictionController(RelaxRetreats, QPController):
     def reset(self, state, obstacles) -> None:
         super().reset(state, obstacles)
         self._dq = DistanceQuery(self.robot, obstacles.count, include_base=False)
-        self._o7 = self.robot.data.oMi[7]
+        self._jac = self.robot.data.J
+
+    def _write_rows(self, ctx, rows: list, hs: list, slots: list, normals: list) -> None:
+        """Put the rows ``rows[r] . qd <= hs[r]`` into the solver's buffers (what
+        ``ctx.add_row`` does, in one write) and, for each row with ``slots[r] >= 0``, that
+        control point's diagnostics: active, direction ``-normals[r]``, magnitude ``-h``."""
+        m = len(rows)
+        if m > ctx.max_rows:
+            raise IndexError(f"more than max_rows={ctx.max_rows} rows added; "
+                             "raise the controller's max_rows()")
+        if not m:
+            return
+        ctx.G[:m] = rows
+        ctx.h[:m] = hs
+        ctx.n_rows = m
+        self._row_slot = slots
+        cp = ctx.control_points
+        direction, magnitude, active = cp.direction, cp.magnitude, cp.active
+        for i, h, (nx, ny, nz) in zip(slots, hs, normals):  # a few rows: element writes
+            if i >= 0:
+                direction[i] = (-nx, -ny, -nz)
+                magnitude[i] = -h
+                active[i] = True
+
+
+def report(cp, use: list, seen: list, dist: list, pts: list, links: list, n: int) -> None:
+    """Copy obstacle ``use[k]``'s closest point into its slot, for ``k`` in ``seen``."""
+    if len(seen) == n > 2:  # every obstacle has a point: whole-array writes pay off
+        cp.link[:] = links
+        cp.position[:] = pts
+        cp.distance[:] = dist
+        cp.obstacle[:] = use
+        return
+    link, obstacle, distance, position = cp.link, cp.obstacle, cp.distance, cp.position
+    for k in seen:
+        i = use[k]
+        link[i], obstacle[i], distance[i] = links[k], i, dist[k]
+        position[i] = pts[k]

@@ -7,8 +7,9 @@ speeds in [m/s].
 * :func:`repulsion` — eq. (6), Flacco's sigmoid magnitude (also Ding's eq. 13 weights).
 * :func:`ding_approach_velocity` — Ding's stepwise approach velocity for eq. (12).
 * :func:`escobedo_approach_velocity` — eqs. (15)-(16).
-* :func:`point_rows` — the rows ``n^T J_p`` of points fixed on links, from joint 7's 6x7
+* :func:`point_rows` — the rows ``n^T J_p`` of points fixed on links, from the WORLD joint
   Jacobian alone, without forming any ``J_p``.
+* :func:`joint_placements` — every joint placement as one live numpy view.
 * :func:`soften` — the feasibility guard for rows with a negative right-hand side.
 
 These functions define the shapes (and the tests check the controllers against them); the
@@ -114,32 +115,62 @@ def escobedo_approach_velocity(d: float, v_max: float, alpha: float, d_crit: flo
     return v_max * _logistic(-alpha * (2.0 * (d - d_crit) / (d_notice - d_crit) - 1.0))
 
 
-def point_rows(jac7: np.ndarray, origin7: list, links: list, points: list,
-               normals: list) -> np.ndarray:
-    """Rows ``n_k^T J_k``, shape (K, 7), for points ``p_k`` fixed on links ``links[k]``.
+def point_rows(jac: list, links: list, points: list, normals: list) -> list[list[float]]:
+    """Rows ``n_k^T J_k`` (K 7-lists) for points ``p_k`` fixed on links ``links[k]``.
 
     All Panda joints are revolute, so column i of a point's Jacobian is
-    ``z_i x (p - o_i)`` for the joints up to its link and 0 beyond; from joint 7's 6x7
-    LOCAL_WORLD_ALIGNED Jacobian ``[v_i ; z_i]`` (``v_i = z_i x (o_7 - o_i)``) that is
-    ``v_i + z_i x (p - o_7)``.  Hence ``n^T J_p = [n ; (p - o_7) x n]^T J7`` with the columns
-    beyond the point's link set to 0: one matmul for all points, no per-link Jacobian.
+    ``z_i x (p - o_i) = v_i + z_i x p`` for the joints up to its link and 0 beyond, with
+    ``[v_i ; z_i] = [o_i x z_i ; z_i]`` column i of the WORLD-frame joint Jacobian that
+    ``computeJointJacobians`` leaves in ``data.J``.  Hence ``n^T J_p = [n ; p x n]^T J``
+    with the columns beyond the point's link set to 0: no per-point Jacobian, no joint
+    origin, and in plain floats (a numpy call costs more than these few products).
 
     Args:
-        jac7: joint 7's Jacobian (6, 7), rows (v, omega).
-        origin7: joint 7's origin [m], 3 floats.
+        jac: ``data.J.tolist()``, the (6, 7) WORLD Jacobian as 6 lists (v rows, then z).
         links: Pinocchio joint index (1..7) of each point's body.
         points: world positions [m], K 3-lists; normals: unit directions, K 3-lists.
     """
-    ox, oy, oz = origin7
-    w = []
-    for (px, py, pz), (nx, ny, nz) in zip(points, normals):
-        rx, ry, rz = px - ox, py - oy, pz - oz
-        w.append((nx, ny, nz, ry * nz - rz * ny, rz * nx - rx * nz, rx * ny - ry * nx))
-    rows = np.array(w) @ jac7
-    for k, j in enumerate(links):
+    v0, v1, v2, z0, z1, z2 = jac
+    out = []
+    for j, (px, py, pz), (nx, ny, nz) in zip(links, points, normals):
+        mx, my, mz = py * nz - pz * ny, pz * nx - px * nz, px * ny - py * nx
+        row = [nx * a + ny * b + nz * c + mx * d + my * e + mz * f
+               for a, b, c, d, e, f in zip(v0, v1, v2, z0, z1, z2)]
         if j < 7:
-            rows[k, j:] = 0.0
-    return rows
+            row[j:] = _ZEROS[j:]
+        out.append(row)
+    return out
+
+
+_ZEROS = [0.0] * 7
+
+
+def joint_placements(data) -> np.ndarray | None:
+    """A live (njoints, 4, 3) view of ``data.oMi``: ``[j, c]`` is column c of joint j's
+    rotation for c < 3 and its translation for c = 3 [m], world frame.
+
+    Pinocchio returns each placement's rotation and translation as views into its
+    ``std::vector<SE3>`` (column-major 3x3, then the translation: 96 bytes per joint), and
+    the vector is never reallocated after ``createData``; one strided view over it lets
+    a single matmul place every control point (``p = [l ; 1]^T [R^T ; t]``) instead of one
+    Pinocchio call per point (~2 us each).  The layout is checked against ``data.oMi``;
+    ``None`` if it is not the expected one (the caller then uses ``SE3.act``).
+    """
+    oMi = data.oMi
+    n = len(oMi)
+    rot = [oMi[j].rotation for j in range(n)]
+    addr = [r.__array_interface__["data"][0] for r in rot]
+    stride = addr[1] - addr[0] if n > 1 else 96
+    if rot[0].strides != (8, 24) or any(a != addr[0] + j * stride for j, a in enumerate(addr)):
+        return None
+    blk = np.lib.stride_tricks.as_strided(rot[0], shape=(n, 4, 3), strides=(stride, 24, 8),
+                                          writeable=False)
+    for j in range(n):
+        M = oMi[j]
+        if not (np.array_equal(blk[j, :3].T, M.rotation)
+                and np.array_equal(blk[j, 3], M.translation)):
+            return None
+    return blk
 
 
 def box_min(g: list, lb: list, ub: list) -> float:

@@ -11,7 +11,8 @@ from pydantic import Field, model_validator
 import oacfw
 from oacfw.controller import QPContext
 from oacfw.types import Obstacles, RobotState
-from oacfw_plugins.controllers._relax import RestrictionController, RestrictionParams
+from oacfw_plugins.controllers._relax import (RestrictionController, RestrictionParams,
+                                                    report)
 from oacfw_plugins.controllers._shapes import _EXP_MAX, G_MIN2, point_rows, usable
 
 
@@ -138,30 +139,36 @@ class Ding(RestrictionController):
 
     def reset(self, state: RobotState, obstacles: Obstacles) -> None:
         super().reset(state, obstacles)
-        n = obstacles.count
-        self.distance_gradient = np.zeros(7)
-        self.weights = np.zeros(n)
+        self._n = obstacles.count
+        self._grad_list: list | None = None  # J_c of eq. (13) this step (None: zero)
+        self._w_list: list | None = None  # the w_i (None: all zero)
+
+    @property
+    def distance_gradient(self) -> np.ndarray:
+        """``J_c`` of eq. (13) at the last step, shape (7,) (zero when no obstacle is
+        within ``grad_rho``)."""
+        return np.array(self._grad_list or [0.0] * 7)
+
+    @property
+    def weights(self) -> np.ndarray:
+        """The eq. (13) weights ``w_i`` of the last step, shape (N,) [1]."""
+        return np.array(self._w_list or [0.0] * self._n)
 
     def avoid(self, ctx: QPContext) -> None:
-        # 1 kHz: plain floats and lists; numpy only for whole arrays (each call ~1 us here)
-        self._row_slot = row_slot = []
+        # 1 kHz, ~1 us per numpy call here: plain floats and lists, few numpy calls
+        self._grad_list = self._w_list = None
         obs = ctx.obstacles
         n = obs.count
         if n == 0:
             return
         use = usable(obs.visible.tolist(), obs.position.tolist())
         if not use:
-            self.weights.fill(0.0)
-            self.distance_gradient.fill(0.0)
             return
-        cp = ctx.control_points
-        dist, pts, nrm, links, seen = self._dq.closest_lists(obs.position, obs.radius.tolist(), use,
-                                                       self._reach)
+        dist, pts, nrm, links, seen = self._dq.closest_lists(obs.position, obs.radius.tolist(),
+                                                             use, self._reach)
         if not seen:
-            self.weights.fill(0.0)
-            self.distance_gradient.fill(0.0)
             return
-        _report(cp, use, seen, dist, pts, links, n)
+        report(ctx.control_points, use, seen, dist, pts, links, n)
         d_r, d_0l, d_0u, d_a, xdot_r, xdot_a = self._steps
         two_rho, galpha, use_grad = 2.0 / self._grho, self._galpha, self._grad
         grho = self._grho
@@ -189,19 +196,15 @@ class Ding(RestrictionController):
                 xas.append(xa)
                 ws.append(w)
         if not act:
-            self.weights.fill(0.0)
-            self.distance_gradient.fill(0.0)
             return
-        G = point_rows(self.robot.joint_jacobian(7), self._o7.translation.tolist(),
-                       [links[k] for k in act], [pts[k] for k in act], [nrm[k] for k in act])
-        Gl = G.tolist()
+        G = point_rows(self._jac.tolist(), [links[k] for k in act], [pts[k] for k in act],
+                       [nrm[k] for k in act])
         lb = ub = None
-        keep, hs, wl = [], [], [0.0] * n
-        dirs = None
+        rows, hs, slots, normals, wl = [], [], [], [], [0.0] * n
         soft = self._soften
-        for r, k in enumerate(act):
-            xa, g = xas[r], Gl[r]
+        for k, xa, g, w in zip(act, xas, G, ws):
             i = use[k]
+            wl[i] = w
             # eq. (12); a point that cannot move along n gets no row (see the docstring)
             g0, g1, g2, g3, g4, g5, g6 = g
             if xa == xa and (g0 * g0 + g1 * g1 + g2 * g2 + g3 * g3 + g4 * g4 + g5 * g5
@@ -214,58 +217,27 @@ class Ding(RestrictionController):
                     for gi, lo, hi in zip(g, lb, ub):
                         total += gi * lo if gi > 0.0 else gi * hi
                     h = max(h, soft * total)
-                keep.append(r)
+                rows.append(g)
                 hs.append(h)
-                row_slot.append(i)
-                if dirs is None:
-                    dirs, mags = [(0.0, 0.0, 0.0)] * n, [0.0] * n
-                nx, ny, nz = nrm[k]
-                dirs[i] = (-nx, -ny, -nz)
-                mags[i] = -h
-            wl[i] = ws[r]
-        if dirs is not None:
-            cp.direction[:] = dirs
-            cp.magnitude[:] = mags
-            active = cp.active
-            for i in row_slot:
-                active[i] = True
-        self.weights[:] = wl
-        m = len(keep)
-        grad_row = False
-        if any(ws):
-            grad = np.array(ws) @ G  # sum_i w_i n_i^T J_ci
-            np.negative(grad, out=self.distance_gradient)  # J_c of eq. (13) = sum_i w_i grad_q d_i
-            if float(grad @ grad) >= G_MIN2 * max(ws) ** 2:
-                grad_row = True  # -J_c qd <= 0
+                slots.append(i)
+                normals.append(nrm[k])
+        self._w_list = wl
+        wmax = max(ws)
+        if wmax > 0.0:
+            grad = [0.0] * 7  # sum_i w_i n_i^T J_ci
+            for w, g in zip(ws, G):
+                if w > 0.0:
+                    grad = [a + w * b for a, b in zip(grad, g)]
+            self._grad_list = [-a for a in grad]  # J_c of eq. (13) = sum_i w_i grad_q d_i
+            if sum(a * a for a in grad) >= G_MIN2 * wmax * wmax:
+                rows.append(grad)  # -J_c qd <= 0
                 hs.append(0.0)
-        else:
-            self.distance_gradient.fill(0.0)
-        # the rows, written straight into the solver's buffers (what ctx.add_row does)
-        if m + grad_row > ctx.max_rows:
-            raise IndexError(f"more than max_rows={ctx.max_rows} rows added; "
-                             "raise the controller's max_rows()")
-        if m:
-            ctx.G[:m] = G if m == len(act) else G[keep]
-        if hs:
-            ctx.h[:len(hs)] = hs
-        if grad_row:
-            ctx.G[m] = grad
-            row_slot.append(-1)
-        ctx.n_rows = m + grad_row
+                slots.append(-1)
+                normals.append(_NO_NORMAL)
+        self._write_rows(ctx, rows, hs, slots, normals)
 
 
-def _report(cp, use: list, seen: list, dist: list, pts: list, links: list, n: int) -> None:
-    """Copy obstacle ``use[k]``'s closest point into its slot, for ``k`` in ``seen``."""
-    if len(seen) == n:  # every obstacle has a point: whole-array writes
-        cp.link[:] = links
-        cp.position[:] = pts
-        cp.distance[:] = dist
-        cp.obstacle[:] = use
-        return
-    for k in seen:
-        i = use[k]
-        cp.link[i], cp.obstacle[i], cp.distance[i] = links[k], i, dist[k]
-        cp.position[i] = pts[k]
+_NO_NORMAL = (0.0, 0.0, 0.0)
 
 
 @oacfw.hookimpl

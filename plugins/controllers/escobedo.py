@@ -11,9 +11,9 @@ from pydantic import Field, model_validator
 import oacfw
 from oacfw.controller import QPContext
 from oacfw.types import Obstacles, RobotState
-from oacfw_plugins.controllers._relax import RestrictionController, RestrictionParams
+from oacfw_plugins.controllers._relax import (RestrictionController, RestrictionParams,
+                                                    report)
 from oacfw_plugins.controllers._shapes import _EXP_MAX, G_MIN2, point_rows, usable
-from oacfw_plugins.controllers.ding import _report
 
 
 class EscobedoParams(RestrictionParams):
@@ -123,7 +123,7 @@ class Escobedo(RestrictionController):
         self._soften = float(p.soften)
         self._relax = bool(p.relax)
         self._q_mid = 0.5 * (robot.q_lower + robot.q_upper)
-        self._ee = robot.data.oMf[robot.ee_frame]  # reference: the EE placement, kept current
+        self._gq_mid = self._gain * self._q_mid  # [rad/s]
 
     def max_rows(self, n_obstacles: int) -> int:
         return n_obstacles
@@ -137,6 +137,8 @@ class Escobedo(RestrictionController):
         self._pos = np.full((n, 3), np.nan)  # effective positions this step
         self._offset = [0.0] * n  # decay distance added this step [m]
         self.ee_scale = 1.0
+        # live view of the EE position (current after each RobotModel.update)
+        self._ee_t = self.robot.data.oMf[self.robot.ee_frame].translation
 
     def _effective(self, obs: Obstacles, t: float):
         """Positions (numpy (N, 3) and lists), radii and decay offsets to use this step.
@@ -184,32 +186,33 @@ class Escobedo(RestrictionController):
         return self._pos, mem, mem_r, use, cl
 
     def avoid(self, ctx: QPContext) -> None:
-        # 1 kHz: plain floats and lists; numpy only for whole arrays (each call ~1 us here)
-        self._row_slot = row_slot = []
+        # 1 kHz, ~1 us per numpy call here: plain floats and lists, few numpy calls
         if self._k > 0.0:
             ctx.k = self._k
-            np.subtract(self._q_mid, ctx.state.q, out=ctx.qd_mid)
-            ctx.qd_mid *= self._gain
+            qd_mid = ctx.qd_mid  # gain (q_mid - q), as gain q_mid - gain q: two calls
+            np.multiply(ctx.state.q, -self._gain, out=qd_mid)
+            qd_mid += self._gq_mid
         obs = ctx.obstacles
         n = obs.count
         self.ee_scale = 1.0
         if n == 0:
             return
-        cp = ctx.control_points
         pos, cl, radius, use, obs_cl = self._effective(obs, ctx.state.t)
         if not use:
             return
         off, d_notice = self._offset, self._shape[3]
         # the normals are needed for the rows only, i.e. below d_notice after the decay
-        reach = d_notice if cl is obs_cl else [d_notice - off[i] for i in use]
+        decayed = cl is not obs_cl
+        reach = [d_notice - off[i] for i in use] if decayed else d_notice
         dist, pts, nrm, links, seen = self._dq.closest_lists(pos, radius, use, reach)
         if not seen:  # (visible or remembered, with a finite distance)
             return
-        for k in seen:  # remembered obstacles: distances grow with the decay
-            dist[k] += off[use[k]]
-        _report(cp, use, seen, dist, pts, links, n)
+        if decayed:
+            for k in seen:  # remembered obstacles: distances grow with the decay
+                dist[k] += off[use[k]]
+        report(ctx.control_points, use, seen, dist, pts, links, n)
         # eq. (17): the EE's distance to the nearest (possibly remembered) obstacle
-        ex, ey, ez = self._ee.translation.tolist()
+        ex, ey, ez = self._ee_t.tolist()
         d_low = math.inf
         for k in seen:
             i = use[k]
@@ -223,7 +226,7 @@ class Escobedo(RestrictionController):
         # eqs. (12), (15)-(16): escobedo_approach_velocity, inlined
         v_max, alpha, d_crit, d_notice, d_repulse = self._shape
         band = d_notice - d_crit
-        rows, xas = [], []
+        act, xas = [], []
         for k in seen:
             d = dist[k]
             if not d < d_notice:
@@ -235,23 +238,19 @@ class Escobedo(RestrictionController):
                 x = -alpha * (2.0 * (d - d_crit) / band - 1.0)
                 xa = v_max * (0.0 if x > _EXP_MAX else 1.0 / (1.0 + math.exp(x)))
             if xa == xa and math.isfinite(sum(nrm[k])):
-                rows.append(k)
+                act.append(k)
                 xas.append(xa)
-        if not rows:
+        if not act:
             return
-        G = point_rows(self.robot.joint_jacobian(7), self._o7.translation.tolist(),
-                       [links[k] for k in rows], [pts[k] for k in rows], [nrm[k] for k in rows])
-        Gl = G.tolist()
+        G = point_rows(self._jac.tolist(), [links[k] for k in act], [pts[k] for k in act],
+                       [nrm[k] for k in act])
         lb = ub = None
-        keep, hs = [], []
-        dirs, mags = [(0.0, 0.0, 0.0)] * n, [0.0] * n
+        rows, hs, slots, normals = [], [], [], []
         soft = self._soften
-        for r, k in enumerate(rows):
-            g = Gl[r]
+        for k, h, g in zip(act, xas, G):
             g0, g1, g2, g3, g4, g5, g6 = g
             if (g0 * g0 + g1 * g1 + g2 * g2 + g3 * g3 + g4 * g4 + g5 * g5 + g6 * g6) < G_MIN2:
                 continue  # the point cannot move along n: no meaningful row (see docstring)
-            h = xas[r]
             if h < 0.0:  # soften(h, g, lb, ub, soft), inlined
                 if lb is None:
                     lb, ub = ctx.lb.tolist(), ctx.ub.tolist()
@@ -259,28 +258,11 @@ class Escobedo(RestrictionController):
                 for gi, lo, hi in zip(g, lb, ub):
                     total += gi * lo if gi > 0.0 else gi * hi
                 h = max(h, soft * total)
-            i = use[k]
-            keep.append(r)
+            rows.append(g)
             hs.append(h)
-            row_slot.append(i)
-            nx, ny, nz = nrm[k]
-            dirs[i] = (-nx, -ny, -nz)
-            mags[i] = -h
-        m = len(keep)
-        if not m:
-            return
-        # the rows, written straight into the solver's buffers (what ctx.add_row does)
-        if m > ctx.max_rows:
-            raise IndexError(f"more than max_rows={ctx.max_rows} rows added; "
-                             "raise the controller's max_rows()")
-        ctx.G[:m] = G if m == len(rows) else G[keep]
-        ctx.h[:m] = hs
-        ctx.n_rows = m
-        cp.direction[:] = dirs
-        cp.magnitude[:] = mags
-        active = cp.active
-        for i in row_slot:
-            active[i] = True
+            slots.append(use[k])
+            normals.append(nrm[k])
+        self._write_rows(ctx, rows, hs, slots, normals)
 
 
 @oacfw.hookimpl

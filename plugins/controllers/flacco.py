@@ -6,13 +6,12 @@ import math
 from typing import ClassVar
 
 import numpy as np
-import pinocchio as pin
 from pydantic import Field
 
 import oacfw
 from oacfw.controller import QPContext, QPController, QPControllerParams
 from oacfw.types import Obstacles, RobotState
-from oacfw_plugins.controllers._shapes import _EXP_MAX
+from oacfw_plugins.controllers._shapes import _EXP_MAX, joint_placements
 
 #: The static control points along the chain: (capsule of ``panda_collision.urdf``, fraction
 #: along its axis from the end at local -z (0) to the end at +z (1)).  Five points, as in the
@@ -27,7 +26,6 @@ CONTROL_POINTS: tuple[tuple[str, float], ...] = (
 )
 
 _EPS = 1e-9  # [m] below this an obstacle coincides with a point: no direction is defined
-_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 _S0 = 1e-12  # |s_i| [m/s per rad/s] below which joint i does not move the point at all
 
 
@@ -141,38 +139,55 @@ class Flacco(QPController):
     def reset(self, state: RobotState, obstacles: Obstacles) -> None:
         super().reset(state, obstacles)
         self._last_dir: tuple[float, float, float] | None = None
-        self._K = len(self._points)
-        data = self.robot.data  # placements as references into the Data, current after update
+        self._rep: tuple[float, float, float] | None = None  # V of eq. (5), None: 0
+        K = self._K = len(self._points)
+        data, cp = self.robot.data, self.ctx.control_points
+        # live views into the Data (current after each RobotModel.update): no Pinocchio
+        # call per step for the placements and the Jacobian
+        self._jac = data.J  # WORLD joint Jacobian, see _shapes.point_rows
+        self._ee_t = data.oMf[self.robot.ee_frame].translation
+        self._links = np.array([j for j, _ in self._points] + [self._ee_joint], np.int64)
+        joints = self._joints = [j for j, _ in self._points]
+        blk = joint_placements(data)
+        self._place = None
+        if blk is not None and joints == list(range(joints[0], joints[0] + K)):
+            # one batched matmul writes the points straight into the diagnostics
+            self._place = (np.array([[[*local, 1.0]] for _, local in self._points]),
+                           blk[joints[0]:joints[0] + K], cp.position[:K, None, :])
         self._frames = [(data.oMi[j], local) for j, local in self._points]
-        self._ee = data.oMf[self.robot.ee_frame]
-        self._o7 = data.oMi[7]
-        self._links = [j for j, _ in self._points] + [self._ee_joint]
-        self.repulsive_velocity = np.zeros(3)  # V of eq. (5) this step [m/s]
+
+    @property
+    def repulsive_velocity(self) -> np.ndarray:
+        """V of eq. (5) at the last step, shape (3,) [m/s] (zero without repulsion)."""
+        return np.array(self._rep or (0.0, 0.0, 0.0))
 
     # ------------------------------------------------------------------------------------
     def avoid(self, ctx: QPContext) -> None:
-        # 1 kHz: plain floats and lists; numpy only for whole arrays (each call ~1 us here)
+        # 1 kHz, ~1 us per numpy call here: plain floats and lists, few numpy calls, and
+        # single-element writes where only a few entries change
         obs, cp, K = ctx.obstacles, ctx.control_points, self._K
-        pts = [M.act(local).tolist() for M, local in self._frames]
-        ee = self._ee.translation.tolist()
+        self._rep = None
+        pos = cp.position
+        if self._place is not None:
+            np.matmul(self._place[0], self._place[1], out=self._place[2])
+        else:
+            pos[:K] = [M.act(local) for M, local in self._frames]
+        pos[K] = self._ee_t
         cp.link[:] = self._links
-        cp.position[:] = pts + [ee]
         n = obs.count
         if n == 0:
-            self.repulsive_velocity.fill(0.0)
             return
-        vis = obs.visible.tolist()
         cl = obs.position.tolist()
-        live = [i for i in range(n) if vis[i] and math.isfinite(cl[i][0])]
-        if not live:
-            self.repulsive_velocity.fill(0.0)
+        olist = [(*c, r, i) for i, (v, c, r) in
+                 enumerate(zip(obs.visible.tolist(), cl, obs.radius.tolist()))
+                 if v and math.isfinite(c[0])]  # (cx, cy, cz, R, index) of each reading
+        if not olist:
             return
+        pts = pos.tolist()
         vmax, rho, alpha = self._vmax, self._rho, self._alpha
         two_rho = 2.0 / rho
-        radius = obs.radius.tolist()
-        olist = [(*cl[i], radius[i], i) for i in live]  # (cx, cy, cz, R, index)
         # --- eqs. (5)-(7) at the EE ---------------------------------------------------
-        ex, ey, ez = ee
+        ex, ey, ez = pts[K]
         vel = obs.velocity.tolist() if self._pivot else None
         pmin = self._pmin
         sx = sy = sz = 0.0
@@ -203,49 +218,40 @@ class Flacco(QPController):
             sx += v * ax
             sy += v * ay
             sz += v * az
-        v_min = 0.0  # repulsion(d_min, ...), inlined
-        if d_min < rho:
-            x = (d_min * two_rho - 1.0) * alpha
-            v_min = vmax * (0.0 if x > _EXP_MAX else 1.0 / (1.0 + math.exp(x)))
         dist_out = [math.inf] * (K + 1)
         obs_out = [-1] * (K + 1)
-        mag_out = [0.0] * (K + 1)
-        dir_out = [(0.0, 0.0, 0.0)] * (K + 1)
         dist_out[K], obs_out[K] = d_min, i_min
-        rep = None
-        if v_min > 0.0:
+        mag, act, dirs = cp.magnitude, cp.active, cp.direction  # cleared: write active slots
+        if d_min < rho:  # v(p, o_min) = repulsion(d_min, ...), inlined
+            x = (d_min * two_rho - 1.0) * alpha
+            v_min = vmax * (0.0 if x > _EXP_MAX else 1.0 / (1.0 + math.exp(x)))
             norm = math.sqrt(sx * sx + sy * sy + sz * sz)
-            if norm > 1e-12:
+            if v_min > 0.0 and norm > 1e-12:
                 self._last_dir = (sx / norm, sy / norm, sz / norm)
-            if self._last_dir is not None:
-                ux, uy, uz = dir_out[K] = self._last_dir
-                rep = (v_min * ux, v_min * uy, v_min * uz)
-                xd = ctx.xd
-                if xd.shape[0] == 3:
-                    xd += rep
-                else:
-                    xd[:3] += rep
-                mag_out[K] = v_min
-        if rep is None:
-            self.repulsive_velocity.fill(0.0)
-        else:
-            self.repulsive_velocity[:] = rep
+            if v_min > 0.0 and self._last_dir is not None:
+                ux, uy, uz = dirs[K] = self._last_dir
+                self._rep = (v_min * ux, v_min * uy, v_min * uz)
+                xd = ctx.xd  # its linear part
+                xd[0] += v_min * ux
+                xd[1] += v_min * uy
+                xd[2] += v_min * uz
+                mag[K] = v_min
+                act[K] = True
         # --- eqs. (8)-(10) at the static points ----------------------------------------
-        # J_p of a point on link j = (J_v7 - [p - o7]x J_w7) with the columns beyond j zeroed
-        # (all joints are revolute), so one 6x7 Jacobian serves every point: s = w^T J7,
-        # w = [d_hat ; (p - o7) x d_hat]; one matmul for all active points.
+        # s = J_p^T d_hat (eq. 9) = [d_hat ; p x d_hat]^T J with J the WORLD joint Jacobian
+        # (see _shapes.point_rows): one matmul for all points in range
         W, meta = [], []
-        o7 = None
-        body = self._body
+        qmax, body, joints = self._qd_max, self._body, self._joints
         for k in range(K):
             px, py, pz = pts[k]
-            best, ib, braw, bx, by, bz = math.inf, -1, 0.0, 0.0, 0.0, 0.0
+            best = math.inf
             for cx, cy, cz, ri, i in olist:
                 ax, ay, az = cx - px, cy - py, cz - pz
                 raw = math.sqrt(ax * ax + ay * ay + az * az)
-                d = raw - ri
-                if d < best:
-                    best, ib, braw, bx, by, bz = d, i, raw, ax, ay, az
+                if raw - ri < best:
+                    best, ib, braw, bx, by, bz = raw - ri, i, raw, ax, ay, az
+            if best == math.inf:
+                continue  # (only NaN distances)
             dist_out[k], obs_out[k] = best, ib
             if best >= rho:
                 continue
@@ -253,28 +259,23 @@ class Flacco(QPController):
             v = vmax * (0.0 if x > _EXP_MAX else 1.0 / (1.0 + math.exp(x)))
             if v <= 0.0:
                 continue
-            mag_out[k] = v
+            mag[k] = v
+            act[k] = True
             if not body:
                 continue
             lim = 1.0 - v / vmax  # 1 - r, eq. (8)
-            j = self._points[k][0]
             if braw < _EPS:  # the obstacle is at the point: every direction approaches it
-                W.append((0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
-                meta.append((j, lim, True))
+                meta.append((7, lim, None))
                 continue
             dx, dy, dz = bx / braw, by / braw, bz / braw  # d_hat, from p to the obstacle
-            dir_out[k] = (-dx, -dy, -dz)
-            if o7 is None:
-                ox, oy, oz = o7 = self._o7.translation.tolist()
-            rx, ry, rz = px - ox, py - oy, pz - oz
-            W.append((dx, dy, dz, ry * dz - rz * dy, rz * dx - rx * dz, rx * dy - ry * dx))
-            meta.append((j, lim, False))
-        if W:  # eq. (9) up to r > 0
-            rob = self.robot
-            S = (np.array(W) @ pin.getJointJacobian(rob.model, rob.data, 7, _LWA)).tolist()
-            lb, ub, qmax = ctx.lb.tolist(), ctx.ub.tolist(), self._qd_max
-            for (j, lim, both), s in zip(meta, S):
-                if both:  # every joint, both bounds
+            dirs[k] = (-dx, -dy, -dz)
+            W.append((dx, dy, dz, py * dz - pz * dy, pz * dx - px * dz, px * dy - py * dx))
+            meta.append((joints[k], lim, len(W) - 1))
+        if meta:  # eq. (10)
+            S = (np.array(W) @ self._jac).tolist() if W else None
+            lb, ub = ctx.lb.tolist(), ctx.ub.tolist()
+            for j, lim, r in meta:
+                if r is None:  # every joint, both bounds
                     for i in range(7):
                         b = qmax[i] * lim
                         if b < ub[i]:
@@ -282,6 +283,7 @@ class Flacco(QPController):
                         if -b > lb[i]:
                             lb[i] = -b
                     continue
+                s = S[r]
                 for i in range(j):  # joints beyond the point's link do not move it
                     si = s[i]
                     if si > _S0:
@@ -289,15 +291,12 @@ class Flacco(QPController):
                         if b < ub[i]:
                             ub[i] = b
                     elif si < -_S0:
-                        b = qmax[i] * lim
-                        if -b > lb[i]:
-                            lb[i] = -b
+                        b = -qmax[i] * lim
+                        if b > lb[i]:
+                            lb[i] = b
             ctx.bounds[:] = (lb, ub)
-        cp.direction[:] = dir_out
         cp.distance[:] = dist_out
         cp.obstacle[:] = obs_out
-        cp.magnitude[:] = mag_out
-        np.greater(cp.magnitude, 0.0, out=cp.active)
 
 
 def _static_points(robot) -> list[tuple[int, np.ndarray]]:
