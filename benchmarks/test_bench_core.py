@@ -52,6 +52,51 @@ def test_qp_floor_piqp_update_and_solve(benchmark, registry):
     benchmark(ctrl.qp.solve, H, c, ctrl.ctx.lb, ctrl.ctx.ub, 0)
 
 
+def test_floor_bare_eq1_eq3_step(benchmark, registry):
+    """The least a Python QP step can do: the floor under the baseline step.
+
+    Pinocchio FK + EE Jacobian, eq. (3)'s xd, H and c, one PIQP update + solve (workspace
+    reused, the settings of oacfw.qp), the solution clipped to the bounds -- and nothing
+    else: no eq. (2) bounds (held fixed), no eq. (11) damping, no diagnostics, no status
+    handling.  If this alone exceeds a step target, that target is out of reach for any
+    controller written in Python on Pinocchio and PIQP on this machine.
+    """
+    import piqp
+    import pinocchio as pin
+
+    ctrl, state, obs, ref = make_step(registry, "baseline")
+    ctrl.step(state, obs, ref)
+    robot = ctrl.robot
+    model, data, ee = robot.model, robot.data, robot.ee_frame
+    lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+    lb, ub, eye = ctrl.ctx.lb.copy(), ctrl.ctx.ub.copy(), 1e-6 * np.eye(7)
+    solver = piqp.DenseSolver()
+    st = solver.settings
+    st.verbose, st.preconditioner_iter, st.eps_abs, st.eps_rel = False, 0, 1e-9, 0.0
+    J = pin.computeFrameJacobian(model, data, state.q, ee, lwa)[:3]
+    solver.setup(J.T @ J + eye, -(ref.linear_velocity @ J), None, None, None, None, None,
+                 lb, ub)
+    x = solver.result.x
+    q, v_ref, p_ref, gain = state.q, ref.linear_velocity, ref.position, ref.position_gain
+
+    def bare_step():
+        pin.computeJointJacobians(model, data, q)
+        pin.updateFramePlacement(model, data, ee)
+        J = pin.getFrameJacobian(model, data, ee, lwa)[:3]
+        xd = v_ref + gain * (p_ref - data.oMf[ee].translation)
+        H = J.T @ J
+        H += eye
+        c = xd @ J
+        np.negative(c, out=c)
+        solver.update(P=H.T, c=c, x_l=lb, x_u=ub)
+        solver.solve()
+        qd = np.maximum(x, lb)
+        return np.minimum(qd, ub, out=qd)
+
+    qd = benchmark(bare_step)
+    np.testing.assert_allclose(qd, ctrl.step(state, obs, ref).qd, atol=1e-6)
+
+
 def test_drdo_episode_10s(benchmark, registry):
     spec = {"controller": {"name": "baseline"}, "scenario": {"name": "drdo"}, "metrics": [],
             "save_trace": False}

@@ -165,6 +165,7 @@ class RobotModel:
         self._limits = np.stack([self.q_lower, self.q_upper])
         self._bound_lo = np.stack([-self.qd_max, np.zeros(7)])
         self._bound_hi = np.stack([np.zeros(7), self.qd_max])
+        self._free = np.stack([-self.qd_max, self.qd_max])  # eq. (2) away from the limits
         self._lo_list, self._hi_list = self.q_lower.tolist(), self.q_upper.tolist()
         self._qd_list = self.qd_max.tolist()
         self._neg_qd_list = (-self.qd_max).tolist()
@@ -242,11 +243,23 @@ class RobotModel:
             (2, 7) array of bounds (``out`` if given).
         """
         out = np.empty((2, 7)) if out is None else out
+        if dt != self._clip_dt:
+            self._set_clip_dt(dt)
+        ql = q.tolist()
+        if all(map(_lt, self._safe_lo, ql)) and all(map(_lt, ql, self._safe_hi)):
+            np.copyto(out, self._free)  # every joint farther than qd_max dt from its limits
+            return out
         np.subtract(self._limits, q, out=out)  # four ufunc calls on a (2, 7) block
         out *= 1.0 / dt
         np.maximum(out, self._bound_lo, out=out)
         np.minimum(out, self._bound_hi, out=out)
         return out
+
+    def _set_clip_dt(self, dt: float) -> None:
+        """Cache the band within ``qd_max dt`` of the limits, where eq. (2) can bind."""
+        self._clip_dt = dt
+        self._safe_lo = (self.q_lower + self.qd_max * dt).tolist()
+        self._safe_hi = (self.q_upper - self.qd_max * dt).tolist()
 
     def clip_velocity(self, q: list[float], qd: list[float], dt: float) -> list[float]:
         """Clip a command to the :meth:`joint_velocity_bounds` at ``q``, in plain floats.
@@ -264,9 +277,7 @@ class RobotModel:
             The clipped command (``qd`` itself when nothing was clipped).
         """
         if dt != self._clip_dt:
-            self._clip_dt = dt
-            self._safe_lo = (self.q_lower + self.qd_max * dt).tolist()
-            self._safe_hi = (self.q_upper - self.qd_max * dt).tolist()
+            self._set_clip_dt(dt)
         # map() over operator functions: no generator frame, 2.4 us instead of 3.7
         if (all(map(_lt, self._safe_lo, q)) and all(map(_lt, q, self._safe_hi))
                 and all(map(_le, self._neg_qd_list, qd)) and all(map(_le, qd, self._qd_list))):
