@@ -266,10 +266,11 @@ def test_point_rows_from_the_world_jacobian_equal_the_point_jacobians(rng):
     for _ in range(20):
         q = rng.uniform(ROBOT.q_lower, ROBOT.q_upper)
         ROBOT.update(q)
-        links = [int(j) for j in rng.integers(1, 8, 4)]
+        k = int(rng.integers(1, 6))  # 1-2 rows in floats, more with numpy
+        links = [int(j) for j in rng.integers(1, 8, k)]
         pts = [ROBOT.point_on_link(j, rng.normal(0, 0.1, 3)) for j in links]
-        nrm = [v / np.linalg.norm(v) for v in rng.normal(size=(4, 3))]
-        rows = np.array(point_rows(ROBOT.data.J.tolist(), links, [p.tolist() for p in pts],
+        nrm = [v / np.linalg.norm(v) for v in rng.normal(size=(k, 3))]
+        rows = np.array(point_rows(ROBOT.data.J, links, [p.tolist() for p in pts],
                                    [n.tolist() for n in nrm]))
         for k, j in enumerate(links):
             np.testing.assert_allclose(rows[k], nrm[k] @ ROBOT.point_jacobian(j, pts[k]),

@@ -91,6 +91,18 @@ class RestrictionController(RelaxRetreats, QPController):
         self._row_slot = slots
         cp = ctx.control_points
         direction, magnitude, active = cp.direction, cp.magnitude, cp.active
+        if m > 2:  # many rows: whole-array writes (the slots were cleared this step)
+            dirs, mags = direction.tolist(), magnitude.tolist()
+            for i, h, (nx, ny, nz) in zip(slots, hs, normals):
+                if i >= 0:
+                    dirs[i] = (-nx, -ny, -nz)
+                    mags[i] = -h
+            direction[:] = dirs
+            magnitude[:] = mags
+            for i in slots:
+                if i >= 0:
+                    active[i] = True
+            return
         for i, h, (nx, ny, nz) in zip(slots, hs, normals):  # a few rows: element writes
             if i >= 0:
                 direction[i] = (-nx, -ny, -nz)

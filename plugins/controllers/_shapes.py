@@ -115,30 +115,34 @@ def escobedo_approach_velocity(d: float, v_max: float, alpha: float, d_crit: flo
     return v_max * _logistic(-alpha * (2.0 * (d - d_crit) / (d_notice - d_crit) - 1.0))
 
 
-def point_rows(jac: list, links: list, points: list, normals: list) -> list[list[float]]:
+def point_rows(jac: np.ndarray, links: list, points: list,
+               normals: list) -> list[list[float]]:
     """Rows ``n_k^T J_k`` (K 7-lists) for points ``p_k`` fixed on links ``links[k]``.
 
     All Panda joints are revolute, so column i of a point's Jacobian is
     ``z_i x (p - o_i) = v_i + z_i x p`` for the joints up to its link and 0 beyond, with
     ``[v_i ; z_i] = [o_i x z_i ; z_i]`` column i of the WORLD-frame joint Jacobian that
     ``computeJointJacobians`` leaves in ``data.J``.  Hence ``n^T J_p = [n ; p x n]^T J``
-    with the columns beyond the point's link set to 0: no per-point Jacobian, no joint
-    origin, and in plain floats (a numpy call costs more than these few products).
+    with the columns beyond the point's link set to 0: no per-point Jacobian and no joint
+    origin.  Up to two rows in plain floats, more with one matmul (each numpy call costs
+    about as much as one row's 42 products here).
 
     Args:
-        jac: ``data.J.tolist()``, the (6, 7) WORLD Jacobian as 6 lists (v rows, then z).
+        jac: the (6, 7) WORLD joint Jacobian (rows v, then z), e.g. a view of ``data.J``.
         links: Pinocchio joint index (1..7) of each point's body.
         points: world positions [m], K 3-lists; normals: unit directions, K 3-lists.
     """
-    v0, v1, v2, z0, z1, z2 = jac
-    out = []
-    for j, (px, py, pz), (nx, ny, nz) in zip(links, points, normals):
-        mx, my, mz = py * nz - pz * ny, pz * nx - px * nz, px * ny - py * nx
-        row = [nx * a + ny * b + nz * c + mx * d + my * e + mz * f
-               for a, b, c, d, e, f in zip(v0, v1, v2, z0, z1, z2)]
+    w = [(nx, ny, nz, py * nz - pz * ny, pz * nx - px * nz, px * ny - py * nx)
+         for (px, py, pz), (nx, ny, nz) in zip(points, normals)]
+    if len(w) > 2:
+        out = (np.array(w) @ jac).tolist()
+    else:
+        cols = list(zip(*jac.tolist()))
+        out = [[nx * a + ny * b + nz * c + mx * d + my * e + mz * f
+                for a, b, c, d, e, f in cols] for nx, ny, nz, mx, my, mz in w]
+    for row, j in zip(out, links):
         if j < 7:
             row[j:] = _ZEROS[j:]
-        out.append(row)
     return out
 
 

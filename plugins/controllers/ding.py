@@ -197,7 +197,7 @@ class Ding(RestrictionController):
                 ws.append(w)
         if not act:
             return
-        G = point_rows(self._jac.tolist(), [links[k] for k in act], [pts[k] for k in act],
+        G = point_rows(self._jac, [links[k] for k in act], [pts[k] for k in act],
                        [nrm[k] for k in act])
         lb = ub = None
         rows, hs, slots, normals, wl = [], [], [], [], [0.0] * n
@@ -224,12 +224,14 @@ class Ding(RestrictionController):
         self._w_list = wl
         wmax = max(ws)
         if wmax > 0.0:
-            grad = [0.0] * 7  # sum_i w_i n_i^T J_ci
-            for w, g in zip(ws, G):
-                if w > 0.0:
-                    grad = [a + w * b for a, b in zip(grad, g)]
+            if len(ws) == 1:  # sum_i w_i n_i^T J_ci
+                grad = [wmax * a for a in G[0]]
+            else:
+                grad = [sum(w * g[c] for w, g in zip(ws, G)) for c in range(7)]
             self._grad_list = [-a for a in grad]  # J_c of eq. (13) = sum_i w_i grad_q d_i
-            if sum(a * a for a in grad) >= G_MIN2 * wmax * wmax:
+            g0, g1, g2, g3, g4, g5, g6 = grad
+            if (g0 * g0 + g1 * g1 + g2 * g2 + g3 * g3 + g4 * g4 + g5 * g5
+                    + g6 * g6) >= G_MIN2 * wmax * wmax:
                 rows.append(grad)  # -J_c qd <= 0
                 hs.append(0.0)
                 slots.append(-1)

@@ -123,7 +123,6 @@ class Escobedo(RestrictionController):
         self._soften = float(p.soften)
         self._relax = bool(p.relax)
         self._q_mid = 0.5 * (robot.q_lower + robot.q_upper)
-        self._gq_mid = self._gain * self._q_mid  # [rad/s]
 
     def max_rows(self, n_obstacles: int) -> int:
         return n_obstacles
@@ -136,6 +135,7 @@ class Escobedo(RestrictionController):
         self._gone = [math.nan] * n  # time each remembered obstacle vanished [s]
         self._pos = np.full((n, 3), np.nan)  # effective positions this step
         self._offset = [0.0] * n  # decay distance added this step [m]
+        self._zeros, self._nans = [0.0] * n, [math.nan] * n
         self.ee_scale = 1.0
         # live view of the EE position (current after each RobotModel.update)
         self._ee_t = self.robot.data.oMf[self.robot.ee_frame].translation
@@ -156,9 +156,8 @@ class Escobedo(RestrictionController):
         if len(live) == n:  # every obstacle read this step
             self._mem = cl  # a fresh list: our own copy of the readings
             self._mem_r = rad = obs.radius.tolist()
-            for i in range(n):
-                off[i] = 0.0
-                self._gone[i] = math.nan
+            off[:] = self._zeros
+            self._gone[:] = self._nans
             return obs.position, cl, rad, live, cl
         mem, mem_r, gone = self._mem, self._mem_r, self._gone
         radius = obs.radius.tolist()
@@ -189,9 +188,8 @@ class Escobedo(RestrictionController):
         # 1 kHz, ~1 us per numpy call here: plain floats and lists, few numpy calls
         if self._k > 0.0:
             ctx.k = self._k
-            qd_mid = ctx.qd_mid  # gain (q_mid - q), as gain q_mid - gain q: two calls
-            np.multiply(ctx.state.q, -self._gain, out=qd_mid)
-            qd_mid += self._gq_mid
+            np.subtract(self._q_mid, ctx.state.q, out=ctx.qd_mid)
+            ctx.qd_mid *= self._gain
         obs = ctx.obstacles
         n = obs.count
         self.ee_scale = 1.0
@@ -242,7 +240,7 @@ class Escobedo(RestrictionController):
                 xas.append(xa)
         if not act:
             return
-        G = point_rows(self._jac.tolist(), [links[k] for k in act], [pts[k] for k in act],
+        G = point_rows(self._jac, [links[k] for k in act], [pts[k] for k in act],
                        [nrm[k] for k in act])
         lb = ub = None
         rows, hs, slots, normals = [], [], [], []
