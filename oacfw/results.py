@@ -44,7 +44,7 @@ class ErrorInfo(_Model):
 
     type: str
     message: str
-    phase: Literal["config", "setup", "episode", "metrics", "write"]
+    phase: Literal["config", "setup", "episode", "ground_truth", "metrics", "write"]
     step: int | None = None
     traceback: str | None = None
 

@@ -192,9 +192,16 @@ def run(spec: RunSpec | Mapping[str, Any], out_dir: str | Path | None = None,
         if plant is not None:
             plant.close()
 
+    if recorder is not None and recorder.n:
+        try:
+            recorder.add_ground_truth(observer, query, obs_radius.tolist())
+        except Exception as exc:  # keep the recorded rows; the EE/clearance columns are lost
+            if error is None:
+                status = "failed"
+                error = ErrorInfo(type=type(exc).__name__, message=str(exc),
+                                  phase="ground_truth", traceback=traceback.format_exc(limit=8))
     result_kw: dict[str, Any] = dict(status=status, termination=termination, error=error)
     if recorder is not None and recorder.n:
-        recorder.add_ground_truth(observer, query, obs_radius.tolist())
         meta = {"dt": dt, "controller": c_spec.name, "scenario": s_spec.name,
                 "plant": p_spec.name, "seed": spec.seed}
         if out is not None and spec.save_trace:

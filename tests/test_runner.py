@@ -125,6 +125,23 @@ def test_a_failing_controller_keeps_the_trace_and_metrics_so_far(tmp_path, test_
     assert RunResult.load(tmp_path / "result.json").status == "failed"
 
 
+def test_a_failing_ground_truth_pass_fails_the_run_but_keeps_the_trace(tmp_path, monkeypatch):
+    from oacfw.distance import DistanceQuery
+
+    def broken(self, q, position, radius):
+        raise RuntimeError("coal exploded")
+
+    monkeypatch.setattr(DistanceQuery, "clearance_lists", broken)
+    result = run(_spec(), tmp_path)
+    assert result.status == "failed" and result.error.phase == "ground_truth"
+    assert "coal exploded" in result.error.message
+    assert result.n_steps == 600
+    tr = Trace.load(tmp_path / "trace.npz")
+    assert tr.q.shape == (600, 7) and "clearance" not in tr
+    assert result.metrics["ee_error_max"] is None and result.metric_errors
+    assert RunResult.load(tmp_path / "result.json").error.phase == "ground_truth"
+
+
 def test_solver_failures_fall_back_to_a_safe_stop_and_are_counted(tmp_path, test_registry):
     result = run(_spec("infeasible"), tmp_path, registry=test_registry)
     assert result.status == "completed"
