@@ -224,10 +224,11 @@ class Ding(RestrictionController):
         self._w_list = wl
         wmax = max(ws)
         if wmax > 0.0:
-            if len(ws) == 1:  # sum_i w_i n_i^T J_ci
-                grad = [wmax * a for a in G[0]]
-            else:
-                grad = [sum(w * g[c] for w, g in zip(ws, G)) for c in range(7)]
+            grad = None  # sum_i w_i n_i^T J_ci
+            for w, g in zip(ws, G):
+                if w > 0.0:
+                    grad = [w * b for b in g] if grad is None else [
+                        a + w * b for a, b in zip(grad, g)]
             self._grad_list = [-a for a in grad]  # J_c of eq. (13) = sum_i w_i grad_q d_i
             g0, g1, g2, g3, g4, g5, g6 = grad
             if (g0 * g0 + g1 * g1 + g2 * g2 + g3 * g3 + g4 * g4 + g5 * g5
