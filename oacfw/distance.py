@@ -81,6 +81,9 @@ class DistanceQuery:
         self._placement = gm.geometryObjects[oid].placement
         self._last_point = [[0.0, 0.0, 0.0]] * n_obstacles  # (rows are replaced, not mutated)
         self._results = [self._gd.distanceResults[k] for k in range(len(caps))]  # references
+        # coal's ``normal`` is a view of the result's memory, live across calls (tested):
+        # taken once, it saves an attribute call per obstacle and step
+        self._normals = [r.normal for r in self._results]
         self.out = ClosestPoints.allocate(n_obstacles)
         self._n = n_obstacles
 
@@ -141,7 +144,7 @@ class DistanceQuery:
         """
         rob, gm, gd = self.robot, self._gm, self._gd
         pin.updateGeometryPlacements(rob.model, rob.data, gm, gd)
-        pose, results, parent = self._pose, self._results, self._parent
+        pose, results, parent, normals = self._pose, self._results, self._parent, self._normals
         dist, pts, nrm, link, seen = [], [], [], [], []
         one = not isinstance(reach, list)
         for k, i in enumerate(use):
@@ -151,7 +154,7 @@ class DistanceQuery:
             d = res.min_distance + _POINT - radius[i]
             dist.append(d)
             pts.append(res.getNearestPoint1().tolist())
-            nrm.append(res.normal.tolist() if d < (reach if one else reach[k]) + 1e-9 else None)
+            nrm.append(normals[c].tolist() if d < (reach if one else reach[k]) + 1e-9 else None)
             link.append(parent[c])
             if d < math.inf:
                 seen.append(k)

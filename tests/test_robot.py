@@ -269,3 +269,17 @@ def test_eq2_bounds_and_float_clip_agree_with_the_formula_near_and_far_from_limi
         np.testing.assert_allclose(clipped, np.minimum(np.maximum(cmd, lb), ub), atol=1e-12)
     small = [0.1] * 7
     assert robot.clip_velocity(Q_READY.tolist(), small, dt) is small  # fast path: untouched
+
+
+def test_closest_lists_normals_follow_each_query(robot, rng):
+    """DistanceQuery keeps coal's normal views; every call must see fresh values."""
+    query = DistanceQuery(robot, 3, include_base=False)
+    for _ in range(5):
+        robot.update(rng.uniform(robot.q_lower, robot.q_upper))
+        pos = rng.uniform([-0.6, -0.6, 0.0], [0.6, 0.6, 1.0], (3, 3))
+        dist, pts, nrm, link, seen = query.closest_lists(pos, [0.0] * 3, [0, 1, 2])
+        ref = query.compute(pos, np.zeros(3))  # reads coal's results afresh
+        for k in seen:
+            assert dist[k] == pytest.approx(ref.distance[k], abs=1e-12)
+            np.testing.assert_allclose(nrm[k], ref.normal[k], atol=1e-12)
+            np.testing.assert_allclose(pts[k], ref.point[k], atol=1e-12)
