@@ -19,6 +19,7 @@ from pydantic import Field
 
 from oacfw.controller import QPController, QPControllerParams
 from oacfw.distance import DistanceQuery
+from oacfw_plugins.controllers._shapes import G_MIN2
 
 
 class RestrictionParams(QPControllerParams):
@@ -74,6 +75,36 @@ class RestrictionController(RelaxRetreats, QPController):
         super().reset(state, obstacles)
         self._dq = DistanceQuery(self.robot, obstacles.count, include_base=False)
         self._jac = self.robot.data.J
+
+    def _restriction_rows(self, ctx, act: list, xas: list, G: list, use: list,
+                          nrm: list) -> tuple[list, list, list, list]:
+        """Eq. (12) rows ``G[j] . qd <= xas[j]`` of the closest points ``act[j]``.
+
+        A NaN ``xa`` (no approach-velocity limit at that distance) and a point that cannot
+        move along its normal (``|G[j]|^2 < G_MIN2``) give no row; a retreat (``xa < 0``)
+        is softened to at most ``soften`` x the fastest retreat the bounds allow along
+        ``G[j]``.  Returns ``(rows, hs, slots, normals)`` for :meth:`_write_rows`.
+        """
+        lb = ub = None
+        rows, hs, slots, normals = [], [], [], []
+        soft = self._soften
+        for k, h, g in zip(act, xas, G):
+            g0, g1, g2, g3, g4, g5, g6 = g
+            if h != h or (g0 * g0 + g1 * g1 + g2 * g2 + g3 * g3 + g4 * g4 + g5 * g5
+                          + g6 * g6) < G_MIN2:
+                continue
+            if h < 0.0:  # soften(h, g, lb, ub, soft), inlined
+                if lb is None:
+                    lb, ub = ctx.lb.tolist(), ctx.ub.tolist()
+                total = 0.0  # box_min(g, lb, ub)
+                for gi, lo, hi in zip(g, lb, ub):
+                    total += gi * lo if gi > 0.0 else gi * hi
+                h = max(h, soft * total)
+            rows.append(g)
+            hs.append(h)
+            slots.append(use[k])
+            normals.append(nrm[k])
+        return rows, hs, slots, normals
 
     def _write_rows(self, ctx, rows: list, hs: list, slots: list, normals: list) -> None:
         """Put the rows ``rows[r] . qd <= hs[r]`` into the solver's buffers (what

@@ -199,28 +199,10 @@ class Ding(RestrictionController):
             return
         G = point_rows(self._jac, [links[k] for k in act], [pts[k] for k in act],
                        [nrm[k] for k in act])
-        lb = ub = None
-        rows, hs, slots, normals, wl = [], [], [], [], [0.0] * n
-        soft = self._soften
-        for k, xa, g, w in zip(act, xas, G, ws):
-            i = use[k]
-            wl[i] = w
-            # eq. (12); a point that cannot move along n gets no row (see the docstring)
-            g0, g1, g2, g3, g4, g5, g6 = g
-            if xa == xa and (g0 * g0 + g1 * g1 + g2 * g2 + g3 * g3 + g4 * g4 + g5 * g5
-                             + g6 * g6) >= G_MIN2:
-                h = xa
-                if h < 0.0:  # soften(h, g, lb, ub, soft), inlined
-                    if lb is None:
-                        lb, ub = ctx.lb.tolist(), ctx.ub.tolist()
-                    total = 0.0  # box_min(g, lb, ub)
-                    for gi, lo, hi in zip(g, lb, ub):
-                        total += gi * lo if gi > 0.0 else gi * hi
-                    h = max(h, soft * total)
-                rows.append(g)
-                hs.append(h)
-                slots.append(i)
-                normals.append(nrm[k])
+        rows, hs, slots, normals = self._restriction_rows(ctx, act, xas, G, use, nrm)
+        wl = [0.0] * n
+        for k, w in zip(act, ws):
+            wl[use[k]] = w
         self._w_list = wl
         wmax = max(ws)
         if wmax > 0.0:

@@ -13,7 +13,7 @@ from oacfw.controller import QPContext
 from oacfw.types import Obstacles, RobotState
 from oacfw_plugins.controllers._relax import (RestrictionController, RestrictionParams,
                                                     report)
-from oacfw_plugins.controllers._shapes import _EXP_MAX, G_MIN2, point_rows, usable
+from oacfw_plugins.controllers._shapes import _EXP_MAX, point_rows, usable
 
 
 class EscobedoParams(RestrictionParams):
@@ -242,24 +242,7 @@ class Escobedo(RestrictionController):
             return
         G = point_rows(self._jac, [links[k] for k in act], [pts[k] for k in act],
                        [nrm[k] for k in act])
-        lb = ub = None
-        rows, hs, slots, normals = [], [], [], []
-        soft = self._soften
-        for k, h, g in zip(act, xas, G):
-            g0, g1, g2, g3, g4, g5, g6 = g
-            if (g0 * g0 + g1 * g1 + g2 * g2 + g3 * g3 + g4 * g4 + g5 * g5 + g6 * g6) < G_MIN2:
-                continue  # the point cannot move along n: no meaningful row (see docstring)
-            if h < 0.0:  # soften(h, g, lb, ub, soft), inlined
-                if lb is None:
-                    lb, ub = ctx.lb.tolist(), ctx.ub.tolist()
-                total = 0.0  # box_min(g, lb, ub)
-                for gi, lo, hi in zip(g, lb, ub):
-                    total += gi * lo if gi > 0.0 else gi * hi
-                h = max(h, soft * total)
-            rows.append(g)
-            hs.append(h)
-            slots.append(use[k])
-            normals.append(nrm[k])
+        rows, hs, slots, normals = self._restriction_rows(ctx, act, xas, G, use, nrm)
         self._write_rows(ctx, rows, hs, slots, normals)
 
 
