@@ -19,7 +19,7 @@ from pydantic import Field
 
 from oacfw.controller import QPController, QPControllerParams
 from oacfw.distance import DistanceQuery
-from oacfw_plugins.controllers._shapes import G_MIN2
+from oacfw_plugins.controllers._shapes import G_MIN2, soften
 
 
 class RestrictionParams(QPControllerParams):
@@ -93,13 +93,10 @@ class RestrictionController(RelaxRetreats, QPController):
             if h != h or (g0 * g0 + g1 * g1 + g2 * g2 + g3 * g3 + g4 * g4 + g5 * g5
                           + g6 * g6) < G_MIN2:
                 continue
-            if h < 0.0:  # soften(h, g, lb, ub, soft), inlined
-                if lb is None:
+            if h < 0.0:
+                if lb is None:  # the bounds as floats, once per step
                     lb, ub = ctx.lb.tolist(), ctx.ub.tolist()
-                total = 0.0  # box_min(g, lb, ub)
-                for gi, lo, hi in zip(g, lb, ub):
-                    total += gi * lo if gi > 0.0 else gi * hi
-                h = max(h, soft * total)
+                h = soften(h, g, lb, ub, soft)
             rows.append(g)
             hs.append(h)
             slots.append(use[k])

@@ -12,9 +12,8 @@ speeds in [m/s].
 * :func:`joint_placements` — every joint placement as one live numpy view.
 * :func:`soften` — the feasibility guard for rows with a negative right-hand side.
 
-These functions define the shapes (and the tests check the controllers against them); the
-controllers' per-obstacle loops inline :func:`repulsion`, the approach velocities and
-:func:`soften` with the very same floating-point expressions, to save the Python calls.
+These functions define the shapes; the tests check them against the paper, and the
+controllers call them (a Python call costs ~0.1 us, nothing next to a numpy call).
 """
 
 from __future__ import annotations

@@ -13,7 +13,8 @@ from oacfw.controller import QPContext
 from oacfw.types import Obstacles, RobotState
 from oacfw_plugins.controllers._relax import (RestrictionController, RestrictionParams,
                                                     report)
-from oacfw_plugins.controllers._shapes import _EXP_MAX, G_MIN2, point_rows, usable
+from oacfw_plugins.controllers._shapes import (G_MIN2, ding_approach_velocity, point_rows,
+                                               repulsion, usable)
 
 
 class DingParams(RestrictionParams):
@@ -169,28 +170,12 @@ class Ding(RestrictionController):
         if not seen:
             return
         report(ctx.control_points, use, seen, dist, pts, links, n)
-        d_r, d_0l, d_0u, d_a, xdot_r, xdot_a = self._steps
-        two_rho, galpha, use_grad = 2.0 / self._grho, self._galpha, self._grad
-        grho = self._grho
+        steps, grho, galpha, use_grad = self._steps, self._grho, self._galpha, self._grad
         act, xas, ws = [], [], []  # act: positions in ``use`` of the points that enter G
         for k in seen:
             d = dist[k]
-            # ding_approach_velocity(d, *steps), inlined
-            if d < d_r:
-                xa = xdot_r
-            elif d < d_0l:
-                xa = xdot_r * (d_0l - d) / (d_0l - d_r)
-            elif d < d_0u:
-                xa = 0.0
-            elif d < d_a:
-                xa = xdot_a * (d - d_0u) / (d_a - d_0u)
-            else:
-                xa = math.nan
-            # repulsion(d, 1.0, grad_rho, grad_alpha), inlined
-            w = 0.0
-            if use_grad and d < grho:
-                x = (d * two_rho - 1.0) * galpha
-                w = 0.0 if x > _EXP_MAX else 1.0 / (1.0 + math.exp(x))
+            xa = ding_approach_velocity(d, *steps)
+            w = repulsion(d, 1.0, grho, galpha) if use_grad else 0.0  # eq. (13) weight
             if (xa == xa or w > 0.0) and math.isfinite(sum(nrm[k])):
                 act.append(k)
                 xas.append(xa)

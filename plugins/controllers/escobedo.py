@@ -13,7 +13,7 @@ from oacfw.controller import QPContext
 from oacfw.types import Obstacles, RobotState
 from oacfw_plugins.controllers._relax import (RestrictionController, RestrictionParams,
                                                     report)
-from oacfw_plugins.controllers._shapes import _EXP_MAX, point_rows, usable
+from oacfw_plugins.controllers._shapes import escobedo_approach_velocity, point_rows, usable
 
 
 class EscobedoParams(RestrictionParams):
@@ -221,20 +221,10 @@ class Escobedo(RestrictionController):
         if d_low < self._d_max:
             self.ee_scale = s = max(d_low, 0.0) / self._d_max
             ctx.xd *= s  # eq. (17)
-        # eqs. (12), (15)-(16): escobedo_approach_velocity, inlined
-        v_max, alpha, d_crit, d_notice, d_repulse = self._shape
-        band = d_notice - d_crit
+        shape = self._shape  # eqs. (12), (15)-(16)
         act, xas = [], []
         for k in seen:
-            d = dist[k]
-            if not d < d_notice:
-                continue  # NaN: no row
-            if d < d_repulse:
-                x = -alpha * (2.0 * d / d_crit - 1.0)
-                xa = v_max * (0.0 if x > _EXP_MAX else 1.0 / (1.0 + math.exp(x))) - v_max
-            else:
-                x = -alpha * (2.0 * (d - d_crit) / band - 1.0)
-                xa = v_max * (0.0 if x > _EXP_MAX else 1.0 / (1.0 + math.exp(x)))
+            xa = escobedo_approach_velocity(dist[k], *shape)  # NaN beyond d_notice: no row
             if xa == xa and math.isfinite(sum(nrm[k])):
                 act.append(k)
                 xas.append(xa)

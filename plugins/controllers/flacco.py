@@ -11,7 +11,7 @@ from pydantic import Field
 import oacfw
 from oacfw.controller import QPContext, QPController, QPControllerParams
 from oacfw.types import Obstacles, RobotState
-from oacfw_plugins.controllers._shapes import _EXP_MAX, joint_placements
+from oacfw_plugins.controllers._shapes import joint_placements, repulsion
 
 #: The static control points along the chain: (capsule of ``panda_collision.urdf``, fraction
 #: along its axis from the end at local -z (0) to the end at +z (1)).  Five points, as in the
@@ -185,7 +185,6 @@ class Flacco(QPController):
             return
         pts = pos.tolist()
         vmax, rho, alpha = self._vmax, self._rho, self._alpha
-        two_rho = 2.0 / rho
         # --- eqs. (5)-(7) at the EE ---------------------------------------------------
         ex, ey, ez = pts[K]
         vel = obs.velocity.tolist() if self._pivot else None
@@ -200,8 +199,7 @@ class Flacco(QPController):
                 d_min, i_min = d, i
             if not d < rho or dist < _EPS:  # (a NaN d adds v = 0: nothing)
                 continue
-            x = (d * two_rho - 1.0) * alpha  # repulsion(d, ...), inlined
-            v = vmax * (0.0 if x > _EXP_MAX else 1.0 / (1.0 + math.exp(x)))
+            v = repulsion(d, vmax, rho, alpha)
             ax, ay, az = ax / dist, ay / dist, az / dist
             if vel is not None:  # the pivot algorithm (see the class docstring)
                 ux, uy, uz = vel[i]
@@ -222,9 +220,8 @@ class Flacco(QPController):
         obs_out = [-1] * (K + 1)
         dist_out[K], obs_out[K] = d_min, i_min
         mag, act, dirs = cp.magnitude, cp.active, cp.direction  # cleared: write active slots
-        if d_min < rho:  # v(p, o_min) = repulsion(d_min, ...), inlined
-            x = (d_min * two_rho - 1.0) * alpha
-            v_min = vmax * (0.0 if x > _EXP_MAX else 1.0 / (1.0 + math.exp(x)))
+        if d_min < rho:
+            v_min = repulsion(d_min, vmax, rho, alpha)  # v(p, o_min)
             norm = math.sqrt(sx * sx + sy * sy + sz * sz)
             if v_min > 0.0 and norm > 1e-12:
                 self._last_dir = (sx / norm, sy / norm, sz / norm)
@@ -255,8 +252,7 @@ class Flacco(QPController):
             dist_out[k], obs_out[k] = best, ib
             if best >= rho:
                 continue
-            x = (best * two_rho - 1.0) * alpha  # repulsion(best, ...), inlined
-            v = vmax * (0.0 if x > _EXP_MAX else 1.0 / (1.0 + math.exp(x)))
+            v = repulsion(best, vmax, rho, alpha)
             if v <= 0.0:
                 continue
             mag[k] = v
