@@ -85,19 +85,14 @@ class DistanceQuery:
         # taken once, it saves an attribute call per obstacle and step
         self._normals = [r.normal for r in self._results]
         self.out = ClosestPoints.allocate(n_obstacles)
-        self._n = n_obstacles
 
     def compute(self, position: np.ndarray, radius: np.ndarray,
-                visible: np.ndarray | None = None, normals: bool = True) -> ClosestPoints:
+                visible: np.ndarray | None = None) -> ClosestPoints:
         """Closest points for obstacles at ``position`` (N, 3) [m] with ``radius`` (N,) [m].
 
         The returned object is this query's buffer, overwritten by the next call.  An
         obstacle that is not visible, or whose position is not finite, gets distance
         ``inf`` and link -1 (its point and normal keep their last values).
-
-        Args:
-            normals: also fill ``out.normal``; ``False`` leaves it untouched (a caller that
-                needs only distances and points saves reading it).
         """
         out, rob = self.out, self.robot
         pin.updateGeometryPlacements(rob.model, rob.data, self._gm, self._gd)
@@ -117,8 +112,7 @@ class DistanceQuery:
             # along the robot's outward normal when penetrating: the gradient we want.
             dist[i] = res.min_distance + _POINT - rad[i]
             point[i] = res.getNearestPoint1()
-            if normals:
-                out.normal[i] = res.normal
+            out.normal[i] = res.normal
             link[i] = parent[c]
         return out
 
@@ -185,7 +179,7 @@ class DistanceQuery:
         model, data = rob.model, rob.data
         dist, link, point, last = [], [], [], self._last_point
         fk_done = False
-        for i in range(self._n):
+        for i in range(len(last)):
             p = position[i]
             if not math.isfinite(p[0]):
                 dist.append(math.inf)
