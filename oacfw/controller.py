@@ -162,8 +162,6 @@ class QPController(Controller):
         self.ctx = QPContext(self.robot, self.qp, self.n_control_points(n), self.dt)
         self.diagnostics = Diagnostics(self.ctx.control_points)
         self._diag, self._diag_eye = 0.0, np.zeros((7, 7))
-        # eq. (2) alone always has lb <= 0 <= ub; only avoidance terms can cross them
-        self._avoids = type(self).avoid is not QPController.avoid
 
     @property
     def max_control_points(self) -> int:
@@ -195,8 +193,7 @@ class QPController(Controller):
         self.avoid(ctx)
 
         lb, ub, m = ctx.lb, ctx.ub, ctx.n_rows
-        if self._avoids:  # a bound tightened past the other one: that joint stops
-            np.minimum(lb, ub, out=lb)
+        np.minimum(lb, ub, out=lb)  # a bound tightened past the other one: that joint stops
         H = J.T @ J
         diag = ctx.mu + ctx.k + p.regularization
         if diag != self._diag:  # mu changes only near singularities: rebuild rarely

@@ -169,7 +169,7 @@ class RobotModel:
         self._lo_list, self._hi_list = self.q_lower.tolist(), self.q_upper.tolist()
         self._qd_list = self.qd_max.tolist()
         self._neg_qd_list = (-self.qd_max).tolist()
-        self._clip_dt = 0.0
+        self._band_dt = 0.0
         self.qdd_max = QDD_MAX.copy()
         self.jerk_max = JERK_MAX.copy()
         self.ee_frame = self.model.getFrameId(EE_FRAME)
@@ -243,11 +243,8 @@ class RobotModel:
             (2, 7) array of bounds (``out`` if given).
         """
         out = np.empty((2, 7)) if out is None else out
-        if dt != self._clip_dt:
-            self._set_clip_dt(dt)
-        ql = q.tolist()
-        if all(map(_lt, self._safe_lo, ql)) and all(map(_lt, ql, self._safe_hi)):
-            np.copyto(out, self._free)  # every joint farther than qd_max dt from its limits
+        if self._away_from_limits(q.tolist(), dt):
+            np.copyto(out, self._free)
             return out
         np.subtract(self._limits, q, out=out)  # four ufunc calls on a (2, 7) block
         out *= 1.0 / dt
@@ -255,11 +252,14 @@ class RobotModel:
         np.minimum(out, self._bound_hi, out=out)
         return out
 
-    def _set_clip_dt(self, dt: float) -> None:
-        """Cache the band within ``qd_max dt`` of the limits, where eq. (2) can bind."""
-        self._clip_dt = dt
-        self._safe_lo = (self.q_lower + self.qd_max * dt).tolist()
-        self._safe_hi = (self.q_upper - self.qd_max * dt).tolist()
+    def _away_from_limits(self, q: list[float], dt: float) -> bool:
+        """Every joint farther than ``qd_max dt`` from its limits, where eq. (2) is just
+        ``|qd| <= qd_max``.  ``map`` over operator functions: no generator frame."""
+        if dt != self._band_dt:  # the band within qd_max dt of the limits, per dt
+            self._band_dt = dt
+            self._safe_lo = (self.q_lower + self.qd_max * dt).tolist()
+            self._safe_hi = (self.q_upper - self.qd_max * dt).tolist()
+        return all(map(_lt, self._safe_lo, q)) and all(map(_lt, q, self._safe_hi))
 
     def clip_velocity(self, q: list[float], qd: list[float], dt: float) -> list[float]:
         """Clip a command to the :meth:`joint_velocity_bounds` at ``q``, in plain floats.
@@ -276,10 +276,7 @@ class RobotModel:
         Returns:
             The clipped command (``qd`` itself when nothing was clipped).
         """
-        if dt != self._clip_dt:
-            self._set_clip_dt(dt)
-        # map() over operator functions: no generator frame, 2.4 us instead of 3.7
-        if (all(map(_lt, self._safe_lo, q)) and all(map(_lt, q, self._safe_hi))
+        if (self._away_from_limits(q, dt)
                 and all(map(_le, self._neg_qd_list, qd)) and all(map(_le, qd, self._qd_list))):
             return qd
         inv_dt = 1.0 / dt
