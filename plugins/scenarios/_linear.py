@@ -97,8 +97,8 @@ class LinearObstacleScenario(Scenario):
             vel = self._back_l if s - self._travel < self._travel else None
         else:
             pos, visible = self._b_l, p.after_end == "hold"
-        out, row = self._pos, pos
-        out[0], out[1], out[2] = row
+        out = self._pos
+        out[0], out[1], out[2] = pos
         if p.velocity_known:  # else the NaN row written once at construction
             v = self._vel
             if vel is None:
