@@ -20,11 +20,11 @@ hydra:
     subdir: ${hydra.job.num}_${controller.name}_${scenario.name}_${plant.name}_s${seed}
   job:
     chdir: false
-  # Written at the end of every --multirun sweep into the sweep directory (oacfw/callbacks.py):
+  # Written at the end of every --multirun sweep into the sweep directory (oacfw/reporting/callback.py):
   # leaderboard.{md,csv,html}, metrics.csv, runs.csv; figures: true also renders Figs. 6-10.
   callbacks:
     leaderboard:
-      _target_: oacfw.callbacks.LeaderboardCallback
+      _target_: oacfw.reporting.callback.LeaderboardCallback
       figures: false
       expected_controllers: []
       expected_scenarios: []

@@ -14,6 +14,7 @@ from collections.abc import Sequence
 
 from oacfw.errors import ConfigError, OacfwError
 from oacfw.registry import Registry, default_registry
+import oacfw.resolvers  # noqa: F401  (registers ${oacfw_installed:...} before Hydra composes)
 
 log = logging.getLogger("oacfw")
 GROUPS = ("controller", "scenario", "plant")

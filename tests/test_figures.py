@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from oac_fixture_runs import fixture_runs, registry
 
-from oacfw import figures as F
+from oacfw.reporting import figures as F
 
 
 @pytest.fixture(scope="module")

@@ -14,9 +14,12 @@ from pathlib import Path
 import pytest
 from oac_fixture_runs import ci95, fixture_runs
 
-from oacfw.callbacks import LeaderboardCallback, installed
-from oacfw.leaderboard import build, load_runs, main, to_markdown, write_leaderboard
-from oacfw.leaderboard_html import to_html
+from oacfw.reporting.callback import LeaderboardCallback
+from oacfw.resolvers import installed
+from oacfw.reporting.leaderboard import build, to_markdown
+from oacfw.reporting.publish import main, write_leaderboard
+from oacfw.reporting.runs import load_runs
+from oacfw.reporting.html import to_html
 from oacfw.results import RunResult
 
 
@@ -411,7 +414,7 @@ def test_callback_failure_is_logged_not_raised(tmp_path, caplog):
     from omegaconf import OmegaConf
 
     cfg = OmegaConf.create({"hydra": {"sweep": {"dir": str(tmp_path / "nowhere")}}})
-    with caplog.at_level("ERROR", logger="oacfw.callbacks"):
+    with caplog.at_level("ERROR", logger="oacfw.reporting.callback"):
         LeaderboardCallback().on_multirun_end(config=cfg)
     assert "oacfw-leaderboard" in caplog.text and not (tmp_path / "nowhere").exists()
 

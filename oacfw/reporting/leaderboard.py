@@ -29,25 +29,25 @@ Outputs (:func:`write_leaderboard`): ``leaderboard.md``, ``leaderboard.csv`` (th
 numbers only, one row per controller), ``metrics.csv`` (unit, direction, aggregation of
 every column), ``runs.csv`` (one row per run, every metric) and ``leaderboard.html`` (a
 self-contained page with a sortable table and the figures embedded, built by
-:mod:`oacfw.leaderboard_html`).
+:mod:`oacfw.reporting.html`); :mod:`oacfw.reporting.publish` writes them all.
 """
 
 from __future__ import annotations
 
-import argparse
 import csv
 import json
 import logging
 import math
-import sys
 from collections import Counter
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from oacfw.results import MetricInfo, RunResult
+from oacfw.reporting.runs import (Run, base_name, find_results, load_runs, row_order,
+                                  scenario_key, variant_keys)
+from oacfw.results import MetricInfo
 
-log = logging.getLogger("oacfw.leaderboard")
+log = logging.getLogger(__name__)
 
 #: Columns shown in the Markdown table and by default in the HTML page (when present);
 #: the CSV files and the HTML page's "all metrics" view carry every metric.
@@ -77,27 +77,6 @@ TIMING_INFO = {
 
 USABLE = ("completed", "terminated")
 ARROW = {"lower": "↓", "higher": "↑"}
-BASELINE = "baseline"
-
-
-@dataclass
-class Run:
-    """One run found on disk."""
-
-    path: Path
-    result: RunResult
-
-    @property
-    def values(self) -> dict[str, float | None]:
-        v = dict(self.result.metrics)
-        ct = self.result.compute_time
-        if ct is not None:
-            v["compute_p50_us"] = ct.p50_us
-            v["compute_p99_us"] = ct.p99_us
-            v["compute_p99_budget"] = ct.p99_us / ct.budget_us if ct.budget_us > 0 else None
-            n = max(self.result.n_steps, 1)
-            v["compute_over_budget"] = ct.over_budget_steps / n
-        return v
 
 
 @dataclass
@@ -236,78 +215,6 @@ class Leaderboard:
         return f"{scenario} · {key} [{info.unit}] {ARROW[info.direction]}"
 
 
-# --- discovery -----------------------------------------------------------------------
-def find_results(paths: Iterable[str | Path]) -> list[Path]:
-    """Every ``result.json`` under the given directories (or the files themselves)."""
-    found: set[Path] = set()
-    for p in map(Path, paths):
-        if p.is_file() and p.name == "result.json":
-            found.add(p.resolve())
-        elif p.is_dir():
-            found.update(f.resolve() for f in p.rglob("result.json"))
-        else:
-            raise FileNotFoundError(f"no run directory or result.json at {p}")
-    return sorted(found)
-
-
-def load_runs(paths: Iterable[str | Path]) -> tuple[list[Run], list[tuple[Path, str]]]:
-    """Load every run under ``paths``; unreadable results are returned, not dropped."""
-    runs, bad = [], []
-    for f in find_results(paths):
-        try:
-            runs.append(Run(f.parent, RunResult.load(f)))
-        except Exception as exc:  # a corrupt file must not hide the others
-            bad.append((f, f"{type(exc).__name__}: {exc}"))
-    return runs, bad
-
-
-def _fmt_param(v) -> str:
-    if isinstance(v, float):
-        return f"{v:g}"
-    if isinstance(v, (list, tuple, dict)):
-        return json.dumps(v, separators=(",", ":"))
-    return str(v)
-
-
-def variant_keys(runs: Sequence[Run], kind: str) -> dict[int, str]:
-    """Display key of each run's ``kind`` plugin: its name, plus the parameters that differ.
-
-    Runs of the same plugin with different parameters (a parameter sweep) must not be
-    averaged together as if they were seeds: the parameters whose values differ among the
-    runs of a plugin are appended, e.g. ``flacco [rho=0.3]``.  An ``invalid`` run carries
-    only the raw parameters it was given; they are all shown.
-
-    Returns:
-        ``id(run)`` -> key.
-    """
-    by_name: dict[str, list[Run]] = {}
-    for r in runs:
-        by_name.setdefault(getattr(r.result, kind).name, []).append(r)
-    out: dict[int, str] = {}
-    for name, rs in by_name.items():
-        valid = [r for r in rs if r.result.status != "invalid"]
-        params = [getattr(r.result, kind).params for r in valid]
-        keys = sorted({k for p in params for k in p
-                       if len({json.dumps(q.get(k), sort_keys=True) for q in params}) > 1})
-        for r in rs:
-            p = getattr(r.result, kind).params
-            shown = keys if r.result.status != "invalid" else sorted(p)
-            var = ", ".join(f"{k}={_fmt_param(p.get(k))}" for k in shown)
-            out[id(r)] = f"{name} [{var}]" if var else name
-    return out
-
-
-def _base(key: str) -> str:
-    return key.split(" [", 1)[0]
-
-
-def _row_order(name: str) -> tuple[int, str]:
-    """Baseline first, then the paper's OACs in the paper's order, then by name."""
-    paper = (BASELINE, "flacco", "ding", "escobedo")
-    base = _base(name)
-    return (paper.index(base), name) if base in paper else (len(paper), name)
-
-
 def build(runs: list[Run], unreadable: list[tuple[Path, str]] | None = None,
           expected_controllers: Sequence[str] = (),
           expected_scenarios: Sequence[str] = ()) -> Leaderboard:
@@ -334,20 +241,18 @@ def build(runs: list[Run], unreadable: list[tuple[Path, str]] | None = None,
             info[k] = mi
             order.append(k)
     plants = sorted({k[1] for k in groups}) or ["kinematic"]
-    from oacfw.figures import scenario_key
-
-    have_s = {_base(k[2]) for k in groups}
+    have_s = {base_name(k[2]) for k in groups}
     scenarios = sorted({k[2] for k in groups} | (set(expected_scenarios) - have_s),
-                       key=lambda s: (scenario_key(_base(s)), s))
-    have_c = {_base(k[0]) for k in groups}
+                       key=lambda s: (scenario_key(base_name(s)), s))
+    have_c = {base_name(k[0]) for k in groups}
     absent = set(expected_controllers) - have_c
     rows = sorted({k[:2] for k in groups} | {(c, p) for c in absent for p in plants},
-                  key=lambda cp: (*_row_order(cp[0]), cp[1]))
+                  key=lambda cp: (*row_order(cp[0]), cp[1]))
     for c, p in rows:
         for s in scenarios:
             g = groups.setdefault((c, p, s), Group())
-            g.expected = (_base(c) in expected_controllers
-                          and _base(s) in (expected_scenarios or scenarios))
+            g.expected = (base_name(c) in expected_controllers
+                          and base_name(s) in (expected_scenarios or scenarios))
     return Leaderboard(rows, scenarios, order, info, groups, runs, list(unreadable or []),
                        len(plants) > 1)
 
@@ -426,92 +331,5 @@ def write_runs_csv(lb: Leaderboard, path: Path) -> None:
                         *("" if vals.get(m) is None else repr(vals[m]) for m in lb.metrics)])
 
 
-def write_leaderboard(lb: Leaderboard, out_dir: str | Path, figures: Sequence[Path] = (),
-                      title: str = "oacfw leaderboard") -> dict[str, Path]:
-    """Write every output format into ``out_dir``; returns format -> path."""
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    paths = {"md": out / "leaderboard.md", "csv": out / "leaderboard.csv",
-             "metrics_csv": out / "metrics.csv", "runs_csv": out / "runs.csv",
-             "html": out / "leaderboard.html"}
-    paths["md"].write_text(f"# {title}\n\n" + to_markdown(lb))
-    write_csv(lb, paths["csv"])
-    write_metrics_csv(lb, paths["metrics_csv"])
-    write_runs_csv(lb, paths["runs_csv"])
-    from oacfw.leaderboard_html import to_html  # it imports this module
-
-    pngs = [Path(f) for f in figures if str(f).endswith(".png")]
-    paths["html"].write_text(to_html(lb, pngs, title, base=out))
-    return paths
-
-
-def make_leaderboard(paths: Iterable[str | Path], out_dir: str | Path,
-                     figures: Sequence[Path] = (), expected_controllers: Sequence[str] = (),
-                     expected_scenarios: Sequence[str] = (),
-                     title: str = "oacfw leaderboard") -> dict[str, Path]:
-    """Find runs under ``paths``, aggregate them and write the leaderboard to ``out_dir``."""
-    runs, bad = load_runs(paths)
-    lb = build(runs, bad, expected_controllers, expected_scenarios)
-    return write_leaderboard(lb, out_dir, figures, title)
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """``oacfw-leaderboard DIR... [-o OUT] [--figures]``."""
-    ap = argparse.ArgumentParser(
-        prog="oacfw-leaderboard",
-        description="Aggregate run directories (result.json, searched recursively) into a "
-        "leaderboard: leaderboard.md, leaderboard.csv, metrics.csv, runs.csv and a "
-        "self-contained leaderboard.html.")
-    ap.add_argument("dirs", nargs="+", help="run or sweep directories")
-    ap.add_argument("-o", "--out", default="leaderboard", help="output directory")
-    ap.add_argument("--figures", action="store_true",
-                    help="also render the paper's figures (oacfw-figures) into OUT/figures and "
-                    "embed them")
-    ap.add_argument("--expect-controllers", default="",
-                    help="comma-separated controllers that must appear (missing if absent)")
-    ap.add_argument("--expect-scenarios", default="",
-                    help="comma-separated scenarios that must appear")
-    ap.add_argument("--metrics", default="",
-                    help="comma-separated metrics for the printed Markdown table, or 'all' "
-                    "(default: the headline metrics; the files always carry every metric)")
-    ap.add_argument("--title", default="oacfw leaderboard")
-    args = ap.parse_args(argv)
-    try:
-        runs, bad = load_runs(args.dirs)
-    except FileNotFoundError as exc:
-        print(f"oacfw-leaderboard: error: {exc}", file=sys.stderr)
-        return 2
-    if not runs and not bad:
-        print(f"oacfw-leaderboard: error: no result.json under {' '.join(args.dirs)}",
-              file=sys.stderr)
-        return 2
-    figures: list[Path] = []
-    if args.figures:
-        from oacfw.figures import render_figures
-
-        figures = render_figures([r.path for r in runs], Path(args.out) / "figures")
-    split = lambda s: [x for x in s.split(",") if x]  # noqa: E731
-    lb = build(runs, bad, split(args.expect_controllers), split(args.expect_scenarios))
-    paths = write_leaderboard(lb, args.out, figures, args.title)
-    if args.metrics == "all":
-        shown = lb.metrics
-    else:
-        shown = split(args.metrics)
-        unknown = [m for m in shown if m not in lb.info]
-        if unknown:
-            print(f"oacfw-leaderboard: error: unknown metric(s) {', '.join(unknown)}; known: "
-                  f"{', '.join(lb.metrics)}", file=sys.stderr)
-            return 2
-    print(to_markdown(lb, shown or None), end="")
-    print(f"-> {paths['html']}")
-    for path, err in bad:
-        print(f"oacfw-leaderboard: warning: unreadable {path}: {err}", file=sys.stderr)
-    return 0
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
-
-
-__all__ = ["Leaderboard", "build", "load_runs", "make_leaderboard", "main", "t_ci95",
-           "to_markdown", "write_leaderboard"]
+__all__ = ["Leaderboard", "build", "t_ci95", "to_markdown", "write_csv",
+           "write_metrics_csv", "write_runs_csv"]

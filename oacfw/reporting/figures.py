@@ -37,7 +37,10 @@ from pathlib import Path
 
 import numpy as np
 
-log = logging.getLogger("oacfw.figures")
+from oacfw.reporting.runs import load_runs, scenario_key, variant_keys
+from oacfw.trace import RunData
+
+log = logging.getLogger(__name__)
 
 KNOWN_COLOURS = {"baseline": "#666666", "flacco": "tab:blue", "ding": "tab:orange",
                  "escobedo": "tab:green"}
@@ -49,8 +52,6 @@ JOINT_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple",
 #: Fig. 9 is drawn on a log axis shared by the panels (the controllers differ by orders of
 #: magnitude); values below this floor [rad/s^3] are drawn at it.
 JERK_FLOOR = 1e-2
-#: Scenarios in the paper's order; others follow alphabetically.
-SCENARIO_ORDER = ("srdo", "drdo")
 SERIES_METRICS = ("manipulability", "projection", "jerk", "virtual_constraints")
 
 
@@ -78,12 +79,6 @@ def colour_map(controllers: Iterable[str]) -> dict[str, str]:
     return out
 
 
-def scenario_key(name: str) -> tuple[int, str]:
-    """Sort key: the paper's scenarios first, in the paper's order."""
-    return ((SCENARIO_ORDER.index(name), name) if name in SCENARIO_ORDER
-            else (len(SCENARIO_ORDER), name))
-
-
 def _order(name: str) -> tuple[int, str]:
     order = list(KNOWN_COLOURS)
     base = name.split(" [")[0]
@@ -92,9 +87,7 @@ def _order(name: str) -> tuple[int, str]:
 
 def load_fig_runs(paths: Iterable[str | Path], registry=None) -> list[FigRun]:
     """Load runs, keep the lowest seed per (controller, plant, scenario), compute series."""
-    from oacfw.leaderboard import load_runs, variant_keys
     from oacfw.registry import default_registry
-    from oacfw.trace import RunData
 
     runs, bad = load_runs(paths)
     for p, err in bad:

@@ -13,7 +13,7 @@ import os
 from collections.abc import Sequence
 from pathlib import Path
 
-from oacfw.leaderboard import ARROW, Leaderboard, _notes
+from oacfw.reporting.leaderboard import ARROW, Leaderboard, _notes
 
 
 _CSS = """

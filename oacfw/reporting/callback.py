@@ -5,7 +5,7 @@ Registered in ``conf/config.yaml`` under ``hydra.callbacks.leaderboard``::
     hydra:
       callbacks:
         leaderboard:
-          _target_: oacfw.callbacks.LeaderboardCallback
+          _target_: oacfw.reporting.callback.LeaderboardCallback
           figures: false              # also render Figs. 6-10 into <sweep>/figures
           expected_controllers: []    # rows that must appear ("missing" if not run)
           expected_scenarios: []
@@ -15,9 +15,8 @@ into the sweep directory from every run found below it.  A failure here is logge
 raised: the runs of the sweep are already on disk and ``oacfw-leaderboard DIR`` rebuilds
 the table.
 
-Importing this module also registers the OmegaConf resolver ``oacfw_installed`` (see
-:func:`installed`), which the paper experiment uses to sweep over the controllers that
-are actually installed.
+The OmegaConf resolver ``oacfw_installed`` that the paper experiment uses lives in
+:mod:`oacfw.resolvers` (imported here too, so a launcher's worker process has it).
 """
 
 from __future__ import annotations
@@ -27,31 +26,15 @@ from pathlib import Path
 from typing import Any
 
 from hydra.experimental.callback import Callback
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
-log = logging.getLogger("oacfw.callbacks")
+import oacfw.resolvers  # noqa: F401  (registers ${oacfw_installed:...})
+from oacfw.reporting.figures import render_figures
+from oacfw.reporting.leaderboard import build, to_markdown
+from oacfw.reporting.publish import write_leaderboard
+from oacfw.reporting.runs import load_runs
 
-
-def installed(kind: str, *names: str) -> str:
-    """``${oacfw_installed:controller,baseline,flacco,...}``: the comma-joined subset of
-    ``names`` registered as plugins of ``kind`` (in the given order); the others are
-    logged as missing.  Used in sweeper parameters so that a sweep runs what exists; the
-    leaderboard then lists the absent ones as ``missing`` (``expected_controllers``)."""
-    from oacfw.registry import default_registry
-
-    reg = default_registry()
-    have = set(reg.names(kind))
-    keep = [n for n in names if n in have]
-    missing = [n for n in names if n not in have]
-    if missing:
-        log.warning("oacfw: %s(s) not installed, not run: %s", kind, ", ".join(missing))
-    if not keep:
-        raise ValueError(f"none of the {kind}s {', '.join(names)} is installed")
-    return ",".join(keep)
-
-
-if not OmegaConf.has_resolver("oacfw_installed"):
-    OmegaConf.register_new_resolver("oacfw_installed", installed)
+log = logging.getLogger(__name__)
 
 
 class LeaderboardCallback(Callback):
@@ -73,13 +56,9 @@ class LeaderboardCallback(Callback):
                           "`oacfw-leaderboard %s -o %s`", sweep_dir, sweep_dir, sweep_dir)
 
     def write(self, sweep_dir: Path) -> dict[str, Path]:
-        from oacfw.leaderboard import build, load_runs, to_markdown, write_leaderboard
-
         runs, bad = load_runs([sweep_dir])
         figures: list[Path] = []
         if self.figures and runs:
-            from oacfw.figures import render_figures
-
             try:
                 figures = render_figures([r.path for r in runs], sweep_dir / "figures")
             except Exception:

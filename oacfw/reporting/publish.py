@@ -1,0 +1,104 @@
+"""Writing a leaderboard: every output format, and the ``oacfw-leaderboard`` command.
+
+Sits on top of :mod:`oacfw.reporting.leaderboard` (the table), :mod:`oacfw.reporting.html`
+(its page) and :mod:`oacfw.reporting.figures` (Figs. 6-10, rendered on request).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+
+from oacfw.reporting.figures import render_figures
+from oacfw.reporting.html import to_html
+from oacfw.reporting.leaderboard import (Leaderboard, build, to_markdown, write_csv,
+                                         write_metrics_csv, write_runs_csv)
+from oacfw.reporting.runs import load_runs
+
+
+def write_leaderboard(lb: Leaderboard, out_dir: str | Path, figures: Sequence[Path] = (),
+                      title: str = "oacfw leaderboard") -> dict[str, Path]:
+    """Write every output format into ``out_dir``; returns format -> path."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = {"md": out / "leaderboard.md", "csv": out / "leaderboard.csv",
+             "metrics_csv": out / "metrics.csv", "runs_csv": out / "runs.csv",
+             "html": out / "leaderboard.html"}
+    paths["md"].write_text(f"# {title}\n\n" + to_markdown(lb))
+    write_csv(lb, paths["csv"])
+    write_metrics_csv(lb, paths["metrics_csv"])
+    write_runs_csv(lb, paths["runs_csv"])
+    pngs = [Path(f) for f in figures if str(f).endswith(".png")]
+    paths["html"].write_text(to_html(lb, pngs, title, base=out))
+    return paths
+
+
+def make_leaderboard(paths: Iterable[str | Path], out_dir: str | Path,
+                     figures: Sequence[Path] = (), expected_controllers: Sequence[str] = (),
+                     expected_scenarios: Sequence[str] = (),
+                     title: str = "oacfw leaderboard") -> dict[str, Path]:
+    """Find runs under ``paths``, aggregate them and write the leaderboard to ``out_dir``."""
+    runs, bad = load_runs(paths)
+    lb = build(runs, bad, expected_controllers, expected_scenarios)
+    return write_leaderboard(lb, out_dir, figures, title)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``oacfw-leaderboard DIR... [-o OUT] [--figures]``."""
+    ap = argparse.ArgumentParser(
+        prog="oacfw-leaderboard",
+        description="Aggregate run directories (result.json, searched recursively) into a "
+        "leaderboard: leaderboard.md, leaderboard.csv, metrics.csv, runs.csv and a "
+        "self-contained leaderboard.html.")
+    ap.add_argument("dirs", nargs="+", help="run or sweep directories")
+    ap.add_argument("-o", "--out", default="leaderboard", help="output directory")
+    ap.add_argument("--figures", action="store_true",
+                    help="also render the paper's figures (oacfw-figures) into OUT/figures and "
+                    "embed them")
+    ap.add_argument("--expect-controllers", default="",
+                    help="comma-separated controllers that must appear (missing if absent)")
+    ap.add_argument("--expect-scenarios", default="",
+                    help="comma-separated scenarios that must appear")
+    ap.add_argument("--metrics", default="",
+                    help="comma-separated metrics for the printed Markdown table, or 'all' "
+                    "(default: the headline metrics; the files always carry every metric)")
+    ap.add_argument("--title", default="oacfw leaderboard")
+    args = ap.parse_args(argv)
+    try:
+        runs, bad = load_runs(args.dirs)
+    except FileNotFoundError as exc:
+        print(f"oacfw-leaderboard: error: {exc}", file=sys.stderr)
+        return 2
+    if not runs and not bad:
+        print(f"oacfw-leaderboard: error: no result.json under {' '.join(args.dirs)}",
+              file=sys.stderr)
+        return 2
+    figures: list[Path] = []
+    if args.figures:
+        figures = render_figures([r.path for r in runs], Path(args.out) / "figures")
+    split = lambda s: [x for x in s.split(",") if x]  # noqa: E731
+    lb = build(runs, bad, split(args.expect_controllers), split(args.expect_scenarios))
+    paths = write_leaderboard(lb, args.out, figures, args.title)
+    if args.metrics == "all":
+        shown = lb.metrics
+    else:
+        shown = split(args.metrics)
+        unknown = [m for m in shown if m not in lb.info]
+        if unknown:
+            print(f"oacfw-leaderboard: error: unknown metric(s) {', '.join(unknown)}; known: "
+                  f"{', '.join(lb.metrics)}", file=sys.stderr)
+            return 2
+    print(to_markdown(lb, shown or None), end="")
+    print(f"-> {paths['html']}")
+    for path, err in bad:
+        print(f"oacfw-leaderboard: warning: unreadable {path}: {err}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
+
+
+__all__ = ["main", "make_leaderboard", "write_leaderboard"]

@@ -1,0 +1,118 @@
+"""Loading run directories: the one place that finds and reads ``result.json`` files.
+
+Everything in :mod:`oacfw.reporting` (the leaderboard, its HTML page, the figures, the sweep
+callback) reads runs through :func:`load_runs`; nothing in the core imports this package.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from oacfw.results import RunResult
+
+BASELINE = "baseline"
+#: The paper's controllers in the paper's order (rows and colours follow it).
+PAPER_CONTROLLERS = (BASELINE, "flacco", "ding", "escobedo")
+#: Scenarios in the paper's order; others follow alphabetically.
+SCENARIO_ORDER = ("srdo", "drdo")
+
+
+@dataclass
+class Run:
+    """One run found on disk."""
+
+    path: Path
+    result: RunResult
+
+    @property
+    def values(self) -> dict[str, float | None]:
+        v = dict(self.result.metrics)
+        ct = self.result.compute_time
+        if ct is not None:
+            v["compute_p50_us"] = ct.p50_us
+            v["compute_p99_us"] = ct.p99_us
+            v["compute_p99_budget"] = ct.p99_us / ct.budget_us if ct.budget_us > 0 else None
+            n = max(self.result.n_steps, 1)
+            v["compute_over_budget"] = ct.over_budget_steps / n
+        return v
+
+
+def find_results(paths: Iterable[str | Path]) -> list[Path]:
+    """Every ``result.json`` under the given directories (or the files themselves)."""
+    found: set[Path] = set()
+    for p in map(Path, paths):
+        if p.is_file() and p.name == "result.json":
+            found.add(p.resolve())
+        elif p.is_dir():
+            found.update(f.resolve() for f in p.rglob("result.json"))
+        else:
+            raise FileNotFoundError(f"no run directory or result.json at {p}")
+    return sorted(found)
+
+
+def load_runs(paths: Iterable[str | Path]) -> tuple[list[Run], list[tuple[Path, str]]]:
+    """Load every run under ``paths``; unreadable results are returned, not dropped."""
+    runs, bad = [], []
+    for f in find_results(paths):
+        try:
+            runs.append(Run(f.parent, RunResult.load(f)))
+        except Exception as exc:  # a corrupt file must not hide the others
+            bad.append((f, f"{type(exc).__name__}: {exc}"))
+    return runs, bad
+
+
+def _fmt_param(v) -> str:
+    if isinstance(v, float):
+        return f"{v:g}"
+    if isinstance(v, (list, tuple, dict)):
+        return json.dumps(v, separators=(",", ":"))
+    return str(v)
+
+
+def variant_keys(runs: Sequence[Run], kind: str) -> dict[int, str]:
+    """Display key of each run's ``kind`` plugin: its name, plus the parameters that differ.
+
+    Runs of the same plugin with different parameters (a parameter sweep) must not be
+    averaged together as if they were seeds: the parameters whose values differ among the
+    runs of a plugin are appended, e.g. ``flacco [rho=0.3]``.  An ``invalid`` run carries
+    only the raw parameters it was given; they are all shown.
+
+    Returns:
+        ``id(run)`` -> key.
+    """
+    by_name: dict[str, list[Run]] = {}
+    for r in runs:
+        by_name.setdefault(getattr(r.result, kind).name, []).append(r)
+    out: dict[int, str] = {}
+    for name, rs in by_name.items():
+        valid = [r for r in rs if r.result.status != "invalid"]
+        params = [getattr(r.result, kind).params for r in valid]
+        keys = sorted({k for p in params for k in p
+                       if len({json.dumps(q.get(k), sort_keys=True) for q in params}) > 1})
+        for r in rs:
+            p = getattr(r.result, kind).params
+            shown = keys if r.result.status != "invalid" else sorted(p)
+            var = ", ".join(f"{k}={_fmt_param(p.get(k))}" for k in shown)
+            out[id(r)] = f"{name} [{var}]" if var else name
+    return out
+
+
+def base_name(key: str) -> str:
+    return key.split(" [", 1)[0]
+
+
+def row_order(name: str) -> tuple[int, str]:
+    """Baseline first, then the paper's OACs in the paper's order, then by name."""
+    base = base_name(name)
+    return ((PAPER_CONTROLLERS.index(base), name) if base in PAPER_CONTROLLERS
+            else (len(PAPER_CONTROLLERS), name))
+
+
+
+def scenario_key(name: str) -> tuple[int, str]:
+    """Sort key: the paper's scenarios first, in the paper's order."""
+    return ((SCENARIO_ORDER.index(name), name) if name in SCENARIO_ORDER
+            else (len(SCENARIO_ORDER), name))

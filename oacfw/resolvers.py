@@ -1,0 +1,36 @@
+"""OmegaConf resolvers used by oacfw's configs.
+
+``${oacfw_installed:controller,baseline,flacco,...}`` (:func:`installed`) lets a sweep run the
+plugins that exist; registered on import (by :mod:`oacfw.cli` and the sweep callback).
+"""
+
+from __future__ import annotations
+
+import logging
+
+from omegaconf import OmegaConf
+
+log = logging.getLogger("oacfw")
+
+
+def installed(kind: str, *names: str) -> str:
+    """``${oacfw_installed:controller,baseline,flacco,...}``: the comma-joined subset of
+    ``names`` registered as plugins of ``kind`` (in the given order); the others are
+    logged as missing.  Used in sweeper parameters so that a sweep runs what exists; the
+    leaderboard then lists the absent ones as ``missing`` (``expected_controllers``)."""
+    from oacfw.registry import default_registry
+
+    reg = default_registry()
+    have = set(reg.names(kind))
+    keep = [n for n in names if n in have]
+    missing = [n for n in names if n not in have]
+    if missing:
+        log.warning("oacfw: %s(s) not installed, not run: %s", kind, ", ".join(missing))
+    if not keep:
+        raise ValueError(f"none of the {kind}s {', '.join(names)} is installed")
+    return ",".join(keep)
+
+
+if not OmegaConf.has_resolver("oacfw_installed"):
+    OmegaConf.register_new_resolver("oacfw_installed", installed)
+
