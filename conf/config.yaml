@@ -11,6 +11,7 @@ seed: 0                 # seeds the scenario's random variation (the paper's SRD
 control_rate_hz: 1000.0 # control loop rate [Hz]; the plant steps at the same rate
 metrics: null           # null = every installed metric, or a list of metric names
 save_trace: true        # write trace.npz next to result.json
+trace_storage: compact  # trace.npz layout: compact, light or full (oacfw/trace_storage.py, docs/sweeps.md)
 
 hydra:
   run:

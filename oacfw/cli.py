@@ -91,6 +91,7 @@ def _spec_dict(cfg) -> dict:
         "plant": choice("plant"), "seed": raw.get("seed", 0),
         "control_rate_hz": raw.get("control_rate_hz", 1000.0),
         "metrics": raw.get("metrics"), "save_trace": raw.get("save_trace", True),
+        "trace_storage": raw.get("trace_storage", "compact"),
     }
 
 

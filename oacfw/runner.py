@@ -7,7 +7,7 @@ import time
 import traceback
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
@@ -43,6 +43,9 @@ class RunSpec(BaseModel):
     control_rate_hz: float = Field(1000.0, gt=0.0, le=10000.0, description="[Hz]")
     metrics: list[str] | None = Field(None, description="metric names; None = all installed")
     save_trace: bool = True
+    trace_storage: Literal["compact", "light", "full"] = Field(
+        "compact", description="trace.npz layout (oacfw.trace_storage): compact = lossless "
+        "where a metric needs it, light = float32 throughout, full = every column float64")
 
 
 class Resolved:
@@ -205,7 +208,7 @@ def run(spec: RunSpec | Mapping[str, Any], out_dir: str | Path | None = None,
         meta = {"dt": dt, "controller": c_spec.name, "scenario": s_spec.name,
                 "plant": p_spec.name, "seed": spec.seed}
         if out is not None and spec.save_trace:
-            trace = recorder.save(out / "trace.npz", obs_radius, meta)
+            trace = recorder.save(out / "trace.npz", obs_radius, meta, spec.trace_storage)
         else:
             trace = Trace(recorder.arrays(obs_radius, meta))
         st = trace.status

@@ -1,7 +1,10 @@
 """The per-step trace of a run: recorded in preallocated arrays, saved as one NPZ file.
 
-``np.load("trace.npz")`` opens it (no pickle).  Columns (T steps, N obstacles, K control
-points; each row is the state at the start of a control period and what was done in it):
+``Trace.load("trace.npz")`` reads it (no pickle) in any readable version: how each column
+is stored (exactly, float32, recomputed from ``q``, ...) is :mod:`oacfw.trace_storage`'s
+per-column policy; a ``full`` layout file is plain arrays for ``np.load``.  Columns (T
+steps, N obstacles, K control points; each row is the state at the start of a control
+period and what was done in it), as :class:`Trace` gives them:
 
 =================  ===========  =========================================================
 key                shape        meaning
@@ -30,7 +33,8 @@ self_collision     (T,)         plant reported a self-collision
 compute_us         (T,)         controller step wall time [us] (the only column that is
                                 not deterministic)
 contact_step, contact_link, contact_other   (C,)  every contact pair the plant reported
-meta               ()           JSON string: dt, names, trace_version
+meta               ()           JSON string: dt, names, trace_version (and, version 2,
+                                the layout and each column's storage)
 =================  ===========  =========================================================
 """
 
@@ -43,16 +47,19 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pinocchio as pin
 
 from oacfw.errors import TraceError
+from oacfw.trace_storage import Layout, decode, encode, ground_truth
 
 if TYPE_CHECKING:
     from oacfw.distance import DistanceQuery
     from oacfw.results import RunResult
     from oacfw.robot import RobotModel
 
-TRACE_VERSION = 1
+TRACE_VERSION = 2
+#: Versions :meth:`Trace.load` reads: 1 = every column as recorded (the ``full`` layout),
+#: 2 = per-column storage policies (:mod:`oacfw.trace_storage`).
+READABLE_VERSIONS = (1, 2)
 DETERMINISTIC_EXCLUDE = ("compute_us",)
 
 
@@ -144,25 +151,8 @@ class TraceRecorder:
                 with the base capsule.
             radius: obstacle radii [m], N floats.
         """
-        n, N = self.n, self.n_obstacles
-        qs, pos = self._block("q"), self._block("obs_pos")
-        width = 12 + 5 * N
-        rows = np.zeros((n, width))
-        pack, stride = struct.Struct(f"={width}d").pack_into, 8 * width
-        model, data, frame = robot.model, robot.data, robot.ee_frame
-        clearance, place = query.clearance_lists, pin.updateFramePlacement
-        for k in range(n):
-            dist, link, point = clearance(qs[k], pos[k], radius)
-            (r0, r1, r2, _) = place(model, data, frame).homogeneous.tolist()
-            pack(rows, k * stride, *r0, *r1, *r2, *dist, *link, *point)
-        ee = rows[:, :12].reshape(n, 3, 4)
-        self._truth = {
-            "ee_pos": np.ascontiguousarray(ee[:, :, 3]),
-            "ee_rot": np.ascontiguousarray(ee[:, :, :3]),
-            "clearance": rows[:, 12:12 + N].copy(),
-            "closest_link": rows[:, 12 + N:12 + 2 * N].astype(np.int64),
-            "closest_point": rows[:, 12 + 2 * N:].reshape(n, N, 3).copy(),
-        }
+        self._truth = ground_truth(robot, query, self._block("q"), self._block("obs_pos"),
+                                   radius)
 
     def _block(self, key: str) -> np.ndarray:
         """View of column ``key`` of the recorded rows, shape (n, *shape), as float64."""
@@ -183,28 +173,70 @@ class TraceRecorder:
         return out
 
     def arrays(self, obs_radius: np.ndarray, meta: dict[str, Any]) -> dict[str, np.ndarray]:
-        """The recorded rows (truncated to the steps actually run) plus constants."""
+        """The recorded rows (truncated to the steps actually run) plus constants, every
+        column as recorded (``meta`` gets ``trace_version`` 1, the layout these are)."""
         out = self.columns()
         out["obs_radius"] = np.asarray(obs_radius, float)
         steps = [c[0] for c in self.contacts]
         out["contact_step"] = np.array(steps, np.int64)
         out["contact_link"] = np.array([c[1] for c in self.contacts], dtype="U64")
         out["contact_other"] = np.array([c[2] for c in self.contacts], dtype="U64")
-        out["meta"] = np.array(json.dumps({**meta, "trace_version": TRACE_VERSION}))
+        out["meta"] = np.array(json.dumps({**meta, "trace_version": 1}))
         return out
 
-    def save(self, path: Path, obs_radius: np.ndarray, meta: dict[str, Any]) -> Trace:
+    def save(self, path: Path, obs_radius: np.ndarray, meta: dict[str, Any],
+             layout: Layout = "compact") -> Trace:
+        """Write ``trace.npz`` in ``layout`` (see :mod:`oacfw.trace_storage`) and return the
+        trace as stored: what re-scoring the file gives (the ground truth columns, which the
+        file recomputes from ``q``, are taken from memory when ``q`` is stored exactly)."""
         arrays = self.arrays(obs_radius, meta)
-        np.savez_compressed(path, **arrays)
-        return Trace(arrays)
+        if layout == "full":
+            np.savez_compressed(path, **arrays)
+            return Trace(arrays)
+        stored = _encode_file(arrays, layout)
+        np.savez_compressed(path, **stored)
+        trace = Trace.from_stored(stored, str(path))
+        if layout == "compact":
+            trace.prefill({k: arrays[k] for k in self._truth})
+        return trace
+
+
+def _encode_file(arrays: dict[str, np.ndarray], layout: Layout) -> dict[str, np.ndarray]:
+    """The NPZ arrays of a ``trace_version`` 2 file from every column as recorded."""
+    meta = json.loads(str(arrays["meta"]))
+    cols = {k: v for k, v in arrays.items() if k != "meta"}
+    enc = encode(cols, float(meta["dt"]), layout)
+    meta.update(trace_version=TRACE_VERSION, layout=layout, columns=enc.columns)
+    return {**enc.arrays, "meta": np.array(json.dumps(meta))}
 
 
 class Trace:
-    """Read access to a trace: ``trace.q``, ``trace["q"]``, ``trace.meta`` (dict)."""
+    """Read access to a trace: ``trace.q``, ``trace["q"]``, ``trace.meta`` (dict).
+
+    Columns of a derived group (:data:`oacfw.trace_storage.DERIVED_GROUPS`, e.g. the EE
+    pose and the clearances of a ``compact`` file) are computed on first access.
+    """
 
     def __init__(self, arrays: dict[str, np.ndarray]):
         self._a = dict(arrays)
         self.meta: dict[str, Any] = json.loads(str(self._a.get("meta", "{}")))
+        self._pending: dict[str, Any] = {}
+        self._dropped: list[str] = []
+        self._source = "<memory>"
+
+    @classmethod
+    def from_stored(cls, arrays: dict[str, np.ndarray], source: str = "<memory>") -> Trace:
+        """A trace from the arrays of an NPZ file of any readable version."""
+        trace = cls(arrays)
+        trace._source = source
+        version = trace.meta.get("trace_version")
+        if version not in READABLE_VERSIONS:
+            raise TraceError(f"{source}: trace_version {version!r}, this oacfw reads "
+                             f"{', '.join(map(str, READABLE_VERSIONS))}")
+        if version == 2:
+            trace._a, trace._pending, trace._dropped = decode(trace._a, trace.meta.get("columns", {}),
+                                              float(trace.meta["dt"]))
+        return trace
 
     @classmethod
     def load(cls, path: str | Path) -> Trace:
@@ -216,26 +248,62 @@ class Trace:
                 arrays = {k: f[k] for k in f.files}
         except Exception as exc:
             raise TraceError(f"cannot read trace {path}: {exc}") from exc
-        trace = cls(arrays)
-        version = trace.meta.get("trace_version")
-        if version != TRACE_VERSION:
-            raise TraceError(f"{path}: trace_version {version!r}, this oacfw reads {TRACE_VERSION}")
-        return trace
+        return cls.from_stored(arrays, str(path))
+
+    def columns(self) -> dict[str, np.ndarray]:
+        """Every column (derived ones computed) and ``meta`` in the ``full`` layout."""
+        meta = {k: v for k, v in self.meta.items() if k not in ("layout", "columns")}
+        out = {k: self[k] for k in self.keys() if k != "meta"}
+        out["meta"] = np.array(json.dumps({**meta, "trace_version": 1}))
+        return out
+
+    def save(self, path: str | Path, layout: Layout = "compact") -> None:
+        """Write this trace to ``path`` in ``layout`` (e.g. to make old runs lighter)."""
+        arrays = self.columns()
+        np.savez_compressed(path, **(arrays if layout == "full" else
+                                     _encode_file(arrays, layout)))
+
+    def prefill(self, columns: dict[str, np.ndarray]) -> None:
+        """Provide derived columns already known (they are then not recomputed)."""
+        self._a.update(columns)
+        for name, group in list(self._pending.items()):
+            if all(k in self._a for k in group.keys):
+                del self._pending[name]
+
+    def _derive(self, key: str) -> bool:
+        for name, group in self._pending.items():
+            if key in group.keys:
+                try:
+                    self._a.update(group.compute(self._a))
+                except Exception as exc:
+                    raise TraceError(f"{self._source}: cannot recompute {key!r} "
+                                     f"({name}): {exc}") from exc
+                del self._pending[name]
+                return True
+        return False
 
     def __getattr__(self, key: str) -> np.ndarray:
+        if key.startswith("_"):
+            raise AttributeError(key)
         try:
-            return self._a[key]
+            return self[key]
         except KeyError:
             raise AttributeError(key) from None
 
     def __getitem__(self, key: str) -> np.ndarray:
+        if key not in self._a and not self._derive(key):
+            if key in self._dropped:
+                raise TraceError(f"{self._source}: column {key!r} was not stored (layout "
+                                 f"{self.meta.get('layout')!r}); its metrics are in "
+                                 f"result.json")
+            raise KeyError(key)
         return self._a[key]
 
     def __contains__(self, key: str) -> bool:
-        return key in self._a
+        return key in self._a or any(key in g.keys for g in self._pending.values())
 
     def keys(self):
-        return self._a.keys()
+        return [*self._a.keys(), *(k for g in self._pending.values() for k in g.keys)]
 
     @property
     def dt(self) -> float:

@@ -27,7 +27,7 @@ from oacfw.params import validate_params  # noqa: E402
 from oacfw.registry import Registry  # noqa: E402
 from oacfw.robot import Q_READY, RobotModel  # noqa: E402
 from oacfw.runner import run  # noqa: E402
-from oacfw.trace import RunData  # noqa: E402
+from oacfw.trace import RunData, Trace  # noqa: E402
 from oacfw.types import Obstacles  # noqa: E402
 from oacfw_plugins.plants import pybullet_tools  # noqa: E402
 from oacfw_plugins.plants._pybullet_sim import PandaSim, srdf_disabled_pairs  # noqa: E402
@@ -237,10 +237,9 @@ def test_replay_direct_checks_fk_against_the_trace(parity_runs, tmp_path, capsys
     # a trace whose EE column is off by 1 mm must fail the check
     bad = tmp_path / "bad"
     shutil.copytree(run_dir, bad)
-    with np.load(bad / "trace.npz") as f:
-        arrays = {k: f[k] for k in f.files}
+    arrays = Trace.load(bad / "trace.npz").columns()
     arrays["ee_pos"] = arrays["ee_pos"] + np.array([1e-3, 0.0, 0.0])
-    np.savez_compressed(bad / "trace.npz", **arrays)
+    np.savez_compressed(bad / "trace.npz", **arrays)  # the full layout stores ee_pos
     assert pybullet_tools.replay_main([str(bad), "--direct"]) == 1
 
 
