@@ -76,3 +76,25 @@ class RunError(OacfwError):
 
 class TraceError(OacfwError):
     """A trace file is missing, corrupt or of an unknown version."""
+
+
+class ConformanceError(OacfwError, AssertionError):
+    """A plugin failed :mod:`oacfw.testing`'s conformance checks.
+
+    An ``AssertionError`` too, so pytest reports it as a test failure.
+
+    Attributes:
+        report: the :class:`oacfw.testing.Report` with every finding.
+    """
+
+    def __init__(self, report: Any):
+        self.report = report
+        super().__init__(report.format())
+
+
+class ConformanceWarning(UserWarning):
+    """A conformance finding that is not a failure (e.g. a step slower than the budget)."""
+
+
+class PluginLoadWarning(UserWarning):
+    """An installed plugin module failed to import or to register and was skipped."""

@@ -27,7 +27,7 @@ class PyBulletParams(PluginParams):
     gui: bool = Field(False, description="open the PyBullet GUI and run in real time "
                       "(needs a display); default DIRECT, headless")
     real_time_factor: float = Field(1.0, gt=0.0, le=100.0,
-                                    description="with gui: simulated s per wall-clock s")
+                                    description="with gui: simulated s per wall-clock s [1]")
     gui_fps: float = Field(30.0, gt=0.0, le=240.0,
                            description="with gui: how often the GUI shows the state [Hz]")
     gravity: bool = Field(True, description="gravity on (the velocity motors hold the arm)")
@@ -52,13 +52,13 @@ class PyBulletParams(PluginParams):
         "as the kinematic plant does")
     velocity_gain: float = Field(
         1.0, gt=0.0, le=1.0, description="PyBullet velocity-motor gain (1 = remove the "
-        "whole velocity error in one step, torque permitting)")
+        "whole velocity error in one step, torque permitting) [1]")
     solver: Literal["dantzig", "pgs"] = Field(
         "dantzig", description="constraint solver: 'dantzig' (MLCP, exact for the 7 motors: "
         "velocity error ~1e-5 rad/s, faster here) or 'pgs' (Bullet's default iterative one)")
     solver_iterations: int = Field(50, ge=1, le=1000,
                                    description="PyBullet numSolverIterations (PGS, and the "
-                                   "Dantzig solver's fallback)")
+                                   "Dantzig solver's fallback) [iterations]")
 
 
 class PyBulletPlant(Plant):

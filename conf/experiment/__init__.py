@@ -1,0 +1,1 @@
+"""Hydra experiment configs (``+experiment=<name>``), shipped in the wheel."""

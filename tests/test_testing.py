@@ -1,0 +1,300 @@
+"""oacfw.testing: every installed plugin conforms; each deliberately broken one fails with
+the message that says what to fix."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+from pydantic import Field
+
+from oacfw.controller import Controller, QPController, QPControllerParams
+from oacfw.errors import ConformanceError, ConformanceWarning
+from oacfw.metric import Metric, MetricOutput, ScalarSpec
+from oacfw.plant import Plant
+from oacfw.testing import (check_controller, check_metric, check_plant, check_plugin,
+                           check_scenario, parametrize_installed)
+from oacfw.testing.probes import ProbeScenario
+from oacfw.types import ControlOutput, ControlPoints, Diagnostics, RobotState
+
+
+@parametrize_installed()
+def test_every_installed_plugin_conforms(kind, name):
+    """New plugins are covered as soon as they are installed (a ConformanceWarning, e.g. a
+    slow step on a busy machine, is allowed)."""
+    (report,) = check_plugin(name, kind)
+    assert report.conforms and {"params_documented", "determinism"} <= set(report.passed)
+
+
+# --- broken controllers --------------------------------------------------------------------
+def _diag(k=0):
+    return Diagnostics(ControlPoints.allocate(k))
+
+
+class WrongShape(Controller):
+    """Returns 6 joint velocities."""
+    name = "wrong_shape"
+
+    def step(self, state, obstacles, reference):
+        return ControlOutput(np.zeros(6), _diag())
+
+
+class NaNNearObstacles(QPController):
+    """The main task, but NaN once an obstacle is seen."""
+    name = "nan_near"
+
+    def step(self, state, obstacles, reference):
+        out = super().step(state, obstacles, reference)
+        if obstacles.visible.any():
+            out.qd[:] = np.nan
+        return out
+
+
+class FailingQP(QPController):
+    """Its QP is never solved near an obstacle (NaN task): the safe stop every time."""
+    name = "failing_qp"
+
+    def avoid(self, ctx):
+        if ctx.obstacles.visible.any():
+            ctx.xd[:] = np.nan
+
+
+class Unbounded(Controller):
+    """Ignores eq. (2)."""
+    name = "unbounded"
+
+    def step(self, state, obstacles, reference):
+        return ControlOutput(np.full(7, 3.0), _diag())
+
+
+class ScalesTheTask(QPController):
+    """Halves xd even with no obstacle: not the main task."""
+    name = "scales_task"
+
+    def avoid(self, ctx):
+        ctx.xd *= 0.5
+
+
+class GlobalRandom(QPController):
+    """Random perturbation from the global numpy state near obstacles."""
+    name = "global_random"
+
+    def avoid(self, ctx):
+        if ctx.obstacles.visible.any():
+            ctx.xd += np.random.normal(0.0, 0.01, ctx.xd.shape)
+
+
+class ForgetsToReset(QPController):
+    """A step counter kept across episodes scales the task near obstacles."""
+    name = "no_reset"
+
+    def __init__(self, *a):
+        super().__init__(*a)
+        self.count = 0
+
+    def avoid(self, ctx):
+        self.count += 1
+        if ctx.obstacles.visible.any():
+            ctx.xd *= 1.0 / (1.0 + 1e-3 * self.count)
+
+
+class WrongK(Controller):
+    """Declares 2 control-point slots, reports 3."""
+    name = "wrong_k"
+
+    @property
+    def max_control_points(self):
+        return 2
+
+    def step(self, state, obstacles, reference):
+        return ControlOutput(np.zeros(7), _diag(3))
+
+
+class ModifiesInput(Controller):
+    """Writes into the measured state."""
+    name = "modifies_input"
+
+    def step(self, state, obstacles, reference):
+        state.q[0] += 1e-3
+        return ControlOutput(np.zeros(7), _diag())
+
+
+class BadLink(QPController):
+    """Reports a control point on a joint index the Panda does not have."""
+    name = "bad_link"
+
+    def n_control_points(self, n):
+        return 1
+
+    def avoid(self, ctx):
+        if ctx.obstacles.visible.any():
+            cp = ctx.control_points
+            cp.link[0], cp.active[0], cp.direction[0] = 12, True, (1.0, 0.0, 0.0)
+
+
+class NoDescription(QPControllerParams):
+    gain: float = 0.5
+
+
+class NoUnit(QPControllerParams):
+    gain: float = Field(0.5, description="task velocity scale")
+
+
+def _with(params, name):
+    return type(name, (QPController,), {"name": name, "Params": params})
+
+
+@pytest.mark.parametrize("cls, check, message", [
+    (WrongShape, "shape", "of shape (6,); return a float array of shape (7,)"),
+    (NaNNearObstacles, "shape", "is not finite"),
+    (Unbounded, "eq2_bounds", "outside eq. (2)'s bounds"),
+    (ScalesTheTask, "main_task", "differs from the main task's"),
+    (GlobalRandom, "determinism", "two fresh instances with equal inputs give different"),
+    (ForgetsToReset, "reset", "after reset() a used instance gives other commands"),
+    (WrongK, "diagnostics", "but max_control_points = 2"),
+    (ModifiesInput, "inputs_untouched", "modified its input state.q"),
+    (BadLink, "diagnostics", "control_points.link [12] out of range"),
+    (_with(NoDescription, "no_description"), "params_documented", "'gain' has no description"),
+    (_with(NoUnit, "no_unit"), "params_documented", "states no unit"),
+])
+def test_a_broken_controller_fails_with_what_to_fix(cls, check, message):
+    report = check_controller(cls, raise_on_failure=False, timing=False)
+    assert not report.conforms
+    assert any(f.check == check and message in f.message for f in report.failures), report
+    with pytest.raises(ConformanceError, match=check):
+        check_controller(cls, timing=False)
+
+
+class Slow(QPController):
+    """Sleeps 1.5 ms per step."""
+    name = "slow"
+
+    def avoid(self, ctx):
+        time.sleep(1.5e-3)
+
+
+def test_a_controller_that_always_falls_back_is_warned_about():
+    report = check_controller(FailingQP, raise_on_failure=False, timing=False)
+    assert report.conforms  # the safe stop is within eq. (2)
+    assert any(f.check == "fallbacks" and "fallback" in f.message for f in report.warnings)
+
+
+def test_a_slow_controller_is_warned_about_not_failed():
+    with pytest.warns(ConformanceWarning, match="median step misses the real-time deadline"):
+        report = check_controller(Slow)
+    assert report.conforms and report.warnings[0].check == "step_time"
+
+
+# --- broken scenarios ----------------------------------------------------------------------
+class ObstacleLeavesItsSlot(ProbeScenario):
+    name = "leaves_slot"
+
+    def obstacles(self, t):
+        obs = super().obstacles(t)
+        if t > 0.3:
+            obs.position, obs.velocity = obs.position[:1], obs.velocity[:1]
+            obs.radius, obs.visible = obs.radius[:1], obs.visible[:1]
+        return obs
+
+
+class Unreachable(ProbeScenario):
+    name = "unreachable"
+
+    def reference(self, t):
+        ref = super().reference(t)
+        ref.position = np.array([1.5, 0.0, 0.5]) if t > 0.2 else self._hand
+        return ref
+
+
+class StartsInside(ProbeScenario):
+    name = "starts_inside"
+
+    def obstacles(self, t):
+        obs = super().obstacles(t)
+        obs.position[0] = self._hand
+        return obs
+
+
+class IgnoresTheSeed(ProbeScenario):
+    name = "ignores_seed"
+
+    def reset(self, rng):
+        self._shift = np.random.default_rng().normal(0, 0.01, 3)  # not the rng given
+
+    def obstacles(self, t):
+        obs = super().obstacles(t)
+        obs.position[0] += self._shift
+        return obs
+
+
+@pytest.mark.parametrize("cls, check, message", [
+    (ObstacleLeavesItsSlot, "shape", "has shape (1, 3), expected (2, 3)"),
+    (Unreachable, "feasibility", "is not reachable within the joint limits"),
+    (StartsInside, "feasibility", "obstacle 0 starts inside the robot"),
+    (IgnoresTheSeed, "determinism", "two instances reset with the same seed differ"),
+])
+def test_a_broken_scenario_fails_with_what_to_fix(cls, check, message):
+    report = check_scenario(cls, raise_on_failure=False)
+    assert any(f.check == check and message in f.message for f in report.failures), report
+
+
+# --- broken metrics ------------------------------------------------------------------------
+def _metric(name, scalars, compute):
+    return type(name, (Metric,), {"name": name, "scalars": scalars, "compute": compute,
+                                  "__doc__": "A broken metric."})
+
+
+_X = (ScalarSpec("x", "m", "lower", description="x"),)
+
+
+@pytest.mark.parametrize("cls, check, message", [
+    (_metric("no_unit", (ScalarSpec("x", "", "lower"),),
+             lambda self, run: MetricOutput({"x": 1.0})), "declaration", "declares no unit"),
+    (_metric("bad_direction", (ScalarSpec("x", "m", "smaller"),),
+             lambda self, run: MetricOutput({"x": 1.0})), "declaration", "direction 'smaller'"),
+    (_metric("undeclared", _X, lambda self, run: MetricOutput({"x": 1.0, "y": 2.0})),
+     "recorded_trace", "undeclared scalars ['y']"),
+    (_metric("crashes_without_points", _X,
+             lambda self, run: MetricOutput({"x": float(run.trace.cp_dist.min())})),
+     "recorded_trace", "with no obstacle and no control points (K = 0, N = 0)"),
+    (_metric("infinite", _X, lambda self, run: MetricOutput({"x": np.inf})),
+     "recorded_trace", "is infinite; return NaN when undefined"),
+    (_metric("short_series", _X, lambda self, run: MetricOutput({"x": 0.0}, {"s": np.zeros(3)})),
+     "recorded_trace", "series 's'"),
+])
+def test_a_broken_metric_fails_with_what_to_fix(cls, check, message):
+    report = check_metric(cls, raise_on_failure=False)
+    assert any(f.check == check and message in f.message for f in report.failures), report
+
+
+# --- broken plants -------------------------------------------------------------------------
+class _Integrator(Plant):
+    """q += dt * qd (scale), t from a step counter (clock)."""
+    name = "integrator"
+    scale, clock = 1.0, 1.0
+
+    def reset(self, q0, obstacles):
+        self._q, self._k = np.array(q0, float), 0
+        return RobotState(0.0, self._q.copy(), np.zeros(7))
+
+    def step(self, qd, obstacles):
+        self._q = self._q + self.dt * self.scale * qd
+        self._k += 1
+        return RobotState(self._k * self.dt * self.clock, self._q.copy(), qd.copy())
+
+
+@pytest.mark.parametrize("attrs, check, message", [
+    ({"scale": 0.0}, "tracking", "the plant must execute the joint velocity command"),
+    ({"clock": 0.5}, "shape", "t advances by dt per step"),
+])
+def test_a_broken_plant_fails_with_what_to_fix(attrs, check, message):
+    cls = type("Broken", (_Integrator,), attrs)
+    report = check_plant(cls, raise_on_failure=False)
+    assert any(f.check == check and message in f.message for f in report.failures), report
+    assert check_plant(_Integrator).conforms  # the same plant, unbroken
+
+
+def test_checks_accept_registered_names_and_params(registry):
+    report = check_controller("baseline", {"mu": 0.01}, timing=False)
+    assert report.conforms and report.name == "baseline"
