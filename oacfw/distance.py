@@ -9,6 +9,7 @@ penetrated the robot's capsule by that depth.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -201,3 +202,106 @@ class DistanceQuery:
         if not fk_done:
             pin.forwardKinematics(model, data, q)
         return dist, link, point
+
+
+
+@dataclass(slots=True)
+class SelfContact:
+    """The closest pair of the robot's own bodies at one configuration.
+
+    Attributes:
+        distance: signed distance [m] between the convex hulls of the two link meshes
+            where the capsules overlap, else the capsule distance (a lower bound on it,
+            >= 0): its sign is exact, and so is its depth when negative.
+        pair: index of that pair in :attr:`SelfDistance.pair_names`.
+        capsule_distance: signed distance [m] of the capsule model (the one the
+            clearance and the controllers use), which encloses the meshes by 3-55 mm.
+    """
+
+    distance: float
+    pair: int
+    capsule_distance: float
+
+
+def _srdf_filtered(model: pin.Model, geoms: list[pin.GeometryObject]) -> pin.GeometryModel:
+    """A geometry model of ``geoms`` with every pair on different bodies except the pairs
+    the Panda's SRDF disables (read by Pinocchio's SRDF parser)."""
+    from oacfw.robot import panda_files
+
+    gm = pin.GeometryModel()
+    for g in geoms:
+        gm.addGeometryObject(g)
+    gm.addAllCollisionPairs()
+    pin.removeCollisionPairs(model, gm, str(panda_files().srdf))
+    return gm
+
+
+@functools.cache
+def _hull_objects(robot_meshes: pin.GeometryModel) -> tuple[pin.GeometryObject, ...]:
+    """Each collision mesh replaced by its convex hull (coal, qhull): what PyBullet collides."""
+    out = []
+    for g in robot_meshes.geometryObjects:
+        geom = g.geometry
+        if isinstance(geom, coal.BVHModelBase):
+            geom.buildConvexHull(True, "Qt")
+            geom = geom.convex
+        out.append(pin.GeometryObject(g.name, g.parentJoint, g.parentFrame, g.placement, geom))
+    return tuple(out)
+
+
+class SelfDistance:
+    """Self-collision ground truth: signed distances between the robot's own bodies.
+
+    Pairs: every pair of bodies (Pinocchio's ``addAllCollisionPairs``) minus those the
+    Panda's SRDF (``panda.srdf``, MoveIt's ``disable_collisions``) excludes, read by
+    Pinocchio's SRDF parser (``removeCollisionPairs``).  Two geometries, both through coal:
+
+    * the **capsule model** of :class:`~oacfw.robot.RobotModel` (the one the clearance and
+      the controllers use; 28 pairs), about 1.5 us per configuration;
+    * the **convex hulls of the link meshes** (the geometry PyBullet collides; 44 pairs),
+      about 30 us, evaluated only where the capsules overlap: the capsules enclose the
+      meshes, so separated capsules mean separated meshes.
+
+    The capsules alone are too fat to judge a self-collision: in Ding's DRDO run the link-2
+    and link-5 capsules (9 cm radius each) overlap from t = 4.73 s while the meshes stay
+    apart, and the meshes of links 2 and 6 interpenetrate from t = 8.98 s.  So the
+    verdict (:attr:`SelfContact.distance`) is the hulls', and the capsule distance is
+    kept beside it.
+
+    Attributes:
+        pair_names: ``"<link a>-<link b>"`` of every checked link pair, (P,).
+    """
+
+    def __init__(self, robot: RobotModel):
+        model = robot.model
+        self._model, self._data = model, model.createData()
+        self._caps = _srdf_filtered(model, list(robot.capsules.geometryObjects))
+        self._hulls = _srdf_filtered(model, list(_hull_objects(robot.meshes)))
+        names: list[str] = []
+
+        def pair_index(gm: pin.GeometryModel) -> list[int]:
+            out = []
+            for p in gm.collisionPairs:
+                a, b = (model.frames[gm.geometryObjects[i].parentFrame].name
+                        for i in (p.first, p.second))
+                name = f"{a}-{b}"
+                if name not in names:
+                    names.append(name)
+                out.append(names.index(name))
+            return out
+
+        self._caps_pair, self._hulls_pair = pair_index(self._caps), pair_index(self._hulls)
+        self.pair_names = names
+        self._cd, self._hd = pin.GeometryData(self._caps), pin.GeometryData(self._hulls)
+        self._caps_res = list(self._cd.distanceResults)
+        self._hulls_res = list(self._hd.distanceResults)
+
+    def closest(self, q: np.ndarray) -> SelfContact:
+        """The closest pair of bodies at ``q`` (7,) [rad] (see :class:`SelfContact`)."""
+        model, data = self._model, self._data
+        c = pin.computeDistances(model, data, self._caps, self._cd, q)
+        d_caps = self._caps_res[c].min_distance
+        if d_caps >= 0.0:
+            return SelfContact(d_caps, self._caps_pair[c], d_caps)
+        h = pin.computeDistances(model, data, self._hulls, self._hd, q)
+        return SelfContact(self._hulls_res[h].min_distance, self._hulls_pair[h], d_caps)

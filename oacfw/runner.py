@@ -13,7 +13,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 import oacfw
-from oacfw.distance import DistanceQuery
+from oacfw.distance import DistanceQuery, SelfDistance
 from oacfw.errors import ConfigError
 from oacfw.params import validate_params
 from oacfw.registry import PluginSpec, Registry, default_registry
@@ -194,7 +194,8 @@ def run(spec: RunSpec | Mapping[str, Any], out_dir: str | Path | None = None,
 
     if recorder is not None and recorder.n:
         try:
-            recorder.add_ground_truth(observer, query, obs_radius.tolist())
+            recorder.add_ground_truth(observer, query, obs_radius.tolist(),
+                                      SelfDistance(observer))
         except Exception as exc:  # keep the recorded rows; the EE/clearance columns are lost
             if error is None:
                 status = "failed"

@@ -18,6 +18,12 @@ obs_radius         (N,)         obstacle radii [m]
 clearance          (T, N)       signed robot-surface to obstacle-surface distance [m]
 closest_link       (T, N)       joint index of the robot body closest to obstacle i
 closest_point      (T, N, 3)    that closest point on the robot surface [m]
+self_clearance     (T,)         self-collision ground truth [m]: signed distance of the
+                                closest SRDF-filtered pair of the robot's own bodies (< 0:
+                                self-collision), :class:`oacfw.distance.SelfContact`
+self_pair          (T,)         index of that pair in ``self_pair_names`` (P,) (strings
+                                ``"panda_link2-panda_link6"``)
+self_clearance_capsule (T,)     the same on the capsule model alone [m] (conservative)
 cp_link            (T, K)       control points: body joint index (-1 = unused slot)
 cp_pos, cp_dir     (T, K, 3)    position [m]; unit direction pointing away from obstacle
 cp_mag, cp_dist    (T, K)       virtual-constraint speed [m/s]; distance [m]
@@ -26,7 +32,8 @@ n_rows             (T,)         QP inequality rows; ``n_rows_active`` rows at th
 bounds_active      (T, 7)       binding joint-velocity bounds
 status, iterations (T,)         :class:`oacfw.types.SolveStatus` code; solver iterations
 in_contact         (T,)         plant reported a robot-obstacle contact
-self_collision     (T,)         plant reported a self-collision
+self_collision     (T,)         plant reported a self-collision (its own contact test,
+                                kept beside the ground truth ``self_clearance``)
 compute_us         (T,)         controller step wall time [us] (the only column that is
                                 not deterministic)
 contact_step, contact_link, contact_other   (C,)  every contact pair the plant reported
@@ -48,7 +55,7 @@ import pinocchio as pin
 from oacfw.errors import TraceError
 
 if TYPE_CHECKING:
-    from oacfw.distance import DistanceQuery
+    from oacfw.distance import DistanceQuery, SelfDistance
     from oacfw.results import RunResult
     from oacfw.robot import RobotModel
 
@@ -79,8 +86,9 @@ class TraceRecorder:
     and boolean columns travel as float64, which holds them exactly (|value| < 2**53).
 
     The ground-truth columns that follow from the recorded ``q`` and ``obs_pos`` alone
-    (``ee_pos``, ``ee_rot``, ``clearance``, ``closest_link``, ``closest_point``) are not
-    recorded in the loop: :meth:`add_ground_truth` computes them for every recorded step.
+    (``ee_pos``, ``ee_rot``, ``clearance``, ``closest_link``, ``closest_point``,
+    ``self_clearance``, ``self_pair``) are not recorded in the loop:
+    :meth:`add_ground_truth` computes them for every recorded step, whatever the plant.
     """
 
     def __init__(self, n_steps: int, n_obstacles: int, n_points: int):
@@ -98,6 +106,7 @@ class TraceRecorder:
         self._truth: dict[str, np.ndarray] = {}
         self.n_obstacles = n_obstacles
         self.contacts: list[tuple[int, str, str]] = []
+        self._self_pair_names: list[str] = []
         self.n = 0
 
     def record(self, state, obstacles, reference, out, compute_us: float) -> None:
@@ -131,8 +140,9 @@ class TraceRecorder:
             self._self_collision[k] = True
 
     def add_ground_truth(self, robot: RobotModel, query: DistanceQuery,
-                         radius: list[float]) -> None:
-        """Compute the EE pose and the clearance columns of every recorded step.
+                         radius: list[float], self_distance: SelfDistance | None = None,
+                         ) -> None:
+        """Compute the EE pose, clearance and self-clearance columns of every recorded step.
 
         One tight pass after the episode over the recorded ``q`` and ``obs_pos``: the same
         calls the loop would make, but out of the control loop (whose cache misses made
@@ -143,6 +153,8 @@ class TraceRecorder:
             query: a :class:`~oacfw.distance.DistanceQuery` on ``robot`` for N obstacles,
                 with the base capsule.
             radius: obstacle radii [m], N floats.
+            self_distance: the self-collision test on the same capsules; ``None`` leaves
+                the ``self_*`` columns out.
         """
         n, N = self.n, self.n_obstacles
         qs, pos = self._block("q"), self._block("obs_pos")
@@ -163,6 +175,14 @@ class TraceRecorder:
             "closest_link": rows[:, 12 + N:12 + 2 * N].astype(np.int64),
             "closest_point": rows[:, 12 + 2 * N:].reshape(n, N, 3).copy(),
         }
+        if self_distance is not None:
+            closest = self_distance.closest
+            found = [closest(qs[k]) for k in range(n)]
+            self._truth["self_clearance"] = np.array([c.distance for c in found], float)
+            self._truth["self_pair"] = np.array([c.pair for c in found], np.int64)
+            self._truth["self_clearance_capsule"] = np.array(
+                [c.capsule_distance for c in found], float)
+            self._self_pair_names = list(self_distance.pair_names)
 
     def _block(self, key: str) -> np.ndarray:
         """View of column ``key`` of the recorded rows, shape (n, *shape), as float64."""
@@ -190,6 +210,8 @@ class TraceRecorder:
         out["contact_step"] = np.array(steps, np.int64)
         out["contact_link"] = np.array([c[1] for c in self.contacts], dtype="U64")
         out["contact_other"] = np.array([c[2] for c in self.contacts], dtype="U64")
+        if "self_clearance" in self._truth:
+            out["self_pair_names"] = np.array(self._self_pair_names, dtype="U64")
         out["meta"] = np.array(json.dumps({**meta, "trace_version": TRACE_VERSION}))
         return out
 

@@ -26,6 +26,8 @@ def make_trace(T: int, dt: float = 1e-3, K: int = 0, N: int = 1, **cols) -> Trac
         "n_rows": z(T, np.int64), "n_rows_active": z(T, np.int64),
         "bounds_active": z((T, 7), bool), "status": z(T, np.int64),
         "iterations": z(T, np.int64), "in_contact": z(T, bool), "self_collision": z(T, bool),
+        "self_clearance": np.ones(T), "self_pair": z(T, np.int64),
+        "self_clearance_capsule": np.ones(T), "self_pair_names": np.array(["a-b"], "U64"),
         "compute_us": np.full(T, 100.0), "contact_step": z(0, np.int64),
         "contact_link": z(0, "U64"), "contact_other": z(0, "U64"),
     }

@@ -39,14 +39,23 @@ def test_collision_path_stop_limits_fallbacks_switches():
     cp_pos[600:, 0, 2] = 0.3  # a jump of 0.3 m in one step: a switch
     cp_link[800:, 0] = 5  # another body: a switch
     selfc = np.zeros(T, bool)
-    selfc[900:903] = True
+    selfc[900:903] = True  # the plant's own report
+    self_caps = np.ones(T)
+    self_caps[890:910] = -0.02  # the capsules overlap longer than the meshes
+    self_clear = np.ones(T)
+    self_clear[895:905] = -0.004
+    self_clear[897] = -0.007
     tr = make_trace(T, DT, K=1, ee_pos=ee, ee_pos_des=des, clearance=clearance,
                     in_contact=in_contact, q=q, status=status, cp_link=cp_link,
-                    cp_pos=cp_pos, self_collision=selfc)
+                    cp_pos=cp_pos, self_collision=selfc, self_clearance=self_clear,
+                    self_clearance_capsule=self_caps)
     s = Safety().compute(run_of(tr)).scalars
     assert s["collision_time"] == pytest.approx(60 * DT)
     assert s["max_penetration"] == pytest.approx(0.01)
-    assert s["self_collision_steps"] == 3
+    assert s["plant_self_collision_steps"] == 3
+    assert s["self_collision_steps"] == 10
+    assert s["self_collision_steps_capsule"] == 20
+    assert s["max_self_penetration"] == pytest.approx(0.007)
     assert s["path_length"] == pytest.approx(0.05, abs=1e-9)
     assert s["path_length_error"] == pytest.approx(0.0999 - 0.05, abs=1e-9)
     # stopped from t = 0.5 s (the speed sample of the step that reaches 0.05 is still 0.1)

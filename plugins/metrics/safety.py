@@ -31,7 +31,15 @@ class Safety(Metric):
     * ``collision_steps`` / ``collision_time``: steps / time [s] in collision; a step is in
       collision when any clearance is < 0 or the plant reported a robot-obstacle contact.
     * ``max_penetration``: ``max(0, -clearance)`` [m]; NaN without obstacles.
-    * ``self_collision_steps``: steps the plant reported a self-collision.
+    * ``self_collision_steps``: steps in self-collision by the ground truth recorded for
+      every plant (trace ``self_clearance`` < 0: SRDF-filtered pairs, convex hulls of the
+      link meshes where the capsules overlap, :class:`oacfw.distance.SelfDistance`);
+      ``max_self_penetration``: its deepest interpenetration [m] (0 if none);
+      ``self_collision_steps_capsule``: the same test on the capsule model alone (the
+      conservative geometry of the clearance); ``plant_self_collision_steps``: steps the
+      plant itself reported a self-collision (PyBullet's contacts; the kinematic plant
+      reports one only with ``terminate_on_self_collision``).  The ground-truth scalars
+      are NaN for a trace recorded before the ``self_clearance`` column existed.
     * ``path_length``: length of the EE path [m]; ``path_length_error``: its difference
       from the reference's path length, ``|L - L_des|`` [m] (leaving the path and stopping
       short both count).
@@ -65,7 +73,13 @@ class Safety(Metric):
         ScalarSpec("collision_time", "s", "lower", "mean", "time in collision"),
         ScalarSpec("max_penetration", "m", "lower", "max", "deepest robot-obstacle overlap"),
         ScalarSpec("self_collision_steps", "steps", "lower", "mean",
-                   "steps with a self-collision"),
+                   "steps with a self-collision (ground truth, link mesh hulls)"),
+        ScalarSpec("max_self_penetration", "m", "lower", "max",
+                   "deepest self-interpenetration (ground truth)"),
+        ScalarSpec("self_collision_steps_capsule", "steps", "lower", "mean",
+                   "steps with overlapping capsules of the robot's own bodies"),
+        ScalarSpec("plant_self_collision_steps", "steps", "lower", "mean",
+                   "steps the plant reported a self-collision"),
         ScalarSpec("path_length", "m", "lower", "mean", "EE path length"),
         ScalarSpec("path_length_error", "m", "lower", "mean",
                    "|EE path length - reference path length|"),
@@ -101,13 +115,24 @@ class Safety(Metric):
         arrivals = np.count_nonzero(at_lim[0]) + np.count_nonzero(at_lim[1:] & ~at_lim[:-1])
         fallbacks = np.isin(tr.status, [int(s) for s in FALLBACK_STATUSES])
         switches = control_point_switches(tr, p.switch_speed)
+        if "self_clearance" in tr:
+            self_c, self_caps = tr.self_clearance, tr.self_clearance_capsule
+            self_scalars = {
+                "self_collision_steps": float(np.count_nonzero(self_c < 0.0)),
+                "max_self_penetration": float(max(0.0, -self_c.min())) if T else 0.0,
+                "self_collision_steps_capsule": float(np.count_nonzero(self_caps < 0.0)),
+            }
+        else:
+            self_scalars = dict.fromkeys(("self_collision_steps", "max_self_penetration",
+                                          "self_collision_steps_capsule"), nan)
         return MetricOutput(
             {
                 "min_clearance": float(per_step.min()) if has_obs else nan,
                 "collision_steps": float(np.count_nonzero(in_coll)),
                 "collision_time": float(np.count_nonzero(in_coll)) * dt,
                 "max_penetration": float(max(0.0, -per_step.min())) if has_obs else nan,
-                "self_collision_steps": float(np.count_nonzero(tr.self_collision)),
+                **self_scalars,
+                "plant_self_collision_steps": float(np.count_nonzero(tr.self_collision)),
                 "path_length": L,
                 "path_length_error": abs(L - L_des),
                 "time_stopped": float(np.count_nonzero(stopped)) * dt,
