@@ -29,3 +29,22 @@ def rng() -> np.random.Generator:
 def random_q(robot: RobotModel, rng: np.random.Generator, margin: float = 0.05) -> np.ndarray:
     """A random configuration inside the joint limits (``margin`` [rad] from them)."""
     return rng.uniform(robot.q_lower + margin, robot.q_upper - margin)
+
+
+@pytest.fixture(scope="session")
+def paper_sweep(tmp_path_factory):
+    """The paper run as the README documents it, ``oacfw -m +experiment=paper`` at full
+    length (8 runs of 10 s, kinematic plant; figures off), made once per session.
+
+    Returns the sweep directory.  About 15 s of CPU.
+    """
+    import subprocess
+    import sys
+
+    out = tmp_path_factory.mktemp("paper") / "run"
+    proc = subprocess.run(
+        [sys.executable, "-m", "oacfw", "-m", "+experiment=paper", f"hydra.sweep.dir={out}",
+         "hydra.callbacks.leaderboard.figures=false"],
+        capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    return out

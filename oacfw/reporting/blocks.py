@@ -1,0 +1,94 @@
+"""The generated blocks of README.md and docs/fidelity.md (see :mod:`oacfw.reporting.readme`).
+
+Each function turns the paper run (``oacfw -m +experiment=paper``) into one Markdown block.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from oacfw.reporting.leaderboard import ARROW
+from oacfw.reporting.readme import Sweep, block
+from oacfw.reporting.runs import PAPER_CONTROLLERS, SCENARIO_ORDER
+
+#: The README's results table: (metric, column title).
+PAPER_COLUMNS = (
+    ("min_clearance", "min clearance"), ("collision_time", "time in collision"),
+    ("ee_error_rms", "EE error RMS"), ("manip_jumps", "control-point jumps"),
+    ("projection_mean", "projection mean"), ("jerk_limit_ratio", "peak jerk / limit"),
+    ("self_collision_steps", "self-collision steps"), ("qp_fallbacks", "QP fallbacks"),
+)
+
+
+#: Values below this magnitude are round-off: shown as such, so that a block does not
+#: depend on the last bits of a CPU's floating-point kernels.
+ROUND_OFF = 1e-9
+
+
+def fmt(x: float | None) -> str:
+    """Three significant digits; counts as integers; round-off as ``< 1e-9``."""
+    if x is None or not np.isfinite(x):
+        return "n/a"
+    if x == 0 or x == int(x) and abs(x) < 1e9:
+        return f"{int(x)}"
+    if abs(x) < ROUND_OFF:
+        return "< 1e-9"
+    if 1e-3 <= abs(x) < 1e4:
+        return f"{x:.3g}"
+    return f"{x:.2e}"
+
+
+def _table(head: list[str], rows: list[list[str]], right_from: int = 2) -> str:
+    align = ["---"] * right_from + ["---:"] * (len(head) - right_from)
+    lines = ["| " + " | ".join(head) + " |", "|" + "|".join(align) + "|"]
+    lines += ["| " + " | ".join(r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def _paper_pairs(sweep: Sweep):
+    lb = sweep.leaderboard
+    for s in SCENARIO_ORDER:
+        for c in PAPER_CONTROLLERS:
+            if (c, "kinematic", s) in lb.groups and lb.groups[(c, "kinematic", s)].runs:
+                yield c, s
+
+
+@block("paper-table")
+def paper_table(sweep: Sweep) -> str:
+    """The README's headline: the paper matrix on the kinematic plant, one row per run."""
+    lb = sweep.leaderboard
+    cols = [(k, t) for k, t in PAPER_COLUMNS if k in lb.info]
+    head = ["scenario", "controller", "status",
+            *(f"{t} [{lb.info[k].unit}] {ARROW[lb.info[k].direction]}" for k, t in cols)]
+    rows = []
+    for c, s in _paper_pairs(sweep):
+        row = (c, "kinematic")
+        rows.append([s, c, lb.status(row, s).removeprefix("1 "),
+                     *(fmt(lb.cell(row, s, k).value) for k, _ in cols)])
+    return _table(head, rows, 3)
+
+
+def _first(t: np.ndarray, mask: np.ndarray) -> str:
+    k = np.flatnonzero(mask)
+    return f"{t[k[0]]:.3f}" if k.size else "—"
+
+
+@block("self-collision")
+def self_collision(sweep: Sweep) -> str:
+    """Item 4: the ground-truth self-collision of every paper run, the capsule model's
+    verdict and the plant's own report beside it."""
+    head = ["scenario", "controller", "status", "self-collision steps", "first [s]",
+            "pair", "deepest [m]", "capsule-model steps", "capsules first [s]",
+            "plant-reported steps"]
+    rows = []
+    for c, s in _paper_pairs(sweep):
+        d = sweep.data(c, s)
+        tr, m = d.trace, d.result.metrics
+        sc = tr.self_clearance
+        hit = np.flatnonzero(sc < 0)
+        pair = str(tr.self_pair_names[tr.self_pair[hit[0]]]) if hit.size else "—"
+        rows.append([s, c, d.result.status, fmt(m["self_collision_steps"]), _first(tr.t, sc < 0),
+                     pair, fmt(m["max_self_penetration"]), fmt(m["self_collision_steps_capsule"]),
+                     _first(tr.t, tr.self_clearance_capsule < 0),
+                     fmt(m["plant_self_collision_steps"])])
+    return _table(head, rows, 3)

@@ -1,0 +1,159 @@
+"""Generated blocks in Markdown files: ``python -m oacfw.reporting.readme SWEEP FILE...``.
+
+A block is a pair of markers with generated text between them::
+
+    <!-- oacfw:paper-table -->
+    | scenario | controller | ...
+    <!-- /oacfw:paper-table -->
+
+``NAME`` picks a generator from :data:`BLOCKS` (name -> function of a :class:`Sweep`
+returning Markdown).  The command reads every run below ``SWEEP`` (a sweep or paper
+directory, e.g. the one ``oacfw -m +experiment=paper`` writes), regenerates every block of
+every file named and writes the files back; ``--check`` writes nothing and exits 1 with a
+diff when a block differs.  Text outside the markers is never touched; a marker with no
+generator is an error naming the known ones.  Numbers in README.md and docs/ come from
+here, never from typing them in (``tests/test_readme_blocks.py`` holds that in place).
+
+Adding a block: decorate a function ``(Sweep) -> str`` with ``@block("my-name")`` in a
+module listed in :data:`BLOCK_MODULES` (imported on first use).
+"""
+
+from __future__ import annotations
+
+import argparse
+import difflib
+import functools
+import importlib
+import re
+import sys
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from oacfw.errors import OacfwError
+from oacfw.reporting.leaderboard import Leaderboard, build
+from oacfw.reporting.runs import Run, load_runs, variant_keys
+from oacfw.trace import RunData
+
+#: Modules whose ``@block`` generators the command knows (imported on first use).
+BLOCK_MODULES = ("oacfw.reporting.blocks",)
+BLOCKS: dict[str, Callable[[Sweep], str]] = {}
+MARKER = re.compile(r"<!-- oacfw:(?P<name>[a-z0-9][a-z0-9-]*) -->\n(?P<body>.*?)"
+                    r"<!-- /oacfw:(?P=name) -->", re.S)
+
+
+def block(name: str) -> Callable[[Callable[[Sweep], str]], Callable[[Sweep], str]]:
+    """Register a block generator under ``name`` (a duplicate name is an error)."""
+    def deco(fn):
+        if name in BLOCKS and BLOCKS[name] is not fn:
+            raise OacfwError(f"block {name!r} is defined twice: {BLOCKS[name].__module__} "
+                             f"and {fn.__module__}")
+        BLOCKS[name] = fn
+        return fn
+    return deco
+
+
+def known_blocks() -> dict[str, Callable[[Sweep], str]]:
+    for mod in BLOCK_MODULES:
+        importlib.import_module(mod)
+    return BLOCKS
+
+
+@dataclass
+class Sweep:
+    """The runs below one directory, found by controller and scenario (variant) key.
+
+    Attributes:
+        root: the directory.
+        runs: every readable run.
+        leaderboard: the runs aggregated as the sweep's leaderboard is.
+    """
+
+    root: Path
+    runs: list[Run]
+    leaderboard: Leaderboard
+
+    @classmethod
+    def load(cls, root: str | Path) -> Sweep:
+        runs, bad = load_runs([root])
+        if not runs:
+            raise OacfwError(f"no run (result.json) below {root}")
+        return cls(Path(root), runs, build(runs, bad))
+
+    @functools.cached_property
+    def _keys(self) -> dict[int, tuple[str, str, str]]:
+        c, s = variant_keys(self.runs, "controller"), variant_keys(self.runs, "scenario")
+        return {id(r): (c[id(r)], s[id(r)], r.result.plant.name) for r in self.runs}
+
+    def find(self, controller: str, scenario: str, plant: str = "kinematic") -> Run:
+        """The run (lowest seed) of ``controller`` on ``scenario`` (display keys, e.g.
+        ``"drdo [obstacle_enabled=False]"``)."""
+        hits = sorted((r for r in self.runs if self._keys[id(r)] == (controller, scenario, plant)),
+                      key=lambda r: r.result.seed)
+        if not hits:
+            have = sorted({" / ".join(k) for k in self._keys.values()})
+            raise OacfwError(f"{self.root}: no {controller} / {scenario} / {plant} run; "
+                             f"found: {', '.join(have)}")
+        return hits[0]
+
+    @functools.cache
+    def data(self, controller: str, scenario: str, plant: str = "kinematic") -> RunData:
+        """Result and trace of :meth:`find`'s run."""
+        return RunData.load(self.find(controller, scenario, plant).path)
+
+    def __hash__(self) -> int:  # for functools.cache on methods
+        return id(self)
+
+
+def render(text: str, sweep: Sweep, path: str = "<text>") -> str:
+    """``text`` with every block regenerated from ``sweep``."""
+    blocks = known_blocks()
+
+    def one(m: re.Match) -> str:
+        name = m["name"]
+        if name not in blocks:
+            raise OacfwError(f"{path}: unknown block <!-- oacfw:{name} -->; known: "
+                             f"{', '.join(sorted(blocks))}")
+        body = blocks[name](sweep).rstrip("\n") + "\n"
+        return f"<!-- oacfw:{name} -->\n{body}<!-- /oacfw:{name} -->"
+
+    return MARKER.sub(one, text)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m oacfw.reporting.readme SWEEP FILE... [--check]``."""
+    ap = argparse.ArgumentParser(
+        prog="python -m oacfw.reporting.readme",
+        description="Regenerate the <!-- oacfw:NAME --> blocks of Markdown files from the "
+        "runs below SWEEP (e.g. the directory of `oacfw -m +experiment=paper`).")
+    ap.add_argument("sweep", help="sweep or paper directory")
+    ap.add_argument("files", nargs="+", help="Markdown files (README.md, docs/*.md)")
+    ap.add_argument("--check", action="store_true",
+                    help="write nothing; exit 1 with a diff if a block is out of date")
+    args = ap.parse_args(argv)
+    try:
+        sweep = Sweep.load(args.sweep)
+        stale = 0
+        for f in map(Path, args.files):
+            old = f.read_text()
+            new = render(old, sweep, str(f))
+            if new == old:
+                continue
+            stale += 1
+            if args.check:
+                sys.stdout.writelines(difflib.unified_diff(
+                    old.splitlines(True), new.splitlines(True), str(f), f"{f} (generated)"))
+            else:
+                f.write_text(new)
+                print(f"updated {f}")
+    except (OacfwError, FileNotFoundError) as exc:
+        print(f"oacfw.reporting.readme: error: {exc}", file=sys.stderr)
+        return 2
+    return 1 if args.check and stale else 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    # run the imported module's main, so the generators register where main looks them up
+    from oacfw.reporting import readme as _module
+
+    sys.exit(_module.main())
