@@ -14,7 +14,22 @@ absolute tolerance is what a user reads), and no Ruiz preconditioning
 (``preconditioner_iter = 0``): the problem is already well scaled -- H = J^T J + mu I has
 entries O(0.01-1), bounds O(1) rad/s, rows are unit directions times Jacobians -- and
 equilibrating it every step cost 5 us and one interior-point iteration.
-``tests/test_qp.py`` checks the answers against PIQP with its default settings.
+
+**Null space and the duality gap.**  The controllers' H is ``J^T J + (mu + k + 1e-6) I``:
+along the task null space (4 directions for the 3-D task) its curvature is only the 1e-6
+Tikhonov term (plus eq. 11/14's mu, k where they are on).  The QP is meant to return the
+*unique* minimiser of that strictly convex problem, i.e. (without active constraints) the
+damped least-squares, essentially minimum-norm, joint velocity -- what the authors' ALGLIB
+BLEIC active-set solver, started from zero, returns for their singular ``H = J^T J``.  An
+interior-point answer is only that minimiser up to the duality gap: the objective is flat
+to ``1e-6/2 |dx|^2`` along the null space, so PIQP's default ``eps_duality_gap_abs`` 1e-8
+let it answer SOLVED up to 0.066 rad/s away from it (issue 14, item 10).  We set
+``eps_duality_gap_abs`` = 1e-14 and ``eps_duality_gap_rel`` = 0 (objectives are O(0.01-1),
+so 1e-14 is still ~100x the round-off of the gap itself): on the recorded ill-conditioned
+problems of real runs (``tests/data/qp_ill_conditioned.npz``, ``tools/record_qp_problems.py``)
+the answer is within 1e-4 rad/s of the exact KKT point (``tests/kkt_reference.py``), at the
+cost of about 2-4 more iterations (at most 15 of ``max_iter`` = 60 seen in the paper's runs).
+``tests/test_qp.py`` checks both, and the answers against PIQP with its default settings.
 """
 
 from __future__ import annotations
@@ -41,6 +56,9 @@ _STATUS = {
 ACTIVE_TOL = 1e-7
 
 _NO_ROWS = np.zeros(0)
+
+#: absolute duality-gap tolerance: resolves the 1e-6-curvature null space to ~1e-4 rad/s
+EPS_GAP = 1e-14
 
 
 @dataclass(slots=True)
@@ -81,15 +99,17 @@ class QP:
     Args:
         n: number of variables.
         max_rows: the largest number of rows any step will use (>= 0).
-        eps_abs: absolute tolerance of the solver.
+        eps_abs: absolute tolerance of the solver (primal and dual residuals).
+        eps_gap: absolute duality-gap tolerance (no relative one), see the module docstring.
         max_iter: iteration cap; reaching it is reported as MAX_ITER.
     """
 
-    def __init__(self, n: int, max_rows: int, eps_abs: float = 1e-9, max_iter: int = 60):
+    def __init__(self, n: int, max_rows: int, eps_abs: float = 1e-9, max_iter: int = 60,
+                 eps_gap: float = EPS_GAP):
         if n < 1 or max_rows < 0:
             raise OacfwError(f"QP needs n >= 1 and max_rows >= 0, got n={n}, max_rows={max_rows}")
         self.n, self.max_rows = n, max_rows
-        self.eps_abs, self.max_iter = eps_abs, max_iter
+        self.eps_abs, self.max_iter, self.eps_gap = eps_abs, max_iter, eps_gap
         #: row buffer (max_rows, n); callers write rows [0, m) before :meth:`solve`
         self.G = np.zeros((max_rows, n))
         #: right-hand sides (max_rows,)
@@ -102,6 +122,7 @@ class QP:
         s = piqp.DenseSolver()
         st = s.settings
         st.eps_abs, st.eps_rel, st.max_iter, st.verbose = self.eps_abs, 0.0, self.max_iter, False
+        st.eps_duality_gap_abs, st.eps_duality_gap_rel = self.eps_gap, 0.0
         st.preconditioner_iter = 0
         if m:
             s.setup(H, c, None, None, self.G[:m], np.full(m, -np.inf), self.h[:m], lb, ub)

@@ -12,25 +12,20 @@ The QP data must agree to 1e-9 (they do to ~3e-16: only the row arithmetic chang
 command also depends on PIQP (``oacfw/qp.py``): it is compared to 1e-7 rad/s where the QP is
 well conditioned (one obstacle, position task) and to 1e-5 rad/s elsewhere, because with the
 6-D task or several nearly active rows the interior-point tolerance lets a one-ulp change of
-a row move ``qd`` by up to ~1e-5 rad/s in the null space (seen with other solver settings;
-with today's, every window agrees to 2e-10).
+a row move ``qd`` by up to ~1e-5 rad/s in the null space (seen with other solver settings).
+
+The commands were regenerated (``tools/make_oac_regression.py --write``, inputs and QP data
+unchanged) when issue 14 tightened PIQP's duality-gap tolerance: the old ones sat up to
+0.044 rad/s away from the exact minimiser along the task null space (``oacfw/qp.py``).
 """
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
+from oac_replay import CP_FIELDS, DATA, SEQS, replay, window
 
-from oacfw.registry import default_registry
-from oacfw.robot import RobotModel
-from oacfw.types import Obstacles, RobotState, TaskReference
-
-DATA = Path(__file__).parent / "data" / "oac_regression.npz"
-SEQS = ("drdo1", "drdo1pose", "srdo1", "drdo5", "srdo5")
 WELL_CONDITIONED = ("drdo1", "srdo1")
-CP_FIELDS = ("link", "position", "direction", "magnitude", "distance", "obstacle", "active")
 
 
 @pytest.fixture(scope="module")
@@ -42,20 +37,8 @@ def golden():
 @pytest.mark.parametrize("seq", SEQS)
 @pytest.mark.parametrize("name", ("flacco", "ding", "escobedo"))
 def test_outputs_equal_the_recorded_ones(golden, name, seq):
-    g = {k.rsplit("/", 1)[1]: v for k, v in golden.items() if k.startswith(f"{name}/{seq}/")}
-    cls = default_registry().get("controller", name).cls
-    ctrl = cls(cls.Params(), RobotModel(), 1e-3)
-    space, (kp, ko) = str(g["ref_space"]), g["ref_gains"]
-    for k, t in enumerate(g["t"]):
-        state = RobotState(float(t), g["q"][k].copy(), np.zeros(7))
-        obs = Obstacles(g["obs_position"][k].copy(), g["obs_velocity"][k].copy(),
-                        g["obs_radius"].copy(), g["obs_visible"][k].copy())
-        ref = TaskReference(g["ref_position"][k], g["ref_rotation"][k],
-                            g["ref_linear_velocity"][k], g["ref_angular_velocity"][k],
-                            space, float(kp), float(ko))
-        if k == 0:
-            ctrl.reset(state, obs)
-        out = ctrl.step(state, obs, ref)
+    g = window(golden, name, seq)
+    for k, t, ctrl, out in replay(name, g):
         ctx, d = ctrl.ctx, out.diagnostics
         m = int(g["n_rows"][k])
         where = f"{name} {seq} step {k} (t = {t:.3f} s)"

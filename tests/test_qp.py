@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
+from kkt_reference import exact_qp, seed_from_multipliers
 
 from oacfw.errors import OacfwError
 from oacfw.qp import QP
@@ -144,3 +147,64 @@ def test_solutions_read_the_solvers_current_result(rng):
         assert sol.iterations == res.info.iter
         fresh = QP(7, m).solve_rows(H, c, -box, box, G if m else None, h if m else None)
         np.testing.assert_allclose(sol.x, fresh.x, atol=1e-9)
+
+
+ILL = Path(__file__).parent / "data" / "qp_ill_conditioned.npz"
+
+
+@pytest.fixture(scope="module")
+def ill_conditioned():
+    """30 QPs recorded from real runs (tools/record_qp_problems.py): null-space curvature
+    1e-6 (5e-5 for Escobedo), where PIQP's default duality gap answered up to 0.066 rad/s
+    off."""
+    with np.load(ILL) as z:
+        return {k: z[k] for k in z.files}
+
+
+def _problem(d, k):
+    m = int(d["m"][k])
+    return d["H"][k], d["c"][k], d["lb"][k], d["ub"][k], d["G"][k][:m], d["h"][k][:m]
+
+
+def test_exact_reference_certifies_the_recorded_minimisers(ill_conditioned):
+    """The KKT reference is independent of PIQP and reproduces the recorded minimisers."""
+    d = ill_conditioned
+    for k in range(len(d["m"])):
+        x = exact_qp(*_problem(d, k))
+        assert x is not None, d["source"][k]
+        np.testing.assert_allclose(x, d["x"][k], atol=1e-12, err_msg=str(d["source"][k]))
+
+
+def test_ill_conditioned_problems_from_real_runs_are_solved_to_their_exact_minimiser(
+        ill_conditioned):
+    """Along the flat null space an interior point is only as close as its duality gap
+    allows: with the tightened gap every answer is within 1e-4 rad/s of the exact KKT
+    point, where PIQP's default gap (1e-8) was up to 0.066 rad/s off."""
+    d = ill_conditioned
+    qp = QP(7, 6)
+    loose = QP(7, 6, eps_gap=1e-8)  # PIQP's default: the setting before issue 14
+    worst_loose = 0.0
+    for k in range(len(d["m"])):
+        H, c, lb, ub, G, h = _problem(d, k)
+        exact = exact_qp(H, c, lb, ub, G, h)
+        m = G.shape[0]
+        sol = qp.solve_rows(H, c, lb, ub, G if m else None, h if m else None)
+        assert sol.status is SolveStatus.SOLVED, d["source"][k]
+        assert np.abs(np.clip(sol.x, lb, ub) - exact).max() < 1e-4, d["source"][k]
+        old = loose.solve_rows(H, c, lb, ub, G if m else None, h if m else None)
+        worst_loose = max(worst_loose, np.abs(np.clip(old.x, lb, ub) - exact).max())
+    assert worst_loose > 0.03  # the data really is the hard case the tolerance is for
+
+
+def test_exact_reference_agrees_with_the_qp_on_random_well_conditioned_problems(rng):
+    qp = QP(7, 4)
+    for _ in range(30):
+        J, xd, H, c = _task(rng, mu=0.05)
+        c *= 20
+        lb, ub = -rng.uniform(0.05, 1, 7), rng.uniform(0.05, 1, 7)
+        G, h = rng.normal(size=(4, 7)), rng.uniform(0.0, 0.2, 4)
+        sol = qp.solve_rows(H, c, lb, ub, G, h)
+        exact = exact_qp(H, c, lb, ub, G, h,
+                         seed_from_multipliers(sol.z_upper, sol.z_lower, sol.z_rows))
+        assert sol.status is SolveStatus.SOLVED and exact is not None
+        np.testing.assert_allclose(sol.x, exact, atol=1e-7)
