@@ -13,7 +13,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 import oacfw
-from oacfw.distance import DistanceQuery
+from oacfw.distance import DistanceQuery, SelfDistance
 from oacfw.errors import ConfigError
 from oacfw.params import validate_params
 from oacfw.registry import PluginSpec, Registry, default_registry
@@ -44,8 +44,9 @@ class RunSpec(BaseModel):
     metrics: list[str] | None = Field(None, description="metric names; None = all installed")
     save_trace: bool = True
     trace_storage: Literal["compact", "light", "full"] = Field(
-        "compact", description="trace.npz layout (oacfw.trace_storage): compact = lossless "
-        "where a metric needs it, light = float32 throughout, full = every column float64")
+        "compact", description="trace.npz layout (oacfw.trace_storage): compact = exact "
+        "where a metric needs it, light = smaller (float32, no constraint diagnostics), "
+        "full = every column as recorded (float64)")
 
 
 class Resolved:
@@ -197,7 +198,8 @@ def run(spec: RunSpec | Mapping[str, Any], out_dir: str | Path | None = None,
 
     if recorder is not None and recorder.n:
         try:
-            recorder.add_ground_truth(observer, query, obs_radius.tolist())
+            recorder.add_ground_truth(observer, query, obs_radius.tolist(),
+                                      SelfDistance(observer))
         except Exception as exc:  # keep the recorded rows; the EE/clearance columns are lost
             if error is None:
                 status = "failed"
