@@ -11,15 +11,20 @@ seed: 0                 # seeds the scenario's random variation (the paper's SRD
 control_rate_hz: 1000.0 # control loop rate [Hz]; the plant steps at the same rate
 metrics: null           # null = every installed metric, or a list of metric names
 save_trace: true        # write trace.npz next to result.json
+resume: false           # re-running a sweep into its hydra.sweep.dir: skip complete runs (same config hash)
+overwrite: false        # allow writing into a run directory that holds another run's results
 
 hydra:
-  run:
-    dir: outputs/${now:%Y-%m-%d_%H-%M-%S}_${controller.name}_${scenario.name}
+  run:  # ${oacfw_stamp:} = time to the microsecond + random suffix: unique per run
+    dir: outputs/${oacfw_stamp:}_${controller.name}_${scenario.name}
   sweep:
-    dir: multirun/${now:%Y-%m-%d_%H-%M-%S}
+    dir: multirun/${oacfw_stamp:}
     subdir: ${hydra.job.num}_${controller.name}_${scenario.name}_${plant.name}_s${seed}
   job:
     chdir: false
+  # .hydra/ is written by oacfw (oacfw/cli.py) once the run has claimed its directory, so a
+  # run refused there never overwrites another run's .hydra/ files
+  output_subdir: null
   # Written at the end of every --multirun sweep into the sweep directory (oacfw/reporting/callback.py):
   # leaderboard.{md,csv,html}, metrics.csv, runs.csv; figures: true also renders Figs. 6-10.
   callbacks:

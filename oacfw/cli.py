@@ -11,6 +11,9 @@ import logging
 import re
 import sys
 from collections.abc import Sequence
+from pathlib import Path
+
+from pydantic import BaseModel, ConfigDict, Field
 
 from oacfw.errors import ConfigError, OacfwError
 from oacfw.registry import Registry, default_registry
@@ -121,28 +124,114 @@ def _format_result(result, out_dir: str) -> str:
         lines.append(f"  {key:28s} {shown:>12s}{unit} {arrow}")
     if detail:
         lines.append(f"  (+{len(detail)} per-joint values in result.json)")
+    lines += [f"  warning: {w}" for w in result.warnings]
     lines.append(f"  -> {out_dir}")
     return "\n".join(lines)
 
 
+class _Options(BaseModel):
+    """The CLI's run options (top-level keys of ``conf/config.yaml``, not part of a run's
+    configuration or its hash)."""
+
+    model_config = ConfigDict(extra="ignore")
+    resume: bool = Field(False, description="skip runs whose result.json is complete with "
+                         "the same config hash; redo the others")
+    overwrite: bool = Field(False, description="write into a directory holding another "
+                            "run's results")
+
+
+def _options(cfg) -> _Options:
+    import pydantic
+
+    from oacfw.errors import ParameterError
+    from oacfw.params import problems_of
+
+    raw = {k: cfg.get(k) for k in ("resume", "overwrite") if cfg.get(k) is not None}
+    try:
+        return _Options.model_validate(raw)
+    except pydantic.ValidationError as exc:
+        raise ParameterError("the run options", problems_of(_Options, exc)) from None
+
+
+def _save_hydra_files(cfg, out_dir: Path) -> None:
+    """``.hydra/{config,hydra,overrides}.yaml`` as Hydra writes them, atomically."""
+    from hydra.core.hydra_config import HydraConfig
+    from omegaconf import OmegaConf
+
+    from oacfw.files import write_text_atomic
+
+    hydra_cfg = HydraConfig.instance().cfg
+    sub = out_dir / ".hydra"
+    sub.mkdir(parents=True, exist_ok=True)
+    write_text_atomic(sub / "config.yaml", OmegaConf.to_yaml(cfg))
+    write_text_atomic(sub / "hydra.yaml", OmegaConf.to_yaml(hydra_cfg))
+    write_text_atomic(sub / "overrides.yaml", OmegaConf.to_yaml(hydra_cfg.hydra.overrides.task))
+
+
+def _already_complete(out_dir: Path, spec_like: dict):
+    """The complete result in ``out_dir`` if it has the configuration hash of ``spec_like``."""
+    from oacfw.results import RunResult
+    from oacfw.runner import config_hash
+
+    if not (out_dir / "result.json").is_file():
+        return None
+    try:
+        done = RunResult.load(out_dir / "result.json")
+        want = config_hash(spec_like)
+    except OacfwError:
+        return None
+    return done if done.complete and done.config_hash == want else None
+
+
 def _task(cfg) -> None:
+    """Run one job; never raises (a sweep must reach its leaderboard), records an exit code."""
     from hydra.core.hydra_config import HydraConfig
 
-    from oacfw.runner import RunSpec, invalid_result, run
+    from oacfw.errors import RunDirectoryInUseError
+    from oacfw.rundir import claim, new_run_id, release
+    from oacfw.runner import invalid_result, run, validate_spec
 
-    out_dir = HydraConfig.get().runtime.output_dir
-    spec_like = _spec_dict(cfg)
+    out_dir = Path(HydraConfig.get().runtime.output_dir)
+    run_id = new_run_id()
+    spec_like: dict = {}
+    claimed = False
     try:
-        result = run(RunSpec.model_validate(spec_like), out_dir)
-    except ConfigError as exc:
-        from pathlib import Path
-
-        invalid_result(spec_like, exc).save(Path(out_dir) / "result.json")
+        spec_like = _spec_dict(cfg)
+        opts = _options(cfg)
+        if opts.resume and (done := _already_complete(out_dir, spec_like)) is not None:
+            print(f"{done.controller.name} on {done.scenario.name}: {done.status} already "
+                  f"(run {done.run_id}), skipped (resume=true)\n  -> {out_dir}")
+            _exit_codes.append(0)
+            return
+        claim(out_dir, run_id, overwrite=opts.overwrite, takeover=opts.resume)
+        claimed = True
+        _save_hydra_files(cfg, out_dir)
+        result = run(validate_spec(spec_like), out_dir, run_id=run_id)
+    except RunDirectoryInUseError as exc:  # someone else's directory: write nothing there
         print(f"oacfw: error: {exc}", file=sys.stderr)
         _exit_codes.append(2)
         return
-    print(_format_result(result, out_dir))
-    _exit_codes.append(0 if result.status in ("completed", "terminated") else 1)
+    except ConfigError as exc:
+        print(f"oacfw: error: {exc}", file=sys.stderr)
+        try:  # an invalid run is listed as such, in a directory of its own only
+            if not claimed:
+                claim(out_dir, run_id)
+            invalid_result(spec_like, exc, run_id).save(out_dir / "result.json")
+            release(out_dir, run_id)
+        except OacfwError:
+            pass
+        _exit_codes.append(2)
+        return
+    except Exception as exc:  # an oacfw bug or a lost disk: say where, keep the sweep going
+        import traceback
+
+        print(f"oacfw: error: the run in {out_dir} failed outside the episode: "
+              f"{type(exc).__name__}: {exc}", file=sys.stderr)
+        traceback.print_exc(limit=6, file=sys.stderr)
+        _exit_codes.append(1)
+        return
+    print(_format_result(result, str(out_dir)))
+    _exit_codes.append(0 if result.complete else 1)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -151,6 +240,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     argv = list(sys.argv[1:] if argv is None else argv)
     try:
+        check_override_syntax(argv)
         registry = default_registry()
         check_overrides(argv, registry)
         register_configs(registry)
@@ -164,9 +254,47 @@ def main(argv: Sequence[str] | None = None) -> int:
     sys.argv = [saved[0] if saved else "oacfw", *rewrite_overrides(argv)]
     try:
         hydra_main()
+    except SystemExit as exc:  # Hydra reports its own errors, then exits 1
+        code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
+        if code and not _exit_codes:  # no job ran: Hydra refused the configuration
+            return 2
+        if code:
+            return max(code, *_exit_codes)
+        if not _exit_codes:
+            return 0
     finally:
         sys.argv = saved
     return max(_exit_codes, default=0)
+
+
+#: Hydra's flags that take a value (the value is not an override)
+_VALUE_FLAGS = ("--cfg", "-c", "--package", "-p", "--config-path", "-cp", "--config-name",
+                "-cn", "--config-dir", "-cd", "--info", "-i", "--experimental-rerun",
+                "--shell-completion", "-sc")
+
+
+def check_override_syntax(argv: Sequence[str]) -> None:
+    """Parse every override with Hydra's grammar before Hydra runs, so that a malformed
+    one is reported as the user typed it (exit 2), not as the rewritten form."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+    from hydra.errors import HydraException
+
+    parser = OverridesParser.create()
+    skip = False
+    for arg in argv:
+        if skip or arg.startswith("-"):
+            skip = not skip and arg in _VALUE_FLAGS
+            continue
+        try:
+            parser.parse_overrides([arg])
+        except HydraException as exc:
+            lines = [ln.strip() for ln in str(exc).splitlines() if ln.strip() and not
+                     ln.startswith(("See https", "Error parsing override"))]
+            why = lines[0].split(" expecting ")[0] if lines else "not an override"
+            raise ConfigError(
+                f"malformed override {arg!r}: {why}. An override is key=value, +key=value "
+                f"(add a key), ++key=value (add or replace) or ~key (delete); quote values "
+                f"with spaces or special characters, e.g. 'key=\"a b\"'.") from None
 
 
 def plugins_main(argv: Sequence[str] | None = None) -> int:

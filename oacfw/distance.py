@@ -91,7 +91,7 @@ class DistanceQuery:
         """Closest points for obstacles at ``position`` (N, 3) [m] with ``radius`` (N,) [m].
 
         The returned object is this query's buffer, overwritten by the next call.  An
-        obstacle that is not visible, or whose position is not finite, gets distance
+        obstacle that is not visible, or whose position or radius is not finite, gets distance
         ``inf`` and link -1 (its point and normal keep their last values).
         """
         out, rob = self.out, self.robot
@@ -102,7 +102,7 @@ class DistanceQuery:
         rad = radius.tolist()
         for i in range(dist.shape[0]):  # (iterating over a numpy array costs ~1.5 us more)
             p = position[i]
-            if (vis is not None and not vis[i]) or not math.isfinite(p[0]):
+            if (vis is not None and not vis[i]) or not math.isfinite(p[0] + p[1] + p[2] + rad[i]):
                 dist[i], link[i] = math.inf, -1
                 continue
             pose.translation = p
@@ -172,8 +172,8 @@ class DistanceQuery:
         Returns:
             ``(distance, link, point)``: signed surface distances [m] (N), joint indices of
             the closest bodies (N), closest robot points [m] flattened (3N).  An obstacle
-            with a non-finite position gets ``inf``, -1 and its last point (as
-            :meth:`compute`).
+            with a non-finite position (any of x, y, z) or radius gets ``inf``, -1 and its
+            last point (as :meth:`compute`).
         """
         rob, gm, gd, results, parent = self.robot, self._gm, self._gd, self._results, self._parent
         model, data = rob.model, rob.data
@@ -181,7 +181,7 @@ class DistanceQuery:
         fk_done = False
         for i in range(len(last)):
             p = position[i]
-            if not math.isfinite(p[0]):
+            if not math.isfinite(p[0] + p[1] + p[2] + radius[i]):
                 dist.append(math.inf)
                 link.append(-1)
                 point += last[i]

@@ -70,8 +70,35 @@ class ParameterError(ConfigError, ValueError):
         super().__init__(f"Bad parameter for {plugin}: {lines}.")
 
 
+class RunDirectoryInUseError(ConfigError):
+    """A run directory already belongs to another run (its results, or a run in progress).
+
+    Attributes:
+        path: the run directory.
+        holder: the run id that owns it (``None`` if unknown).
+    """
+
+    def __init__(self, path, holder: str | None, message: str):
+        self.path, self.holder = path, holder
+        super().__init__(message)
+
+
 class RunError(OacfwError):
     """An episode could not be run to its end (plant failure, controller exception...)."""
+
+
+class NonFiniteError(RunError):
+    """A NaN or inf where the input contract of :mod:`oacfw.types` forbids one.
+
+    Attributes:
+        source: what produced it (``"scenario drdo reference"``, ``"plant kinematic state"``,
+            ``"controller flacco command"``).
+        step: the control step at which it appeared.
+    """
+
+    def __init__(self, source: str, step: int, detail: str):
+        self.source, self.step = source, step
+        super().__init__(f"non-finite {source} at step {step}: {detail}")
 
 
 class TraceError(OacfwError):

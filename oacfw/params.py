@@ -65,12 +65,19 @@ def validate_params(
     try:
         return model.model_validate(dict(values or {}))
     except pydantic.ValidationError as exc:
-        problems = []
-        for err in exc.errors():
-            loc = tuple(err.get("loc", ()))
-            path = ".".join([prefix, *map(str, loc)])
-            problems.append((path, err.get("input"), _allowed(model, loc, err)))
-        raise ParameterError(plugin, problems) from None
+        raise ParameterError(plugin, problems_of(model, exc, prefix)) from None
+
+
+def problems_of(model: type[BaseModel], exc: pydantic.ValidationError,
+                prefix: str = "") -> list[tuple[str, Any, str]]:
+    """``(dotted field, value, what is allowed)`` for each error of a pydantic validation
+    of ``model`` (``prefix`` is prepended to the field path, e.g. ``"controller"``)."""
+    problems = []
+    for err in exc.errors():
+        loc = tuple(err.get("loc", ()))
+        path = ".".join([*([prefix] if prefix else []), *map(str, loc)]) or "(top level)"
+        problems.append((path, err.get("input"), _allowed(model, loc, err)))
+    return problems
 
 
 def check_constructor(plugin: object, params: PluginParams, dt: float | None = None) -> None:

@@ -6,9 +6,10 @@ import json
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from oacfw.errors import TraceError
+from oacfw.files import write_text_atomic
 
 SCHEMA_VERSION = 1
 RunStatus = Literal["completed", "terminated", "failed", "invalid"]
@@ -68,9 +69,15 @@ class RunResult(_Model):
             e.g. on self-collision; see ``termination``), ``failed`` (an exception; see
             ``error``), ``invalid`` (bad configuration, nothing ran).
         metrics: scalar name -> value (``None`` when undefined, e.g. NaN).
+        run_id: unique id of the run (a UUID's 32 hex digits); the leaderboard counts a
+            run id once however often its directory is given.
+        config_hash: :func:`oacfw.runner.config_hash` of the validated configuration; a
+            resumed sweep skips a run whose complete result has the same hash.
     """
 
     schema_version: Literal[1] = SCHEMA_VERSION
+    run_id: str | None = None
+    config_hash: str | None = None
     oacfw_version: str
     created_at: str
     controller: PluginInfo
@@ -90,9 +97,20 @@ class RunResult(_Model):
     metric_info: dict[str, MetricInfo] = Field(default_factory=dict)
     metric_errors: dict[str, str] = Field(default_factory=dict)
     trace_file: str | None = "trace.npz"
+    hidden_obstacle_steps: int = Field(
+        0, description="steps at which an obstacle was hidden from the controller because "
+        "the scenario gave it non-finite data (the contract of oacfw.types)")
+    warnings: list[str] = Field(default_factory=list,
+                                description="what the user should know (time budget, memory)")
+
+    @property
+    def complete(self) -> bool:
+        """Whether the run ran to its end (``completed`` or ``terminated`` by the plant)."""
+        return self.status in ("completed", "terminated")
 
     def save(self, path: str | Path) -> None:
-        Path(path).write_text(self.model_dump_json(indent=2) + "\n")
+        """Write ``result.json`` atomically (a reader never sees half of it)."""
+        write_text_atomic(path, self.model_dump_json(indent=2) + "\n")
 
     @classmethod
     def load(cls, path: str | Path) -> RunResult:
@@ -102,8 +120,17 @@ class RunResult(_Model):
             raw = json.loads(path.read_text())
         except (OSError, ValueError) as exc:
             raise TraceError(f"cannot read result {path}: {exc}") from exc
+        if not isinstance(raw, dict):
+            raise TraceError(f"{path}: not a result (a JSON {type(raw).__name__}, expected an "
+                             f"object)")
         version = raw.get("schema_version")
         if version != SCHEMA_VERSION:  # future: migrations keyed by version go here
             raise TraceError(f"{path}: schema_version {version!r} is not readable by this "
                              f"oacfw (reads {SCHEMA_VERSION})")
-        return cls.model_validate(raw)
+        try:
+            return cls.model_validate(raw)
+        except ValidationError as exc:
+            first = exc.errors()[0]
+            where = ".".join(map(str, first.get("loc", ()))) or "(top level)"
+            raise TraceError(f"{path}: not a valid result: {exc.error_count()} problem(s), "
+                             f"first at {where}: {first.get('msg')}") from None

@@ -3,6 +3,11 @@
 from __future__ import annotations
 
 import datetime as _dt
+import hashlib
+import json
+import logging
+import numbers
+import os
 import time
 import traceback
 from collections.abc import Mapping
@@ -10,18 +15,28 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pydantic
 from pydantic import BaseModel, ConfigDict, Field
 
 import oacfw
 from oacfw.distance import DistanceQuery
-from oacfw.errors import ConfigError
-from oacfw.params import validate_params
+from oacfw.errors import ConfigError, NonFiniteError, ParameterError, RunError
+from oacfw.guard import InputGuard
+from oacfw.metric import MetricOutput
+from oacfw.params import problems_of, validate_params
 from oacfw.registry import PluginSpec, Registry, default_registry
 from oacfw.results import ErrorInfo, MetricInfo, PluginInfo, RunResult, TimingStats
 from oacfw.robot import RobotModel
+from oacfw.rundir import claim, new_run_id, release
 from oacfw.trace import RunData, Trace, TraceRecorder
 from oacfw.types import FALLBACK_STATUSES, NO_EVENTS, Obstacles
 
+log = logging.getLogger("oacfw")
+
+#: a trace buffer larger than this [bytes] is announced before it is reserved
+TRACE_WARN_BYTES = 1 << 30
+#: a controller over its control period in more than this fraction of steps is flagged
+OVER_BUDGET_WARN_FRACTION = 0.5
 
 
 class PluginChoice(BaseModel):
@@ -39,10 +54,26 @@ class RunSpec(BaseModel):
     controller: PluginChoice
     scenario: PluginChoice
     plant: PluginChoice = PluginChoice(name="kinematic")
-    seed: int = Field(0, ge=0)
-    control_rate_hz: float = Field(1000.0, gt=0.0, le=10000.0, description="[Hz]")
+    seed: int = Field(0, ge=0, description="an integer >= 0 that seeds the scenario")
+    control_rate_hz: float = Field(1000.0, gt=0.0, le=10000.0,
+                                   description="control loop rate [Hz], 0 < rate <= 10000")
     metrics: list[str] | None = Field(None, description="metric names; None = all installed")
-    save_trace: bool = True
+    save_trace: bool = Field(True, description="true or false: write trace.npz")
+
+
+def validate_spec(spec: RunSpec | Mapping[str, Any]) -> RunSpec:
+    """``spec`` as a :class:`RunSpec`.
+
+    Raises:
+        ParameterError: naming each bad top-level field (``seed``, ``control_rate_hz``,
+            ``save_trace``...), its value and what is allowed.
+    """
+    if isinstance(spec, RunSpec):
+        return spec
+    try:
+        return RunSpec.model_validate(spec)
+    except pydantic.ValidationError as exc:
+        raise ParameterError("the run configuration", problems_of(RunSpec, exc)) from None
 
 
 class Resolved:
@@ -63,6 +94,21 @@ class Resolved:
         ps, params = self.plugins[kind]
         return PluginInfo(kind=kind, name=ps.name, distribution=ps.distribution,
                           version=ps.version, params=params.model_dump(mode="json"))
+
+    def config_hash(self) -> str:
+        """A stable hash of the validated configuration: plugin names, their parameters
+        with defaults filled in, seed, rate, metric names and ``save_trace`` (16 hex)."""
+        doc = {kind: {"name": ps.name, "params": params.model_dump(mode="json")}
+               for kind, (ps, params) in self.plugins.items()}
+        doc.update(seed=self.spec.seed, control_rate_hz=self.spec.control_rate_hz,
+                   metrics=[m.name for m in self.metrics], save_trace=self.spec.save_trace)
+        blob = json.dumps(doc, sort_keys=True, separators=(",", ":"), allow_nan=True)
+        return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+def config_hash(spec: RunSpec | Mapping[str, Any], registry: Registry | None = None) -> str:
+    """:meth:`Resolved.config_hash` of ``spec`` (raises :class:`ConfigError` if invalid)."""
+    return Resolved(validate_spec(spec), registry or default_registry()).config_hash()
 
 
 def _perceive(obs: Obstacles, buf: Obstacles) -> Obstacles:
@@ -100,14 +146,34 @@ def score(run: RunData, metric_specs: list[PluginSpec]) -> tuple[dict, dict, dic
                                        aggregation=s.aggregation, description=s.description)
             values[s.name] = None
         try:
-            out = metric.compute(run)
+            got = _checked_scalars(metric.compute(run))
         except Exception as exc:  # one broken metric must not lose the others
             errors[ms.name] = f"{type(exc).__name__}: {exc}"
             continue
-        for key, v in out.scalars.items():
-            v = float(v)
+        for key, v in got.items():
             values[key] = v if np.isfinite(v) else None
     return values, infos, errors
+
+
+def _checked_scalars(out: Any) -> dict[str, float]:
+    """The scalars of a metric's output as floats; raise TypeError naming what is wrong."""
+    if not isinstance(out, MetricOutput):
+        raise TypeError(f"compute() returned {type(out).__name__}, expected MetricOutput")
+    if not isinstance(out.scalars, Mapping):
+        raise TypeError(f"MetricOutput.scalars is a {type(out.scalars).__name__}, expected a "
+                        f"dict of name -> number")
+    got, bad = {}, []
+    for key, v in out.scalars.items():
+        if isinstance(v, np.ndarray) and v.size == 1:
+            v = v.reshape(()).item()
+        if isinstance(v, numbers.Real):
+            got[str(key)] = float(v)
+        else:
+            bad.append(f"{key}={v!r}")
+    if bad:
+        raise TypeError(f"scalar(s) that are not a number (NaN is the way to say undefined): "
+                        f"{', '.join(bad)}")
+    return got
 
 
 def _timing(us: np.ndarray, dt: float) -> TimingStats | None:
@@ -120,23 +186,36 @@ def _timing(us: np.ndarray, dt: float) -> TimingStats | None:
 
 
 def run(spec: RunSpec | Mapping[str, Any], out_dir: str | Path | None = None,
-        registry: Registry | None = None) -> RunResult:
+        registry: Registry | None = None, *, run_id: str | None = None,
+        overwrite: bool = False, takeover: bool = False) -> RunResult:
     """Run one episode and return its result; write it to ``out_dir`` if given.
 
-    Configuration errors raise :class:`~oacfw.errors.ConfigError` before anything runs.
-    Any later failure (a controller or plant exception) ends the episode: the trace so far,
-    its metrics and a ``failed`` result with the error are still written.
+    Configuration errors raise :class:`~oacfw.errors.ConfigError` before anything runs
+    (nothing is created).  ``out_dir`` is then claimed for this run
+    (:func:`oacfw.rundir.claim`: a directory holding another run's results is refused with
+    :class:`~oacfw.errors.RunDirectoryInUseError` unless ``overwrite``).  From there on
+    nothing is lost: any failure (setup, a controller or plant exception, a non-finite
+    input, the ground-truth pass, writing the trace) ends the episode with a ``failed``
+    result whose ``error`` says what and in which phase and step; the trace so far and its
+    metrics are still written, and a failing metric is that metric's ``metric_errors`` entry.
+
+    Args:
+        run_id: this run's id (a new one if ``None``); the CLI passes the one it claimed.
+        overwrite: replace another (finished) run's directory.
+        takeover: take over the directory of a killed run (resume).
     """
-    spec = spec if isinstance(spec, RunSpec) else RunSpec.model_validate(spec)
+    spec = validate_spec(spec)
     registry = registry or default_registry()
     res = Resolved(spec, registry)
+    run_id = run_id or new_run_id()
     out = Path(out_dir) if out_dir is not None else None
     if out is not None:
-        out.mkdir(parents=True, exist_ok=True)
+        claim(out, run_id, overwrite=overwrite, takeover=takeover)
     dt = 1.0 / spec.control_rate_hz
     (c_spec, c_par), (s_spec, s_par), (p_spec, p_par) = (
         res.plugins["controller"], res.plugins["scenario"], res.plugins["plant"])
     base = dict(
+        run_id=run_id, config_hash=res.config_hash(),
         oacfw_version=oacfw.__version__,
         created_at=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
         controller=res.info("controller"), scenario=res.info("scenario"),
@@ -144,7 +223,9 @@ def run(spec: RunSpec | Mapping[str, Any], out_dir: str | Path | None = None,
     )
     wall0 = time.perf_counter()
     status, termination, error = "completed", None, None
-    recorder, plant, scenario = None, None, None
+    recorder, plant, scenario, guard = None, None, None, None
+    notes: list[str] = []
+    logged = 0  # notes[:logged] were logged when they arose
     phase, k = "setup", None
     try:
         scenario = s_spec.cls(s_par)
@@ -153,28 +234,37 @@ def run(spec: RunSpec | Mapping[str, Any], out_dir: str | Path | None = None,
         q0 = np.asarray(scenario.initial_configuration(observer), float)
         controller = c_spec.cls(c_par, RobotModel(), dt)
         plant = p_spec.cls(p_par, RobotModel(), dt)
-        obs = scenario.obstacles(0.0)
+        guard = InputGuard(c_spec.name, s_spec.name, p_spec.name, scenario.n_obstacles)
+        obs = guard.obstacles(scenario.obstacles(0.0), 0)
         n_obs, obs_radius = obs.count, obs.radius.copy()
         seen = Obstacles(obs.position.copy(), obs.velocity.copy(), obs.radius.copy(),
                          obs.visible.copy())
         state = plant.reset(q0, obs)
+        guard.state(state, 0)
         controller.reset(state, _perceive(obs, seen))
         n_steps = int(round(scenario.duration / dt))
         query = DistanceQuery(observer, n_obs, include_base=True)
+        _check_memory(TraceRecorder.bytes_needed(n_steps, n_obs, controller.max_control_points),
+                      n_steps, scenario.duration, spec.control_rate_hz, notes)
+        logged = len(notes)
         recorder = TraceRecorder(n_steps, n_obs, controller.max_control_points)
         clock = time.perf_counter_ns
         record = recorder.record
+        g_obs, g_ref, g_cmd, g_state = guard.obstacles, guard.reference, guard.command, guard.state
         phase = "episode"
         for k in range(n_steps):
             t = state.t
-            obs = scenario.obstacles(t)
+            obs = g_obs(scenario.obstacles(t), k)
             ref = scenario.reference(t)
+            g_ref(ref, k)
             view = _perceive(obs, seen)
             t0 = clock()
             cmd = controller.step(state, view, ref)
             us = (clock() - t0) * 1e-3
+            g_cmd(cmd.qd, k)
             record(state, obs, ref, cmd, us)
             state = plant.step(cmd.qd, obs)
+            g_state(state, k + 1)
             events = plant.events
             if events is not NO_EVENTS:
                 recorder.record_events(events)
@@ -186,68 +276,146 @@ def run(spec: RunSpec | Mapping[str, Any], out_dir: str | Path | None = None,
         raise
     except Exception as exc:
         status = "failed"
-        error = ErrorInfo(type=type(exc).__name__, message=str(exc), phase=phase, step=k,
-                          traceback=traceback.format_exc(limit=8))
+        error = _error(exc, phase, exc.step if isinstance(exc, NonFiniteError) else k)
     finally:
         if plant is not None:
-            plant.close()
+            try:
+                plant.close()
+            except Exception as exc:  # the episode's data is intact; say so, keep it
+                notes.append(f"plant {p_spec.name} close() failed: {type(exc).__name__}: {exc}")
 
+    result_kw: dict[str, Any] = dict(status=status, termination=termination, error=error,
+                                     trace_file=None)
+    if guard is not None and guard.hidden_steps:
+        result_kw["hidden_obstacle_steps"] = guard.hidden_steps
+        per = ", ".join(f"obstacle {i}: {int(n)}" for i, n in
+                        enumerate(guard.hidden_per_obstacle) if n)
+        notes.append(f"scenario {s_spec.name} gave non-finite obstacle data at "
+                     f"{guard.hidden_steps} step(s), first at step {guard.first_hidden_step} "
+                     f"({per}); those obstacles were not visible at those steps")
     if recorder is not None and recorder.n:
         try:
             recorder.add_ground_truth(observer, query, obs_radius.tolist())
         except Exception as exc:  # keep the recorded rows; the EE/clearance columns are lost
             if error is None:
-                status = "failed"
-                error = ErrorInfo(type=type(exc).__name__, message=str(exc),
-                                  phase="ground_truth", traceback=traceback.format_exc(limit=8))
-    result_kw: dict[str, Any] = dict(status=status, termination=termination, error=error)
-    if recorder is not None and recorder.n:
+                result_kw["status"] = "failed"
+                result_kw["error"] = error = _error(exc, "ground_truth", None)
         meta = {"dt": dt, "controller": c_spec.name, "scenario": s_spec.name,
                 "plant": p_spec.name, "seed": spec.seed}
+        trace = Trace(recorder.arrays(obs_radius, meta))
         if out is not None and spec.save_trace:
-            trace = recorder.save(out / "trace.npz", obs_radius, meta)
-        else:
-            trace = Trace(recorder.arrays(obs_radius, meta))
+            try:
+                recorder.save(out / "trace.npz", obs_radius, meta)
+                result_kw["trace_file"] = "trace.npz"
+            except Exception as exc:  # the metrics below still come from memory
+                if error is None:
+                    result_kw["status"] = "failed"
+                    result_kw["error"] = error = _error(
+                        exc, "write", None, f"writing {out / 'trace.npz'}: ")
         st = trace.status
+        timing = _timing(trace.compute_us, dt)
         result_kw.update(
-            n_steps=len(trace), end_time_s=float(trace.t[-1] + dt),
-            compute_time=_timing(trace.compute_us, dt),
+            n_steps=len(trace), end_time_s=float(trace.t[-1] + dt), compute_time=timing,
             qp_fallbacks=int(np.isin(st, [int(s) for s in FALLBACK_STATUSES]).sum()),
-            trace_file="trace.npz" if out is not None and spec.save_trace else None,
         )
+        if timing is not None and timing.over_budget_steps > OVER_BUDGET_WARN_FRACTION * len(trace):
+            notes.append(
+                f"controller {c_spec.name} exceeded its {timing.budget_us:.0f} us control period "
+                f"in {timing.over_budget_steps} of {len(trace)} steps (p50 {timing.p50_us:.0f} "
+                f"us): it could not run in real time at {spec.control_rate_hz:g} Hz")
         values, infos, errors = score(RunData(trace, None, out), res.metrics)
         result_kw.update(metrics=values, metric_info=infos, metric_errors=errors)
-    else:
-        result_kw["trace_file"] = None
-    result = RunResult(**base, wall_time_s=time.perf_counter() - wall0, **result_kw)
+    for note in notes[logged:]:
+        log.warning("oacfw: warning: %s", note)
+    result = RunResult(**base, wall_time_s=time.perf_counter() - wall0, warnings=notes,
+                       **result_kw)
     if out is not None:
-        result.save(out / "result.json")
+        try:
+            result.save(out / "result.json")
+        except OSError as exc:
+            raise RunError(f"cannot write {out / 'result.json'}: {exc}; the run's result is "
+                           f"lost on disk (status {result.status})") from exc
+        release(out, run_id)
     return result
 
 
-def invalid_result(spec_like: Mapping[str, Any], error: Exception) -> RunResult:
+def _error(exc: BaseException, phase: str, step: int | None, prefix: str = "") -> ErrorInfo:
+    return ErrorInfo(type=type(exc).__name__, message=prefix + str(exc), phase=phase,
+                     step=step, traceback=traceback.format_exc(limit=8))
+
+
+def _size(n: int) -> str:
+    return f"{n / 2**30:.1f} GiB" if n >= 2**30 else f"{n / 2**20:.1f} MiB"
+
+
+def _check_memory(need: int, n_steps: int, duration: float, rate: float,
+                  notes: list[str]) -> None:
+    """Announce a large trace buffer before it is reserved; refuse one larger than RAM."""
+    if need <= TRACE_WARN_BYTES:
+        return
+    try:
+        ram = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        ram = None
+    what = (f"{duration:g} s at {rate:g} Hz is {n_steps} steps: the trace buffer needs "
+            f"{_size(need)}")
+    if ram is not None and need > ram:
+        raise RunError(f"{what}, more than this machine's {_size(ram)} of memory; "
+                       f"shorten scenario.duration or lower control_rate_hz")
+    msg = f"{what} of memory" + (f" (of {_size(ram)} here)" if ram else "")
+    log.warning("oacfw: warning: %s; reserving it now", msg)
+    notes.append(msg)
+
+
+def invalid_result(spec_like: Mapping[str, Any], error: Exception,
+                   run_id: str | None = None) -> RunResult:
     """A result for a run whose configuration was rejected (nothing ran).
 
     For a :class:`~oacfw.errors.ParameterError`, ``params`` of each plugin hold only the
     rejected values (``{}`` for a plugin whose parameters were not at fault), so tables
     label the run by what was wrong with it; otherwise they hold the raw values given.
+    A ``seed`` or ``control_rate_hz`` that is not a number is stored as -1 (the error
+    names the value given).
     """
+    spec_like = spec_like if isinstance(spec_like, Mapping) else {}
     bad: dict[str, dict[str, Any]] = {}
     for path, value, _ in getattr(error, "problems", []):
-        kind, _, field = path.partition(".")
-        bad.setdefault(kind, {})[field] = value
+        kind, _, field = str(path).partition(".")
+        if kind in ("controller", "scenario", "plant") and field:
+            bad.setdefault(kind, {})[field] = _jsonable(value)
 
     def info(kind: str) -> PluginInfo:
-        c = spec_like.get(kind) or {}
-        params = bad.get(kind, {}) if bad else dict(c.get("params", {}))
+        c = spec_like.get(kind)
+        c = c if isinstance(c, Mapping) else {}
+        raw = c.get("params")
+        params = bad.get(kind, {}) if bad else _jsonable(dict(raw) if isinstance(raw, Mapping)
+                                                         else {})
         return PluginInfo(kind=kind, name=str(c.get("name", "?")), params=params)
 
     return RunResult(
+        run_id=run_id or new_run_id(),
         oacfw_version=oacfw.__version__,
         created_at=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
         controller=info("controller"), scenario=info("scenario"), plant=info("plant"),
-        seed=int(spec_like.get("seed", 0) or 0),
-        control_rate_hz=float(spec_like.get("control_rate_hz", 1000.0) or 1000.0),
+        seed=_number(spec_like.get("seed", 0), int),
+        control_rate_hz=_number(spec_like.get("control_rate_hz", 1000.0), float),
         status="invalid", trace_file=None,
         error=ErrorInfo(type=type(error).__name__, message=str(error), phase="config"),
     )
+
+
+def _number(value: Any, kind: type) -> Any:
+    """``value`` as ``kind`` if it is a finite number of that kind, else -1."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        return kind(-1)
+    if not np.isfinite(value) or (kind is int and value != int(value)):
+        return kind(-1)
+    return kind(value)
+
+
+def _jsonable(value: Any) -> Any:
+    """``value`` made JSON-safe (what JSON cannot hold becomes its repr)."""
+    try:
+        return json.loads(json.dumps(value, default=repr, allow_nan=False))
+    except (ValueError, TypeError):
+        return repr(value)

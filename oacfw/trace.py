@@ -46,6 +46,7 @@ import numpy as np
 import pinocchio as pin
 
 from oacfw.errors import TraceError
+from oacfw.files import atomic_path
 
 if TYPE_CHECKING:
     from oacfw.distance import DistanceQuery
@@ -194,9 +195,18 @@ class TraceRecorder:
         return out
 
     def save(self, path: Path, obs_radius: np.ndarray, meta: dict[str, Any]) -> Trace:
+        """Write the trace to ``path`` atomically (:func:`oacfw.files.atomic_path`)."""
         arrays = self.arrays(obs_radius, meta)
-        np.savez_compressed(path, **arrays)
+        with atomic_path(path) as tmp:
+            np.savez_compressed(tmp, **arrays)
         return Trace(arrays)
+
+    @staticmethod
+    def bytes_needed(n_steps: int, n_obstacles: int, n_points: int) -> int:
+        """Memory [bytes] the buffers of a run of ``n_steps`` take: the recorded rows, the
+        ground-truth pass and the flags (before any copy made for writing)."""
+        width = sum(int(np.prod(shape)) for _, shape, _ in _columns(n_obstacles, n_points))
+        return n_steps * (8 * (width + 12 + 5 * n_obstacles) + 2)
 
 
 class Trace:

@@ -8,6 +8,25 @@ validation happens once, on the parameters, before a run starts.
 
 Ownership rule: a receiver may read an object during the call it was passed to, and must
 copy what it wants to keep.  Producers may reuse their buffers on the next step.
+
+Non-finite values (NaN, +-inf): the contract, applied at every step in one place,
+:class:`oacfw.guard.InputGuard`, by the runner:
+
+- **Obstacles** (from the scenario): a row whose ``position`` (any of x, y, z) or ``radius``
+  is not finite is *not visible at that step*: the controller sees it as a hidden obstacle
+  (NaN row, ``visible`` false), the trace records ``obs_visible`` false with the values the
+  scenario gave, the ground-truth clearance of that obstacle is ``inf`` at that step (so
+  clearance metrics cover the steps with data), and the run counts the steps in
+  ``RunResult.hidden_obstacle_steps`` and adds a warning naming the first step.  A
+  ``velocity`` row with any non-finite component means *velocity unknown*: the whole row is
+  passed as NaN (the obstacle stays visible).
+- **Task reference** (from the scenario): any non-finite field is a scenario fault: the run
+  ends ``failed`` with a :class:`~oacfw.errors.NonFiniteError` naming the field and step.
+- **Commands** (from the controller): ``qd`` must be a finite array of shape (7,); anything
+  else is a controller fault, contained: the run ends ``failed`` naming the controller, the
+  step and the shape or values (the trace and metrics so far are kept).
+- **Robot state** (from the plant): a non-finite ``t``, ``q`` or ``qd`` is a plant fault:
+  the run ends ``failed`` naming the plant and the step.
 """
 
 from __future__ import annotations

@@ -159,10 +159,12 @@ def test_a_controller_fallback_solution_is_used_and_counted(tmp_path, test_regis
     assert result.metrics["ee_error_max"] < 1e-3  # it tracked: the recovered QP was used
 
 
-def test_a_non_finite_command_fails_the_run_in_the_plant(tmp_path, test_registry):
+def test_a_non_finite_command_fails_the_run_naming_controller_and_step(tmp_path, test_registry):
     result = run(_spec("nan_command"), tmp_path, registry=test_registry)
-    assert result.status == "failed" and result.error.type == "RunError"
-    assert "non-finite" in result.error.message
+    assert result.status == "failed" and result.error.type == "NonFiniteError"
+    assert result.error.step == 0 and result.error.phase == "episode"
+    assert "non-finite joint velocity command from controller nan_command at step 0" in (
+        result.error.message)
 
 
 def test_a_broken_metric_is_reported_and_the_others_survive(tmp_path, test_registry):

@@ -11,7 +11,7 @@
 # ordinary overrides apply to every run, e.g. `plant=pybullet` or `scenario.duration=5`.
 hydra:
   sweep:
-    dir: paper/${now:%Y-%m-%d_%H-%M-%S}
+    dir: paper/${oacfw_stamp:}
   sweeper:
     params:
       +controller: ${oacfw_installed:controller,baseline,flacco,ding,escobedo}

@@ -11,6 +11,7 @@ import sys
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 
+from oacfw.files import atomic_path, write_text_atomic
 from oacfw.reporting.figures import render_figures
 from oacfw.reporting.html import to_html
 from oacfw.reporting.leaderboard import (Leaderboard, build, to_markdown, write_csv,
@@ -26,12 +27,13 @@ def write_leaderboard(lb: Leaderboard, out_dir: str | Path, figures: Sequence[Pa
     paths = {"md": out / "leaderboard.md", "csv": out / "leaderboard.csv",
              "metrics_csv": out / "metrics.csv", "runs_csv": out / "runs.csv",
              "html": out / "leaderboard.html"}
-    paths["md"].write_text(f"# {title}\n\n" + to_markdown(lb))
-    write_csv(lb, paths["csv"])
-    write_metrics_csv(lb, paths["metrics_csv"])
-    write_runs_csv(lb, paths["runs_csv"])
+    write_text_atomic(paths["md"], f"# {title}\n\n" + to_markdown(lb))
+    for key, writer in (("csv", write_csv), ("metrics_csv", write_metrics_csv),
+                        ("runs_csv", write_runs_csv)):
+        with atomic_path(paths[key]) as tmp:
+            writer(lb, tmp)
     pngs = [Path(f) for f in figures if str(f).endswith(".png")]
-    paths["html"].write_text(to_html(lb, pngs, title, base=out))
+    write_text_atomic(paths["html"], to_html(lb, pngs, title, base=out))
     return paths
 
 

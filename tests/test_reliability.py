@@ -1,0 +1,310 @@
+"""Reliability, in one process: run directories, atomic writes, nothing lost, input contract.
+
+The cases and the tests that show them are listed in docs/reliability.md (checked by
+``test_reliability_matrix_names_only_existing_tests``).
+"""
+
+from __future__ import annotations
+
+import ast
+import json
+import re
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from oacfw.controller import QPController
+from oacfw.errors import NonFiniteError, ParameterError, RunDirectoryInUseError
+from oacfw.files import atomic_path
+from oacfw.metric import Metric, MetricOutput, ScalarSpec
+from oacfw.registry import Registry, default_registry
+from oacfw.results import RunResult
+from oacfw.runner import config_hash, invalid_result, run, validate_spec
+from oacfw.trace import Trace
+from oacfw_plugins.plants.kinematic import KinematicPlant
+from oacfw_plugins.scenarios.drdo import DRDO
+
+ROOT = Path(__file__).resolve().parents[1]
+SHORT = {"duration": 0.3, "obstacle_delay": 0.0}
+
+
+def spec(controller="baseline", scenario="drdo", plant="kinematic", **top):
+    return {"controller": {"name": controller}, "scenario": {"name": scenario, "params": SHORT},
+            "plant": {"name": plant}, **top}
+
+
+# --- plugins that misbehave on purpose ------------------------------------------------
+class NonFiniteObstacle(DRDO):
+    """DRDO whose obstacle gets ``value`` in component ``axis`` of ``field`` in steps 100-149."""
+
+    name = "nonfinite_obstacle"
+    field, axis, value = "position", 0, float("nan")
+
+    def obstacles(self, t):
+        obs = super().obstacles(t)
+        if 0.1 - 1e-9 <= t < 0.15 - 1e-9:
+            getattr(obs, self.field)[0, self.axis] = self.value
+        return obs
+
+
+def _obstacle_scenario(field, axis, value):
+    return type(f"NF_{field}_{axis}", (NonFiniteObstacle,),
+                {"name": f"nf_{field}_{axis}_{value}", "field": field, "axis": axis,
+                 "value": value})
+
+
+class NaNReference(DRDO):
+    name = "nan_reference"
+
+    def reference(self, t):
+        ref = super().reference(t)
+        if t >= 0.05 - 1e-9:
+            ref = type(ref)(ref.position.copy(), ref.rotation, ref.linear_velocity,
+                            ref.angular_velocity, ref.space)
+            ref.position[2] = np.inf
+        return ref
+
+
+class NaNStatePlant(KinematicPlant):
+    name = "nan_state"
+
+    def step(self, qd, obstacles):
+        state = super().step(qd, obstacles)
+        if self._k == 30:
+            state.q[4] = np.nan
+        return state
+
+
+def _shape_controller(shape):
+    class Shaped(QPController):
+        name = f"shape_{'x'.join(map(str, shape))}"
+
+        def step(self, state, obstacles, reference):
+            out = super().step(state, obstacles, reference)
+            out.qd = np.zeros(shape)
+            return out
+    return Shaped
+
+
+class Slow(QPController):
+    """Busy for 150 us per step: over a 100 us budget (10 kHz) every step."""
+
+    name = "slow"
+
+    def step(self, state, obstacles, reference):
+        end = time.perf_counter() + 150e-6
+        while time.perf_counter() < end:
+            pass
+        return super().step(state, obstacles, reference)
+
+
+def _metric(name, result):
+    return type(name, (Metric,), {"name": name, "scalars": (ScalarSpec(f"{name}_v", "1", "lower"),),
+                                  "compute": lambda self, run: result})
+
+
+GARBAGE = {"returns_none": None, "scalar_none": MetricOutput({"scalar_none_v": None}),
+           "scalar_text": MetricOutput({"scalar_text_v": "abc"}),
+           "scalar_vector": MetricOutput({"scalar_vector_v": np.ones(3)}),
+           "scalars_list": MetricOutput([1.0])}  # type: ignore[arg-type]
+OBSTACLE_CASES = [(f, a, v) for f in ("position", "velocity") for a in (0, 1, 2)
+                  for v in (float("nan"), float("inf"))]
+
+
+@pytest.fixture(scope="module")
+def reg():
+    reg = Registry()
+    for s in default_registry():
+        reg.register(s.kind, s.cls, s.distribution, s.version)
+    for cls in (NaNReference, *(_obstacle_scenario(*c) for c in OBSTACLE_CASES)):
+        reg.register("scenario", cls)
+    for cls in (Slow, _shape_controller((6,)), _shape_controller((7, 1))):
+        reg.register("controller", cls)
+    reg.register("plant", NaNStatePlant)
+    for name, out in GARBAGE.items():
+        reg.register("metric", _metric(name, out))
+    return reg
+
+
+# --- run directories and ids ------------------------------------------------------------
+def test_every_run_gets_its_own_id_and_a_stable_config_hash(tmp_path):
+    a, b = run(spec(), tmp_path / "a"), run(spec(), tmp_path / "b")
+    assert a.run_id != b.run_id and re.fullmatch(r"[0-9a-f]{32}", a.run_id)
+    assert a.config_hash == b.config_hash == config_hash(spec())
+    explicit = spec()
+    explicit["controller"]["params"] = {"lambda0": 0.1}  # the default, given explicitly
+    assert config_hash(explicit) == a.config_hash
+    assert config_hash(spec(seed=1)) != a.config_hash
+    assert RunResult.load(tmp_path / "a" / "result.json").run_id == a.run_id
+
+
+def test_default_directory_stamps_are_unique_within_a_second():
+    from oacfw.resolvers import stamp
+
+    stamps = [stamp() for _ in range(2000)]
+    assert len(set(stamps)) == len(stamps)
+    assert re.fullmatch(r"\d{4}-\d\d-\d\d_\d\d-\d\d-\d\d\.\d{6}_[0-9a-f]{8}", stamps[0])
+
+
+def test_a_directory_with_another_runs_results_is_refused_unless_overwrite(tmp_path):
+    first = run(spec(), tmp_path)
+    before = (tmp_path / "result.json").read_bytes()
+    with pytest.raises(RunDirectoryInUseError, match=f"results of run {first.run_id}.*"
+                       "overwrite=true"):
+        run(spec(seed=3), tmp_path)
+    assert (tmp_path / "result.json").read_bytes() == before
+    again = run(spec(seed=3), tmp_path, overwrite=True)
+    assert RunResult.load(tmp_path / "result.json").run_id == again.run_id != first.run_id
+
+
+def test_a_directory_of_a_live_run_is_refused_even_with_overwrite(tmp_path):
+    from oacfw.rundir import claim
+
+    claim(tmp_path, "0" * 32)  # this (alive) process holds it
+    with pytest.raises(RunDirectoryInUseError, match="still running"):
+        run(spec(), tmp_path, overwrite=True)
+    assert not (tmp_path / "result.json").exists()
+
+
+def test_atomic_write_keeps_the_old_file_when_writing_fails(tmp_path):
+    target = tmp_path / "result.json"
+    target.write_text("old")
+    with pytest.raises(RuntimeError):
+        with atomic_path(target) as tmp:
+            tmp.write_text("half a fi")
+            raise RuntimeError("killed")
+    assert target.read_text() == "old" and sorted(p.name for p in tmp_path.iterdir()) == [
+        "result.json"]
+
+
+# --- run() never loses a run ----------------------------------------------------------------
+@pytest.mark.parametrize("top, field, allowed", [
+    ({"seed": -1}, "seed=-1", "greater than or equal to 0"),
+    ({"seed": "abc"}, "seed='abc'", "valid integer"),
+    ({"control_rate_hz": 0}, "control_rate_hz=0", "greater than 0"),
+    ({"save_trace": "maybe"}, "save_trace='maybe'", "valid boolean"),
+])
+def test_top_level_config_errors_name_field_value_and_allowed(top, field, allowed):
+    with pytest.raises(ParameterError) as exc:
+        validate_spec(spec(**top))
+    msg = str(exc.value)
+    assert field in msg and allowed in msg and "\n" not in msg
+    result = invalid_result(spec(**top), exc.value)
+    assert result.status == "invalid" and field in result.error.message
+    assert RunResult.model_validate_json(result.model_dump_json()) == result
+
+
+def test_a_trace_that_cannot_be_written_fails_the_run_but_keeps_result_and_metrics(
+        tmp_path, monkeypatch):
+    def disk_full(path, **arrays):
+        Path(path).write_bytes(b"PK\x03\x04 half")
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(np, "savez_compressed", disk_full)
+    result = run(spec(), tmp_path)
+    assert result.status == "failed" and result.error.phase == "write"
+    assert "trace.npz" in result.error.message and "No space left" in result.error.message
+    assert result.trace_file is None and result.metrics["min_clearance"] is not None
+    assert not (tmp_path / "trace.npz").exists()  # never a torn trace
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".trace")] == []
+    assert RunResult.load(tmp_path / "result.json").error.phase == "write"
+
+
+def test_a_metric_returning_garbage_is_that_metrics_error_only(tmp_path, reg):
+    result = run(spec(), tmp_path, registry=reg)
+    assert result.status == "completed"
+    assert set(GARBAGE) <= set(result.metric_errors)
+    assert "returned NoneType, expected MetricOutput" in result.metric_errors["returns_none"]
+    assert "scalar_none_v=None" in result.metric_errors["scalar_none"]
+    assert "scalar_text_v='abc'" in result.metric_errors["scalar_text"]
+    assert all(result.metrics[f"{m}_v"] is None for m in GARBAGE)
+    assert result.metrics["min_clearance"] is not None and result.metrics["jerk_peak"] is not None
+
+
+# --- the non-finite contract (oacfw/types.py) -----------------------------------------------
+@pytest.mark.parametrize("field, axis, value", OBSTACLE_CASES)
+def test_non_finite_obstacle_data_follows_the_contract(tmp_path, reg, field, axis, value):
+    name = f"nf_{field}_{axis}_{value}"
+    result = run(spec(scenario=name), tmp_path, registry=reg)
+    ref = run(spec(), None)
+    assert result.status == "completed", result.error
+    tr = Trace.load(tmp_path / "trace.npz")
+    window = slice(100, 150)
+    if field == "position":  # not visible at those steps, counted, clearance without them
+        assert result.hidden_obstacle_steps == 50
+        assert not tr.obs_visible[window].any() and tr.obs_visible[:100].all()
+        assert np.isinf(tr.clearance[window]).all()
+        assert result.metrics["min_clearance"] == pytest.approx(
+            np.min(np.delete(tr.clearance[:, 0], np.r_[window])))
+        assert any("step 100" in w for w in result.warnings)
+    else:  # velocity unknown: the obstacle stays visible, nothing else changes
+        assert result.hidden_obstacle_steps == 0 and tr.obs_visible.all()
+        assert result.metrics["min_clearance"] == ref.metrics["min_clearance"]
+
+
+def test_a_non_finite_reference_fails_the_run_naming_field_and_step(tmp_path, reg):
+    result = run(spec(scenario="nan_reference"), tmp_path, registry=reg)
+    assert result.status == "failed" and result.error.type == "NonFiniteError"
+    assert result.error.step == 50 and "task reference from scenario nan_reference" in (
+        result.error.message) and "position=" in result.error.message
+    assert result.n_steps == 50 and (tmp_path / "trace.npz").is_file()
+
+
+def test_a_non_finite_plant_state_fails_the_run_naming_plant_and_step(tmp_path, reg):
+    result = run(spec(plant="nan_state"), tmp_path, registry=reg)
+    assert result.status == "failed" and result.error.step == 30
+    assert "robot state from plant nan_state at step 30" in result.error.message
+    assert issubclass(NonFiniteError, Exception) and result.n_steps == 30
+
+
+@pytest.mark.parametrize("shape", [(6,), (7, 1)])
+def test_a_command_of_the_wrong_shape_names_qd_and_its_shape(tmp_path, reg, shape):
+    name = f"shape_{'x'.join(map(str, shape))}"
+    result = run(spec(controller=name), tmp_path, registry=reg)
+    assert result.status == "failed" and result.error.step == 0
+    assert f"returned qd of shape {shape}" in result.error.message
+    assert "shape (7,)" in result.error.message
+
+
+# --- warnings -------------------------------------------------------------------------------
+def test_a_controller_over_budget_every_step_is_warned(tmp_path, reg, caplog):
+    s = spec(controller="slow", control_rate_hz=10000.0)
+    s["scenario"]["params"] = {**SHORT, "duration": 0.05}
+    result = run(s, tmp_path, registry=reg)
+    assert result.compute_time.over_budget_steps > 0.5 * result.n_steps
+    assert any("exceeded its 100 us control period" in w for w in result.warnings)
+    assert "exceeded its 100 us" in caplog.text
+
+
+def test_a_huge_trace_is_announced_with_its_memory_before_it_is_reserved(
+        tmp_path, monkeypatch, caplog):
+    import oacfw.runner as runner
+    from oacfw.trace import TraceRecorder
+
+    reserved = []
+    monkeypatch.setattr(runner, "TRACE_WARN_BYTES", 1000)
+    real = TraceRecorder.__init__
+    monkeypatch.setattr(TraceRecorder, "__init__", lambda self, *a: (
+        reserved.append(caplog.text), real(self, *a))[1])
+    result = run(spec(), tmp_path)
+    assert "the trace buffer needs" in reserved[0]  # said before the buffer existed
+    assert any("the trace buffer needs" in w and "MiB" in w for w in result.warnings)
+    # 3600 s at 10 kHz (the issue's 15 GB of rows, plus the ground-truth pass)
+    assert TraceRecorder.bytes_needed(36_000_000, 1, 0) > 15e9
+
+
+# --- the matrix ---------------------------------------------------------------------------
+def test_reliability_matrix_names_only_existing_tests():
+    doc = (ROOT / "docs" / "reliability.md").read_text()
+    named = re.findall(r"`(tests/[\w/]+\.py)::(\w+)`", doc)
+    assert len(named) >= 20
+    defined: dict[str, set[str]] = {}
+    for path, test in named:
+        if path not in defined:
+            tree = ast.parse((ROOT / path).read_text())
+            defined[path] = {n.name for n in ast.walk(tree) if isinstance(n, ast.FunctionDef)}
+        assert test in defined[path], f"docs/reliability.md names {path}::{test}, which is gone"
+    here = {n for n in defined.get("tests/test_reliability.py", set()) if n.startswith("test_")}
+    assert here <= {t for _, t in named}, "every reliability test is in the matrix"
