@@ -19,7 +19,7 @@ import pydantic
 from pydantic import BaseModel, ConfigDict, Field
 
 import oacfw
-from oacfw.distance import DistanceQuery
+from oacfw.distance import DistanceQuery, SelfDistance
 from oacfw.errors import ConfigError, NonFiniteError, ParameterError, RunError
 from oacfw.guard import InputGuard
 from oacfw.metric import MetricOutput
@@ -295,7 +295,8 @@ def run(spec: RunSpec | Mapping[str, Any], out_dir: str | Path | None = None,
                      f"({per}); those obstacles were not visible at those steps")
     if recorder is not None and recorder.n:
         try:
-            recorder.add_ground_truth(observer, query, obs_radius.tolist())
+            recorder.add_ground_truth(observer, query, obs_radius.tolist(),
+                                      SelfDistance(observer))
         except Exception as exc:  # keep the recorded rows; the EE/clearance columns are lost
             if error is None:
                 result_kw["status"] = "failed"
