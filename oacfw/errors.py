@@ -70,9 +70,58 @@ class ParameterError(ConfigError, ValueError):
         super().__init__(f"Bad parameter for {plugin}: {lines}.")
 
 
+class RunDirectoryInUseError(ConfigError):
+    """A run directory already belongs to another run (its results, or a run in progress).
+
+    Attributes:
+        path: the run directory.
+        holder: the run id that owns it (``None`` if unknown).
+    """
+
+    def __init__(self, path, holder: str | None, message: str):
+        self.path, self.holder = path, holder
+        super().__init__(message)
+
+
 class RunError(OacfwError):
     """An episode could not be run to its end (plant failure, controller exception...)."""
 
 
+class NonFiniteError(RunError):
+    """A NaN or inf where the input contract of :mod:`oacfw.types` forbids one.
+
+    Attributes:
+        source: what produced it (``"scenario drdo reference"``, ``"plant kinematic state"``,
+            ``"controller flacco command"``).
+        step: the control step at which it appeared.
+    """
+
+    def __init__(self, source: str, step: int, detail: str):
+        self.source, self.step = source, step
+        super().__init__(f"non-finite {source} at step {step}: {detail}")
+
+
 class TraceError(OacfwError):
     """A trace file is missing, corrupt or of an unknown version."""
+
+
+class ConformanceError(OacfwError, AssertionError):
+    """A plugin failed :mod:`oacfw.testing`'s conformance checks.
+
+    An ``AssertionError`` too, so pytest reports it as a test failure.
+
+    Attributes:
+        report: the :class:`oacfw.testing.Report` with every finding.
+    """
+
+    def __init__(self, report: Any):
+        self.report = report
+        super().__init__(report.format())
+
+
+class ConformanceWarning(UserWarning):
+    """A conformance finding that is not a failure (e.g. a step slower than the budget)."""
+
+
+class PluginLoadWarning(UserWarning):
+    """An installed plugin module failed to import or to register and was skipped."""
