@@ -56,6 +56,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from oacfw.errors import TraceError
+from oacfw.files import atomic_path
 from oacfw.trace_storage import Layout, decode, encode, ground_truth
 
 if TYPE_CHECKING:
@@ -210,17 +211,28 @@ class TraceRecorder:
              layout: Layout = "compact") -> Trace:
         """Write ``trace.npz`` in ``layout`` (see :mod:`oacfw.trace_storage`) and return the
         trace as stored: what re-scoring the file gives (the ground truth columns, which the
-        file recomputes from ``q``, are taken from memory when ``q`` is stored exactly)."""
+        file recomputes from ``q``, are taken from memory when ``q`` is stored exactly).
+        Written atomically (:func:`oacfw.files.atomic_path`)."""
         arrays = self.arrays(obs_radius, meta)
         if layout == "full":
-            np.savez_compressed(path, **arrays)
+            with atomic_path(path) as tmp:
+                np.savez_compressed(tmp, **arrays)
             return Trace(arrays)
         stored = _encode_file(arrays, layout)
-        np.savez_compressed(path, **stored)
+        with atomic_path(path) as tmp:
+            np.savez_compressed(tmp, **stored)
         trace = Trace.from_stored(stored, str(path))
         if layout == "compact":
             trace.prefill(arrays)
         return trace
+
+
+    @staticmethod
+    def bytes_needed(n_steps: int, n_obstacles: int, n_points: int) -> int:
+        """Memory [bytes] the buffers of a run of ``n_steps`` take: the recorded rows, the
+        ground-truth pass and the flags (before any copy made for writing)."""
+        width = sum(int(np.prod(shape)) for _, shape, _ in _columns(n_obstacles, n_points))
+        return n_steps * (8 * (width + 12 + 5 * n_obstacles) + 2)
 
 
 def _encode_file(arrays: dict[str, np.ndarray], layout: Layout) -> dict[str, np.ndarray]:
@@ -282,8 +294,9 @@ class Trace:
     def save(self, path: str | Path, layout: Layout = "compact") -> None:
         """Write this trace to ``path`` in ``layout`` (e.g. to make old runs lighter)."""
         arrays = self.columns()
-        np.savez_compressed(path, **(arrays if layout == "full" else
-                                     _encode_file(arrays, layout)))
+        with atomic_path(path) as tmp:
+            np.savez_compressed(tmp, **(arrays if layout == "full" else
+                                        _encode_file(arrays, layout)))
 
     def prefill(self, columns: dict[str, np.ndarray]) -> None:
         """Take the derived columns still to compute from ``columns`` where it has them all
