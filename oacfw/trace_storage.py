@@ -17,9 +17,10 @@ Policies (all but :class:`Float32` and :class:`Derived` are lossless, bit for bi
 
 - :class:`Exact`: the array as is; integers in the smallest integer dtype holding their
   range (``cp_link`` is -1..8: int8).
-- :class:`XorDelta`: floats; each row's bit pattern XOR the previous row's, split into
-  byte planes.  Smooth 1 kHz signals share their sign, exponent and leading mantissa bytes
-  from one row to the next, so the planes deflate far better than the floats do.
+- :class:`XorDelta`: floats; the bit patterns read as integers, their third differences
+  along time (wrapping integer arithmetic, so exactly invertible by three cumulative sums),
+  zigzag-coded and split into byte planes.  A smooth 1 kHz signal leaves small residuals
+  whose high bytes are zero, so the planes deflate far better than the floats do.
 - :class:`Predicted`: floats; XOR against a prediction from other columns that is usually
   exact (``qd_cmd`` is the next row's ``qd`` on the kinematic plant, ``t`` is ``k dt``);
   where the prediction misses (another plant) the residual still restores the exact value.
@@ -58,9 +59,9 @@ class Exact:
 
 @dataclass(frozen=True)
 class XorDelta:
-    """Lossless: XOR with the previous row's bits, byte planes (floats only)."""
+    """Lossless: third differences of the bit patterns as integers, byte planes (floats)."""
 
-    codec = "xor"
+    codec = "delta"
 
 
 @dataclass(frozen=True)
@@ -126,10 +127,12 @@ def _step_times(cols: Mapping[str, np.ndarray], dt: float, n: int) -> np.ndarray
 _GROUND_TRUTH = Derived("ground_truth")
 
 #: The storage policy of every column the core records (columns not listed get
-#: :func:`policy_for`'s default).  ``q``, ``qd`` and ``obs_pos`` stay exact: the jerk metric
-#: differentiates ``qd`` three times and the ground truth is recomputed from ``q`` and
-#: ``obs_pos``.  Float32 only where a metric reads the value itself (a distance, a
-#: direction, a position of a control point), never its derivative.
+#: :func:`policy_for`'s default).  ``q``, ``qd``, ``obs_pos``, ``ee_pos_des`` and ``cp_pos``
+#: stay exact: the jerk metric differentiates ``qd`` three times, the ground truth is
+#: recomputed from ``q`` and ``obs_pos``, the tracking metrics subtract nearly equal paths,
+#: and the manipulability jump count compares near-zero volumes at control-point switches
+#: (float32 positions changed it by 3 % on Ding/SRDO).  Float32 only where a metric reads
+#: the value itself (a direction, a speed, a distance), never a difference of it.
 POLICIES: dict[str, Policy] = {
     "t": Predicted(_step_times),
     "q": Integrated("qd"),
@@ -139,7 +142,7 @@ POLICIES: dict[str, Policy] = {
     "ee_rot_des": XorDelta(),
     "obs_pos": XorDelta(),
     "obs_vel": Float32(),
-    "cp_pos": Float32(),
+    "cp_pos": XorDelta(),
     "cp_dir": Float32(),
     "cp_mag": Float32(),
     "cp_dist": Float32(),
@@ -246,19 +249,43 @@ def policy_for(key: str, array: np.ndarray, layout: Layout = "compact") -> Polic
 _UINT = {4: np.uint32, 8: np.uint64}
 
 
-def _xor_encode(x: np.ndarray, prediction: np.ndarray | None) -> np.ndarray:
-    """Byte planes of ``bits(x) ^ bits(reference)``: reference = previous row, or the
-    prediction.  Shape (itemsize, elements per row, T) uint8, flattened."""
-    x = np.ascontiguousarray(x)
-    u = x.view(_UINT[x.itemsize]).reshape(x.shape[0], -1)
-    if prediction is None:
-        r = u.copy()
-        r[1:] ^= u[:-1]
-    else:
-        p = np.ascontiguousarray(prediction, x.dtype).view(_UINT[x.itemsize])
-        r = u ^ p.reshape(u.shape)
-    planes = r.view(np.uint8).reshape(r.shape[0], r.shape[1], x.itemsize)
+_SINT = {4: np.int32, 8: np.int64}
+_ORDER = 3  # differences taken by XorDelta
+
+
+def _planes(r: np.ndarray, itemsize: int) -> np.ndarray:
+    """(T, E) unsigned residuals -> byte planes (itemsize, E, T), flattened."""
+    planes = r.view(np.uint8).reshape(r.shape[0], r.shape[1], itemsize)
     return np.ascontiguousarray(planes.transpose(2, 1, 0)).ravel()
+
+
+def _xor_encode(x: np.ndarray, prediction: np.ndarray | None) -> np.ndarray:
+    """Byte planes of the residual of ``x`` (T, ...): with a prediction, ``bits(x) ^
+    bits(prediction)`` (a non-finite prediction counts as 0, so the bits never depend on a
+    machine's NaN rules); without, the zigzag-coded third differences of the bits."""
+    x = np.ascontiguousarray(x)
+    n = x.itemsize
+    if prediction is None:
+        d = x.view(_SINT[n]).reshape(x.shape[0], -1).copy()
+        with np.errstate(over="ignore"):
+            for _ in range(_ORDER):
+                d[1:] = d[1:] - d[:-1].copy()
+        r = ((d << 1) ^ (d >> (8 * n - 1))).view(_UINT[n])  # zigzag: small |d|, small r
+    else:
+        p = np.ascontiguousarray(prediction, x.dtype).reshape(x.shape[0], -1)
+        p = np.where(np.isfinite(p), p, 0.0).astype(x.dtype)
+        r = x.view(_UINT[n]).reshape(x.shape[0], -1) ^ p.view(_UINT[n])
+    return _planes(r, n)
+
+
+def _undelta(res: np.ndarray) -> np.ndarray:
+    """Inverse of the zigzag third differences: (T, E) uints -> the bit patterns."""
+    n = res.dtype.itemsize
+    d = (res >> 1).view(_SINT[n]) ^ -(res & 1).view(_SINT[n])
+    with np.errstate(over="ignore"):
+        for _ in range(_ORDER):
+            d = np.cumsum(d, axis=0, dtype=d.dtype)
+    return d.view(_UINT[n])
 
 
 def _xor_residual(raw: np.ndarray, dtype: np.dtype, shape: tuple[int, ...]) -> np.ndarray:
@@ -364,17 +391,17 @@ def decode(arrays: Mapping[str, np.ndarray], columns: Mapping[str, Mapping[str, 
             raw = np.asarray(arrays[key])
             if codec == "exact":
                 out[key] = raw.astype(dtype, copy=False).reshape(shape)
-            elif codec in ("xor", "f32"):
+            elif codec in ("delta", "f32"):
                 stored = np.dtype(desc.get("stored", dtype.str))
-                res = _xor_residual(raw, stored, shape)
-                bits = np.bitwise_xor.accumulate(res, axis=0)
+                bits = _undelta(_xor_residual(raw, stored, shape))
                 out[key] = bits.view(stored).reshape(shape).astype(dtype)
             elif codec == "pred":
                 if not isinstance(pol, Predicted):
                     raise TraceError(f"column {key!r}: stored as predicted but this oacfw "
                                      f"has no predictor for it")
                 res = _xor_residual(raw, dtype, shape)
-                pred = _bits(pol.predict(out, dt, n), dtype).reshape(res.shape)
+                p = np.asarray(pol.predict(out, dt, n), dtype).reshape(res.shape)
+                pred = _bits(np.where(np.isfinite(p), p, 0.0), dtype)
                 out[key] = (res ^ pred).view(dtype).reshape(shape)
             elif codec == "int":
                 res = _xor_residual(raw, dtype, shape)
@@ -383,8 +410,9 @@ def decode(arrays: Mapping[str, np.ndarray], columns: Mapping[str, Mapping[str, 
                 ui = _UINT[dtype.itemsize]
                 x[0] = res[0].view(dtype)
                 for k in range(1, res.shape[0]):
-                    p = (x[k - 1] + dt * rate[k]).view(ui)
-                    x[k] = (res[k] ^ p).view(dtype)
+                    p = x[k - 1] + dt * rate[k]
+                    p[~np.isfinite(p)] = 0.0
+                    x[k] = (res[k] ^ p.view(ui)).view(dtype)
                 out[key] = x.reshape(shape)
             else:
                 raise TraceError(f"column {key!r}: unknown codec {codec!r}")
