@@ -4,7 +4,8 @@ A third-party controller subclasses :class:`Controller` (any control law) or, fo
 QP family of the paper, :class:`QPController`, which implements the shared main task of
 eq. (3) (+ eq. (11) damping, + eq. (14)'s mid-joint term), the eq. (2) bounds, the solve,
 the fallback and the diagnostics once; a subclass only writes its avoidance terms in
-:meth:`QPController.avoid`.
+:meth:`QPController.avoid`.  Besides hard rows (``G qd <= h``) a subclass may add *soft*
+rows, each with its own slack variable and weight (:meth:`QPContext.add_soft_row`).
 """
 
 from __future__ import annotations
@@ -89,12 +90,17 @@ class QPContext:
         lb, ub: joint velocity bounds, initialised to eq. (2), shape (7,) [rad/s]; views of
             ``bounds`` (2, 7): modify them in place (``ctx.ub[i] = ...``), never rebind.
         G, h: inequality rows ``G[:n_rows] qd <= h[:n_rows]``.
+        Gs, hs, ws: soft rows ``Gs[j] qd <= hs[j] + s_j``, ``s_j >= 0``, each adding
+            ``ws[j]/2 s_j^2`` to the objective (``j < n_soft``; see :meth:`add_soft_row`).
         control_points: diagnostics buffers (cleared every step).
         dt: control period [s].
     """
 
-    def __init__(self, robot: RobotModel, qp: QP, n_points: int, dt: float):
+    def __init__(self, robot: RobotModel, qp: QP, n_points: int, dt: float,
+                 max_soft: int = 0):
         self.robot, self.dt = robot, dt
+        self.Gs, self.hs, self.ws = np.zeros((max_soft, 7)), np.zeros(max_soft), np.ones(max_soft)
+        self.max_soft, self.n_soft = max_soft, 0
         self.bounds = np.zeros((2, 7))
         self.lb, self.ub = self.bounds[0], self.bounds[1]  # views: tighten them in place
         self.G, self.h = qp.G, qp.h  # rows are written straight into the solver's buffers
@@ -112,6 +118,20 @@ class QPContext:
         self.G[self.n_rows] = g
         self.h[self.n_rows] = h
         self.n_rows += 1
+
+    def add_soft_row(self, g: np.ndarray, h: float, weight: float) -> None:
+        """Add the soft row ``g . qd <= h + s``, ``s >= 0``, costing ``weight/2 s^2``.
+
+        Args:
+            g: shape (7,) [m/s per rad/s]; h: [m/s]; weight: > 0 [1/(m/s)^2 relative to
+                the task's 1/2 |xd - J qd|^2].
+        """
+        if self.n_soft >= self.max_soft:
+            raise IndexError(f"more than max_soft={self.max_soft} soft rows added; "
+                             "raise the controller's max_soft_rows()")
+        j = self.n_soft
+        self.Gs[j], self.hs[j], self.ws[j] = g, h, weight
+        self.n_soft += 1
 
 
 class QPController(Controller):
@@ -138,6 +158,10 @@ class QPController(Controller):
         """Number of control-point slots K for ``n_obstacles`` obstacles."""
         return 0
 
+    def max_soft_rows(self, n_obstacles: int) -> int:
+        """Largest number of soft rows (each with a slack variable) for ``n_obstacles``."""
+        return 0
+
     def avoid(self, ctx: QPContext) -> None:
         """Write the avoidance terms of this step into ``ctx`` (default: none)."""
 
@@ -159,7 +183,11 @@ class QPController(Controller):
         n = obstacles.count
         rows = self.max_rows(n)
         self.qp = QP(7, rows)
-        self.ctx = QPContext(self.robot, self.qp, self.n_control_points(n), self.dt)
+        soft = self.max_soft_rows(n)
+        #: the QP with slacks: variables (qd, s), rows [G 0 ; Gs -I]; None without soft rows
+        self.qp_soft = QP(7 + soft, rows + soft) if soft else None
+        self._soft_buf = None
+        self.ctx = QPContext(self.robot, self.qp, self.n_control_points(n), self.dt, soft)
         self.diagnostics = Diagnostics(self.ctx.control_points)
         self._diag, self._diag_eye = 0.0, np.zeros((7, 7))
 
@@ -186,7 +214,7 @@ class QPController(Controller):
         ctx.mu = self.manipulability_damping(w)
         ctx.k = 0.0
         robot.joint_velocity_bounds(state.q, self.dt, ctx.bounds)
-        ctx.n_rows = 0
+        ctx.n_rows = ctx.n_soft = 0
         if ctx.control_points.size:
             ctx.control_points.clear()
 
@@ -203,9 +231,9 @@ class QPController(Controller):
         if ctx.k:
             c += ctx.k * ctx.qd_mid
         np.negative(c, out=c)
-        sol = self.qp.solve(H, c, lb, ub, m)
+        sol = self.solve_soft(H, c, m) if ctx.n_soft else self.qp.solve(H, c, lb, ub, m)
         d = self.diagnostics
-        d.n_rows, d.iterations, d.status = m, sol.iterations, sol.status
+        d.n_rows, d.iterations, d.status = m + ctx.n_soft, sol.iterations, sol.status
         ok = sol.status is SolveStatus.SOLVED
         if not ok:
             alt = self.recover(ctx, H, c)
@@ -223,6 +251,39 @@ class QPController(Controller):
             d.bounds_active = np.zeros(7, bool)
             d.n_rows_active = 0
         return ControlOutput(qd, d)
+
+
+    def solve_soft(self, H: np.ndarray, c: np.ndarray, m: int) -> QPSolution:
+        """Solve this step's QP with its ``ctx.n_soft`` soft rows, over ``x = (qd, s)``::
+
+            min 1/2 qd^T H qd + c^T qd + sum_j ws_j/2 s_j^2
+            s.t. G qd <= h (the m hard rows),  Gs_j qd - s_j <= hs_j,  s_j >= 0,
+                 lb <= qd <= ub
+
+        Slack slots beyond ``n_soft`` are pinned to 0.  The returned solution's ``x``,
+        ``z_lower``, ``z_upper`` are those of ``qd`` (7,), ``z_rows`` those of the hard rows.
+        """
+        ctx, qp, S = self.ctx, self.qp_soft, self.ctx.max_soft
+        k = ctx.n_soft
+        if self._soft_buf is None:  # (H, c, lower, upper) of (qd, s); slacks unused: pinned
+            self._soft_buf = (np.eye(7 + S), np.zeros(7 + S), np.zeros(7 + S), np.zeros(7 + S))
+        Ha, ca, lo, hi = self._soft_buf
+        Ha[:7, :7] = H
+        diag = Ha.reshape(-1)[7 * (8 + S)::8 + S]  # view of the slacks' diagonal
+        diag[:] = 1.0
+        diag[:k] = ctx.ws[:k]
+        ca[:7] = c
+        lo[:7], hi[:7] = ctx.lb, ctx.ub
+        hi[7:] = 0.0
+        hi[7:7 + k] = np.inf
+        G, h = qp.G, qp.h
+        G[:m + k] = 0.0
+        G[:m, :7], h[:m] = ctx.G[:m], ctx.h[:m]
+        G[m:m + k, :7], h[m:m + k] = ctx.Gs[:k], ctx.hs[:k]
+        G[range(m, m + k), range(7, 7 + k)] = -1.0
+        sol = qp.solve(Ha, ca, lo, hi, m + k)
+        return QPSolution(sol.x[:7], sol.status, sol.iterations, sol.z_lower[:7],
+                          sol.z_upper[:7], sol.z_rows[:m])
 
 
 def desired_task_velocity(robot: RobotModel, ref: TaskReference) -> np.ndarray:

@@ -201,3 +201,52 @@ class DistanceQuery:
         if not fk_done:
             pin.forwardKinematics(model, data, q)
         return dist, link, point
+
+
+@dataclass(slots=True)
+class PairPoints:
+    """Closest points of every (obstacle, capsule) pair, for controllers that constrain
+    each link's own closest point (one fixed slot per pair, so no point ever jumps).
+
+    Attributes:
+        distance: signed capsule-surface to obstacle-surface distances, shape (M, C) [m],
+            for the M queried obstacles and the query's C capsules.
+        point: closest point on each capsule's surface, shape (M, C, 3) [m], world frame.
+        normal: the capsule's outward unit normal at ``point``, shape (M, C, 3)
+            (d distance / d point = -normal, as :class:`ClosestPoints`).
+        link: Pinocchio joint index of each capsule's body, shape (C,) int.
+    """
+
+    distance: np.ndarray
+    point: np.ndarray
+    normal: np.ndarray
+    link: np.ndarray
+
+
+def pair_points(query: DistanceQuery, position: np.ndarray, radius: list[float],
+                use: list[int]) -> PairPoints:
+    """Closest points of obstacle ``use[k]`` to *every* capsule of ``query`` (not only the
+    nearest one): one coal ``computeDistances`` per obstacle fills every pair's result.
+
+    Args:
+        query: a :class:`DistanceQuery` on a robot whose kinematics are current.
+        position: obstacle centres (N, 3) [m].
+        radius: obstacle radii [m], N floats.
+        use: indices of the obstacles to query (visible, finite position), M of them.
+
+    Returns:
+        A new :class:`PairPoints` with M rows, aligned with ``use``.
+    """
+    rob, gm, gd = query.robot, query._gm, query._gd
+    pin.updateGeometryPlacements(rob.model, rob.data, gm, gd)
+    results, normals = query._results, query._normals
+    C, M = len(results), len(use)
+    dist, pts, nrm = np.empty((M, C)), np.empty((M, C, 3)), np.empty((M, C, 3))
+    for k, i in enumerate(use):
+        query._pose.translation = position[i]
+        pin.computeDistances(gm, gd)
+        dist[k] = [r.min_distance for r in results]
+        pts[k] = [r.getNearestPoint1() for r in results]
+        nrm[k] = normals
+        dist[k] += _POINT - radius[i]
+    return PairPoints(dist, pts, nrm, np.array(query._parent, np.int64))

@@ -14,6 +14,8 @@ from oacfw.runner import run
 from oacfw.types import Obstacles, RobotState, SolveStatus, TaskReference
 
 OACS = ("flacco", "ding", "escobedo")
+#: the controllers added after the paper's (issue 13): one control point per (obstacle, link)
+PAIR_OACS = ("velocity_damper", "cbf", "oacfw_ref")
 ROBOT = RobotModel()
 DT = 1e-3
 
@@ -54,7 +56,8 @@ def test_the_three_oacs_are_registered_with_the_published_defaults(registry):
 
 # --- no obstacle: the main task ------------------------------------------------------------------
 @pytest.mark.parametrize("name,params", [("flacco", {"lambda0": 0.1}), ("ding", {}),
-                                         ("escobedo", {"k": 0.0})])
+                                         ("escobedo", {"k": 0.0}), ("velocity_damper", {}),
+                                         ("cbf", {})])
 def test_without_obstacles_each_reduces_to_the_baseline(registry, name, params):
     rng = np.random.default_rng(7)
     base = _make(registry, "baseline")
@@ -133,8 +136,10 @@ def _build(scene, flacco_points):
     return q, obs1, obs2
 
 
-@pytest.mark.parametrize("name", OACS)
+@pytest.mark.parametrize("name", OACS + PAIR_OACS)
 def test_any_scene_gives_finite_commands_within_eq2(registry, name):
+    from oacfw_plugins.controllers._relax import RelaxRetreats
+
     ctrl = _make(registry, name)
     points = _anchor_points(registry)
     statuses, active = [], []
@@ -157,8 +162,10 @@ def test_any_scene_gives_finite_commands_within_eq2(registry, name):
             d = out.diagnostics
             assert isinstance(d.status, SolveStatus)
             statuses.append(d.status)
-            m = d.n_rows
-            if d.status is SolveStatus.FALLBACK:  # retreats relaxed to holds, re-solved
+            m = ctrl.ctx.n_rows  # hard rows (d.n_rows also counts soft rows)
+            if d.status is SolveStatus.FALLBACK and not isinstance(ctrl, RelaxRetreats):
+                assert m == 0  # oacfw_ref: its hard rows became heavy soft rows
+            elif d.status is SolveStatus.FALLBACK:  # retreats relaxed to holds, re-solved
                 assert np.all(ctrl.ctx.h[:m] >= 0.0)
                 assert np.all(ctrl.ctx.G[:m] @ out.qd <= ctrl.ctx.h[:m] + 1e-6)
             elif d.status is not SolveStatus.SOLVED:
@@ -174,7 +181,13 @@ def test_any_scene_gives_finite_commands_within_eq2(registry, name):
             assert np.all(cp.link[cp.active] >= 1)
 
     check()
-    assert statuses.count(SolveStatus.SOLVED) > 0.5 * len(statuses)
+    solved = statuses.count(SolveStatus.SOLVED)
+    if name in PAIR_OACS:  # a row for every link: the scenes' penetrating obstacles ask
+        # several links at once for retreats that contradict each other (the CBF, the
+        # damper: relaxed to holds), or that the acceleration box right after reset cannot
+        # give (oacfw_ref: made soft) -- FALLBACK, by design; the safe stop stays rare
+        solved += statuses.count(SolveStatus.FALLBACK)
+    assert solved > 0.5 * len(statuses)
     assert 0.2 * len(active) < sum(active) < len(active)  # the scenes do exercise avoidance
     print(name, {s.name: statuses.count(s) for s in set(statuses)}, sum(active), len(active))
 
@@ -208,6 +221,38 @@ def test_an_infeasible_step_falls_back_and_is_counted(registry, name, relax):
     assert np.all(ctrl.ctx.G[:m] @ out.qd <= 1e-6)  # approaches neither obstacle ...
     assert np.linalg.norm(out.qd) > 1e-3  # ... but does not freeze
     assert np.all(d.control_points.magnitude == 0.0)
+
+
+@pytest.mark.parametrize("name", ("baseline",) + OACS + PAIR_OACS)
+def test_reset_makes_every_controller_deterministic(registry, name):
+    """The same episode twice, with a reset in between (and a different episode before the
+    second), gives bit-identical commands: nothing leaks across reset."""
+    rng = np.random.default_rng(3)
+    ctrl = _make(registry, name)
+    q0 = Q_READY.copy()
+    ROBOT.update(q0)
+    ee = ROBOT.ee_position().copy()
+    obs = _obstacles([ee + [0.12, 0.05, 0.0], ee + [-0.05, 0.2, 0.1]], vel=[[-0.1, 0, 0]] * 2,
+                     radius=[0.02, 0.0])
+    ref = TaskReference(ee + [0.05, 0.0, 0.0], np.eye(3), np.array([0.2, 0.0, 0.0]),
+                        np.zeros(3))
+
+    def episode(obstacles):
+        q = q0.copy()
+        state = RobotState(0.0, q.copy(), np.zeros(7))
+        ctrl.reset(state, obstacles)
+        out = []
+        for k in range(30):
+            qd = ctrl.step(state, obstacles, ref).qd.copy()
+            out.append(qd)
+            q = q + qd * DT
+            state = RobotState((k + 1) * DT, q.copy(), qd)
+        return np.array(out)
+
+    first = episode(obs)
+    episode(_obstacles([ee + rng.normal(0, 0.1, 3)]))  # something else in between
+    np.testing.assert_array_equal(episode(obs), first)
+    assert np.abs(first).max() > 1e-3  # it does move
 
 
 # --- behaviour in the paper's scenarios ---------------------------------------------------------

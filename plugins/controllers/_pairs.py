@@ -1,0 +1,189 @@
+"""One control point per (obstacle, capsule) pair: the closest point of every link.
+
+The paper's dynamic control points (Ding, Escobedo) follow the robot's single closest point
+to each obstacle, which jumps between links when two are nearly equally close (section
+V-A).  The controllers built on this module instead constrain the closest point of
+*every* capsule of the collision model (base excluded: no joint moves it), each in its own
+fixed slot ``obstacle * C + capsule``: a slot's body never changes, and its point --
+the projection of the obstacle onto a convex capsule -- moves continuously.
+
+:class:`PairController` computes the pairs (coal, :func:`oacfw.distance.pair_points`), their
+rows ``n^T J_p`` and fills the control-point diagnostics; :class:`PairBarrierController` is
+the base of the controllers whose only avoidance term is one hard row per pair,
+``n^T J_p qd <= b(d, n . v_obs)`` (velocity damper, CBF).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydantic import Field
+
+from oacfw.controller import QPContext, QPController, QPControllerParams
+from oacfw.distance import DistanceQuery, pair_points
+from oacfw_plugins.controllers._relax import RelaxRetreats
+from oacfw_plugins.controllers._shapes import G_MIN2, usable
+
+_COLS = np.arange(7)
+_YZX, _ZXY = [1, 2, 0], [2, 0, 1]  # cyclic index permutations of a cross product
+
+
+@dataclass(slots=True)
+class PairTerms:
+    """This step's P = M x C (obstacle, capsule) pairs, for the M usable obstacles.
+
+    Attributes:
+        slot: control-point slot of each pair, ``obstacle * C + capsule``, shape (P,) int.
+        obstacle: obstacle index, shape (P,) int.
+        link: Pinocchio joint index of the capsule's body, shape (P,) int.
+        distance: signed surface distance d, shape (P,) [m].
+        point: closest robot point p, shape (P, 3) [m]; normal: outward unit n, (P, 3).
+        row: ``n^T J_p``, the point's approach velocity per joint velocity, shape (P, 7)
+            [m/s per rad/s]: ``d_dot = n . v_obs - row . qd``, and ``-row = dd/dq``.
+        along: ``n . v_obs``, the obstacle's velocity away from the point, shape (P,)
+            [m/s]; 0 where the velocity is unknown (NaN) or not used.
+    """
+
+    slot: np.ndarray
+    obstacle: np.ndarray
+    link: np.ndarray
+    distance: np.ndarray
+    point: np.ndarray
+    normal: np.ndarray
+    row: np.ndarray
+    along: np.ndarray
+
+    @property
+    def reach(self) -> np.ndarray:
+        """``|n^T J_p|`` (P,) [m/s per rad/s]: the fastest the point moves along ``n`` per
+        unit joint-velocity norm, i.e. the size of its manipulability ellipsoid
+        ``J_p J_p^T`` along ``n`` (``sqrt(n^T J_p J_p^T n)``; eq. 18's ellipsoid, the
+        quantity eq. 19 projects onto)."""
+        return np.sqrt(np.einsum("ij,ij->i", self.row, self.row))
+
+
+def pair_rows(jac: np.ndarray, link: np.ndarray, point: np.ndarray,
+              normal: np.ndarray) -> np.ndarray:
+    """Rows ``n_k^T J_{p_k}`` (P, 7) of points ``p_k`` fixed on bodies ``link[k]``.
+
+    Column i of a point's translational Jacobian is ``z_i x (p - o_i)`` for the joints up to
+    its body (revolute joints), i.e. ``n^T J_p = [n ; p x n]^T J`` with ``J`` the (6, 7)
+    WORLD joint Jacobian (``data.J``: rows ``v = o_i x z_i``, then ``z_i``) and the columns
+    beyond the body set to 0 (as :func:`~oacfw_plugins.controllers._shapes.point_rows`).
+    """
+    W = np.empty((point.shape[0], 6))
+    W[:, :3] = normal
+    W[:, 3:] = point[:, _YZX] * normal[:, _ZXY] - point[:, _ZXY] * normal[:, _YZX]  # p x n
+    rows = W @ jac
+    rows[_COLS[None, :] >= link[:, None]] = 0.0
+    return rows
+
+
+class PairController(QPController):
+    """Base of the pair controllers: per-pair terms and the control-point diagnostics.
+
+    Every pair of a usable obstacle is reported in its slot (link, position, distance,
+    obstacle); a subclass marks the slots its constraints act on (``active``, direction
+    ``-n``, magnitude) with :meth:`mark`.
+    """
+
+    use_obstacle_velocity = True
+
+    def reset(self, state, obstacles) -> None:
+        super().reset(state, obstacles)
+        self._dq = DistanceQuery(self.robot, obstacles.count, include_base=False)
+        self._jac = self.robot.data.J  # live WORLD joint Jacobian
+        self._layout_key = None
+
+    def n_control_points(self, n_obstacles: int) -> int:
+        return n_obstacles * self.n_capsules
+
+    @property
+    def n_capsules(self) -> int:
+        """C: capsules of the collision model without the base's."""
+        return sum(1 for g in self.robot.capsules.geometryObjects if g.parentJoint != 0)
+
+    def pairs(self, ctx: QPContext) -> PairTerms | None:
+        """This step's pairs (``None`` without a usable obstacle); fills their slots."""
+        obs = ctx.obstacles
+        if obs.count == 0:
+            return None
+        use = usable(obs.visible.tolist(), obs.position.tolist())
+        if not use:
+            return None
+        pp = pair_points(self._dq, obs.position, obs.radius.tolist(), use)
+        key = tuple(use)
+        if key != self._layout_key:  # (obstacle, link, slot) of each pair: per set of obstacles
+            M, C = pp.distance.shape
+            obstacle = np.repeat(np.array(use, np.int64), C)
+            self._layout = (obstacle, np.tile(pp.link, len(use)),
+                            obstacle * C + np.tile(np.arange(C), M))
+            self._layout_key = key
+        obstacle, link, slot = self._layout
+        point, normal = pp.point.reshape(-1, 3), pp.normal.reshape(-1, 3)
+        along = np.zeros(link.shape[0])
+        if self.use_obstacle_velocity and obs.velocity.size and np.isfinite(obs.velocity).any():
+            v = obs.velocity[obstacle]
+            known = np.isfinite(v).all(axis=1)
+            along[known] = np.einsum("ij,ij->i", normal[known], v[known])
+        t = PairTerms(slot, obstacle, link,
+                      pp.distance.reshape(-1), point, normal,
+                      pair_rows(self._jac, link, point, normal), along)
+        cp = ctx.control_points
+        cp.link[t.slot], cp.position[t.slot] = link, point
+        cp.distance[t.slot], cp.obstacle[t.slot] = t.distance, obstacle
+        return t
+
+    @staticmethod
+    def mark(ctx: QPContext, t: PairTerms, sel: np.ndarray, magnitude: np.ndarray) -> None:
+        """Diagnostics of the pairs ``sel`` (bool (P,)) whose constraint acts this step."""
+        cp, s = ctx.control_points, t.slot[sel]
+        cp.active[s] = True
+        cp.direction[s] = -t.normal[sel]
+        cp.magnitude[s] = magnitude
+
+
+class PairBarrierParams(QPControllerParams):
+    """Feasibility and obstacle-velocity options shared by the pair-row controllers."""
+
+    obstacle_velocity: bool = Field(True, description="add the obstacle's velocity along the "
+                                    "normal, n . v_obs, to each row's bound when it is known")
+    relax: bool = Field(True, description="if a step's QP fails, retry it once with every "
+                        "retreat row relaxed to hold (h = 0); off: the safe stop qd = 0")
+
+
+class PairBarrierController(RelaxRetreats, PairController):
+    """One hard row per pair: ``n^T J_p qd <= b`` where :meth:`bound` is finite.
+
+    A pair whose point cannot move along its normal (``|n^T J_p|^2 < 1e-6``) gets no row
+    (as Ding's and Escobedo's): its bound could not be met by any joint velocity.  A QP
+    that still fails is re-solved with the retreat rows (``b < 0``) relaxed to holds
+    (:class:`~oacfw_plugins.controllers._relax.RelaxRetreats`, status FALLBACK, counted).
+    """
+
+    def __init__(self, params, robot, dt: float):
+        super().__init__(params, robot, dt)
+        self.use_obstacle_velocity = bool(params.obstacle_velocity)
+        self._relax = bool(params.relax)
+
+    def max_rows(self, n_obstacles: int) -> int:
+        return n_obstacles * self.n_capsules
+
+    def bound(self, t: PairTerms) -> np.ndarray:
+        """Right-hand side of each pair's row (P,) [m/s]; NaN: no row for that pair."""
+        raise NotImplementedError
+
+    def avoid(self, ctx: QPContext) -> None:
+        self.terms = t = self.pairs(ctx)
+        if t is None:
+            return
+        b = self.bound(t)
+        keep = np.isfinite(b) & (np.einsum("ij,ij->i", t.row, t.row) >= G_MIN2)
+        m = int(np.count_nonzero(keep))
+        if not m:
+            return
+        ctx.G[:m], ctx.h[:m] = t.row[keep], b[keep]
+        ctx.n_rows = m
+        self._row_slot = t.slot[keep].tolist()
+        self.mark(ctx, t, keep, -b[keep])

@@ -1,0 +1,231 @@
+"""oacfw's reference OAC: the controller the paper's three conclusions call for."""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+import numpy as np
+from pydantic import Field, model_validator
+
+import oacfw
+from oacfw.controller import QPContext, QPControllerParams
+from oacfw.types import ControlOutput, Obstacles, RobotState, TaskReference
+from oacfw_plugins.controllers._pairs import PairController
+
+
+def smoothstep(x: np.ndarray) -> np.ndarray:
+    """``S(x) = 3x^2 - 2x^3`` on ``[0, 1]``, 0 below, 1 above: C1, so nothing blended with it
+    ever switches on or off with a jump."""
+    x = np.clip(x, 0.0, 1.0)
+    return x * x * (3.0 - 2.0 * x)
+
+
+class OacfwRefParams(QPControllerParams):
+    """Priorities (hard safety rows, weighted soft avoidance, main task) and the command
+    stream's limits.  The main task is eq. 3 with eq. 11's damping (shared)."""
+
+    d_safe: float = Field(0.02, ge=0.0, le=1.0, description="hard barrier distance: "
+                          "h = d - d_safe (priority 1) [m]")
+    gamma: float = Field(5.0, gt=0.0, le=1e3, description="gain of the hard barrier rows, "
+                         "d_dot >= -gamma (d - d_safe) [1/s]")
+    d_hard: float = Field(0.2, gt=0.0, le=5.0, description="pairs closer than this get a "
+                          "hard barrier row [m]")
+    d_avoid: float = Field(0.2, gt=0.0, le=5.0, description="soft avoidance blends in below "
+                           "this distance (weight 0 here) [m]")
+    d_full: float = Field(0.05, ge=0.0, le=5.0, description="soft avoidance has its full "
+                          "weight and retreat speed at and below this distance [m]")
+    d_hold: float = Field(0.1, gt=0.0, le=5.0, description="distance a soft row holds: it "
+                          "asks for a retreat below it and allows an approach above it [m]")
+    v_retreat: float = Field(0.25, ge=0.0, le=2.0, description="retreat speed asked at "
+                             "d_full and below of a point that can produce it [m/s]")
+    qd_budget: float = Field(1.0, gt=0.0, le=5.0, description="joint-speed norm a point's "
+                             "retreat may ask for: the retreat asked is at most "
+                             "qd_budget x reach along the normal [rad/s]")
+    weight: float = Field(100.0, gt=0.0, le=1e6, description="weight W of a fully engaged "
+                          "soft avoidance row's squared slack, relative to the task's "
+                          "squared velocity error [1]")
+    reach_min: float = Field(0.02, ge=0.0, le=2.0, description="a point whose reach along "
+                             "its normal is below this cannot comply: no row at all "
+                             "[m/s per rad/s]")
+    reach_full: float = Field(0.1, gt=0.0, le=2.0, description="reach along the normal at "
+                              "and above which a point's soft row has its full weight "
+                              "[m/s per rad/s]")
+    limit_fraction: float = Field(0.9, gt=0.0, le=1.0, description="fraction of libfranka's "
+                                  "joint acceleration and jerk limits the commands use [1]")
+    brake_fraction: float = Field(0.5, gt=0.0, le=1.0, description="fraction of the "
+                                  "acceleration limit assumed for braking before a joint "
+                                  "position limit [1]")
+    hard_weight: float = Field(1e4, gt=0.0, le=1e9, description="weight the hard rows get "
+                               "when they cannot all be met within the acceleration box [1]")
+
+    @model_validator(mode="after")
+    def _ordered(self):
+        if not self.d_full < self.d_hold <= self.d_avoid:
+            raise ValueError(f"need d_full < d_hold <= d_avoid [m], got {self.d_full}, "
+                             f"{self.d_hold}, {self.d_avoid}")
+        if not self.reach_min < self.reach_full:
+            raise ValueError(f"need reach_min < reach_full [m/s per rad/s], got "
+                             f"{self.reach_min}, {self.reach_full}")
+        return self
+
+
+class OacfwRef(PairController):
+    r"""Reference OAC: continuous control points, kinematics-aware weights, priorities, and a
+    command stream within libfranka's acceleration and jerk limits.
+
+    It answers the paper's three conclusions (section VI): OACs (1) ignore kinematic
+    information such as manipulability, (2) set discontinuous virtual constraints, (3) use
+    unweighted constraints.  One QP per step over ``x = (qd, s)``::
+
+        min 1/2 |xd - J qd|^2 + mu/2 |qd|^2 + sum_k w_k/2 s_k^2           (R1: main task, eqs. 3, 11)
+        s.t. n_k^T J_k qd <= gamma (d_k - d_safe) + n_k . v_o     d_k < d_hard, r_k >= r_min  (R2: hard)
+             n_k^T J_k qd <= n_k . v_o - v_k + s_k,  s_k >= 0     w_k > 0                     (R3: soft)
+             lb <= qd <= ub                                        (R4: eq. 2 ∩ motion limits)
+
+    **Control points (conclusion 2).**  Pair ``k`` is (obstacle, capsule) for every capsule
+    but the base's: the capsule's closest point ``p_k`` to the obstacle, distance ``d_k``,
+    normal ``n_k`` towards the obstacle, ``J_k`` the point's Jacobian
+    (:class:`~oacfw_plugins.controllers._pairs.PairController`).  Each pair keeps its own
+    slot for the whole episode, so no control point ever changes link, and ``p_k`` (a
+    projection onto a convex capsule) moves continuously.  Soft rows are blended in with
+    ``beta_k = S((d_avoid - d_k)/(d_avoid - d_full))`` (:func:`smoothstep`, C1): weight and
+    retreat demand are 0 where a pair enters, so nothing switches with a jump.
+
+    **Kinematics (conclusion 1).**  ``r_k = |J_k^T n_k|`` is the point's reach along the
+    avoidance direction: the largest speed along ``n_k`` per unit joint-speed norm, the
+    radius of its manipulability ellipsoid ``J_k J_k^T`` (eq. 18) along ``n_k``, i.e. the
+    quantity eq. 19 measures when it projects a repulsion onto the ellipsoid's weakest axis.
+    The soft row's retreat demand is the damper-like profile
+    ``v_k = c_k v_retreat min(1, (d_hold - d_k)/(d_hold - d_full))`` -- a retreat below
+    ``d_hold``, an allowed approach (``v_k < 0``) above it, so a held pair settles at
+    ``d_hold`` instead of being pushed out to ``d_avoid`` -- scaled by the point's
+    capability ``c_k = min(1, qd_budget r_k / v_retreat)`` (never more than the point can
+    produce with ``qd_budget`` rad/s of joint speed), and its weight
+    ``w_k = W beta_k chi_k`` with ``chi_k = S((r_k - r_min)/(r_full - r_min))``: points that
+    can move away are used first, points that can hardly move along ``n_k`` -- the proximal
+    links: every point on links 1-3 has a rank-2 Jacobian, the shoulder capsule's top none
+    at all -- are faded out, and below ``r_min`` get no row, hard or soft (they cannot
+    comply; section V-B's "no restrictions near the base").
+
+    **Priorities (conclusion 3).**  R2 is a hard control-barrier row (Ames et al. 2019,
+    ``h = d - d_safe``, ``h_dot >= -gamma h``, with the obstacle's velocity along ``n_k`` as
+    ``dh/dt``); R3 is soft, one slack per pair, weighted by ``w_k``; R1 is the main task,
+    which yields to R3 in proportion to ``w_k``.  If R2 cannot be met inside R4 (an
+    obstacle faster than the arm may accelerate away) the step is re-solved with R2 as soft
+    rows of weight ``hard_weight`` (status FALLBACK, counted by the runner): the motion
+    limits are never given up for it.
+
+    **Motion limits (R4, by construction).**  libfranka rejects a joint-velocity command
+    stream whose finite-difference acceleration or jerk exceeds its limits
+    (:data:`oacfw.robot.QDD_MAX`, :data:`oacfw.robot.JERK_MAX`, from the Franka "Robot and
+    interface specifications" page).  With ``u`` the previous command, ``a`` the previous
+    finite-difference acceleration, ``A = f QDD_MAX``, ``Jm = f JERK_MAX`` (``f =
+    limit_fraction``), ``dt`` the period::
+
+        [j_lo, j_hi] = [max(-A, a - Jm dt), min(A, a + Jm dt)]           (acceleration, jerk)
+        a_hi = clip(min(sqrt(2 Jm (V - u)), sqrt(2 Jm (Vb - u)) - min(b u+/Vb, A)), j_lo, j_hi)
+        a_lo = the mirror image (lower position limit), clipped to [j_lo, a_hi]
+        u + a_lo dt <= qd <= u + a_hi dt,      V = qd_max - A^2/(2 Jm)
+
+    so the acceleration and jerk of the commands stay within ``A`` and ``Jm``, and the
+    acceleration can always be ramped (at ``Jm``) to what the ceiling needs before the
+    velocity reaches it.  Two ceilings: the velocity limit ``V`` (constant), and near a
+    joint position limit the braking ceiling ``Vb = sqrt(2 b (q_max - q - 1e-3))`` with
+    ``b = brake_fraction A``, which keeps the joint able to stop and falls at ``b u/Vb``
+    as the joint approaches its limit (hence that term: the gap ``Vb - u`` closes at
+    ``a + b u/Vb``).  Both always apply, so no bound switches.  Where the jerk box and a
+    ceiling disagree the jerk box wins; eq. (2) wins over everything (the base
+    class clips to it), so the commands always stay inside eq. (2).  The previous command is
+    this controller's own (``reset``: the measured velocity, acceleration 0).
+
+    **Diagnostics.**  Every pair's slot is filled (link, point, distance, obstacle);
+    ``active`` where R2 or R3 acts, direction ``-n_k``, magnitude the retreat speed asked
+    (``v_k - n_k . v_o`` for R3, else ``-(gamma h_k + n_k . v_o)``) [m/s].
+    """
+
+    name = "oacfw_ref"
+    Params: ClassVar[type[OacfwRefParams]] = OacfwRefParams
+
+    def __init__(self, params: OacfwRefParams, robot, dt: float):
+        super().__init__(params, robot, dt)
+        p = params
+        f = float(p.limit_fraction)
+        self._A, self._Jm = f * robot.qdd_max, f * robot.jerk_max
+        self._V = robot.qd_max - self._A ** 2 / (2.0 * self._Jm)
+        self._brake = float(p.brake_fraction) * self._A
+
+    def max_rows(self, n_obstacles: int) -> int:
+        return n_obstacles * self.n_capsules
+
+    def max_soft_rows(self, n_obstacles: int) -> int:
+        return 2 * n_obstacles * self.n_capsules  # R3, and R2 when it has to go soft
+
+    def reset(self, state: RobotState, obstacles: Obstacles) -> None:
+        super().reset(state, obstacles)
+        self._u = np.array(state.qd, float)  # previous command [rad/s]
+        self._a = np.zeros(7)  # previous finite-difference acceleration [rad/s^2]
+
+    def step(self, state: RobotState, obstacles: Obstacles,
+             reference: TaskReference) -> ControlOutput:
+        out = super().step(state, obstacles, reference)
+        self._a = (out.qd - self._u) / self.dt
+        self._u = out.qd.copy()
+        return out
+
+    def motion_box(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """R4's acceleration/jerk/braking bounds on this step's command, shape (7,) each."""
+        u, a, A, Jm, V, dt = self._u, self._a, self._A, self._Jm, self._V, self.dt
+        rob, b = self.robot, self._brake
+        j_lo, j_hi = np.maximum(-A, a - Jm * dt), np.minimum(A, a + Jm * dt)  # |a|, |jerk|
+        # braking ceilings before the position limits, and the rate at which they fall
+        vb_hi = np.sqrt(2.0 * b * np.maximum(rob.q_upper - q - 1e-3, 0.0))
+        vb_lo = np.sqrt(2.0 * b * np.maximum(q - rob.q_lower - 1e-3, 0.0))
+        fall_hi = np.minimum(b * np.maximum(u, 0.0) / np.maximum(vb_hi, 1e-9), A)
+        fall_lo = np.minimum(b * np.maximum(-u, 0.0) / np.maximum(vb_lo, 1e-9), A)
+        c_hi = np.minimum(np.sqrt(2.0 * Jm * np.maximum(V - u, 0.0)),
+                          np.sqrt(2.0 * Jm * np.maximum(vb_hi - u, 0.0)) - fall_hi)
+        c_lo = np.maximum(-np.sqrt(2.0 * Jm * np.maximum(V + u, 0.0)),
+                          -np.sqrt(2.0 * Jm * np.maximum(vb_lo + u, 0.0)) + fall_lo)
+        a_hi = np.clip(c_hi, j_lo, j_hi)  # the jerk box wins over the ceilings
+        a_lo = np.clip(c_lo, j_lo, a_hi)
+        return u + a_lo * dt, u + a_hi * dt
+
+    def avoid(self, ctx: QPContext) -> None:
+        p = self.params
+        lb, ub = self.motion_box(ctx.state.q)  # R4 (eq. 2 is already in ctx.lb/ub)
+        np.maximum(ctx.lb, lb, out=ctx.lb)
+        np.minimum(ctx.ub, ub, out=ctx.ub)
+        self.terms = t = self.pairs(ctx)
+        if t is None:
+            return
+        d, r = t.distance, t.reach
+        beta = smoothstep((p.d_avoid - d) / (p.d_avoid - p.d_full))  # blend-in
+        chi = smoothstep((r - p.reach_min) / (p.reach_full - p.reach_min))  # can comply
+        w = p.weight * beta * chi
+        capable = np.minimum(1.0, p.qd_budget * r / p.v_retreat) if p.v_retreat else 0.0 * r
+        v = capable * p.v_retreat * np.minimum(1.0, (p.d_hold - d) / (p.d_hold - p.d_full))
+        soft = w > 0.0
+        hard = (d < p.d_hard) & (r >= p.reach_min)
+        b_hard = p.gamma * (d - p.d_safe) + t.along  # R2
+        h_soft = t.along - v  # R3
+        for k in np.flatnonzero(hard):
+            ctx.add_row(t.row[k], b_hard[k])
+        for k in np.flatnonzero(soft):
+            ctx.add_soft_row(t.row[k], h_soft[k], w[k])
+        act = soft | hard
+        self.mark(ctx, t, act, np.where(soft, -h_soft, -b_hard)[act])
+
+    def recover(self, ctx: QPContext, H: np.ndarray, c: np.ndarray):
+        """R2 could not be met inside R4: solve again with R2 as heavy soft rows."""
+        m = ctx.n_rows
+        if m == 0 or self.qp_soft is None:
+            return None
+        for k in range(m):
+            ctx.add_soft_row(ctx.G[k], ctx.h[k], self.params.hard_weight)
+        ctx.n_rows = 0
+        return self.solve_soft(H, c, 0)
+
+
+@oacfw.hookimpl
+def oacfw_register_controllers(register):
+    register(OacfwRef)

@@ -1,0 +1,137 @@
+"""oacfw's reference OAC: libfranka-admissible commands, continuous control points,
+collision-free SRDO/DRDO on the kinematic plant, the main task without obstacles."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from oacfw.robot import JERK_MAX, QDD_MAX, Q_READY, RobotModel
+from oacfw.runner import run
+from oacfw.trace import Trace
+from oacfw.types import Obstacles, RobotState, TaskReference
+from oacfw_plugins.controllers.oacfw_ref import OacfwRef, OacfwRefParams, smoothstep
+
+DT = 1e-3
+
+
+@pytest.fixture(scope="module")
+def episodes(registry, tmp_path_factory):
+    """oacfw_ref on SRDO and DRDO (10 s each, kinematic plant), with traces."""
+    out = {}
+    for scenario in ("srdo", "drdo"):
+        d = tmp_path_factory.mktemp(f"ref_{scenario}")
+        r = run({"controller": {"name": "oacfw_ref"}, "scenario": {"name": scenario},
+                 "metrics": ["safety", "manipulability"]}, out_dir=d, registry=registry)
+        assert r.status == "completed", r.error
+        out[scenario] = (r, Trace.load(d / "trace.npz"))
+    return out
+
+
+@pytest.mark.parametrize("scenario", ["srdo", "drdo"])
+def test_commands_stay_within_libfrankas_acceleration_and_jerk_limits(episodes, scenario):
+    """libfranka's check on a velocity command stream: finite differences at the 1 kHz
+    rate (the first against the robot at rest).  Within 0.9 x the limits (its margin)."""
+    _, tr = episodes[scenario]
+    u = np.vstack([np.zeros((1, 7)), tr.qd_cmd])
+    acc = np.diff(u, axis=0) / tr.dt
+    jerk = np.diff(np.vstack([np.zeros((1, 7)), acc]), axis=0) / tr.dt
+    assert np.all(np.abs(acc) <= 0.9 * QDD_MAX * (1 + 1e-9) + 1e-9)
+    assert np.all(np.abs(jerk) <= 0.9 * JERK_MAX * (1 + 1e-9) + 1e-6)
+    assert np.abs(acc).max() > 0.1  # it does accelerate
+    if scenario == "drdo":  # and the box does bind somewhere: jerk at its limit
+        assert np.any(np.abs(jerk) > 0.5 * JERK_MAX)
+
+
+@pytest.mark.parametrize("scenario", ["srdo", "drdo"])
+def test_no_control_point_ever_jumps(episodes, scenario):
+    r, tr = episodes[scenario]
+    assert np.all(tr.cp_link == tr.cp_link[0]) and np.all(tr.cp_link >= 1)  # fixed bodies
+    step = np.linalg.norm(np.diff(tr.cp_pos, axis=0), axis=-1).max()
+    assert step < 2.0 * tr.dt  # [m] per step: no point moves faster than 2 m/s
+    assert r.metrics["cp_switches"] == 0 and r.metrics["manip_jumps"] == 0
+    assert tr.cp_active.any()  # the avoidance acted
+
+
+@pytest.mark.parametrize("scenario", ["srdo", "drdo"])
+def test_collision_free_on_the_kinematic_plant(episodes, scenario):
+    r, tr = episodes[scenario]
+    assert r.metrics["collision_steps"] == 0 and r.metrics["self_collision_steps"] == 0
+    assert tr.clearance.min() > 0.05
+    assert r.qp_fallbacks == 0
+
+
+def test_without_obstacles_it_is_the_main_task(registry, tmp_path):
+    """DRDO without its obstacle: the circle's smooth reference never reaches the motion
+    limits, so every command equals the baseline's."""
+    qd = {}
+    for name in ("baseline", "oacfw_ref"):
+        r = run({"controller": {"name": name},
+                 "scenario": {"name": "drdo", "params": {"obstacle_enabled": False, "duration": 3.0}},
+                 "metrics": ["safety"]}, out_dir=tmp_path / name, registry=registry)
+        assert r.status == "completed"
+        qd[name] = Trace.load(tmp_path / name / "trace.npz")
+    base, ref = qd["baseline"], qd["oacfw_ref"]
+    assert np.abs(base.qd_cmd).max() > 0.1
+    # the same task motion; the 4-dim null space (weight mu + 1e-6 only) is where the
+    # solver tolerance shows, and the closed loop lets it drift apart slowly
+    np.testing.assert_allclose(ref.ee_pos, base.ee_pos, atol=1e-6)
+    np.testing.assert_allclose(ref.qd_cmd, base.qd_cmd, atol=5e-3)
+
+
+def test_a_jump_in_the_reference_is_followed_within_the_acceleration_limit():
+    ctrl = OacfwRef(OacfwRefParams(), RobotModel(), DT)
+    robot = RobotModel()
+    q = Q_READY.copy()
+    robot.update(q)
+    ref = TaskReference(robot.ee_position() + [0.2, 0.0, 0.0], np.eye(3), np.zeros(3),
+                        np.zeros(3))
+    state = RobotState(0.0, q.copy(), np.zeros(7))
+    ctrl.reset(state, Obstacles.empty())
+    prev_u, prev_a = np.zeros(7), np.zeros(7)
+    for k in range(200):
+        u = ctrl.step(state, Obstacles.empty(), ref).qd
+        a = (u - prev_u) / DT
+        assert np.all(np.abs(a) <= 0.9 * QDD_MAX + 1e-9)
+        assert np.all(np.abs(a - prev_a) / DT <= 0.9 * JERK_MAX * (1 + 1e-9))
+        prev_u, prev_a = u.copy(), a
+        q = q + u * DT
+        state = RobotState((k + 1) * DT, q.copy(), u.copy())
+    robot.update(q)
+    assert np.linalg.norm(robot.ee_jacobian(3) @ u) > 0.3  # it got going: ~0.5 m/s wanted
+
+
+def test_a_point_that_cannot_move_along_its_normal_gets_no_row():
+    """Obstacle straight above the shoulder, upper arm tilted back: link 2's top cannot
+    move vertically (reach 0), nor can link 1's capsule.  Neither gets a row (hard or soft);
+    the pairs that can comply do."""
+    robot = RobotModel()
+    q = Q_READY.copy()
+    q[1] = -1.5
+    ctrl = OacfwRef(OacfwRefParams(), RobotModel(), DT)
+    obs = Obstacles(np.array([[0.0, 0.0, 0.333 + 0.09 + 0.08]]), np.full((1, 3), np.nan),
+                    np.zeros(1), np.ones(1, bool))
+    robot.update(q)
+    ref = TaskReference(robot.ee_position().copy(), np.eye(3), np.zeros(3), np.zeros(3))
+    state = RobotState(0.0, q.copy(), np.zeros(7))
+    ctrl.reset(state, obs)
+    out = ctrl.step(state, obs, ref)
+    t = ctrl.terms
+    near = t.distance < 0.2
+    low = near & (t.reach < 0.02)
+    assert np.any(low & (t.link == 2)) and np.all(t.reach[near & (t.link <= 2)] < 0.02)
+    active = out.diagnostics.control_points.active[t.slot]
+    assert not active[low].any()
+    np.testing.assert_array_equal(active, near & (t.reach >= 0.02))
+    assert ctrl.ctx.n_rows == int(np.count_nonzero(near & (t.reach >= 0.02)))
+    assert np.all(np.linalg.norm(ctrl.ctx.G[:ctrl.ctx.n_rows], axis=1) >= 0.02)
+    assert out.diagnostics.status.name == "SOLVED"
+
+
+def test_smoothstep_blends_continuously():
+    x = np.linspace(-0.5, 1.5, 20001)
+    s = smoothstep(x)
+    assert s[0] == 0.0 and s[-1] == 1.0 and smoothstep(np.array([0.5]))[0] == 0.5
+    assert np.all(np.diff(s) >= 0) and np.abs(np.diff(s)).max() < 1.5 * (x[1] - x[0]) * 1.001
+    slope = np.diff(s) / np.diff(x)
+    assert abs(slope[0]) < 1e-12 and abs(slope[-1]) < 1e-12  # C1 at both ends
