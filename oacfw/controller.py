@@ -24,6 +24,17 @@ from oacfw.types import (ControlOutput, ControlPoints, Diagnostics, Obstacles, R
                          SolveStatus, TaskReference)
 
 
+#: duality-gap tolerances (absolute, relative) of the QP with slacks: its objective carries
+#: the soft rows' weights (up to ~1e4 x the task's); at the task QP's 1e-14 absolute only,
+#: PIQP reached its iteration cap on DRDO steps of oacfw_ref and on heavily weighted
+#: recovered problems (200 iterations), which a relative 1e-12 solves in ~20
+SOFT_EPS_GAP = (1e-12, 1e-12)
+#: upper bound of a soft row's slack [m/s]: never reached (joint speeds bound every row to
+#: a few m/s); finite because a PIQP workspace, reused for another split of the same row
+#: count into hard and soft rows, keeps the set of infinite bounds it was set up with
+SLACK_MAX = 1e3
+
+
 class Controller(ABC):
     """An object-aware controller: state + obstacles + task -> joint velocity command.
 
@@ -185,7 +196,9 @@ class QPController(Controller):
         self.qp = QP(7, rows)
         soft = self.max_soft_rows(n)
         #: the QP with slacks: variables (qd, s), rows [G 0 ; Gs -I]; None without soft rows
-        self.qp_soft = QP(7 + soft, rows + soft) if soft else None
+        self.qp_soft = (QP(7 + soft, rows + soft, eps_gap=SOFT_EPS_GAP[0],
+                           eps_gap_rel=SOFT_EPS_GAP[1], max_iter=100)
+                        if soft else None)
         self._soft_buf = None
         self.ctx = QPContext(self.robot, self.qp, self.n_control_points(n), self.dt, soft)
         self.diagnostics = Diagnostics(self.ctx.control_points)
@@ -275,7 +288,7 @@ class QPController(Controller):
         ca[:7] = c
         lo[:7], hi[:7] = ctx.lb, ctx.ub
         hi[7:] = 0.0
-        hi[7:7 + k] = np.inf
+        hi[7:7 + k] = SLACK_MAX  # finite: PIQP fixes which bounds are infinite at setup
         G, h = qp.G, qp.h
         G[:m + k] = 0.0
         G[:m, :7], h[:m] = ctx.G[:m], ctx.h[:m]

@@ -353,3 +353,35 @@ def pair_points(query: DistanceQuery, position: np.ndarray, radius: list[float],
         nrm[k] = normals
         dist[k] += _POINT - radius[i]
     return PairPoints(dist, pts, nrm, np.array(query._parent, np.int64))
+
+
+class SelfPairs:
+    """Closest points of every self-collision pair of the capsule model (the SRDF-filtered
+    pairs of :class:`SelfDistance`), for controllers that keep the links apart.
+
+    Args:
+        robot: the model whose current kinematics (:meth:`RobotModel.update`) are used.
+    """
+
+    def __init__(self, robot: RobotModel):
+        self.robot = robot
+        gm = _srdf_filtered(robot.model, list(robot.capsules.geometryObjects))
+        self._gm, self._gd = gm, pin.GeometryData(gm)
+        self._results = list(self._gd.distanceResults)
+        objs = gm.geometryObjects
+        #: Pinocchio joint index of each pair's two bodies, shape (S, 2) int
+        self.links = np.array([[objs[p.first].parentJoint, objs[p.second].parentJoint]
+                               for p in gm.collisionPairs], np.int64)
+
+    def compute(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(distance (S,) [m], point_a (S, 3), point_b (S, 3), normal (S, 3))``: signed
+        capsule distances, the closest points on each pair's first and second body [m], and
+        the unit normal from the first towards the second (coal's convention)."""
+        rob, gm, gd = self.robot, self._gm, self._gd
+        pin.updateGeometryPlacements(rob.model, rob.data, gm, gd)
+        pin.computeDistances(gm, gd)
+        res = self._results
+        return (np.array([r.min_distance for r in res]),
+                np.array([r.getNearestPoint1() for r in res]),
+                np.array([r.getNearestPoint2() for r in res]),
+                np.array([r.normal for r in res]))

@@ -100,16 +100,19 @@ class QP:
         n: number of variables.
         max_rows: the largest number of rows any step will use (>= 0).
         eps_abs: absolute tolerance of the solver (primal and dual residuals).
-        eps_gap: absolute duality-gap tolerance (no relative one), see the module docstring.
+        eps_gap: absolute duality-gap tolerance, see the module docstring.
+        eps_gap_rel: relative duality-gap tolerance (default 0: none); for problems whose
+            objective is far from O(1), e.g. with heavily weighted slacks.
         max_iter: iteration cap; reaching it is reported as MAX_ITER.
     """
 
     def __init__(self, n: int, max_rows: int, eps_abs: float = 1e-9, max_iter: int = 60,
-                 eps_gap: float = EPS_GAP):
+                 eps_gap: float = EPS_GAP, eps_gap_rel: float = 0.0):
         if n < 1 or max_rows < 0:
             raise OacfwError(f"QP needs n >= 1 and max_rows >= 0, got n={n}, max_rows={max_rows}")
         self.n, self.max_rows = n, max_rows
         self.eps_abs, self.max_iter, self.eps_gap = eps_abs, max_iter, eps_gap
+        self.eps_gap_rel = eps_gap_rel
         #: row buffer (max_rows, n); callers write rows [0, m) before :meth:`solve`
         self.G = np.zeros((max_rows, n))
         #: right-hand sides (max_rows,)
@@ -122,7 +125,7 @@ class QP:
         s = piqp.DenseSolver()
         st = s.settings
         st.eps_abs, st.eps_rel, st.max_iter, st.verbose = self.eps_abs, 0.0, self.max_iter, False
-        st.eps_duality_gap_abs, st.eps_duality_gap_rel = self.eps_gap, 0.0
+        st.eps_duality_gap_abs, st.eps_duality_gap_rel = self.eps_gap, self.eps_gap_rel
         st.preconditioner_iter = 0
         if m:
             s.setup(H, c, None, None, self.G[:m], np.full(m, -np.inf), self.h[:m], lb, ub)

@@ -9,8 +9,13 @@ from pydantic import Field, model_validator
 
 import oacfw
 from oacfw.controller import QPContext, QPControllerParams
-from oacfw.types import ControlOutput, Obstacles, RobotState, TaskReference
-from oacfw_plugins.controllers._pairs import PairController
+from oacfw.types import ControlOutput, Obstacles, RobotState, SolveStatus, TaskReference
+from oacfw.distance import SelfPairs
+from oacfw_plugins.controllers._pairs import PairController, pair_rows
+from oacfw_plugins.controllers._shapes import G_MIN2
+
+
+_USABLE = (SolveStatus.SOLVED, SolveStatus.FALLBACK)
 
 
 def smoothstep(x: np.ndarray) -> np.ndarray:
@@ -55,6 +60,16 @@ class OacfwRefParams(QPControllerParams):
     brake_fraction: float = Field(0.5, gt=0.0, le=1.0, description="fraction of the "
                                   "acceleration limit assumed for braking before a joint "
                                   "position limit [1]")
+    self_collision: bool = Field(True, description="hard barrier rows between the robot's "
+                                 "own capsules (the SRDF-filtered pairs) as well")
+    d_self: float = Field(0.1, gt=0.0, le=1.0, description="self pairs closer than this "
+                          "(capsule distance) get a hard barrier row [m]")
+    d_self_safe: float = Field(0.01, ge=0.0, le=0.5, description="barrier distance of the "
+                               "self pairs' capsules [m]")
+    posture_weight: float = Field(0.0, ge=0.0, le=1.0, description="weight k of the "
+                                  "posture term k/2 |qd_post - qd|^2 (eq. 14's form) [1]")
+    posture_gain: float = Field(1.0, ge=0.0, le=100.0, description="qd_post = gain (q_0 - q), "
+                                "q_0 the configuration at reset [1/s]")
     hard_weight: float = Field(1e4, gt=0.0, le=1e9, description="weight the hard rows get "
                                "when they cannot all be met within the acceleration box [1]")
 
@@ -77,10 +92,18 @@ class OacfwRef(PairController):
     information such as manipulability, (2) set discontinuous virtual constraints, (3) use
     unweighted constraints.  One QP per step over ``x = (qd, s)``::
 
-        min 1/2 |xd - J qd|^2 + mu/2 |qd|^2 + sum_k w_k/2 s_k^2           (R1: main task, eqs. 3, 11)
+        min 1/2 |xd - J qd|^2 + mu/2 |qd|^2 + k/2 |qd_post - qd|^2 + sum_k w_k/2 s_k^2    (R1)
         s.t. n_k^T J_k qd <= gamma (d_k - d_safe) + n_k . v_o     d_k < d_hard, r_k >= r_min  (R2: hard)
              n_k^T J_k qd <= n_k . v_o - v_k + s_k,  s_k >= 0     w_k > 0                     (R3: soft)
              lb <= qd <= ub                                        (R4: eq. 2 ∩ motion limits)
+
+    R1 is the main task of eqs. 3 and 11, optionally with a posture term of eq. 14's form,
+    ``qd_post = posture_gain (q_0 - q)`` towards the configuration at reset (``k =
+    posture_weight``, default 0: off).  Measured on the kinematic plant: without the self
+    barrier, the soft rows' null-space motion folds link 5 into link 2 in DRDO (t ~ 9 s);
+    ``posture_weight=0.01`` alone avoids that but raises the DRDO tracking error (RMS
+    0.048 m), ``1e-3`` with the self barrier gives 0.008 m in DRDO but 0.0015 m in SRDO
+    (0 without); the self barrier alone (default) 0.012 m and 0.
 
     **Control points (conclusion 2).**  Pair ``k`` is (obstacle, capsule) for every capsule
     but the base's: the capsule's closest point ``p_k`` to the obstacle, distance ``d_k``,
@@ -109,11 +132,16 @@ class OacfwRef(PairController):
 
     **Priorities (conclusion 3).**  R2 is a hard control-barrier row (Ames et al. 2019,
     ``h = d - d_safe``, ``h_dot >= -gamma h``, with the obstacle's velocity along ``n_k`` as
-    ``dh/dt``); R3 is soft, one slack per pair, weighted by ``w_k``; R1 is the main task,
+    ``dh/dt``) -- and the same barrier between the robot's own capsules (the pairs the
+    Panda's SRDF leaves, :class:`oacfw.distance.SelfPairs`, capsule distance below
+    ``d_self``: ``n^T (J_a - J_b) qd <= gamma (d - d_self_safe)``), since keeping clear of
+    an obstacle must not fold the arm into itself; R3 is soft, one slack per pair, weighted by ``w_k``; R1 is the main task,
     which yields to R3 in proportion to ``w_k``.  If R2 cannot be met inside R4 (an
     obstacle faster than the arm may accelerate away) the step is re-solved with R2 as soft
     rows of weight ``hard_weight`` (status FALLBACK, counted by the runner): the motion
-    limits are never given up for it.
+    limits are never given up for it.  Should even that solve fail, the command keeps the
+    previous acceleration, clipped to R4 and eq. (2) (instead of the base class's stop
+    ``qd = 0``, which the acceleration limit forbids); the step keeps its failing status.
 
     **Motion limits (R4, by construction).**  libfranka rejects a joint-velocity command
     stream whose finite-difference acceleration or jerk exceeds its limits
@@ -153,21 +181,27 @@ class OacfwRef(PairController):
         self._A, self._Jm = f * robot.qdd_max, f * robot.jerk_max
         self._V = robot.qd_max - self._A ** 2 / (2.0 * self._Jm)
         self._brake = float(p.brake_fraction) * self._A
+        self._self = SelfPairs(robot) if p.self_collision else None
+        self._n_self = 0 if self._self is None else len(self._self.links)
 
     def max_rows(self, n_obstacles: int) -> int:
-        return n_obstacles * self.n_capsules
+        return n_obstacles * self.n_capsules + self._n_self
 
     def max_soft_rows(self, n_obstacles: int) -> int:
-        return 2 * n_obstacles * self.n_capsules  # R3, and R2 when it has to go soft
+        return 2 * n_obstacles * self.n_capsules + self._n_self  # R3, and R2 gone soft
 
     def reset(self, state: RobotState, obstacles: Obstacles) -> None:
         super().reset(state, obstacles)
         self._u = np.array(state.qd, float)  # previous command [rad/s]
         self._a = np.zeros(7)  # previous finite-difference acceleration [rad/s^2]
+        self._q0 = np.array(state.q, float)  # the posture term's configuration [rad]
 
     def step(self, state: RobotState, obstacles: Obstacles,
              reference: TaskReference) -> ControlOutput:
         out = super().step(state, obstacles, reference)
+        if out.diagnostics.status not in _USABLE:  # last resort: keep the acceleration
+            ctx = self.ctx  # (inside R4 and eq. 2; the failing status stays, and counts)
+            out.qd[:] = np.clip(self._u + self._a * self.dt, ctx.lb, ctx.ub)
         self._a = (out.qd - self._u) / self.dt
         self._u = out.qd.copy()
         return out
@@ -192,9 +226,15 @@ class OacfwRef(PairController):
 
     def avoid(self, ctx: QPContext) -> None:
         p = self.params
+        if p.posture_weight > 0.0:  # R1's posture term: the null space returns to q_0
+            ctx.k = p.posture_weight
+            np.subtract(self._q0, ctx.state.q, out=ctx.qd_mid)
+            ctx.qd_mid *= p.posture_gain
         lb, ub = self.motion_box(ctx.state.q)  # R4 (eq. 2 is already in ctx.lb/ub)
         np.maximum(ctx.lb, lb, out=ctx.lb)
         np.minimum(ctx.ub, ub, out=ctx.ub)
+        if self._self is not None:
+            self.self_rows(ctx)
         self.terms = t = self.pairs(ctx)
         if t is None:
             return
@@ -214,6 +254,23 @@ class OacfwRef(PairController):
             ctx.add_soft_row(t.row[k], h_soft[k], w[k])
         act = soft | hard
         self.mark(ctx, t, act, np.where(soft, -h_soft, -b_hard)[act])
+
+    def self_rows(self, ctx: QPContext) -> None:
+        """R2 between the robot's own capsules: for each SRDF pair (a, b) closer than
+        ``d_self``, ``n^T (J_a - J_b) qd <= gamma (d - d_self_safe)`` (``n`` from a to b,
+        ``d_dot = n^T (J_b - J_a) qd``): the same barrier as against an obstacle."""
+        p, sp = self.params, self._self
+        d, pa, pb, n = sp.compute()
+        near = d < p.d_self
+        if not near.any():
+            return
+        jac, links = self._jac, sp.links[near]
+        rows = pair_rows(jac, links[:, 0], pa[near], n[near]) - pair_rows(
+            jac, links[:, 1], pb[near], n[near])
+        b = p.gamma * (d[near] - p.d_self_safe)
+        for g, bk in zip(rows, b):
+            if g @ g >= G_MIN2:
+                ctx.add_row(g, bk)
 
     def recover(self, ctx: QPContext, H: np.ndarray, c: np.ndarray):
         """R2 could not be met inside R4: solve again with R2 as heavy soft rows."""
