@@ -104,6 +104,64 @@ def test_metric_scalars_and_series():
     assert set(s) == {sp.name for sp in Jerk.scalars}
 
 
-def test_too_short_trace_gives_nan():
+def test_too_short_trace_gives_nan_filtered_jerk_but_still_checks_commands():
     out = Jerk().compute(run_of(make_trace(3, DT)))
-    assert all(np.isnan(v) for v in out.scalars.values())
+    assert all(np.isnan(v) for k, v in out.scalars.items() if k.startswith("jerk"))
+    assert out.scalars["cmd_would_abort"] == 0 and out.scalars["cmd_jerk_limit_ratio"] == 0
+
+
+def _sg_coefficients(window: int, order: int) -> np.ndarray:
+    """Savitzky-Golay smoothing weights from their definition (a least-squares polynomial
+    fit of the window, evaluated at its centre), with numpy only: the reference for
+    scipy's filter."""
+    x = np.arange(window) - window // 2
+    A = np.vander(x, order + 1, increasing=True)
+    return np.linalg.pinv(A)[0]  # row of the constant term
+
+
+def test_sg_stage_attenuates_a_sinusoid_as_its_window_and_order_dictate():
+    # A 20 Hz velocity sinusoid is changed by the filter: the interior output is
+    # H(w) sin(w t) with H the filter's gain, and two central differences multiply it by
+    # -(sin(w h) / h)^2.  H is computed from the definition of SG weights, not by scipy.
+    f, T = 20.0, 3000
+    t = np.arange(T) * DT
+    w = 2 * np.pi * f
+    qd = np.sin(w * t)[:, None]
+    smooth, _, jerk = joint_jerk(qd, DT, 0.051, 3)
+    h = _sg_coefficients(51, 3)
+    k = np.arange(51) - 25
+    gain = float(np.sum(h * np.cos(w * k * DT)))
+    assert 0.3 < gain < 0.9  # the filter acts: not a polynomial it passes unchanged
+    inner = slice(60, T - 60)
+    np.testing.assert_allclose(smooth[inner, 0], gain * qd[inner, 0], atol=1e-9)
+    expected = -gain * (np.sin(w * DT) / DT) ** 2 * qd[inner, 0]
+    np.testing.assert_allclose(jerk[inner, 0], expected, atol=1e-6 * w**2)
+    # another window or order gives a gain that the tolerance above tells apart
+    for win, order in ((41, 3), (61, 3), (51, 5)):
+        other = float(np.sum(_sg_coefficients(win, order) * np.cos(w * (np.arange(win) - win // 2) * DT)))
+        assert abs(other - gain) > 0.02
+
+
+def test_paper_pipeline_on_a_unit_velocity_step_peaks_at_the_hand_computed_jerk():
+    # the SG-smoothed step is the running sum of the weights; second-order central
+    # differences twice (written out here) give the jerk; its peak is 1.19e4 rad/s^3 at
+    # 51 ms, the number that makes the paper's "far above the limits" filter-dependent
+    T = 400
+    qd = (np.arange(T) >= 200).astype(float)[:, None]
+    _, _, jerk = joint_jerk(qd, DT, 0.051, 3)
+    h = _sg_coefficients(51, 3)
+    smooth = np.zeros(T)
+    for i in range(T):  # output i sees inputs i-25 .. i+25
+        lo, hi = max(0, i - 25), min(T, i + 26)
+        if lo == i - 25 and hi == i + 26:
+            smooth[i] = float(h @ qd[lo:hi, 0])
+    acc = (smooth[2:] - smooth[:-2]) / (2 * DT)
+    ref = (acc[2:] - acc[:-2]) / (2 * DT)  # jerk at samples 2 .. T-3
+    inner = slice(30, T - 30)
+    np.testing.assert_allclose(jerk[inner, 0], ref[inner.start - 2:inner.stop - 2], rtol=1e-9,
+                               atol=1e-6)
+    assert np.abs(jerk[:, 0]).max() == pytest.approx(np.abs(ref[28:-28]).max(), rel=1e-9)
+    assert np.abs(jerk[:, 0]).max() == pytest.approx(1.19e4, rel=0.01)
+    # a shorter window is a much larger peak: the window is a choice the numbers hinge on
+    _, _, short = joint_jerk(qd, DT, 0.021, 3)
+    assert np.abs(short).max() > 2 * np.abs(jerk).max()  # 2.8e4 at 21 ms

@@ -16,6 +16,7 @@ PAPER_COLUMNS = (
     ("min_clearance", "min clearance"), ("collision_time", "time in collision"),
     ("ee_error_rms", "EE error RMS"), ("manip_jumps", "control-point jumps"),
     ("projection_mean", "projection mean"), ("jerk_limit_ratio", "peak jerk / limit"),
+    ("cmd_jerk_limit_ratio", "commanded jerk / limit"),
     ("self_collision_steps", "self-collision steps"), ("qp_fallbacks", "QP fallbacks"),
 )
 
@@ -92,3 +93,38 @@ def self_collision(sweep: Sweep) -> str:
                      _first(tr.t, tr.self_clearance_capsule < 0),
                      fmt(m["plant_self_collision_steps"])])
     return _table(head, rows, 3)
+
+
+@block("jerk-limits")
+def jerk_limits(sweep: Sweep) -> str:
+    """Item 5: the paper's jerk ratio over SG windows, the SG-on-q alternative and the
+    commanded-motion checks, with the conclusion each supports."""
+    from oacfw_plugins.metrics._commanded import check_commands
+    from oacfw_plugins.metrics.jerk import SENSITIVITY_WINDOWS, window_sensitivity
+
+    ms = [f"{w * 1e3:g}" for w in SENSITIVITY_WINDOWS]
+    head = ["scenario", "controller", *(f"paper {m} ms" for m in ms), "SG deriv=3, 51 ms",
+            "cmd jerk / limit", "cmd acc / limit", "cmd violations [steps]",
+            "first rejected [s]", "first rejected after 1 s [s]"]
+    rows, verdicts = [], []
+    i51 = SENSITIVITY_WINDOWS.index(0.051)
+    for c, s in _paper_pairs(sweep):
+        d = sweep.data(c, s)
+        tr, m = d.trace, d.result.metrics
+        paper, direct = window_sensitivity(tr.qd, tr.q, tr.dt)
+        bad = check_commands(tr.qd_cmd, tr.q, tr.dt, d.robot.qd_max, d.robot.q_lower,
+                             d.robot.q_upper).violating
+        viol = int(max(m["cmd_acc_violations"], m["cmd_jerk_violations"]))
+        rows.append([s, c, *(fmt(x) for x in paper), fmt(direct[i51]),
+                     fmt(m["cmd_jerk_limit_ratio"]), fmt(m["cmd_acc_limit_ratio"]), fmt(viol),
+                     _first(tr.t, bad), _first(tr.t, bad & (tr.t >= 1.0))])
+        above = [w for w, x in zip(ms, paper) if x > 1.0]
+        where = ("at every window" if len(above) == len(ms) else
+                 f"at {', '.join(above)} ms" if above else "at no window")
+        first = _first(tr.t, bad)
+        verdicts.append(
+            f"* {s} / {c}: paper's pipeline above the limit {where}; SG deriv=3 at 51 ms "
+            f"{'above' if direct[i51] > 1 else 'below'}; a real Panda "
+            + (f"would have rejected the command stream (first at {first} s)"
+               if m["cmd_would_abort"] else "would have accepted the command stream") + ".")
+    return _table(head, rows) + "\n\n" + "\n".join(verdicts)

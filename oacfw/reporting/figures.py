@@ -9,6 +9,9 @@ writes, per scenario ``<s>`` found:
   path (Fig. 7, DRDO);
 * ``fig9_jerk_<s>``: maximum |jerk| per 1 s window for each joint, one panel per
   controller including the baseline (Fig. 9, DRDO);
+* ``fig9s_jerk_window_sensitivity``: the worst joint's peak jerk over its limit against
+  the Savitzky-Golay window, the paper's pipeline and an SG third derivative of the
+  positions, beside the limit checks of the commanded velocity (one panel per scenario);
 * ``fig10_virtual_constraints_<s>``: virtual-constraint magnitude vs time, closest
   control-point distance vs time, and magnitude vs distance (Fig. 10, SRDO);
 
@@ -275,6 +278,47 @@ def fig9_jerk(runs: Sequence[FigRun], scenario: str):
     return fig
 
 
+def fig9s_jerk_window_sensitivity(runs: Sequence[FigRun], scenarios: Sequence[str],
+                                   style: _Style):
+    """How the paper's jerk-limit ratio depends on the filter window (docs/fidelity.md 5)."""
+    from oacfw_plugins.metrics._commanded import check_commands
+    from oacfw_plugins.metrics.jerk import SENSITIVITY_WINDOWS, window_sensitivity
+    from oacfw.robot import RobotModel
+
+    robot = RobotModel()
+    fig, axes = _figure(len(scenarios), width=4.6, height=3.8, sharey=True)
+    ms = np.array(SENSITIVITY_WINDOWS) * 1e3
+    for ax, s in zip(axes[0], scenarios):
+        for r in runs:
+            tr = r.trace
+            if r.scenario != s or len(tr) < 3:
+                continue
+            paper, direct = window_sensitivity(tr.qd, tr.q, tr.dt)
+            cmd = check_commands(tr.qd_cmd, tr.q, tr.dt, robot.qd_max, robot.q_lower,
+                                 robot.q_upper).jerk_ratio
+            st = style(r)
+            ax.plot(ms, np.maximum(paper, JERK_FLOOR * 1e-3), marker="o", lw=1.4,
+                    label=f"{r.label}: paper (SG on qd, 2 gradients)", **st)
+            ax.plot(ms, np.maximum(direct, JERK_FLOOR * 1e-3), marker="s", lw=1.0, ls="--",
+                    color=st["color"], label=f"{r.label}: SG deriv=3 on q")
+            ax.plot(ms[-1] * 1.6, max(cmd, JERK_FLOOR * 1e-3), marker="*", ms=11,
+                    color=st["color"], ls="none", label=f"{r.label}: commanded (1 kHz diffs)")
+        ax.axhline(1.0, color="red", lw=1.0, ls=":", label="the Panda's jerk limit")
+        ax.axvline(51, color="#999999", lw=0.8, ls="-.")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xticks([*ms, ms[-1] * 1.6], [*(f"{m:g}" for m in ms), "cmd"])
+        ax.set_xlabel("Savitzky-Golay window [ms] (order 3; 51 = oacfw's default)")
+        ax.set_title(s)
+        ax.grid(alpha=0.3, which="both")
+    axes[0][0].set_ylabel("worst joint: peak |jerk| / limit [1]")
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncol=3, fontsize=7)
+    fig.suptitle("Fig. 9 companion - the paper's jerk-limit ratio against the filter window "
+                 f"(log scale; values below {JERK_FLOOR * 1e-3:g} drawn at it)")
+    return fig
+
+
 def fig10_virtual_constraints(runs: Sequence[FigRun], scenario: str, style: _Style):
     rs = [r for r in runs if r.scenario == scenario and "vc_magnitude" in r.series
           and np.isfinite(r.series["vc_magnitude"]).any()]
@@ -318,7 +362,9 @@ def render(runs: Sequence[FigRun], out_dir: str | Path) -> list[Path]:
                 written.append(_save(fig, out, name))
     if scenarios:
         written.append(_save(fig8_projection(runs, scenarios, style), out, "fig8_projection"))
-    return sorted(written, key=lambda p: (int(p.stem.split("_")[0][3:]), p.stem))
+        written.append(_save(fig9s_jerk_window_sensitivity(runs, scenarios, style), out,
+                             "fig9s_jerk_window_sensitivity"))
+    return sorted(written, key=lambda p: (int(re.match(r"fig(\d+)", p.stem)[1]), p.stem))
 
 
 def render_figures(paths: Iterable[str | Path], out_dir: str | Path,

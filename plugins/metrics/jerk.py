@@ -1,4 +1,14 @@
-"""Joint jerk from measured joint velocities (paper section V-C, Fig. 9)."""
+"""Joint jerk (paper section V-C, Fig. 9) and the commanded-motion limit checks of a Panda.
+
+Two views of "is this motion within the Panda's jerk limits", which do not agree (see
+docs/fidelity.md, item 5):
+
+* the paper's pipeline on the *measured* velocity (Savitzky-Golay, then two gradients):
+  ``jerk_*`` scalars, whose size depends on the filter window (a documented choice);
+* the robot's own test on the *commanded* velocity (finite differences at the command
+  rate against libfranka's limits, no filter): ``cmd_*`` scalars, from
+  :mod:`oacfw_plugins.metrics._commanded`.
+"""
 
 from __future__ import annotations
 
@@ -9,13 +19,15 @@ import oacfw
 from oacfw.metric import Metric, MetricOutput, ScalarSpec
 from oacfw.params import PluginParams
 from oacfw.robot import JERK_MAX
+from oacfw_plugins.metrics._commanded import check_commands
 
 JOINTS = tuple(f"q{i}" for i in range(1, 8))
 
 
 class JerkParams(PluginParams):
     sg_window_s: float = Field(0.051, gt=0.0, description="Savitzky-Golay window length [s] "
-                               "(rounded to an odd number of samples)")
+                               "(rounded to an odd number of samples); the paper gives none, "
+                               "51 ms is oacfw's choice, see docs/fidelity.md item 5")
     sg_polyorder: int = Field(3, ge=2, le=7, description="Savitzky-Golay polynomial order [1]")
     window_s: float = Field(1.0, gt=0.0, description="window of the max-jerk profile [s]")
 
@@ -64,6 +76,51 @@ def joint_jerk(qd: np.ndarray, dt: float, window_s: float = 0.051,
     return smooth, acc, jerk
 
 
+def joint_jerk_direct(q: np.ndarray, dt: float, window_s: float = 0.051,
+                      polyorder: int = 3) -> np.ndarray:
+    """Jerk as the third derivative of the Savitzky-Golay fit of the *positions*.
+
+    ``scipy.signal.savgol_filter(q, window, polyorder, deriv=3, delta=dt, axis=0)``: one
+    least-squares cubic per window, differentiated analytically, instead of the paper's two
+    finite-difference gradients of a smoothed velocity (which amplify what the filter lets
+    through).  A comparison, not the paper's metric.
+
+    Args:
+        q: joint positions, shape (T, n) [rad].
+
+    Returns:
+        jerk (T, n) [rad/s^3]; NaN when the trace is too short.
+    """
+    from scipy.signal import savgol_filter
+
+    q = np.asarray(q, float)
+    w = sg_window_samples(window_s, dt, polyorder, q.shape[0])
+    if w == 0 or polyorder < 3:
+        return np.full(q.shape, np.nan)
+    return savgol_filter(q, w, polyorder, deriv=3, delta=dt, axis=0, mode="interp")
+
+
+#: SG windows [s] of the sensitivity study (docs/fidelity.md item 5, the Fig. 9 companion).
+SENSITIVITY_WINDOWS = (0.011, 0.021, 0.051, 0.101, 0.201)
+
+
+def window_sensitivity(qd: np.ndarray, q: np.ndarray, dt: float,
+                       windows: tuple[float, ...] = SENSITIVITY_WINDOWS,
+                       polyorder: int = 3) -> tuple[np.ndarray, np.ndarray]:
+    """Worst-joint peak-jerk / limit ratio for each SG window, by both pipelines.
+
+    Returns:
+        (paper pipeline :func:`joint_jerk` on ``qd``, :func:`joint_jerk_direct` on ``q``),
+        each (W,) [1], one value per window of ``windows`` [s].
+    """
+    def worst(jerk):
+        return float((np.abs(jerk).max(axis=0) / JERK_MAX).max())
+
+    paper = [worst(joint_jerk(qd, dt, w, polyorder)[2]) for w in windows]
+    direct = [worst(joint_jerk_direct(q, dt, w, polyorder)) for w in windows]
+    return np.array(paper), np.array(direct)
+
+
 def _window_groups(t: np.ndarray, width: float) -> tuple[np.ndarray, np.ndarray]:
     """Window number of each sample and the index of each window's first sample."""
     b = np.floor((t - t[0]) / width + 1e-9).astype(np.int64)
@@ -101,7 +158,17 @@ class Jerk(Metric):
     Scalars: overall peak ``max |jerk|`` and RMS (over all joints and steps), per joint
     ``jerk_peak_q<i>``/``jerk_rms_q<i>``, and the ratio of the peak to the Panda's jerk
     limit (:data:`oacfw.robot.JERK_MAX`, libfranka), per joint and the worst joint
-    (``jerk_limit_ratio`` > 1 means the motion would violate the robot's limit).
+    (``jerk_limit_ratio``).  The window decides its size: a unit velocity step gives a
+    peak of about 1.2e4 rad/s^3 at 51 ms and grows as the window shrinks, so a ratio above 1
+    says "jerky under this filter", not "the robot would have stopped".
+
+    Commanded-motion checks (:func:`~oacfw_plugins.metrics._commanded.check_commands`, on
+    ``qd_cmd``, no filter): ``cmd_acc_limit_ratio``, ``cmd_jerk_limit_ratio``,
+    ``cmd_vel_limit_ratio`` (worst |value| / limit), ``cmd_acc_violations``,
+    ``cmd_jerk_violations``, ``cmd_vel_violations``, ``cmd_position_violations`` (steps
+    with a joint over its limit), ``cmd_would_abort`` (1 if any, else 0) and
+    ``cmd_time_to_abort`` (time of the first violating command [s]; the run's length if
+    none): what a real Panda would have done with this command stream.
 
     Series: ``qd_smooth``, ``qdd``, ``jerk`` (T, 7); ``jerk_window_max`` (T, 7): the max
     |jerk| of the ``window_s`` window each step falls in (the profile of Fig. 9).
@@ -120,6 +187,24 @@ class Jerk(Metric):
           for j in JOINTS),
         *(ScalarSpec(f"jerk_limit_ratio_{j}", "1", "lower", "max",
                      f"peak jerk of {j} / its limit") for j in JOINTS),
+        ScalarSpec("cmd_acc_limit_ratio", "1", "lower", "max",
+                   "worst commanded acceleration / the Panda's limit (finite differences)"),
+        ScalarSpec("cmd_jerk_limit_ratio", "1", "lower", "max",
+                   "worst commanded jerk / the Panda's limit (finite differences)"),
+        ScalarSpec("cmd_vel_limit_ratio", "1", "lower", "max",
+                   "worst commanded velocity / the Panda's limit"),
+        ScalarSpec("cmd_acc_violations", "steps", "lower", "mean",
+                   "commands over the acceleration limit"),
+        ScalarSpec("cmd_jerk_violations", "steps", "lower", "mean",
+                   "commands over the jerk limit"),
+        ScalarSpec("cmd_vel_violations", "steps", "lower", "mean",
+                   "commands over the velocity limit"),
+        ScalarSpec("cmd_position_violations", "steps", "lower", "mean",
+                   "commands that would cross a position limit"),
+        ScalarSpec("cmd_would_abort", "1", "lower", "max",
+                   "1 if a real Panda would have stopped this command stream"),
+        ScalarSpec("cmd_time_to_abort", "s", "higher", "mean",
+                   "time of the first command a Panda would reject (run length if none)"),
     )
 
     def compute(self, run) -> MetricOutput:
@@ -140,10 +225,24 @@ class Jerk(Metric):
             _, maxima = window_max(tr.t, jerk, p.window_s)
             per_step = maxima[_window_groups(tr.t, p.window_s)[0]]
         else:
-            out = {s.name: nan for s in self.scalars}
+            out = {s.name: nan for s in self.scalars if s.name.startswith("jerk")}
             per_step = np.full(jerk.shape, np.nan)
+        robot = run.robot
+        chk = check_commands(tr.qd_cmd, tr.q, tr.dt, robot.qd_max, robot.q_lower,
+                             robot.q_upper)
+        end = float(tr.t[-1] + tr.dt) if len(tr) else 0.0
+        out.update(
+            cmd_acc_limit_ratio=chk.acc_ratio, cmd_jerk_limit_ratio=chk.jerk_ratio,
+            cmd_vel_limit_ratio=chk.vel_ratio, cmd_acc_violations=float(chk.acc_violations),
+            cmd_jerk_violations=float(chk.jerk_violations),
+            cmd_vel_violations=float(chk.vel_violations),
+            cmd_position_violations=float(chk.position_violations),
+            cmd_would_abort=float(chk.first_violation >= 0),
+            cmd_time_to_abort=float(tr.t[chk.first_violation]) if chk.first_violation >= 0
+            else end)
         return MetricOutput(out, {"qd_smooth": smooth, "qdd": acc, "jerk": jerk,
-                                  "jerk_window_max": per_step})
+                                  "jerk_window_max": per_step, "cmd_qdd": chk.acc,
+                                  "cmd_jerk": chk.jerk})
 
 
 @oacfw.hookimpl
