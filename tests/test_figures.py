@@ -119,6 +119,7 @@ def test_command_writes_png_and_svg(tmp_path_factory, tmp_path, capsys):
     assert names == sorted([
         "fig6_manipulability_srdo", "fig6_manipulability_drdo", "fig7_ee_path_srdo",
         "fig7_ee_path_drdo", "fig8_projection", "fig9_jerk_srdo", "fig9_jerk_drdo",
+        "fig9s_jerk_window_sensitivity",
         "fig10_virtual_constraints_srdo", "fig10_virtual_constraints_drdo"])
     for p in pngs:
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
