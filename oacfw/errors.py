@@ -74,5 +74,9 @@ class RunError(OacfwError):
     """An episode could not be run to its end (plant failure, controller exception...)."""
 
 
+class RobotError(RunError):
+    """A real robot (or its connection) failed: refused, reflex, lost connection."""
+
+
 class TraceError(OacfwError):
     """A trace file is missing, corrupt or of an unknown version."""

@@ -31,6 +31,11 @@ class Plant(ABC):
         check_constructor(self, params, dt)
         self.params, self.robot, self.dt = params, robot, float(dt)
         self.events: PlantEvents = NO_EVENTS
+        #: total time [ns] spent blocked waiting on a robot's or simulator's clock; the
+        #: runner excludes it from the ``cycle_time`` it reports (0 for simulated plants)
+        self.wait_ns: int = 0
+        #: why :meth:`close` could not release the plant cleanly (it never raises)
+        self.close_error: str | None = None
 
     @abstractmethod
     def reset(self, q0: np.ndarray, obstacles: Obstacles) -> RobotState:
@@ -43,3 +48,11 @@ class Plant(ABC):
 
     def close(self) -> None:
         """Release the simulator or robot connection."""
+
+    def trace_columns(self, n: int) -> dict[str, np.ndarray]:
+        """Extra trace columns of this plant, called after :meth:`close`.
+
+        Per-step columns have ``n`` rows (the recorded steps, in order); other arrays are
+        stored as they are.  Keys must not collide with :mod:`oacfw.trace`'s columns.
+        """
+        return {}

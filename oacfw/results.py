@@ -85,6 +85,10 @@ class RunResult(_Model):
     n_steps: int = 0
     wall_time_s: float = 0.0
     compute_time: TimingStats | None = None
+    cycle_time: TimingStats | None = Field(
+        None, description="wall time of each control step spent in oacfw (controller, "
+        "plant bookkeeping and command filter, recording), without the plant's wait on a "
+        "robot's or simulator's clock")
     qp_fallbacks: int = Field(0, description="steps whose solve failed and used the fallback")
     metrics: dict[str, float | None] = Field(default_factory=dict)
     metric_info: dict[str, MetricInfo] = Field(default_factory=dict)

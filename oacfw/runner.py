@@ -119,6 +119,12 @@ def _timing(us: np.ndarray, dt: float) -> TimingStats | None:
                        over_budget_steps=int(np.count_nonzero(us > dt * 1e6)))
 
 
+def _cycle_timing(ends: np.ndarray, waits: np.ndarray, dt: float) -> TimingStats | None:
+    """Per completed step: its wall time less the plant's wait [us] (zeros: not run)."""
+    n = int(np.count_nonzero(ends[1:])) + 1
+    return _timing((np.diff(ends[:n]) - np.diff(waits[:n])) * 1e-3, dt)
+
+
 def run(spec: RunSpec | Mapping[str, Any], out_dir: str | Path | None = None,
         registry: Registry | None = None) -> RunResult:
     """Run one episode and return its result; write it to ``out_dir`` if given.
@@ -164,6 +170,9 @@ def run(spec: RunSpec | Mapping[str, Any], out_dir: str | Path | None = None,
         recorder = TraceRecorder(n_steps, n_obs, controller.max_control_points)
         clock = time.perf_counter_ns
         record = recorder.record
+        # per step: its end [ns] and the plant's total wait so far (index 0: the start)
+        ends, waits = np.zeros(n_steps + 1, np.int64), np.zeros(n_steps + 1, np.int64)
+        ends[0], waits[0] = clock(), plant.wait_ns
         phase = "episode"
         for k in range(n_steps):
             t = state.t
@@ -175,6 +184,7 @@ def run(spec: RunSpec | Mapping[str, Any], out_dir: str | Path | None = None,
             us = (clock() - t0) * 1e-3
             record(state, obs, ref, cmd, us)
             state = plant.step(cmd.qd, obs)
+            ends[k + 1], waits[k + 1] = clock(), plant.wait_ns
             events = plant.events
             if events is not NO_EVENTS:
                 recorder.record_events(events)
@@ -191,6 +201,19 @@ def run(spec: RunSpec | Mapping[str, Any], out_dir: str | Path | None = None,
     finally:
         if plant is not None:
             plant.close()
+    plant_columns: dict[str, np.ndarray] = {}
+    if plant is not None:
+        if plant.close_error and error is None:  # e.g. a robot's final ramp-down failed
+            status = "failed"
+            error = ErrorInfo(type="RobotError", message=plant.close_error, phase="episode")
+        if recorder is not None:
+            try:
+                plant_columns = plant.trace_columns(recorder.n)
+            except Exception as exc:  # keep the trace without them
+                if error is None:
+                    status = "failed"
+                    error = ErrorInfo(type=type(exc).__name__, message=str(exc),
+                                      phase="write", traceback=traceback.format_exc(limit=8))
 
     if recorder is not None and recorder.n:
         try:
@@ -205,13 +228,14 @@ def run(spec: RunSpec | Mapping[str, Any], out_dir: str | Path | None = None,
         meta = {"dt": dt, "controller": c_spec.name, "scenario": s_spec.name,
                 "plant": p_spec.name, "seed": spec.seed}
         if out is not None and spec.save_trace:
-            trace = recorder.save(out / "trace.npz", obs_radius, meta)
+            trace = recorder.save(out / "trace.npz", obs_radius, meta, plant_columns)
         else:
-            trace = Trace(recorder.arrays(obs_radius, meta))
+            trace = Trace(recorder.arrays(obs_radius, meta, plant_columns))
         st = trace.status
         result_kw.update(
             n_steps=len(trace), end_time_s=float(trace.t[-1] + dt),
             compute_time=_timing(trace.compute_us, dt),
+            cycle_time=_cycle_timing(ends, waits, dt),
             qp_fallbacks=int(np.isin(st, [int(s) for s in FALLBACK_STATUSES]).sum()),
             trace_file="trace.npz" if out is not None and spec.save_trace else None,
         )

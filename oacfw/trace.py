@@ -32,6 +32,25 @@ compute_us         (T,)         controller step wall time [us] (the only column 
 contact_step, contact_link, contact_other   (C,)  every contact pair the plant reported
 meta               ()           JSON string: dt, names, trace_version
 =================  ===========  =========================================================
+
+Plants may add columns of their own (``Plant.trace_columns``); a reader must not expect
+them from other plants.  The Franka plant (``plant=franka``) adds (S robot cycles of 1 ms):
+
+=====================  ========  ========================================================
+qd_sent                (T, 7)    velocity written to the robot in the step's first cycle,
+                                 after the command filter [rad/s] (``qd_cmd`` is the
+                                 controller's; ``qd`` the measured one); NaN if none
+tau_j                  (T, 7)    measured joint torques ``tau_J`` at the row's state [Nm]
+control_success_rate   (T,)      libfranka's ``control_command_success_rate`` (0..1)
+robot_mode             (T,)      ``pylibfranka.RobotMode`` value (1 Idle, 2 Move, 4 Reflex,
+                                 ...; -1 when not read)
+stream_qd              (S, 7)    every velocity written, in order, move to start and
+                                 ramp-down included [rad/s] (libfranka checks this stream)
+stream_phase           (S,)      0 move to start, 1 episode, 2 ramp-down
+=====================  ========  ========================================================
+
+Why a Franka run failed (libfranka's reason, the reflexes in ``last_motion_errors``, the
+robot mode) is in ``result.json``'s ``error.message``.
 """
 
 from __future__ import annotations
@@ -53,6 +72,7 @@ if TYPE_CHECKING:
     from oacfw.robot import RobotModel
 
 TRACE_VERSION = 1
+_CONSTANTS = ("contact_step", "contact_link", "contact_other")
 DETERMINISTIC_EXCLUDE = ("compute_us",)
 
 
@@ -182,9 +202,15 @@ class TraceRecorder:
         out.update(self._truth)
         return out
 
-    def arrays(self, obs_radius: np.ndarray, meta: dict[str, Any]) -> dict[str, np.ndarray]:
-        """The recorded rows (truncated to the steps actually run) plus constants."""
+    def arrays(self, obs_radius: np.ndarray, meta: dict[str, Any],
+               plant_columns: dict[str, np.ndarray] | None = None) -> dict[str, np.ndarray]:
+        """The recorded rows (truncated to the steps actually run) plus constants, plus the
+        plant's own columns (``Plant.trace_columns``)."""
         out = self.columns()
+        clash = set(plant_columns or ()) & {*out, "obs_radius", "meta", *_CONSTANTS}
+        if clash:
+            raise TraceError(f"plant trace columns {sorted(clash)} collide with the trace's")
+        out.update(plant_columns or {})
         out["obs_radius"] = np.asarray(obs_radius, float)
         steps = [c[0] for c in self.contacts]
         out["contact_step"] = np.array(steps, np.int64)
@@ -193,8 +219,9 @@ class TraceRecorder:
         out["meta"] = np.array(json.dumps({**meta, "trace_version": TRACE_VERSION}))
         return out
 
-    def save(self, path: Path, obs_radius: np.ndarray, meta: dict[str, Any]) -> Trace:
-        arrays = self.arrays(obs_radius, meta)
+    def save(self, path: Path, obs_radius: np.ndarray, meta: dict[str, Any],
+             plant_columns: dict[str, np.ndarray] | None = None) -> Trace:
+        arrays = self.arrays(obs_radius, meta, plant_columns)
         np.savez_compressed(path, **arrays)
         return Trace(arrays)
 

@@ -1,0 +1,225 @@
+"""The Franka plant against a real libfranka-protocol server (franky-sim, loopback only).
+
+Every run here talks to 127.0.0.x: the simulator the fixture started, or an address where
+nothing listens.  The simulator is an FR3 and does not emulate the robot's reflexes, so
+the limits are checked on the commands the plant actually wrote (``stream_qd``).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from oacfw.controller import QPController
+from oacfw.errors import ConfigError, ParameterError
+from oacfw.leaderboard import build, load_runs
+from oacfw.registry import Registry, default_registry
+from oacfw.robot import RobotModel
+from oacfw.runner import run
+from oacfw.trace import RunData
+from oacfw_plugins.plants._franka_filter import JointLimits
+from franka_sim import (HAVE_SIM, SKIP_REASON, assert_stream_within_limits, free_loopback,
+                        start_sim)
+
+pytestmark = pytest.mark.skipif(not HAVE_SIM, reason=SKIP_REASON)
+
+OACS = ("baseline", "flacco", "ding", "escobedo")
+EPISODE_S = 0.8
+#: the tests' plant settings: no real-time kernel here, a quicker move to start, and a
+#: watchdog that tolerates this shared 2-core machine's scheduling hiccups (a few ms)
+SIM_PLANT = {"realtime": "ignore", "move_speed_scale": 0.5, "step_budget_us": 50000.0}
+
+
+@pytest.fixture(scope="module")
+def sim():
+    s = start_sim()
+    yield s
+    s.kill()
+
+
+def _limits(params: dict) -> JointLimits:
+    m = RobotModel()
+    return JointLimits.panda(m.q_lower, m.q_upper, params.get("speed_scale", 1.0))
+
+
+def _spec(controller: str, host: str, duration: float = EPISODE_S, **plant):
+    return {"controller": {"name": controller},
+            "scenario": {"name": "drdo", "params": {"duration": duration}},
+            "plant": {"name": "franka", "params": {"robot_ip": host, **SIM_PLANT, **plant}}}
+
+
+def oacfw(*args, timeout=120):
+    env = {**os.environ, "PYTHONWARNINGS": "ignore"}
+    return subprocess.run([sys.executable, "-m", "oacfw", *args], capture_output=True,
+                          text=True, env=env, timeout=timeout)
+
+
+@pytest.mark.slow
+def test_every_builtin_controller_runs_drdo_on_the_simulator_and_the_leaderboard_reads_it(
+        sim, tmp_path):
+    for oac in OACS:
+        proc = oacfw(f"+controller={oac}", "+scenario=drdo", "plant=franka",
+                     f"plant.robot_ip={sim.host}", "plant.realtime=ignore",
+                     "plant.move_speed_scale=0.5", "plant.step_budget_us=50000",
+                     f"scenario.duration={EPISODE_S}",
+                     f"hydra.run.dir={tmp_path / oac}")
+        assert proc.returncode == 0, proc.stdout + proc.stderr
+        assert f"{oac} on drdo (franka): completed" in proc.stdout
+        data = RunData.load(tmp_path / oac)
+        res, tr = data.result, data.trace
+        assert res.n_steps == round(EPISODE_S * 1000) and len(tr) == res.n_steps
+        assert res.cycle_time is not None and res.cycle_time.p50_us > 0
+        assert res.metrics["ee_error_max"] is not None
+        # the measured state is the simulator's, not an echo of the command
+        assert not np.array_equal(tr.qd, tr.qd_cmd)
+        assert np.all(tr.robot_mode[1:] == 2)  # Move during the episode
+        assert tr.control_success_rate.min() > 0.0 and np.isfinite(tr.tau_j).all()
+        # libfranka's limits on every command written, move to start and ramp-down included
+        assert_stream_within_limits(tr.stream_qd, _limits({}))
+        phases = tr.stream_phase
+        assert set(np.unique(phases)) == {0, 1, 2} and phases[-1] == 2
+        assert np.count_nonzero(phases == 1) == res.n_steps
+    runs, bad = load_runs([tmp_path])
+    board = build(runs, bad)
+    assert not bad and sorted(r.result.controller.name for r in runs) == sorted(OACS)
+    assert {r.result.plant.name for r in runs} == {"franka"}
+    assert board.metrics
+
+
+class Raising(QPController):
+    name = "raising"
+
+    def avoid(self, ctx):
+        if ctx.state.t >= 0.2:
+            raise RuntimeError("controller bug at 0.2 s")
+
+
+class ReturnsNaN(QPController):
+    name = "returns_nan"
+
+    def step(self, state, obstacles, reference):
+        out = super().step(state, obstacles, reference)
+        if state.t >= 0.2:
+            out.qd[3] = np.nan
+        return out
+
+
+class Sleeping(QPController):
+    name = "sleeping"
+
+    def step(self, state, obstacles, reference):
+        out = super().step(state, obstacles, reference)
+        if state.t >= 0.2:
+            time.sleep(0.05)
+        return out
+
+
+class KillsTheSimulator(QPController):
+    """Ends the simulator's process from inside the episode (at t = 0.2 s)."""
+
+    name = "kills_the_simulator"
+    victim = None
+
+    def step(self, state, obstacles, reference):
+        if state.t >= 0.2 and self.victim is not None:
+            self.victim.kill()
+            type(self).victim = None
+        return super().step(state, obstacles, reference)
+
+
+@pytest.fixture(scope="module")
+def test_registry():
+    reg = Registry()
+    for spec in default_registry():
+        reg.register(spec.kind, spec.cls, spec.distribution, spec.version)
+    for cls in (Raising, ReturnsNaN, Sleeping, KillsTheSimulator):
+        reg.register("controller", cls)
+    return reg
+
+
+def _moving(tr) -> bool:
+    """The robot was moving when the episode ended (so the ramp-down had work to do)."""
+    return bool(np.abs(tr.qd_sent[-1]).max() > 1e-3)
+
+
+@pytest.mark.parametrize("controller, why", [
+    ("raising", "controller bug at 0.2 s"),
+    ("returns_nan", "non-finite joint velocity command"),
+    ("sleeping", "watchdog: the control step took"),
+])
+def test_a_failing_controller_is_ramped_down_within_the_limits_and_the_trace_kept(
+        sim, tmp_path, test_registry, controller, why):
+    spec = _spec(controller, sim.host, duration=1.0, step_budget_us=30000.0)
+    result = run(spec, tmp_path, registry=test_registry)
+    assert result.status == "failed" and result.error.phase == "episode"
+    assert why in result.error.message, result.error.message
+    assert 150 < result.error.step < 300
+    data = RunData.load(tmp_path)
+    tr = data.trace
+    assert data.result.status == "failed" and len(tr) == result.n_steps >= 150
+    assert_stream_within_limits(tr.stream_qd, _limits({}))
+    ramp = tr.stream_qd[tr.stream_phase == 2]
+    assert len(ramp) >= 2 and ramp[-1].tolist() == [0.0] * 7
+
+
+def test_killing_the_simulator_mid_run_gives_a_clear_error_and_keeps_the_trace(
+        tmp_path, test_registry):
+    own = start_sim()
+    try:
+        KillsTheSimulator.victim = own
+        t0 = time.perf_counter()
+        result = run(_spec("kills_the_simulator", own.host, duration=2.0), tmp_path,
+                     registry=test_registry)
+        elapsed = time.perf_counter() - t0
+    finally:
+        KillsTheSimulator.victim = None
+        own.kill()
+    assert result.status == "failed" and result.error.type == "RobotError"
+    msg = result.error.message
+    assert f"Franka robot at {own.host}" in msg and "libfranka" in msg, msg
+    assert "connection is lost" in msg and "\n" not in msg
+    assert result.error.phase == "episode" and result.error.step >= 190
+    assert RunData.load(tmp_path).trace.t.shape[0] == result.n_steps >= 190
+    assert elapsed < 30
+
+
+def test_no_robot_at_the_address_is_a_clear_error_within_seconds(tmp_path):
+    host = free_loopback()  # a loopback address where nothing listens
+    t0 = time.perf_counter()
+    proc = oacfw("+controller=baseline", "+scenario=drdo", "plant=franka",
+                 f"plant.robot_ip={host}", "plant.realtime=ignore", f"hydra.run.dir={tmp_path}",
+                 timeout=60)
+    elapsed = time.perf_counter() - t0
+    assert proc.returncode == 1
+    assert f"Franka robot at {host}: connecting failed" in proc.stdout
+    assert "Connection to FCI refused" in proc.stdout
+    result = json.loads((tmp_path / "result.json").read_text())
+    assert result["status"] == "failed" and result["error"]["phase"] == "setup"
+    assert elapsed < 15
+
+
+def test_without_robot_ip_nothing_moves_and_the_field_is_named():
+    with pytest.raises(ParameterError, match=r"plant\.robot_ip=None is invalid: required"):
+        run({"controller": {"name": "baseline"}, "scenario": {"name": "drdo"},
+             "plant": {"name": "franka"}})
+
+
+def test_bad_plant_parameters_name_field_value_and_allowed():
+    with pytest.raises(ParameterError, match=r"plant\.speed_scale=2"):
+        run(_spec("baseline", "127.0.0.1", speed_scale=2))
+    with pytest.raises(ParameterError, match=r"plant\.robot_ip='not an address'"):
+        run(_spec("baseline", "not an address"))
+    with pytest.raises(ConfigError, match="must divide 1000"):
+        run({**_spec("baseline", "127.0.0.1"), "control_rate_hz": 300.0})
+
+
+def test_without_the_extra_selecting_the_plant_says_how_to_install_it(monkeypatch):
+    monkeypatch.setitem(sys.modules, "pylibfranka", None)  # import fails as if not installed
+    with pytest.raises(ConfigError, match=r"pip install 'oacfw\[franka\]'"):
+        run(_spec("baseline", "127.0.0.1"))
