@@ -11,6 +11,7 @@ import math
 
 import numpy as np
 import pytest
+from franka_sim import assert_stream_within_limits
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -30,19 +31,12 @@ COUNT = {"commands": 0}
 
 
 def check_stream(q0: np.ndarray, v: np.ndarray, limits: JointLimits, dt: float = 1e-3):
-    """Assert the limits on a written stream ``v`` (S, 7) starting at rest at ``q0``."""
-    v = np.vstack([np.zeros((1, 7)), v])  # the robot was at rest before the first command
-    a = np.diff(v, axis=0) / dt
-    a = np.vstack([np.zeros((1, 7)), a])
-    j = np.diff(a, axis=0) / dt
+    """Assert the limits on a written stream ``v`` (S, 7) starting at rest at ``q0``: its
+    velocity, acceleration and jerk, and its integral (the commanded position)."""
+    assert_stream_within_limits(v, limits, dt)
     q = q0 + np.cumsum(v, axis=0) * dt
-    tol = 1e-9
-    assert np.all(np.isfinite(v))
-    assert np.all(np.abs(v) <= np.array(limits.v_max) * (1 + tol)), np.abs(v).max(axis=0)
-    assert np.all(np.abs(a) <= np.array(limits.a_max) * (1 + tol)), np.abs(a).max(axis=0)
-    assert np.all(np.abs(j) <= np.array(limits.j_max) * (1 + 1e-6)), np.abs(j).max(axis=0)
     assert np.all(q >= Q_MIN) and np.all(q <= Q_MAX), (q.min(axis=0) - Q_MIN, Q_MAX - q.max(axis=0))
-    COUNT["commands"] += len(v) - 1
+    COUNT["commands"] += len(v)
 
 
 def run_filter(f: CommandFilter, targets: np.ndarray, q0: np.ndarray) -> np.ndarray:
