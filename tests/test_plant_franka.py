@@ -18,7 +18,8 @@ import pytest
 
 from oacfw.controller import QPController
 from oacfw.errors import ConfigError, ParameterError
-from oacfw.leaderboard import build, load_runs
+from oacfw.reporting.leaderboard import build
+from oacfw.reporting.runs import load_runs
 from oacfw.registry import Registry, default_registry
 from oacfw.robot import RobotModel
 from oacfw.runner import run
