@@ -224,3 +224,27 @@ def test_without_the_extra_selecting_the_plant_says_how_to_install_it(monkeypatc
     monkeypatch.setitem(sys.modules, "pylibfranka", None)  # import fails as if not installed
     with pytest.raises(ConfigError, match=r"pip install 'oacfw\[franka\]'"):
         run(_spec("baseline", "127.0.0.1"))
+
+
+def test_the_plant_itself_ramps_down_on_a_nan_command_when_driven_directly(sim):
+    """Without the runner's input guard (a plant used on its own) the plant's filter
+    still never passes a NaN on: it ramps down and raises."""
+    from oacfw.errors import RunError
+    from oacfw_plugins.plants.franka import FrankaParams, FrankaPlant
+    from oacfw_plugins.scenarios.drdo import DRDO, DRDOParams
+
+    sc = DRDO(DRDOParams())
+    q0 = sc.initial_configuration(RobotModel())
+    plant = FrankaPlant(FrankaParams(robot_ip=sim.host, **SIM_PLANT), RobotModel(), 1e-3)
+    try:
+        plant.reset(q0, sc.obstacles(0.0))
+        for _ in range(150):
+            plant.step(np.full(7, 0.1), sc.obstacles(0.0))
+        with pytest.raises(RunError, match="non-finite joint velocity command"):
+            plant.step(np.array([0.1] * 6 + [np.inf]), sc.obstacles(0.0))
+    finally:
+        plant.close()
+    cols = plant.trace_columns(151)
+    assert_stream_within_limits(cols["stream_qd"], _limits({}))
+    assert np.isnan(cols["qd_sent"][150]).all() and np.isfinite(cols["qd_sent"][:150]).all()
+    assert (cols["stream_phase"] == 2).sum() > 10  # it was moving at 0.1 rad/s
