@@ -16,7 +16,10 @@ from pathlib import Path
 from pydantic import BaseModel, ConfigDict, Field
 
 from oacfw.errors import ConfigError, OacfwError
-from oacfw.registry import Registry, default_registry
+from oacfw.help import load_registry, main_help, version_text
+from oacfw.overrides import check_overrides
+from oacfw.plugins_cli import main as plugins_main
+from oacfw.registry import Registry
 import oacfw.resolvers  # noqa: F401  (registers ${oacfw_installed:...} before Hydra composes)
 
 log = logging.getLogger("oacfw")
@@ -36,37 +39,6 @@ def register_configs(registry: Registry) -> None:
             cs.store(group=kind, name=name, node={"name": name, **defaults})
 
 
-_OVERRIDE = re.compile(r"^\+{0,2}(controller|scenario|plant)=(.*)$")
-
-
-def check_overrides(argv: Sequence[str], registry: Registry) -> None:
-    """Reject unknown plugin names and a missing controller/scenario before Hydra runs.
-
-    Hydra would report these too, but as a config-search failure; here the message lists
-    the known plugins and suggests the nearest name.
-    """
-    given = set()
-    for arg in argv:
-        m = _OVERRIDE.match(arg)
-        if not m:
-            continue
-        kind, value = m.groups()
-        given.add(kind)
-        if "(" in value or "${" in value:  # sweep functions (choice, range...): Hydra checks
-            continue
-        for name in filter(None, (v.strip() for v in value.split(","))):
-            registry.get(kind, name)
-    if any(re.match(r"^\+{0,2}experiment=", a) for a in argv):
-        return  # an experiment config (conf/experiment/) chooses the plugins; Hydra checks
-    if any(a in _INFO_FLAGS or a.startswith(("--info", "--cfg")) for a in argv):
-        return  # Hydra's help and config printing need no run
-    for kind in ("controller", "scenario"):
-        if kind not in given:
-            known = ", ".join(registry.names(kind))
-            raise ConfigError(f"No {kind} chosen. Add +{kind}=<name>; known {kind}s: {known}.")
-
-
-_INFO_FLAGS = ("--help", "-h", "--hydra-help", "--cfg", "-c", "--info", "-i")
 _PARAM = re.compile(r"^(controller|scenario|plant)\.[A-Za-z_][\w.]*=")
 
 
@@ -240,8 +212,11 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     argv = list(sys.argv[1:] if argv is None else argv)
     try:
+        registry = load_registry("oacfw")
+        if {"--help", "-h", "--version"} & set(argv):
+            print(version_text(registry) if "--version" in argv else main_help(registry))
+            return 0
         check_override_syntax(argv)
-        registry = default_registry()
         check_overrides(argv, registry)
         register_configs(registry)
     except OacfwError as exc:
@@ -295,17 +270,6 @@ def check_override_syntax(argv: Sequence[str]) -> None:
                 f"malformed override {arg!r}: {why}. An override is key=value, +key=value "
                 f"(add a key), ++key=value (add or replace) or ~key (delete); quote values "
                 f"with spaces or special characters, e.g. 'key=\"a b\"'.") from None
-
-
-def plugins_main(argv: Sequence[str] | None = None) -> int:
-    """``oacfw-plugins``: list every installed plugin with its origin and parameters."""
-    registry = default_registry()
-    for spec in registry:
-        fields = spec.cls.Params.model_fields
-        print(f"{spec.kind:10s} {spec.name:12s} {spec.origin}")
-        for fname, f in fields.items():
-            print(f"{'':24s}{fname} = {f.default!r}  {f.description or ''}")
-    return 0
 
 
 def _entry() -> None:

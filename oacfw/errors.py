@@ -21,17 +21,23 @@ class UnknownPluginError(ConfigError, LookupError):
     Attributes:
         kind: plugin kind (``controller``, ``scenario``, ``plant`` or ``metric``).
         name: the name asked for.
+        choose_with: the syntax that chooses one (default ``+<kind>=<name>``), shown with
+            the suggestion filled in.
         known: the registered names of that kind.
         suggestions: the closest known names (possibly empty).
     """
 
-    def __init__(self, kind: str, name: str, known: Iterable[str]):
+    def __init__(self, kind: str, name: str, known: Iterable[str],
+                 choose_with: str | None = None):
         self.kind, self.name = kind, name
         self.known = sorted(known)
         self.suggestions = difflib.get_close_matches(str(name), self.known, n=3, cutoff=0.5)
-        hint = f" Did you mean {self.suggestions[0]!r}?" if self.suggestions else ""
+        how = choose_with or ("metrics=[<name>,...]" if kind == "metric" else f"+{kind}=<name>")
+        hint = ""
+        if self.suggestions:  # the override to type, when the syntax has a <name> slot
+            use = how.replace("<name>", self.suggestions[0]) if "<name>" in how else ""
+            hint = f" Did you mean {self.suggestions[0]!r}?" + (f" Use {use}." if use else "")
         listing = ", ".join(self.known) if self.known else "(none installed)"
-        how = "metrics=[<name>,...]" if kind == "metric" else f"+{kind}=<name>"
         super().__init__(
             f"Unknown {kind} {name!r}.{hint} Known {kind}s: {listing}. "
             f"Choose with {how}; `oacfw-plugins` lists every installed plugin "
@@ -66,8 +72,16 @@ class ParameterError(ConfigError, ValueError):
     def __init__(self, plugin: str, problems: Sequence[tuple[str, Any, str]]):
         self.plugin = plugin
         self.problems = list(problems)
-        lines = "; ".join(f"{f}={v!r} is invalid: {a}" for f, v, a in self.problems)
-        super().__init__(f"Bad parameter for {plugin}: {lines}.")
+        parts, k = [], 0
+        while k < len(self.problems):  # fields failing one cross-field rule: stated once
+            n = next((i for i, p in enumerate(self.problems[k:]) if p[2] != self.problems[k][2]),
+                     len(self.problems) - k)
+            group = self.problems[k:k + n]
+            given = ", ".join(f"{f}={v!r}" for f, v, _ in group)
+            parts.append(f"{given} {'is' if n == 1 else 'are'} invalid"
+                         f"{'' if n == 1 else ' together'}: {group[0][2]}")
+            k += n
+        super().__init__(f"Bad parameter for {plugin}: {'; '.join(parts)}.")
 
 
 class RunDirectoryInUseError(ConfigError):

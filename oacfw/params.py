@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import difflib
+import re
 from collections.abc import Mapping
 from typing import Any
 
@@ -71,13 +72,28 @@ def validate_params(
 def problems_of(model: type[BaseModel], exc: pydantic.ValidationError,
                 prefix: str = "") -> list[tuple[str, Any, str]]:
     """``(dotted field, value, what is allowed)`` for each error of a pydantic validation
-    of ``model`` (``prefix`` is prepended to the field path, e.g. ``"controller"``)."""
+    of ``model`` (``prefix`` is prepended to the field path, e.g. ``"controller"``).  A
+    cross-field (model) validator's error names the fields it is about, not the dict."""
     problems = []
     for err in exc.errors():
         loc = tuple(err.get("loc", ()))
+        if not loc and isinstance(err.get("input"), Mapping):
+            problems += _cross_field(model, dict(err["input"]), prefix, err)
+            continue
         path = ".".join([*([prefix] if prefix else []), *map(str, loc)]) or "(top level)"
         problems.append((path, err.get("input"), _allowed(model, loc, err)))
     return problems
+
+
+def _cross_field(model: type[BaseModel], values: dict[str, Any], prefix: str,
+                 err: Mapping[str, Any]) -> list[tuple[str, Any, str]]:
+    """One problem per field a model validator's message names (its value as given, else
+    its default), or per field the user set when the message names none."""
+    msg = err.get("msg", "invalid combination")
+    named = [f for f in model.model_fields if re.search(rf"\b{re.escape(f)}\b", msg)]
+    fields = named or list(values) or list(model.model_fields)
+    return [(".".join([*([prefix] if prefix else []), f]),
+             values.get(f, model.model_fields[f].default), msg) for f in fields]
 
 
 def check_constructor(plugin: object, params: PluginParams, dt: float | None = None) -> None:

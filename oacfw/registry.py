@@ -14,7 +14,8 @@ import pluggy
 
 from oacfw import hookspecs
 from oacfw.controller import Controller
-from oacfw.errors import DuplicatePluginError, PluginDefinitionError, UnknownPluginError
+from oacfw.errors import (DuplicatePluginError, PluginDefinitionError, PluginLoadWarning,
+                          UnknownPluginError)
 from oacfw.metric import Metric
 from oacfw.params import PluginParams
 from oacfw.plant import Plant
@@ -59,6 +60,8 @@ class Registry:
         self._plugins: dict[str, dict[str, PluginSpec]] = {k: {} for k in KINDS}
         #: entry point -> error, for entry points that failed to load
         self.broken: dict[str, str] = {}
+        #: name clashes seen by a non-strict :meth:`load_entry_points` (first one kept)
+        self.duplicates: list[DuplicatePluginError] = []
 
     # --- registration -----------------------------------------------------------------
     def register(self, kind: str, cls: type, distribution: str | None = None,
@@ -109,17 +112,20 @@ class Registry:
                 self.register(kind, cls, distribution, version)
             self.pm.subset_hook_caller(hook, remove_plugins=others)(register=register)
 
-    def load_entry_points(self) -> None:
+    def load_entry_points(self, strict: bool = True) -> None:
         """Import every module declared in the ``oacfw.*`` entry-point groups.
 
         A module that fails to import or to register is recorded in :attr:`broken` and
-        reported with a warning: one broken third-party plugin must not make every other
-        plugin unusable.  Duplicate names are never tolerated.
+        reported with a :class:`~oacfw.errors.PluginLoadWarning`: one broken third-party
+        plugin must not make every other plugin unusable.  Duplicate names raise
+        :class:`~oacfw.errors.DuplicatePluginError` (``strict``), or are recorded in
+        :attr:`duplicates` (``strict=False``, for listing what is installed).
         """
         for group in hookspecs.ENTRY_POINT_GROUPS:
             for ep in importlib.metadata.entry_points(group=group):
                 dist = ep.dist
-                where = f"{ep.name} = {ep.value} ({group}, {dist.name if dist else '?'})"
+                where = (f"{ep.name} = {ep.value} (group {group}, distribution "
+                         f"{f'{dist.name} {dist.version}' if dist else '?'})")
                 try:
                     module = ep.load()
                     if not isinstance(module, ModuleType):
@@ -128,11 +134,19 @@ class Registry:
                             f"got {type(module).__name__}")
                     self.add_module(module, dist.name if dist else None,
                                     dist.version if dist else None)
-                except DuplicatePluginError:
-                    raise
+                except DuplicatePluginError as exc:
+                    if strict:
+                        raise
+                    self.duplicates.append(exc)
                 except Exception as exc:
                     self.broken[where] = f"{type(exc).__name__}: {exc}"
-                    warnings.warn(f"oacfw plugin {where} failed to load: {exc}", stacklevel=2)
+                    warnings.warn(f"oacfw plugin {where} failed to load and is skipped: "
+                                  f"{self.broken[where]}", PluginLoadWarning, stacklevel=2)
+
+    def problems(self) -> list[str]:
+        """One line per plugin that failed to load or clashes with another (for CLIs)."""
+        return ([f"plugin {w} failed to load and is skipped: {e}" for w, e in self.broken.items()]
+                + [str(d) for d in self.duplicates])
 
     # --- lookup -----------------------------------------------------------------------
     def get(self, kind: str, name: str) -> PluginSpec:

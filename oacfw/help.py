@@ -1,0 +1,110 @@
+"""oacfw's own ``--help`` and ``--version``, and the one-time report of plugins that
+failed to load, for every command that lists plugins.
+
+The help text is generated: the groups list the installed plugins, the top-level keys and
+their comments come from the shipped ``conf/config.yaml``.
+"""
+
+from __future__ import annotations
+
+import importlib.resources
+import re
+import sys
+import warnings
+
+import oacfw
+from oacfw.errors import PluginLoadWarning
+from oacfw.overrides import defaulted_groups, experiments, syntax
+from oacfw.registry import Registry, default_registry
+
+_TOP_KEY = re.compile(r"^([a-z_]+):\s*(\S+)\s*(?:#\s*(.*))?$")
+
+
+def load_registry(prog: str, strict: bool = True) -> Registry:
+    """The plugin registry, with failed plugins reported once on stderr as
+    ``<prog>: warning: ...`` (never a bare UserWarning or a traceback).
+
+    Args:
+        prog: the command's name, for the message.
+        strict: a duplicate plugin name raises (``oacfw``: a run would be ambiguous);
+            ``False`` records it and reports it with the others (``oacfw-plugins``).
+    """
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", PluginLoadWarning)
+        if strict:
+            registry = default_registry()
+        else:
+            registry = Registry()
+            registry.load_entry_points(strict=False)
+    for line in registry.problems():
+        print(f"{prog}: warning: {line}", file=sys.stderr)
+    return registry
+
+
+def top_level_keys() -> list[tuple[str, str, str]]:
+    """``(key, default, comment)`` of each top-level run key of ``conf/config.yaml``."""
+    text = importlib.resources.files("oacfw.conf").joinpath("config.yaml").read_text()
+    return [m.groups("") for m in map(_TOP_KEY.match, text.splitlines()) if m]
+
+
+def main_help(registry: Registry) -> str:
+    """The text of ``oacfw --help``."""
+    groups = []
+    for kind in ("controller", "scenario", "plant"):
+        names = registry.names(kind)
+        default = defaulted_groups().get(kind)
+        shown = ", ".join(f"{n} (default)" if n == default else n for n in names)
+        groups.append(f"  {syntax(kind):20s} {shown or '(none installed)'}")
+    groups.append(f"  {'+experiment=<name>':20s} {', '.join(experiments())}")
+    keys = [f"  {k + '=' + v:22s} {c}" for k, v, c in top_level_keys()]
+    metrics = ", ".join(registry.names("metric"))
+    return f"""\
+oacfw {oacfw.__version__} - run object-aware controllers on benchmark scenarios and score them
+
+A run: one controller drives the Panda through one scenario on one plant, for the
+scenario's duration at control_rate_hz. Every control step is recorded (trace.npz), the
+metrics are computed from the trace, and result.json is written into the run directory
+(outputs/<time>_<controller>_<scenario>/). With -m (Hydra multirun) every combination of
+comma-separated choices runs, and the sweep directory gets leaderboard.{{md,csv,html}}.
+
+usage:
+  oacfw +controller=<name> +scenario=<name> [plant=<name>] [key=value ...]
+  oacfw -m +controller=<a>,<b> +scenario=<x>,<y> [key=value ...]   a sweep
+  oacfw -m +experiment=paper                                       the paper's experiments
+
+config groups (the installed plugins; `oacfw-plugins show <name>` lists parameters):
+{chr(10).join(groups)}
+  <group>.<param>=<value>  a plugin parameter, e.g. controller.rho=0.3 scenario.duration=5
+
+top-level keys (conf/config.yaml):
+{chr(10).join(keys)}
+  metrics installed: {metrics}
+
+examples:
+  oacfw +controller=flacco +scenario=drdo
+  oacfw +controller=ding +scenario=srdo plant=pybullet controller.d_r=0.15
+  oacfw +controller=baseline +scenario=drdo seed=3 hydra.run.dir=out/x
+  oacfw -m +controller=baseline,flacco +scenario=srdo,drdo scenario.duration=5
+  oacfw -m +experiment=paper hydra/launcher=joblib hydra.launcher.n_jobs=2
+
+exit codes:
+  0  every run completed (or was ended by the plant, e.g. a self-collision)
+  1  a run failed (its result.json says where; the others are still written)
+  2  the configuration was invalid (nothing ran; the message names the field)
+
+more:
+  oacfw --version          oacfw, Python and the plugin distributions
+  oacfw --hydra-help       Hydra's own help (launchers, sweepers, --cfg, --info)
+  oacfw --cfg job ...      print the composed configuration without running
+  oacfw-plugins --help     list, show and check the installed plugins
+  oacfw-leaderboard --help tables and figures from any run or sweep directories
+  docs: README.md, docs/plugins.md (writing a plugin)
+"""
+
+
+def version_text(registry: Registry) -> str:
+    """The text of ``oacfw --version``: oacfw, Python, and each plugin distribution."""
+    dists = sorted({(s.distribution, s.version) for s in registry if s.distribution})
+    plugins = ", ".join(f"{d} {v}" for d, v in dists) or "none"
+    py = sys.version.split()[0]
+    return f"oacfw {oacfw.__version__} (Python {py}; plugin distributions: {plugins})"

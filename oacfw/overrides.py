@@ -1,0 +1,105 @@
+"""Command-line overrides checked before Hydra composes a run: plugin names, and the
+``+group=`` / ``group=`` syntax, each with a hint that works when followed.
+
+A group with an entry in ``conf/config.yaml``'s defaults list (``plant``) is *changed*
+with ``plant=<name>``; a group without one (``controller``, ``scenario``, ``experiment``)
+is *added* with ``+controller=<name>``.  Hydra's own messages for the wrong form ("Could
+not override", "Could not append") do not say which form is right.
+"""
+
+from __future__ import annotations
+
+import difflib
+import functools
+import importlib.resources
+import re
+from collections.abc import Sequence
+
+from oacfw.errors import ConfigError, UnknownPluginError
+from oacfw.registry import Registry
+
+GROUPS = ("controller", "scenario", "plant")
+INFO_FLAGS = ("--help", "-h", "--hydra-help", "--cfg", "-c", "--info", "-i", "--version")
+_OVERRIDE = re.compile(r"^(\+{0,2})(controller|scenario|plant|experiment)=(.*)$")
+
+
+@functools.cache
+def defaulted_groups() -> dict[str, str]:
+    """Groups in ``conf/config.yaml``'s defaults list -> their default choice."""
+    from omegaconf import OmegaConf
+
+    text = importlib.resources.files("oacfw.conf").joinpath("config.yaml").read_text()
+    out = {}
+    for entry in OmegaConf.create(text).get("defaults", []):
+        if isinstance(entry, str) or entry is None:
+            continue
+        out.update({str(k): str(v) for k, v in dict(entry).items()})
+    return out
+
+
+def syntax(group: str) -> str:
+    """How a user chooses ``group`` on the command line: ``plant=<name>`` or
+    ``+controller=<name>``."""
+    return f"{group}=<name>" if group in defaulted_groups() else f"+{group}=<name>"
+
+
+def experiments() -> list[str]:
+    """Names of the shipped experiment configs (``+experiment=<name>``)."""
+    files = importlib.resources.files("oacfw.conf").joinpath("experiment").iterdir()
+    return sorted(f.name[:-5] for f in files if f.name.endswith(".yaml"))
+
+
+def _unknown(kind: str, name: str, registry: Registry) -> UnknownPluginError:
+    try:
+        registry.get(kind, name)
+    except UnknownPluginError as exc:
+        err = UnknownPluginError(kind, name, exc.known, choose_with=syntax(kind))
+        extra = exc.args[0].partition(" These entry points failed to load: ")[2]
+        if extra:
+            err.args = (f"{err.args[0]} These entry points failed to load: {extra}",)
+        return err
+    raise AssertionError("unreachable")
+
+
+def check_overrides(argv: Sequence[str], registry: Registry) -> None:
+    """Reject unknown plugin names, the wrong ``+``/no-``+`` form and a missing
+    controller/scenario before Hydra runs, with the override that would work.
+
+    Raises:
+        ConfigError: naming the override, the value and what to write instead.
+    """
+    given = set()
+    for arg in argv:
+        m = _OVERRIDE.match(arg)
+        if not m:
+            continue
+        plus, kind, value = m.groups()
+        given.add(kind)
+        defaulted = kind in defaulted_groups()
+        if plus == "+" and defaulted:
+            raise ConfigError(
+                f"{arg}: '{kind}' already has a default ({defaulted_groups()[kind]}); change "
+                f"it without '+': {kind}={value}")
+        if plus == "" and not defaulted:
+            raise ConfigError(f"{arg}: '{kind}' has no default to change; add it with '+': "
+                              f"+{kind}={value}")
+        if "(" in value or "${" in value:  # sweep functions (choice, range...): Hydra checks
+            continue
+        for name in filter(None, (v.strip() for v in value.split(","))):
+            if kind == "experiment":
+                if name not in experiments():
+                    near = difflib.get_close_matches(name, experiments(), 1)
+                    hint = f" Did you mean +experiment={near[0]}?" if near else ""
+                    raise ConfigError(f"Unknown experiment {name!r}.{hint} Known experiments "
+                                      f"(conf/experiment/): {', '.join(experiments())}.")
+            elif name not in registry.names(kind):
+                raise _unknown(kind, name, registry)
+    if "experiment" in given:
+        return  # an experiment config (conf/experiment/) chooses the plugins; Hydra checks
+    if any(a in INFO_FLAGS or a.startswith(("--info", "--cfg")) for a in argv):
+        return  # Hydra's help and config printing need no run
+    for kind in ("controller", "scenario"):
+        if kind not in given:
+            known = ", ".join(registry.names(kind))
+            raise ConfigError(f"No {kind} chosen. Add {syntax(kind)}; known {kind}s: {known}. "
+                              "`oacfw --help` explains a run.")

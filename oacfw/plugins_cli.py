@@ -1,0 +1,142 @@
+"""``oacfw-plugins``: list, show and check the installed plugins.
+
+Exit codes: 0 success; 1 ``check`` found a plugin that does not conform; 2 an unknown
+name, or a duplicate plugin name among the installed distributions.
+"""
+
+from __future__ import annotations
+
+import argparse
+import inspect
+import sys
+from collections.abc import Sequence
+
+from oacfw.errors import OacfwError, UnknownPluginError
+from oacfw.help import load_registry
+from oacfw.overrides import syntax
+from oacfw.registry import KINDS, PluginSpec, Registry
+
+PROG = "oacfw-plugins"
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog=PROG, description="List, show and check the installed oacfw plugins (from "
+        "the entry-point groups oacfw.controllers, oacfw.scenarios, oacfw.plants, "
+        "oacfw.metrics). Without a command: list.",
+        epilog="exit codes: 0 ok; 1 a checked plugin does not conform; 2 unknown name or a "
+        "duplicate plugin name. Writing a plugin: docs/plugins.md.")
+    sub = p.add_subparsers(dest="command")
+    ls = sub.add_parser("list", help="every installed plugin, its origin and parameters")
+    ls.add_argument("--kind", choices=list(KINDS), help="only plugins of this kind")
+    show = sub.add_parser("show", help="one plugin: docstring, parameters with bounds and "
+                          "units, how to choose it")
+    show.add_argument("name")
+    show.add_argument("--kind", choices=list(KINDS), help="when several kinds use the name")
+    check = sub.add_parser("check", help="run the oacfw.testing conformance checks on a "
+                           "plugin (see docs/plugins.md)")
+    check.add_argument("name")
+    check.add_argument("--kind", choices=list(KINDS), help="when several kinds use the name")
+    check.add_argument("--param", "-p", action="append", default=[], metavar="KEY=VALUE",
+                       help="check with this parameter value (repeatable)")
+    return p
+
+
+def _listing(registry: Registry, kind: str | None) -> str:
+    lines = []
+    for spec in registry:
+        if kind and spec.kind != kind:
+            continue
+        lines.append(f"{spec.kind:10s} {spec.name:12s} {spec.origin}")
+        for fname, f in spec.cls.Params.model_fields.items():
+            lines.append(f"{'':24s}{fname} = {f.default!r}  {f.description or ''}")
+    return "\n".join(lines)
+
+
+def _bounds(field) -> str:
+    parts = []
+    for meta in field.metadata:
+        for attr, sym in (("gt", ">"), ("ge", ">="), ("lt", "<"), ("le", "<=")):
+            val = getattr(meta, attr, None)
+            if val is not None:
+                parts.append(f"{sym} {val}")
+    return " and ".join(parts)
+
+
+def _show(spec: PluginSpec) -> str:
+    cls = spec.cls
+    doc = inspect.cleandoc(cls.__doc__ or "(no docstring)")
+    lines = [f"{spec.kind} {spec.name}", f"  class: {cls.__module__}.{cls.__qualname__}",
+             f"  distribution: {spec.distribution or '(registered directly)'} "
+             f"{spec.version or ''}".rstrip(), ""]
+    lines += ["  " + ln for ln in doc.splitlines()] + [""]
+    fields = cls.Params.model_fields
+    if spec.kind == "metric":
+        lines.append("  scalars (unit, better, aggregation across seeds):")
+        lines += [f"    {s.name}  [{s.unit}]  {s.direction}  {s.aggregation}  {s.description}"
+                  for s in cls.scalars]
+        lines.append(f"  choose with metrics=[{spec.name},...] (default: every installed metric)")
+    else:
+        choose = syntax(spec.kind).replace("<name>", spec.name)
+        lines.append(f"  choose with {choose}; set a parameter with {spec.kind}.<param>=<value>")
+    if fields:
+        lines.append("  parameters:")
+    for fname, f in fields.items():
+        ann = getattr(f.annotation, "__name__", str(f.annotation)).replace("typing.", "")
+        bounds = _bounds(f)
+        lines.append(f"    {fname}: {ann} = {f.default!r}{f'  ({bounds})' if bounds else ''}")
+        if f.description:
+            lines.append(f"        {f.description}")
+    return "\n".join(lines)
+
+
+def _specs(registry: Registry, name: str, kind: str | None, command: str) -> list[PluginSpec]:
+    kinds = [kind] if kind else [k for k in KINDS if name in registry.names(k)]
+    if not kinds:
+        known = sorted({s.name for s in registry})
+        raise UnknownPluginError("plugin", name, known, choose_with=f"{PROG} {command} <name>")
+    return [registry.get(k, name) for k in kinds]
+
+
+def _params(pairs: list[str]) -> dict[str, str] | None:
+    if not pairs:
+        return None
+    out = {}
+    for pair in pairs:
+        key, sep, value = pair.partition("=")
+        if not sep:
+            raise OacfwError(f"--param {pair!r}: expected KEY=VALUE")
+        out[key.strip()] = value
+    return out
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``oacfw-plugins``; returns the exit code."""
+    args = _parser().parse_args(list(sys.argv[1:] if argv is None else argv))
+    registry = load_registry(PROG, strict=False)
+    try:
+        if args.command in (None, "list"):
+            print(_listing(registry, getattr(args, "kind", None)))
+        elif args.command == "show":
+            specs = _specs(registry, args.name, args.kind, args.command)
+            print("\n\n".join(_show(s) for s in specs))
+        else:
+            from oacfw.params import validate_params
+            from oacfw.testing import check_plugin
+
+            specs = _specs(registry, args.name, args.kind, args.command)
+            params = _params(args.param)
+            ok = True
+            for spec in specs:
+                given = None if params is None else validate_params(
+                    spec.cls.Params, params, spec.kind, f"{spec.kind} {spec.name}")
+                (report,) = check_plugin(spec.name, spec.kind, given, raise_on_failure=False,
+                                         registry=registry)
+                print(report.format())
+                ok = ok and report.conforms
+            if not ok:
+                return 1
+    except OacfwError as exc:
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return 2
+    return 2 if registry.duplicates else 0
