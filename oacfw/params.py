@@ -9,6 +9,7 @@ from typing import Any
 
 import pydantic
 from pydantic import BaseModel, ConfigDict
+from pydantic.fields import FieldInfo
 
 from oacfw.errors import ParameterError
 
@@ -26,6 +27,17 @@ class PluginParams(BaseModel):
     model_config = ConfigDict(frozen=True, extra="forbid", validate_default=True)
 
 
+def field_bounds(field: FieldInfo) -> str:
+    """A field's numeric bounds as text, e.g. ``"> 0.0 and <= 5.0"`` (``""`` if none)."""
+    parts = []
+    for meta in field.metadata:
+        for attr, sym in (("gt", ">"), ("ge", ">="), ("lt", "<"), ("le", "<=")):
+            val = getattr(meta, attr, None)
+            if val is not None:
+                parts.append(f"{sym} {val}")
+    return " and ".join(parts)
+
+
 def _allowed(model: type[BaseModel], loc: tuple, err: Mapping[str, Any]) -> str:
     """Describe what the failing field accepts: the pydantic message plus its bounds."""
     msg = err.get("msg", "invalid value")
@@ -36,14 +48,9 @@ def _allowed(model: type[BaseModel], loc: tuple, err: Mapping[str, Any]) -> str:
         return f"unknown parameter; {hint}known parameters: {', '.join(sorted(model.model_fields))}"
     if field is None:
         return msg
-    parts = []
-    for meta in field.metadata:
-        for attr, sym in (("gt", ">"), ("ge", ">="), ("lt", "<"), ("le", "<=")):
-            val = getattr(meta, attr, None)
-            if val is not None:
-                parts.append(f"{sym} {val}")
+    bounds = field_bounds(field)
     ann = getattr(field.annotation, "__name__", str(field.annotation))
-    allowed = f"{msg}; expected {ann}" + (f" {' and '.join(parts)}" if parts else "")
+    allowed = f"{msg}; expected {ann}" + (f" {bounds}" if bounds else "")
     if field.description:
         allowed += f" ({field.description})"
     return allowed

@@ -13,6 +13,7 @@ from collections.abc import Sequence
 
 from oacfw.errors import OacfwError, UnknownPluginError
 from oacfw.help import load_registry
+from oacfw.params import field_bounds
 from oacfw.overrides import syntax
 from oacfw.registry import KINDS, PluginSpec, Registry
 
@@ -53,16 +54,6 @@ def _listing(registry: Registry, kind: str | None) -> str:
     return "\n".join(lines)
 
 
-def _bounds(field) -> str:
-    parts = []
-    for meta in field.metadata:
-        for attr, sym in (("gt", ">"), ("ge", ">="), ("lt", "<"), ("le", "<=")):
-            val = getattr(meta, attr, None)
-            if val is not None:
-                parts.append(f"{sym} {val}")
-    return " and ".join(parts)
-
-
 def _show(spec: PluginSpec) -> str:
     cls = spec.cls
     doc = inspect.cleandoc(cls.__doc__ or "(no docstring)")
@@ -83,7 +74,7 @@ def _show(spec: PluginSpec) -> str:
         lines.append("  parameters:")
     for fname, f in fields.items():
         ann = getattr(f.annotation, "__name__", str(f.annotation)).replace("typing.", "")
-        bounds = _bounds(f)
+        bounds = field_bounds(f)
         lines.append(f"    {fname}: {ann} = {f.default!r}{f'  ({bounds})' if bounds else ''}")
         if f.description:
             lines.append(f"        {f.description}")
