@@ -43,6 +43,25 @@ contact_step, contact_link, contact_other   (C,)  every contact pair the plant r
 meta               ()           JSON string: dt, names, trace_version (and, version 2,
                                 the layout and each column's storage)
 =================  ===========  =========================================================
+
+Plants may add columns of their own (``Plant.trace_columns``); a reader must not expect
+them from other plants.  The Franka plant (``plant=franka``) adds (S robot cycles of 1 ms):
+
+=====================  ========  ========================================================
+qd_sent                (T, 7)    velocity written to the robot in the step's first cycle,
+                                 after the command filter [rad/s] (``qd_cmd`` is the
+                                 controller's; ``qd`` the measured one); NaN if none
+tau_j                  (T, 7)    measured joint torques ``tau_J`` at the row's state [Nm]
+control_success_rate   (T,)      libfranka's ``control_command_success_rate`` (0..1)
+robot_mode             (T,)      ``pylibfranka.RobotMode`` value (1 Idle, 2 Move, 4 Reflex,
+                                 ...; -1 when not read)
+stream_qd              (S, 7)    every velocity written, in order, move to start and
+                                 ramp-down included [rad/s] (libfranka checks this stream)
+stream_phase           (S,)      0 move to start, 1 episode, 2 ramp-down
+=====================  ========  ========================================================
+
+Why a Franka run failed (libfranka's reason, the reflexes in ``last_motion_errors``, the
+robot mode) is in ``result.json``'s ``error.message``.
 """
 
 from __future__ import annotations
@@ -68,6 +87,7 @@ TRACE_VERSION = 2
 #: Versions :meth:`Trace.load` reads: 1 = every column as recorded (the ``full`` layout),
 #: 2 = per-column storage policies (:mod:`oacfw.trace_storage`).
 READABLE_VERSIONS = (1, 2)
+_CONSTANTS = ("contact_step", "contact_link", "contact_other")
 DETERMINISTIC_EXCLUDE = ("compute_us",)
 
 
@@ -193,10 +213,16 @@ class TraceRecorder:
         out.update(self._truth)
         return out
 
-    def arrays(self, obs_radius: np.ndarray, meta: dict[str, Any]) -> dict[str, np.ndarray]:
-        """The recorded rows (truncated to the steps actually run) plus constants, every
-        column as recorded (``meta`` gets ``trace_version`` 1, the layout these are)."""
+    def arrays(self, obs_radius: np.ndarray, meta: dict[str, Any],
+               plant_columns: dict[str, np.ndarray] | None = None) -> dict[str, np.ndarray]:
+        """The recorded rows (truncated to the steps actually run) plus constants, plus the
+        plant's own columns (``Plant.trace_columns``), every column as recorded (``meta``
+        gets ``trace_version`` 1, the layout these are)."""
         out = self.columns()
+        clash = set(plant_columns or ()) & {*out, "obs_radius", "meta", *_CONSTANTS}
+        if clash:
+            raise TraceError(f"plant trace columns {sorted(clash)} collide with the trace's")
+        out.update(plant_columns or {})
         out["obs_radius"] = np.asarray(obs_radius, float)
         steps = [c[0] for c in self.contacts]
         out["contact_step"] = np.array(steps, np.int64)
@@ -208,12 +234,13 @@ class TraceRecorder:
         return out
 
     def save(self, path: Path, obs_radius: np.ndarray, meta: dict[str, Any],
+             plant_columns: dict[str, np.ndarray] | None = None,
              layout: Layout = "compact") -> Trace:
         """Write ``trace.npz`` in ``layout`` (see :mod:`oacfw.trace_storage`) and return the
         trace as stored: what re-scoring the file gives (the ground truth columns, which the
         file recomputes from ``q``, are taken from memory when ``q`` is stored exactly).
         Written atomically (:func:`oacfw.files.atomic_path`)."""
-        arrays = self.arrays(obs_radius, meta)
+        arrays = self.arrays(obs_radius, meta, plant_columns)
         if layout == "full":
             with atomic_path(path) as tmp:
                 np.savez_compressed(tmp, **arrays)
@@ -225,7 +252,6 @@ class TraceRecorder:
         if layout == "compact":
             trace.prefill(arrays)
         return trace
-
 
     @staticmethod
     def bytes_needed(n_steps: int, n_obstacles: int, n_points: int) -> int:
