@@ -5,6 +5,10 @@
 # `oacfw-plugins` lists them.  Plugins validate their parameters with their pydantic model.
 defaults:
   - plant: kinematic
+  # -m runs on every core (Hydra's joblib launcher, n_jobs=-1); hydra.launcher.n_jobs=N to
+  # limit it, hydra/launcher=basic for one process, ray or submitit_slurm to scale out
+  # (docs/sweeps.md)
+  - override hydra/launcher: joblib
   - _self_
 
 seed: 0                 # seeds the scenario's random variation (the paper's SRDO/DRDO have none)
@@ -35,3 +39,9 @@ hydra:
       expected_controllers: []
       expected_scenarios: []
       title: null
+    # after the leaderboard: Hydra ends callbacks in reverse order, so the bar closes
+    # first; live progress (a bar on a terminal) and the sweep's exit code (oacfw/sweep.py)
+    progress:
+      _target_: oacfw.sweep.SweepProgress
+      interval_s: 0.5
+      bar: null

@@ -203,7 +203,12 @@ def _task(cfg) -> None:
         traceback.print_exc(limit=6, file=sys.stderr)
         _exit_codes.append(1)
         return
-    print(_format_result(result, str(out_dir)))
+    from hydra.types import RunMode
+
+    text = _format_result(result, str(out_dir))
+    # in a sweep one line per run (the leaderboard has the numbers); a single run: all
+    print(text.splitlines()[0] + f" -> {out_dir}" if HydraConfig.get().mode == RunMode.MULTIRUN
+          else text, flush=True)
     _exit_codes.append(0 if result.complete else 1)
 
 
@@ -223,24 +228,29 @@ def main(argv: Sequence[str] | None = None) -> int:
     except OacfwError as exc:
         print(f"oacfw: error: {exc}", file=sys.stderr)
         return 2
+    from oacfw import sweep
+
     hydra_main = hydra.main(version_base="1.3", config_path="pkg://oacfw.conf",
                             config_name="config")(_task)
     _exit_codes.clear()
+    sweep._last.clear()
     saved = sys.argv
     sys.argv = [saved[0] if saved else "oacfw", *rewrite_overrides(argv)]
+    # a sweep's runs may run in other processes (joblib, Ray, SLURM): its outcome is read
+    # from their result.json files (oacfw.sweep)
     try:
         hydra_main()
     except SystemExit as exc:  # Hydra reports its own errors, then exits 1
         code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
-        if code and not _exit_codes:  # no job ran: Hydra refused the configuration
+        if code and not _exit_codes and not sweep.started():  # Hydra refused the config
             return 2
         if code:
-            return max(code, *_exit_codes)
-        if not _exit_codes:
+            return max(code, *_exit_codes, sweep.last_exit_code() or 0)
+        if not _exit_codes and sweep.last_exit_code() is None:
             return 0
     finally:
         sys.argv = saved
-    return max(_exit_codes, default=0)
+    return max([*_exit_codes, sweep.last_exit_code() or 0])
 
 
 #: Hydra's flags that take a value (the value is not an override)

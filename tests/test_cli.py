@@ -31,7 +31,7 @@ def test_single_run_writes_a_run_directory(tmp_path):
 
 def test_multirun_sweeps_scenarios_with_the_basic_launcher(tmp_path):
     proc = oacfw("-m", "+controller=baseline", "+scenario=srdo,drdo", "scenario.duration=0.05",
-                 f"hydra.sweep.dir={tmp_path}")
+                 "hydra/launcher=basic", f"hydra.sweep.dir={tmp_path}")
     assert proc.returncode == 0, proc.stderr
     runs = sorted(p.parent.name for p in tmp_path.glob("*/result.json"))
     assert runs == ["0_baseline_srdo_kinematic_s0", "1_baseline_drdo_kinematic_s0"]

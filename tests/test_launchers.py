@@ -1,0 +1,152 @@
+"""Sweeps on Hydra's launchers: joblib (the default for -m), a real local Ray cluster and
+submitit's local executor run the same sweep to the same metrics; progress, exit codes and
+the leaderboard work whichever process ran the jobs.  Ray stays on loopback."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import os
+import secrets
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+
+SWEEP = ("+controller=baseline,flacco", "+scenario=drdo", "scenario.duration=0.3")
+
+
+def oacfw(*args: str, env: dict | None = None) -> subprocess.CompletedProcess:
+    env = {**os.environ, "PYTHONWARNINGS": "ignore", **(env or {})}
+    return subprocess.run([sys.executable, "-m", "oacfw", *args], capture_output=True,
+                          text=True, env=env, timeout=300)
+
+
+def metrics_by_run(sweep: Path) -> dict[str, dict]:
+    """controller -> metrics of every run below ``sweep``."""
+    out = {}
+    for f in sorted(sweep.glob("*/result.json")):
+        r = json.loads(f.read_text())
+        assert r["status"] == "completed", (f, r.get("error"))
+        out[r["controller"]["name"]] = r["metrics"]
+    return out
+
+
+@pytest.fixture(scope="module")
+def joblib_sweep(tmp_path_factory):
+    sweep = tmp_path_factory.mktemp("joblib") / "sweep"
+    proc = oacfw("-m", *SWEEP, "hydra.launcher.n_jobs=2", f"hydra.sweep.dir={sweep}")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return sweep, proc
+
+
+def test_a_sweep_runs_on_joblib_workers_by_default_with_its_leaderboard(joblib_sweep):
+    sweep, proc = joblib_sweep
+    launcher = yaml.safe_load((sweep / "multirun.yaml").read_text())["hydra"]["launcher"]
+    assert launcher["_target_"].endswith("JoblibLauncher") and launcher["n_jobs"] == 2
+    log = proc.stdout + proc.stderr  # Hydra logs to stdout
+    assert "Joblib.Parallel(n_jobs=2" in log
+    assert set(metrics_by_run(sweep)) == {"baseline", "flacco"}
+    assert "oacfw: 2 runs in" in log and "done 2, failed 0" in log
+    md = (sweep / "leaderboard.md").read_text()
+    assert "| baseline | 1 completed |" in md and "| flacco | 1 completed |" in md
+    # one line per run from the workers, no bar without a terminal
+    assert proc.stdout.count("(kinematic): completed ->") == 2 and "it/s" not in proc.stderr
+
+
+def test_failed_and_invalid_runs_of_a_parallel_sweep_set_the_exit_code(tmp_path):
+    sweep = tmp_path / "sweep"
+    proc = oacfw("-m", "+controller=baseline", "+scenario=srdo,drdo", "seed=0,-1",
+                 "scenario.duration=0.2", "hydra.launcher.n_jobs=2",
+                 "hydra.callbacks.progress.bar=true", f"hydra.sweep.dir={sweep}")
+    assert proc.returncode == 2, proc.stderr[-3000:]
+    status = sorted(json.loads(f.read_text())["status"] for f in sweep.glob("*/result.json"))
+    assert status == ["completed", "completed", "invalid", "invalid"]
+    assert "4/4" in proc.stderr and "done 2, failed 0, invalid 2" in proc.stderr  # the bar
+    assert (sweep / "leaderboard.md").is_file()
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _group_members(pgid: int) -> list[int]:
+    pids = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[2]) == pgid and fields[0] != "Z":
+            pids.append(int(stat.parent.name))
+    return pids
+
+
+@pytest.fixture
+def ray_cluster():
+    """A Ray head on 127.0.0.1 with 2 CPUs, token auth, its own temp dir; stopped at the
+    end by signalling the process group this fixture created (only what it started)."""
+    if importlib.util.find_spec("ray") is None:
+        pytest.skip("ray is not installed (pip install -e '.[test]' or '.[ray]')")
+    tmp = Path(tempfile.mkdtemp(prefix="oacfw-ray-", dir="/tmp"))  # short: socket paths
+    token = tmp / "auth_token"
+    token.write_text(secrets.token_hex(32))
+    token.chmod(0o600)
+    env = {**os.environ, "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0",
+           "RAY_AUTH_TOKEN_PATH": str(token)}
+    port = _free_port()
+    head = subprocess.Popen(
+        [str(Path(sys.executable).with_name("ray")), "start", "--head", "--num-cpus=2",
+         "--include-dashboard=false", "--disable-usage-stats", f"--port={port}",
+         f"--ray-client-server-port={_free_port()}", f"--dashboard-port={_free_port()}",
+         f"--temp-dir={tmp}"], env=env, start_new_session=True, stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT, text=True)
+    try:
+        out, _ = head.communicate(timeout=120)
+        assert head.returncode == 0, out[-3000:]
+        assert "Local node IP: 127.0.0.1" in out.replace("\x1b[39m", "").replace(
+            "\x1b[1m", "").replace("\x1b[22m", "").replace("\x1b[37m", ""), out[-2000:]
+        yield f"127.0.0.1:{port}", env
+    finally:
+        for sig, wait in ((signal.SIGTERM, 3.0), (signal.SIGKILL, 5.0)):
+            if not _group_members(head.pid):
+                break
+            os.killpg(head.pid, sig)
+            end = time.monotonic() + wait
+            while _group_members(head.pid) and time.monotonic() < end:
+                time.sleep(0.2)
+        assert not _group_members(head.pid), "Ray processes survived SIGKILL"
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def test_a_ray_cluster_sweep_gives_the_metrics_of_the_joblib_sweep(joblib_sweep, ray_cluster,
+                                                                    tmp_path):
+    address, env = ray_cluster
+    sweep = tmp_path / "sweep"
+    proc = oacfw("-m", *SWEEP, "hydra/launcher=ray", f"+hydra.launcher.ray.init.address={address}",
+                 "+hydra.launcher.ray.init.object_store_memory=null",
+                 f"hydra.sweep.dir={sweep}", env=env)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert f"Connecting to existing Ray cluster at address: {address}" in (proc.stdout +
+                                                                           proc.stderr)
+    assert metrics_by_run(sweep) == metrics_by_run(joblib_sweep[0])
+    assert (sweep / "leaderboard.md").is_file()
+
+
+def test_submitit_local_runs_the_sweep_to_the_same_metrics(joblib_sweep, tmp_path):
+    if importlib.util.find_spec("hydra_plugins.hydra_submitit_launcher") is None:
+        pytest.skip("hydra-submitit-launcher is not installed (pip install -e '.[slurm]')")
+    sweep = tmp_path / "sweep"
+    proc = oacfw("-m", *SWEEP, "hydra/launcher=submitit_local", f"hydra.sweep.dir={sweep}")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert metrics_by_run(sweep) == metrics_by_run(joblib_sweep[0])
+    assert (sweep / ".submitit").is_dir() and (sweep / "leaderboard.md").is_file()
