@@ -90,8 +90,10 @@ def variant_keys(runs: Sequence[Run], kind: str) -> dict[int, str]:
     for name, rs in by_name.items():
         valid = [r for r in rs if r.result.status != "invalid"]
         params = [getattr(r.result, kind).params for r in valid]
-        keys = sorted({k for p in params for k in p
-                       if len({json.dumps(q.get(k), sort_keys=True) for q in params}) > 1})
+        values: dict[str, set[str]] = {}  # parameter -> its distinct values (one pass)
+        for k in {k for p in params for k in p}:
+            values[k] = {json.dumps(q.get(k), sort_keys=True) for q in params}
+        keys = sorted(k for k, v in values.items() if len(v) > 1)
         for r in rs:
             p = getattr(r.result, kind).params
             shown = keys if r.result.status != "invalid" else sorted(p)
