@@ -13,7 +13,6 @@ from oacfw.controller import Controller, QPController, QPControllerParams
 from oacfw.errors import ConformanceError, ConformanceWarning
 from oacfw.metric import Metric, MetricOutput, ScalarSpec
 from oacfw.plant import Plant
-from oacfw.registry import default_registry
 from oacfw.testing import (check_controller, check_metric, check_plant, check_plugin,
                            check_scenario, parametrize_installed)
 from oacfw.testing.probes import ProbeScenario
@@ -24,15 +23,6 @@ from oacfw.types import ControlOutput, ControlPoints, Diagnostics, RobotState
 def test_every_installed_plugin_conforms(kind, name):
     """New plugins are covered as soon as they are installed (a ConformanceWarning, e.g. a
     slow step on a busy machine, is allowed)."""
-    if (kind, name) == ("plant", "franka"):
-        # A real robot: not deterministic, at q0 within plant.start_tolerance, on the
-        # robot's clock, and nothing moves without plant.robot_ip.  Its class and
-        # parameters are checked here; its behaviour in test_plant_franka.py (franky-sim).
-        from oacfw.testing.params import start
-
-        report, _ = start(kind, default_registry().get(kind, name).cls, None)
-        assert not report.findings and {"interface", "params"} <= set(report.passed)
-        return
     (report,) = check_plugin(name, kind)
     assert report.conforms and {"params_documented", "determinism"} <= set(report.passed)
 
