@@ -34,7 +34,9 @@ always exists; the same holds mirrored for the lower bound.  (F1) solved for ``a
 ``a' <= r(V_u - v)`` with ``r(e) = J (sqrt(dt^2 + 2 e / J) - dt)`` for ``e >= 0`` and
 ``e / dt`` for ``e < 0``.  The same root towards the (clipped) target, ``a* = r(u - v)``
 (mirrored for ``u < v``), reaches the target without overshoot; ``a'`` is ``a*`` clipped to
-the band and to the bounds.  Position: the velocity bounds are lowered near the limits to
+the band and to the bounds; when the exact step to the target, ``a' = (u - v)/dt``, is
+itself inside the band, at most ``J dt`` and keeps (F1), it is taken (the stream then
+follows a smooth target exactly).  Position: the velocity bounds are lowered near the limits to
 ``V_u = min(V, sqrt(2 A_p d_u))`` with ``d_u`` the distance to the upper (inner) limit and
 ``A_p = A / 4`` (the deceleration of the braking curve, a quarter of the limit so that
 the filter can follow it under the jerk limit), mirrored below; past the inner limit the
@@ -125,9 +127,11 @@ class CommandFilter:
         if any(lo >= hi for lo, hi in zip(self._lo, self._hi)):
             raise ValueError(f"position_margin {position_margin} rad leaves no room in the "
                              f"joint limits")
-        # per joint: V, A, J, J dt, A_p (braking deceleration of the position bound)
-        self._joints = [(v, a, j, j * dt, 0.25 * a)
-                        for v, a, j in zip(limits.v_max, limits.a_max, limits.j_max)]
+        # per joint: V, A, J, the jerk band J dt (at most A), A_p (the braking deceleration
+        # of the position bound), the distance beyond which that bound is V, 1/(2J), limits
+        self._joints = [(v, a, j, min(j * dt, a), 0.25 * a, v * v / (0.5 * a), 0.5 / j, lo, hi)
+                        for v, a, j, lo, hi in zip(limits.v_max, limits.a_max, limits.j_max,
+                                                   self._lo, self._hi)]
         self.q = [0.0] * 7
         self.v = [0.0] * 7
         self.a = [0.0] * 7
@@ -158,8 +162,8 @@ class CommandFilter:
 
     def __call__(self, target: Sequence[float]) -> list[float]:
         """One cycle: the velocity to write [rad/s], 7 floats, for ``target`` [rad/s]."""
-        if not self.stopping and not math.isfinite(math.fsum(target)):
-            self.stopping = True  # NaN, inf (or inf - inf): ramp down, never pass it on
+        if not self.stopping and not all(map(math.isfinite, target)):
+            self.stopping = True  # NaN or inf: ramp down, never pass it on
         self.cycles += 1
         if self.stopping:
             gain = 0.0
@@ -168,29 +172,37 @@ class CommandFilter:
             gain = s * s * (3.0 - 2.0 * s)
         else:
             gain = 1.0
-        dt = self.dt
+        dt, inv_dt = self.dt, 1.0 / self.dt
         qs, vs, as_ = self.q, self.v, self.a
-        for i, (vmax, amax, jmax, jdt, ap) in enumerate(self._joints):
+        for i, (vmax, amax, jmax, jdt, ap, far, inv2j, lo, hi) in enumerate(self._joints):
             q, v, a = qs[i], vs[i], as_[i]
             u = gain * target[i] if gain else 0.0
-            # velocity bounds lowered near the (inner) position limits
-            du, dl = self._hi[i] - q, q - self._lo[i]
-            vu = min(vmax, math.sqrt(2.0 * ap * du)) if du > 0.0 else -math.sqrt(-2.0 * ap * du)
-            vl = min(vmax, math.sqrt(2.0 * ap * dl)) if dl > 0.0 else -math.sqrt(-2.0 * ap * dl)
+            # velocity bounds lowered near the (inner) position limits (no sqrt when far)
+            du, dl = hi - q, q - lo
+            vu = vmax if du >= far else (
+                math.sqrt(2.0 * ap * du) if du > 0.0 else -math.sqrt(-2.0 * ap * du))
+            vl = vmax if dl >= far else (
+                math.sqrt(2.0 * ap * dl) if dl > 0.0 else -math.sqrt(-2.0 * ap * dl))
             u = -vl if u < -vl else vu if u > vu else u
-            # (F1): the accelerations that keep v within [-vl, vu]
-            a_hi = _root(vu - v, jmax, dt)
-            a_lo = -_root(v + vl, jmax, dt)
-            e = u - v
-            a_star = _root(e, jmax, dt) if e >= 0.0 else -_root(-e, jmax, dt)
-            band_lo, band_hi = max(a - jdt, -amax), min(a + jdt, amax)
-            a_new = min(a_star, a_hi)
-            a_new = max(a_new, a_lo)
-            a_new = band_lo if a_new < band_lo else band_hi if a_new > band_hi else a_new
-            v_new = v + a_new * dt
-            if u == 0.0 and abs(v_new) < _SNAP and band_lo <= -v / dt <= band_hi:
-                v_new = 0.0
-            a_new = (v_new - v) / dt
+            # exact tracking when the step to u is inside the band and keeps (F1)
+            a_new = (u - v) * inv_dt
+            if (-jdt <= a_new <= jdt and -jdt <= a_new - a <= jdt
+                    and (a_new <= 0.0 or u + a_new * a_new * inv2j <= vu)
+                    and (a_new >= 0.0 or u - a_new * a_new * inv2j >= -vl)):
+                v_new = u
+            else:
+                # (F1): the accelerations that keep v within [-vl, vu]
+                a_hi = _root(vu - v, jmax, dt)
+                a_lo = -_root(v + vl, jmax, dt)
+                e = u - v
+                a_new = _root(e, jmax, dt) if e >= 0.0 else -_root(-e, jmax, dt)
+                band_lo, band_hi = max(a - jdt, -amax), min(a + jdt, amax)
+                a_new = max(min(a_new, a_hi), a_lo)
+                a_new = band_lo if a_new < band_lo else band_hi if a_new > band_hi else a_new
+                v_new = v + a_new * dt
+                if u == 0.0 and abs(v_new) < _SNAP and band_lo <= -v * inv_dt <= band_hi:
+                    v_new = 0.0
+            a_new = (v_new - v) * inv_dt
             if v_new == 0.0 and abs(a_new) < _SNAP:
                 a_new = 0.0
             qs[i] = q + v_new * dt
