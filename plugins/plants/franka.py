@@ -147,7 +147,8 @@ class FrankaPlant(Plant):
             raise ConfigError(_INSTALL) from None
         self._fr = pylibfranka
         self._cycles = int(round(cycles))
-        self._franka_errors = (pylibfranka.NetworkException, pylibfranka.ControlException,
+        self._franka_errors = (pylibfranka.FrankaException, pylibfranka.NetworkException,
+                               pylibfranka.ControlException,
                                pylibfranka.CommandException, pylibfranka.RealtimeException,
                                pylibfranka.InvalidOperationException, RuntimeError)
         q_min, q_max = robot.q_lower.tolist(), robot.q_upper.tolist()
@@ -232,6 +233,8 @@ class FrankaPlant(Plant):
     def reset(self, q0: np.ndarray, obstacles: Obstacles) -> RobotState:
         if self._robot is None:
             self._connect()
+        self._rows.clear()
+        self._stream.clear()
         q0 = [float(x) for x in q0]
         state = self._move_to(q0)
         self._stash(state)
