@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -48,3 +50,25 @@ def paper_sweep(tmp_path_factory):
         capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
     return out
+
+
+TEMPLATE = Path(__file__).resolve().parent.parent / "examples" / "oacfw-plugin-template"
+
+
+@pytest.fixture(scope="session")
+def template_site(tmp_path_factory):
+    """The template plugin package (examples/oacfw-plugin-template), pip-installed (built,
+    with its dist-info and entry points) into a private site directory: put it on
+    PYTHONPATH.  Built from a copy, so the source tree gets no build/ or .egg-info."""
+    import shutil
+    import subprocess
+    import sys
+
+    src = tmp_path_factory.mktemp("template") / "src"
+    shutil.copytree(TEMPLATE, src, ignore=shutil.ignore_patterns(
+        "build", "*.egg-info", "__pycache__", ".pytest_cache"))
+    site = tmp_path_factory.mktemp("site")
+    subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps",
+                    "--no-build-isolation", "--target", str(site), str(src)],
+                   check=True, capture_output=True)
+    return site

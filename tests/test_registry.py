@@ -7,7 +7,6 @@ import os
 import subprocess
 import sys
 import types
-from pathlib import Path
 
 import pytest
 
@@ -15,8 +14,6 @@ import oacfw
 from oacfw.controller import QPController
 from oacfw.errors import DuplicatePluginError, PluginDefinitionError, UnknownPluginError
 from oacfw.registry import Registry
-
-TINY = Path(__file__).parent / "data" / "tiny_oac_plugin"
 
 
 def test_builtins_are_discovered_through_entry_points(registry):
@@ -80,48 +77,37 @@ def test_a_broken_entry_point_is_reported_not_fatal(monkeypatch):
         reg.get("controller", "broken")
 
 
-@pytest.fixture(scope="module")
-def tiny_site(tmp_path_factory):
-    """The tiny third-party plugin, pip-installed (built, with its dist-info and entry
-    points) into a private site directory."""
-    site = tmp_path_factory.mktemp("site")
-    subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps",
-                    "--no-build-isolation", "--target", str(site), str(TINY)],
-                   check=True, capture_output=True)
-    return site
-
-
 def _python(site, code, **kw):
     env = {**os.environ, "PYTHONPATH": str(site)}
     return subprocess.run([sys.executable, "-W", "ignore", "-c", code], env=env,
                           capture_output=True, text=True, **kw)
 
 
-def test_installed_third_party_plugin_is_discovered_and_runs(tiny_site, tmp_path):
+def test_installed_third_party_plugin_is_discovered_and_runs(template_site, tmp_path):
     out = tmp_path / "run"
     code = (
         "import json, sys\n"
         "from oacfw.registry import default_registry\n"
         "from oacfw.runner import run\n"
-        "spec = default_registry().get('controller', 'tiny_oac')\n"
-        f"r = run({{'controller': {{'name': 'tiny_oac', 'params': {{'gain': 0.25}}}},"
+        "spec = default_registry().get('controller', 'template_damper')\n"
+        f"r = run({{'controller': {{'name': 'template_damper', 'params': {{'gain': 0.25}}}},"
         f" 'scenario': {{'name': 'srdo', 'params': {{'duration': 0.05}}}}}}, {str(out)!r})\n"
         "print(json.dumps([spec.distribution, spec.version, r.status, r.controller.params]))\n"
     )
-    proc = _python(tiny_site, code)
+    proc = _python(template_site, code)
     assert proc.returncode == 0, proc.stderr
     dist, version, status, params = json.loads(proc.stdout.strip().splitlines()[-1])
-    assert (dist, version, status) == ("tiny-oac-plugin", "0.3.1", "completed")
+    assert (dist, version, status) == ("oacfw-plugin-template", "0.1.0", "completed")
     assert params["gain"] == 0.25
     assert (out / "result.json").is_file()
 
 
-def test_installed_plugin_is_addressable_from_the_cli_without_yaml(tiny_site, tmp_path):
+def test_installed_plugin_is_addressable_from_the_cli_without_yaml(template_site, tmp_path):
     code = ("import sys; from oacfw.cli import main; sys.exit(main(sys.argv[1:]))")
-    env_args = ["+controller=tiny_oac", "+scenario=srdo", "scenario.duration=0.02",
-                "controller.gain=2.0", f"hydra.run.dir={tmp_path}"]
-    env = {**os.environ, "PYTHONPATH": str(tiny_site)}
+    env_args = ["+controller=template_damper", "+scenario=srdo", "scenario.duration=0.02",
+                "controller.gain=9.0", f"hydra.run.dir={tmp_path}"]
+    env = {**os.environ, "PYTHONPATH": str(template_site)}
     proc = subprocess.run([sys.executable, "-W", "ignore", "-c", code, *env_args], env=env,
                           capture_output=True, text=True)
     assert proc.returncode == 2
-    assert "controller.gain=2.0 is invalid" in proc.stderr and "<= 1.0" in proc.stderr
+    assert "controller.gain=9.0 is invalid" in proc.stderr and "<= 5.0" in proc.stderr

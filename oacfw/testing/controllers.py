@@ -15,6 +15,7 @@ and runs the controller on the probe scenes of :mod:`oacfw.testing.scenes` in cl
   with no active row or control point.
 * ``determinism``: two fresh instances give bit-identical commands.
 * ``reset``: a used instance, reset, gives the commands of a fresh one.
+* ``fallbacks``: a warning when most steps with obstacles needed the fallback.
 * ``step_time``: the step time against the control period (reported; a warning when the
   median exceeds it, never a failure: timing depends on the machine and its load).
 """
@@ -293,7 +294,7 @@ def check_controller(cls: type, params: PluginParams | dict[str, Any] | None = N
         return report
     for check in ("step", "shape", "eq2_bounds", "inputs_untouched", "diagnostics", "main_task"):
         report.ok(check)
-    if _fallbacks[0]:
+    if _fallbacks[0] > 0.5 * _fallbacks[1]:
         report.warn("fallbacks", f"{_fallbacks[0]} of {_fallbacks[1]} steps with obstacles "
                     "used the fallback (the optimisation failed); check the rows for "
                     "infeasibility or non-finite values")

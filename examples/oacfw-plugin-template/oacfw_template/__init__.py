@@ -1,0 +1,1 @@
+"""Template oacfw plugins: :mod:`.controller`, :mod:`.scenario`, :mod:`.metric`."""
