@@ -101,6 +101,10 @@ class RunError(OacfwError):
     """An episode could not be run to its end (plant failure, controller exception...)."""
 
 
+class RobotError(RunError):
+    """A real robot (or its connection) failed: refused, reflex, lost connection."""
+
+
 class NonFiniteError(RunError):
     """A NaN or inf where the input contract of :mod:`oacfw.types` forbids one.
 
