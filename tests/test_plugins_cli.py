@@ -79,8 +79,8 @@ def test_version_names_oacfw_and_the_plugin_distributions(capsys):
      "controller.d_r=0.3, controller.d_0l=0.22, controller.d_0u=0.25, controller.d_a=0.3 are "
      "invalid together"),
 ])
-def test_a_hint_names_the_override_that_works(capsys, argv, expected):
-    assert main(argv) == 2
+def test_a_hint_names_the_override_that_works(capsys, tmp_path, argv, expected):
+    assert main([*argv, f"hydra.run.dir={tmp_path}"]) == 2
     err = capsys.readouterr().err
     assert expected in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
     assert "{'" not in err  # never the whole parameter dict

@@ -1,0 +1,111 @@
+"""The wheel: built without setuptools warnings from a copy of the source tree, holding the
+paper config and oacfw.testing, and working from a fresh venv outside the source tree.
+
+The fresh venv (no system site packages) gets the wheel installed by pip; its dependencies
+are not downloaded again: one ``.pth`` file appends this test venv's site-packages (where
+``pip install -e ".[test]"`` put them) *after* the venv's own, with the start-up hooks of
+its ``.pth`` files (cmeel's, which puts pinocchio on the path) except the editable oacfw
+finder's, so the source tree stays invisible; the test checks that oacfw and oacfw_plugins are imported from
+the wheel, that nothing comes from the source tree, and that the wheel's requirements are
+satisfied there.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+import sysconfig
+import zipfile
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+WARNINGS = ("SetuptoolsDeprecationWarning", "_Warning", "is absent from the `packages`",
+            "deprecated", "SetuptoolsWarning")
+
+
+def _sources(dest: Path) -> Path:
+    """The committed source files (or, outside git, the tree minus build products)."""
+    try:
+        files = subprocess.run(["git", "ls-files", "-z"], cwd=ROOT, check=True,
+                               capture_output=True, text=True).stdout.split("\0")
+    except (OSError, subprocess.CalledProcessError):
+        shutil.copytree(ROOT, dest, ignore=shutil.ignore_patterns(
+            ".venv", "build", "dist", "*.egg-info", "outputs", "multirun", "paper", ".git"))
+        return dest
+    for f in filter(None, files):
+        if (ROOT / f).is_file():
+            (dest / f).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(ROOT / f, dest / f)
+    return dest
+
+
+@pytest.fixture(scope="module")
+def wheel(tmp_path_factory):
+    src = _sources(tmp_path_factory.mktemp("src") / "oacfw")
+    dist = tmp_path_factory.mktemp("dist")
+    proc = subprocess.run([sys.executable, "-m", "pip", "wheel", "-v", "--no-deps",
+                           "--no-build-isolation", "-w", str(dist), str(src)],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-2000:]
+    (whl,) = dist.glob("oacfw-*.whl")
+    return whl, proc.stdout + proc.stderr
+
+
+def test_the_wheel_builds_without_warnings_and_ships_configs_and_testing(wheel):
+    whl, log = wheel
+    bad = [ln.strip() for ln in log.splitlines() if any(w in ln for w in WARNINGS)]
+    assert not bad, bad
+    names = set(zipfile.ZipFile(whl).namelist())
+    for f in ("oacfw/conf/config.yaml", "oacfw/conf/experiment/paper.yaml",
+              "oacfw/testing/__init__.py", "oacfw/testing/controllers.py",
+              "oacfw/plugins_cli.py", "oacfw_plugins/controllers/flacco.py"):
+        assert f in names, f
+    meta = zipfile.ZipFile(whl).read(next(n for n in names if n.endswith("METADATA"))).decode()
+    assert "License-Expression: BSD-3-Clause" in meta
+
+
+def test_a_fresh_venv_runs_the_paper_experiment_and_checks_flacco(wheel, tmp_path):
+    whl, _ = wheel
+    venv = tmp_path / "venv"
+    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True)
+    py = venv / "bin" / "python"
+    subprocess.run([sys.executable, "-m", "pip", "--python", str(py), "install", "-q",
+                    "--no-deps", "--no-index", str(whl)], check=True, capture_output=True)
+    site = subprocess.run([py, "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+                          check=True, capture_output=True, text=True).stdout.strip()
+    deps = Path(sysconfig.get_paths()["purelib"])
+    hooks = [f.read_text() for f in sorted(deps.glob("*.pth"))  # e.g. cmeel's (pinocchio)
+             if not f.name.startswith("__editable__")]             # never the editable oacfw
+    Path(site, "00_test_venv_deps.pth").write_text("\n".join([str(deps), *hooks]) + "\n")
+    work = tmp_path / "work"  # outside the source tree
+    work.mkdir()
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
+    env["PYTHONWARNINGS"] = "ignore"
+
+    def run(*args):
+        return subprocess.run([str(a) for a in args], cwd=work, env=env, capture_output=True,
+                              text=True, timeout=600)
+
+    where = run(py, "-c", "import importlib.metadata as md, sys, oacfw, oacfw_plugins\n"
+                "from packaging.requirements import Requirement\n"
+                "print(oacfw.__file__); print(oacfw_plugins.__file__)\n"
+                "for r in map(Requirement, md.requires('oacfw')):\n"
+                "    if r.marker is None:\n"
+                "        assert r.specifier.contains(md.version(r.name), prereleases=True), r\n"
+                f"assert not any(p.startswith({str(ROOT)!r} + '/oacfw') for p in sys.path)\n")
+    assert where.returncode == 0, where.stderr
+    for line in where.stdout.split():
+        assert line.startswith(site), line
+    sweep = work / "paper"
+    proc = run(venv / "bin" / "oacfw", "-m", "+experiment=paper", "scenario.duration=1",
+               f"hydra.sweep.dir={sweep}")
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    assert (sweep / "leaderboard.md").is_file() and len(list(sweep.glob("*/result.json"))) == 8
+    assert list((sweep / "figures").glob("fig6_*.png"))
+    check = run(venv / "bin" / "oacfw-plugins", "check", "flacco")
+    assert check.returncode == 0, check.stdout + check.stderr
+    assert "controller flacco: conforms" in check.stdout
