@@ -1,4 +1,5 @@
-"""Speed of one control step of Flacco, Ding and Escobedo, with 1 and 5 obstacles, and the
+"""Speed of one control step of Flacco, Ding and Escobedo -- and of the velocity damper, the
+CBF filter and oacfw_ref (issue 13) --, with 1 and 5 obstacles, and the
 floor under it measured in the same run (robot update + EE Jacobian; PIQP update + solve of
 a 7-variable QP with as many rows as the controller uses).
 
@@ -24,7 +25,7 @@ from oacfw.qp import QP
 from oacfw.robot import RobotModel
 from oacfw.types import Obstacles
 
-OACS = ("flacco", "ding", "escobedo")
+OACS = ("flacco", "ding", "escobedo", "velocity_damper", "cbf", "oacfw_ref")
 T = 1.4  # [s] DRDO time of the benchmarked inputs
 
 

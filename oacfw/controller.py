@@ -160,6 +160,10 @@ class QPController(Controller):
     """
 
     Params: ClassVar[type[PluginParams]] = QPControllerParams
+    #: True if :meth:`avoid` tightens ``lb``/``ub`` also without obstacles (e.g. limits on
+    #: the command's acceleration and jerk); without obstacles the command is then the main
+    #: task within those bounds, which is what ``oacfw.testing`` compares it with
+    motion_limited: ClassVar[bool] = False
 
     def max_rows(self, n_obstacles: int) -> int:
         """Largest number of inequality rows for ``n_obstacles`` obstacles."""

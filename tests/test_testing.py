@@ -19,10 +19,23 @@ from oacfw.testing.probes import ProbeScenario
 from oacfw.types import ControlOutput, ControlPoints, Diagnostics, RobotState
 
 
+#: plugins that cannot run on their defaults (they need external hardware): only their class
+#: and Params are checked here; their behaviour is tested where the hardware is provided
+NEEDS_HARDWARE = {("plant", "franka"): "plant.robot_ip is required (a Panda or franky-sim); "
+                  "tests/test_plant_franka.py runs the plant against franky-sim"}
+
+
 @parametrize_installed()
 def test_every_installed_plugin_conforms(kind, name):
     """New plugins are covered as soon as they are installed (a ConformanceWarning, e.g. a
     slow step on a busy machine, is allowed)."""
+    if (kind, name) in NEEDS_HARDWARE:
+        from oacfw.registry import default_registry
+        from oacfw.testing.params import start
+
+        report, _ = start(kind, default_registry().get(kind, name).cls, None)
+        assert report.conforms and "params_documented" in report.passed, report
+        pytest.skip(NEEDS_HARDWARE[kind, name])
     (report,) = check_plugin(name, kind)
     assert report.conforms and {"params_documented", "determinism"} <= set(report.passed)
 

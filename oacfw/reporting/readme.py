@@ -36,7 +36,7 @@ from oacfw.reporting.runs import Run, load_runs, variant_keys
 from oacfw.trace import RunData
 
 #: Modules whose ``@block`` generators the command knows (imported on first use).
-BLOCK_MODULES = ("oacfw.reporting.blocks",)
+BLOCK_MODULES = ("oacfw.reporting.blocks", "oacfw.reporting.blocks_controllers")
 BLOCKS: dict[str, Callable[[Sweep], str]] = {}
 MARKER = re.compile(r"<!-- oacfw:(?P<name>[a-z0-9][a-z0-9-]*) -->\n(?P<body>.*?)"
                     r"<!-- /oacfw:(?P=name) -->", re.S)

@@ -200,6 +200,8 @@ def _check_main_task(report, ctrl, scene, k, state, out, robot, dt) -> None:
         mu, kk = ctx.mu, ctx.k
         reg = getattr(p, "regularization", 1e-6)
         qd_mid = ctx.qd_mid
+        if ctrl.motion_limited:  # its own command-rate bounds apply without obstacles too
+            bounds = np.stack([ctx.lb, ctx.ub])
     else:
         mu, kk, reg, qd_mid = _default_damping(manipulability(J)), 0.0, 1e-6, np.zeros(7)
     H = J.T @ J + (mu + kk + reg) * np.eye(7)

@@ -173,6 +173,7 @@ class OacfwRef(PairController):
 
     name = "oacfw_ref"
     Params: ClassVar[type[OacfwRefParams]] = OacfwRefParams
+    motion_limited = True  # R4 applies with and without obstacles
 
     def __init__(self, params: OacfwRefParams, robot, dt: float):
         super().__init__(params, robot, dt)

@@ -60,7 +60,7 @@ class FrankaParams(PluginParams):
         max_length=7, description="stiffness of the robot's joint impedance controller "
         "[Nm/rad], 7 values")
     speed_scale: float = Field(1.0, gt=0.0, le=1.0, description="scales the filter's "
-                               "velocity, acceleration and jerk limits (0.1 for a first run)")
+                               "velocity, acceleration and jerk limits (0.1 for a first run) [1]")
     position_margin: float = Field(0.01, ge=0.0, le=0.1,
                                    description="kept from the joint position limits [rad]")
     ramp_in_s: float = Field(0.1, ge=0.0, le=5.0,
@@ -69,7 +69,7 @@ class FrankaParams(PluginParams):
         4000.0, gt=0.0, le=1e6, description="watchdog: a control step (controller and "
         "bookkeeping) longer than this ends the episode with a ramp-down [us]")
     move_speed_scale: float = Field(0.2, gt=0.0, le=1.0, description="limit scale of the "
-                                    "move to the scenario's initial configuration")
+                                    "move to the scenario's initial configuration [1]")
     move_gain: float = Field(4.0, gt=0.0, le=20.0,
                              description="move to start: velocity per rad of error [1/s]")
     start_tolerance: float = Field(2e-3, gt=0.0, le=0.1, description="the episode starts "
