@@ -60,7 +60,7 @@ class FrankaParams(PluginParams):
         max_length=7, description="stiffness of the robot's joint impedance controller "
         "[Nm/rad], 7 values")
     speed_scale: float = Field(1.0, gt=0.0, le=1.0, description="scales the filter's "
-                               "velocity, acceleration and jerk limits (0.1 for a first run)")
+                               "velocity, acceleration and jerk limits (0.1 for a first run) [1]")
     position_margin: float = Field(0.01, ge=0.0, le=0.1,
                                    description="kept from the joint position limits [rad]")
     ramp_in_s: float = Field(0.1, ge=0.0, le=5.0,
@@ -69,7 +69,7 @@ class FrankaParams(PluginParams):
         4000.0, gt=0.0, le=1e6, description="watchdog: a control step (controller and "
         "bookkeeping) longer than this ends the episode with a ramp-down [us]")
     move_speed_scale: float = Field(0.2, gt=0.0, le=1.0, description="limit scale of the "
-                                    "move to the scenario's initial configuration")
+                                    "move to the scenario's initial configuration [1]")
     move_gain: float = Field(4.0, gt=0.0, le=20.0,
                              description="move to start: velocity per rad of error [1/s]")
     start_tolerance: float = Field(2e-3, gt=0.0, le=0.1, description="the episode starts "
@@ -147,7 +147,8 @@ class FrankaPlant(Plant):
             raise ConfigError(_INSTALL) from None
         self._fr = pylibfranka
         self._cycles = int(round(cycles))
-        self._franka_errors = (pylibfranka.NetworkException, pylibfranka.ControlException,
+        self._franka_errors = (pylibfranka.FrankaException, pylibfranka.NetworkException,
+                               pylibfranka.ControlException,
                                pylibfranka.CommandException, pylibfranka.RealtimeException,
                                pylibfranka.InvalidOperationException, RuntimeError)
         q_min, q_max = robot.q_lower.tolist(), robot.q_upper.tolist()
@@ -232,6 +233,8 @@ class FrankaPlant(Plant):
     def reset(self, q0: np.ndarray, obstacles: Obstacles) -> RobotState:
         if self._robot is None:
             self._connect()
+        self._rows.clear()
+        self._stream.clear()
         q0 = [float(x) for x in q0]
         state = self._move_to(q0)
         self._stash(state)
