@@ -12,7 +12,8 @@ The step is measured in DRDO at t = 1.4 s with the robot at its start configurat
 obstacle is 11 cm from the hand, so every controller's avoidance is active (Ding's and
 Escobedo's rows, Flacco's tightened bounds); with 5 obstacles the extra four sit on a 10 cm
 ring around it (3-11 cm from the robot).  Every benchmarked step solves its QP at the first
-attempt (asserted), so no fallback path is timed.
+attempt (asserted), so no fallback path is timed; oacfw_ref, whose bounds depend on its
+previous command, is first stepped on the same inputs until it does (a steady command).
 """
 
 from __future__ import annotations
@@ -43,6 +44,10 @@ def _prepared(registry, name, n_obstacles):
         obs = _five(obs)
         ctrl.reset(state, obs)
     out = ctrl.step(state, obs, ref)  # warm up (first PIQP setup)
+    for _ in range(1000):  # oacfw_ref: its acceleration box opens from the previous command;
+        if out.diagnostics.status.name == "SOLVED":  # the same inputs converge to a steady
+            break  # command (the others are SOLVED at once)
+        out = ctrl.step(state, obs, ref)
     cp = out.diagnostics.control_points
     assert out.diagnostics.n_rows > 0 or cp.active.any(), "avoidance must be active"
     assert out.diagnostics.status.name == "SOLVED"

@@ -10,6 +10,7 @@ rows, each with its own slack variable and weight (:meth:`QPContext.add_soft_row
 
 from __future__ import annotations
 
+import functools
 from abc import ABC, abstractmethod
 from typing import ClassVar
 
@@ -130,6 +131,24 @@ class QPContext:
         self.h[self.n_rows] = h
         self.n_rows += 1
 
+    def add_rows(self, G: np.ndarray, h: np.ndarray) -> None:
+        """Add the rows ``G[i] . qd <= h[i]`` (G shape (r, 7), h (r,)) in one write."""
+        r, n = G.shape[0], self.n_rows
+        if n + r > self.max_rows:
+            raise IndexError(f"more than max_rows={self.max_rows} rows added; "
+                             "raise the controller's max_rows()")
+        self.G[n:n + r], self.h[n:n + r] = G, h
+        self.n_rows += r
+
+    def add_soft_rows(self, G: np.ndarray, h: np.ndarray, weight: np.ndarray | float) -> None:
+        """:meth:`add_soft_row` for the rows of ``G`` (r, 7), ``h`` (r,), ``weight``."""
+        r, n = G.shape[0], self.n_soft
+        if n + r > self.max_soft:
+            raise IndexError(f"more than max_soft={self.max_soft} soft rows added; "
+                             "raise the controller's max_soft_rows()")
+        self.Gs[n:n + r], self.hs[n:n + r], self.ws[n:n + r] = G, h, weight
+        self.n_soft += r
+
     def add_soft_row(self, g: np.ndarray, h: float, weight: float) -> None:
         """Add the soft row ``g . qd <= h + s``, ``s >= 0``, costing ``weight/2 s^2``.
 
@@ -199,11 +218,8 @@ class QPController(Controller):
         rows = self.max_rows(n)
         self.qp = QP(7, rows)
         soft = self.max_soft_rows(n)
-        #: the QP with slacks: variables (qd, s), rows [G 0 ; Gs -I]; None without soft rows
-        self.qp_soft = (QP(7 + soft, rows + soft, eps_gap=SOFT_EPS_GAP[0],
-                           eps_gap_rel=SOFT_EPS_GAP[1], max_iter=100)
-                        if soft else None)
-        self._soft_buf = None
+        self.qp_soft = soft > 0  # QPs with slacks: one per soft-row count (solve_soft)
+        self._soft: dict = {}
         self.ctx = QPContext(self.robot, self.qp, self.n_control_points(n), self.dt, soft)
         self.diagnostics = Diagnostics(self.ctx.control_points)
         self._diag, self._diag_eye = 0.0, np.zeros((7, 7))
@@ -271,36 +287,43 @@ class QPController(Controller):
 
 
     def solve_soft(self, H: np.ndarray, c: np.ndarray, m: int) -> QPSolution:
-        """Solve this step's QP with its ``ctx.n_soft`` soft rows, over ``x = (qd, s)``::
+        """Solve this step's QP with its ``k = ctx.n_soft`` soft rows, over ``x = (qd, s)``::
 
             min 1/2 qd^T H qd + c^T qd + sum_j ws_j/2 s_j^2
             s.t. G qd <= h (the m hard rows),  Gs_j qd - s_j <= hs_j,  s_j >= 0,
                  lb <= qd <= ub
 
-        Slack slots beyond ``n_soft`` are pinned to 0.  The returned solution's ``x``,
-        ``z_lower``, ``z_upper`` are those of ``qd`` (7,), ``z_rows`` those of the hard rows.
+        One QP (and buffers) per ``k`` in use, so a step solves for exactly ``7 + k``
+        variables.  The returned solution's ``x``, ``z_lower``, ``z_upper`` are those of
+        ``qd`` (7,), ``z_rows`` those of the hard rows.
         """
-        ctx, qp, S = self.ctx, self.qp_soft, self.ctx.max_soft
+        ctx = self.ctx
         k = ctx.n_soft
-        if self._soft_buf is None:  # (H, c, lower, upper) of (qd, s); slacks unused: pinned
-            self._soft_buf = (np.eye(7 + S), np.zeros(7 + S), np.zeros(7 + S), np.zeros(7 + S))
-        Ha, ca, lo, hi = self._soft_buf
+        got = self._soft.get(k)
+        if got is None:  # (QP, H, c, lower, upper) of (qd, s)
+            n = 7 + k
+            got = self._soft[k] = (
+                QP(n, self.qp.max_rows + k, eps_gap=SOFT_EPS_GAP[0],
+                   eps_gap_rel=SOFT_EPS_GAP[1], max_iter=100),
+                np.zeros((n, n)), np.zeros(n), np.zeros(n),
+                np.r_[np.zeros(7), np.full(k, SLACK_MAX)])
+        qp, Ha, ca, lo, hi = got
         Ha[:7, :7] = H
-        diag = Ha.reshape(-1)[7 * (8 + S)::8 + S]  # view of the slacks' diagonal
-        diag[:] = 1.0
-        diag[:k] = ctx.ws[:k]
+        Ha.reshape(-1)[7 * (8 + k)::8 + k] = ctx.ws[:k]  # the slacks' diagonal
         ca[:7] = c
         lo[:7], hi[:7] = ctx.lb, ctx.ub
-        hi[7:] = 0.0
-        hi[7:7 + k] = SLACK_MAX  # finite: PIQP fixes which bounds are infinite at setup
         G, h = qp.G, qp.h
-        G[:m + k] = 0.0
-        G[:m, :7], h[:m] = ctx.G[:m], ctx.h[:m]
+        G[:m, :7], G[:m, 7:], h[:m] = ctx.G[:m], 0.0, ctx.h[:m]
         G[m:m + k, :7], h[m:m + k] = ctx.Gs[:k], ctx.hs[:k]
-        G[range(m, m + k), range(7, 7 + k)] = -1.0
+        G[m:m + k, 7:] = self._minus_eye(k)
         sol = qp.solve(Ha, ca, lo, hi, m + k)
         return QPSolution(sol.x[:7], sol.status, sol.iterations, sol.z_lower[:7],
                           sol.z_upper[:7], sol.z_rows[:m])
+
+    @staticmethod
+    @functools.cache
+    def _minus_eye(k: int) -> np.ndarray:
+        return -np.eye(k)
 
 
 def desired_task_velocity(robot: RobotModel, ref: TaskReference) -> np.ndarray:

@@ -4,7 +4,7 @@
 Skipped when ``roboticstoolbox`` is not installed (it is not in the ``test`` extra: it
 brings about 20 packages, and its ``spatialgeometry`` needs ``coal``).  To run it::
 
-    python3 -m venv /tmp/rtb && /tmp/rtb/bin/pip install -e ".[test]" roboticstoolbox-python coal
+    python3 -m venv /tmp/rtb && /tmp/rtb/bin/pip install -e ".[test,peers]"
     /tmp/rtb/bin/python -m pytest tests/test_velocity_damper_rtb.py
 
 (measured: robotics-toolbox-python 1.5.0, spatialgeometry 1.4.2, coal 3.0.3 install beside

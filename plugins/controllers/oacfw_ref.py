@@ -249,10 +249,8 @@ class OacfwRef(PairController):
         hard = (d < p.d_hard) & (r >= p.reach_min)
         b_hard = p.gamma * (d - p.d_safe) + t.along  # R2
         h_soft = t.along - v  # R3
-        for k in np.flatnonzero(hard):
-            ctx.add_row(t.row[k], b_hard[k])
-        for k in np.flatnonzero(soft):
-            ctx.add_soft_row(t.row[k], h_soft[k], w[k])
+        ctx.add_rows(t.row[hard], b_hard[hard])
+        ctx.add_soft_rows(t.row[soft], h_soft[soft], w[soft])
         act = soft | hard
         self.mark(ctx, t, act, np.where(soft, -h_soft, -b_hard)[act])
 
@@ -269,17 +267,15 @@ class OacfwRef(PairController):
         rows = pair_rows(jac, links[:, 0], pa[near], n[near]) - pair_rows(
             jac, links[:, 1], pb[near], n[near])
         b = p.gamma * (d[near] - p.d_self_safe)
-        for g, bk in zip(rows, b):
-            if g @ g >= G_MIN2:
-                ctx.add_row(g, bk)
+        movable = np.einsum("ij,ij->i", rows, rows) >= G_MIN2  # (same-body pairs: 0)
+        ctx.add_rows(rows[movable], b[movable])
 
     def recover(self, ctx: QPContext, H: np.ndarray, c: np.ndarray):
         """R2 could not be met inside R4: solve again with R2 as heavy soft rows."""
         m = ctx.n_rows
-        if m == 0 or self.qp_soft is None:
+        if m == 0 or not self.qp_soft:
             return None
-        for k in range(m):
-            ctx.add_soft_row(ctx.G[k], ctx.h[k], self.params.hard_weight)
+        ctx.add_soft_rows(ctx.G[:m], ctx.h[:m], self.params.hard_weight)
         ctx.n_rows = 0
         return self.solve_soft(H, c, 0)
 
