@@ -5,6 +5,14 @@ to a sphere's surface is the distance to its centre minus its radius, so each ob
 queried as a point and its radius subtracted afterwards; the closest point on the robot is
 the same either way.  Distances are signed: negative means the obstacle's surface has
 penetrated the robot's capsule by that depth.
+
+Two robot geometries (``DistanceQuery(geometry=...)``): ``"capsules"``, the 13 capsules of
+``panda_collision.urdf`` (the robot's surface; the default and the ground truth), and
+``"skeleton"``, the segments between consecutive joint origins and from the last joint to
+the tool point, each fixed on the body of its first joint -- what the authors' code
+measured to (``getClosestControlPoints`` in HIRO-group/ros_robotic_skin
+``src/CartesianPositionController.cpp``).  A skeleton distance is larger than the capsule
+distance by about the capsule radius (0.045-0.09 m).
 """
 
 from __future__ import annotations
@@ -19,6 +27,36 @@ import pinocchio as pin
 from oacfw.robot import RobotModel
 
 _POINT = 1e-9  # [m] radius of the query sphere standing for a point (coal needs > 0)
+_THIN = 1e-9  # [m] radius of the capsules standing for skeleton segments
+GEOMETRIES = ("capsules", "skeleton")
+
+
+def skeleton_segments(robot: RobotModel) -> list[pin.GeometryObject]:
+    """The robot's skeleton as thin coal capsules (radius 1e-9 m), one per segment.
+
+    Segment ``i`` runs from joint ``i``'s origin to joint ``i+1``'s (to the tool point for
+    the last joint) and is fixed on body ``i``; zero-length segments (the Panda's joints
+    1-2 and 5-6 share origins) are left out, and so is the base column (no joint moves it).
+    """
+    import coal
+
+    model = robot.model
+    out = []
+    for j in range(1, model.njoints):
+        if j + 1 < model.njoints:
+            end = np.array(model.jointPlacements[j + 1].translation)
+        else:
+            end = np.array(model.frames[robot.ee_frame].placement.translation)
+        length = float(np.linalg.norm(end))
+        if length < 1e-6:
+            continue
+        z = end / length
+        x = np.cross(z, [1.0, 0.0, 0.0] if abs(z[0]) < 0.9 else [0.0, 1.0, 0.0])
+        x /= np.linalg.norm(x)
+        rot = np.column_stack([x, np.cross(z, x), z])
+        out.append(pin.GeometryObject(f"{model.names[j]}_segment", j, pin.SE3(rot, end / 2),
+                                      coal.Capsule(_THIN, length)))
+    return out
 
 
 @dataclass(slots=True)
@@ -62,11 +100,18 @@ class DistanceQuery:
         n_obstacles: number of obstacle slots N of :meth:`compute`'s buffer.
         include_base: include the fixed base capsule (``panda_link0``).  Controllers pass
             ``False`` since no joint velocity can move the base away from an obstacle.
+        geometry: ``"capsules"`` (the robot's surface) or ``"skeleton"`` (segments between
+            joint origins, see the module docstring; never includes the base).
     """
 
-    def __init__(self, robot: RobotModel, n_obstacles: int, include_base: bool = True):
+    def __init__(self, robot: RobotModel, n_obstacles: int, include_base: bool = True,
+                 geometry: str = "capsules"):
+        if geometry not in GEOMETRIES:
+            raise ValueError(f"geometry={geometry!r} is not one of {GEOMETRIES}")
         self.robot = robot
-        caps = [g for g in robot.capsules.geometryObjects if include_base or g.parentJoint != 0]
+        self._thin = _THIN if geometry == "skeleton" else 0.0
+        caps = skeleton_segments(robot) if geometry == "skeleton" else [
+            g for g in robot.capsules.geometryObjects if include_base or g.parentJoint != 0]
         self._parent = [int(g.parentJoint) for g in caps]
         gm = pin.GeometryModel()
         for g in caps:
@@ -85,6 +130,9 @@ class DistanceQuery:
         # taken once, it saves an attribute call per obstacle and step
         self._normals = [r.normal for r in self._results]
         self.out = ClosestPoints.allocate(n_obstacles)
+        #: the robot's parts queried (capsules or skeleton segments), in index order
+        self.parts = [g.name for g in caps]
+        self.last_parts: list[int] = []
 
     def compute(self, position: np.ndarray, radius: np.ndarray,
                 visible: np.ndarray | None = None) -> ClosestPoints:
@@ -110,14 +158,15 @@ class DistanceQuery:
             res = results[c]
             # coal's normal points from the robot into the obstacle when separated and
             # along the robot's outward normal when penetrating: the gradient we want.
-            dist[i] = res.min_distance + _POINT - rad[i]
+            dist[i] = res.min_distance + _POINT + self._thin - rad[i]
             point[i] = res.getNearestPoint1()
             out.normal[i] = res.normal
             link[i] = parent[c]
         return out
 
     def closest_lists(self, position: np.ndarray, radius: list[float], use: list[int],
-                      reach: float | list[float] = math.inf):
+                      reach: float | list[float] = math.inf, keep: list[int] | None = None,
+                      hysteresis: float = 0.0):
         """The same closest points as plain Python lists, for a controller's 1 kHz loop.
 
         Args:
@@ -129,6 +178,11 @@ class DistanceQuery:
                 Distances within 1e-9 m above ``reach`` still get their normal, so a
                 caller comparing ``d + offset < threshold`` with ``reach = threshold -
                 offset`` loses nothing to round-off.
+            keep: per entry of ``use``, the body part (index into :attr:`parts`) to keep as
+                the closest one while it is no more than ``hysteresis`` [m] farther than
+                the nearest part (-1: none).  After the call :attr:`last_parts` holds the
+                part chosen for each entry of ``use``.
+            hysteresis: see ``keep`` [m]; 0 = always the nearest part (ties: the first).
 
         Returns:
             ``(distance, point, normal, link, seen)``: four lists aligned with ``use`` --
@@ -140,12 +194,20 @@ class DistanceQuery:
         pin.updateGeometryPlacements(rob.model, rob.data, gm, gd)
         pose, results, parent, normals = self._pose, self._results, self._parent, self._normals
         dist, pts, nrm, link, seen = [], [], [], [], []
+        self.last_parts = parts = []
         one = not isinstance(reach, list)
+        thin = _POINT + self._thin
         for k, i in enumerate(use):
             pose.translation = position[i]
             c = pin.computeDistances(gm, gd)
+            if keep is not None and hysteresis > 0.0:
+                kp = keep[k]
+                if kp >= 0 and kp != c and (results[kp].min_distance
+                                            <= results[c].min_distance + hysteresis):
+                    c = kp
+            parts.append(c)
             res = results[c]
-            d = res.min_distance + _POINT - radius[i]
+            d = res.min_distance + thin - radius[i]
             dist.append(d)
             pts.append(res.getNearestPoint1().tolist())
             nrm.append(normals[c].tolist() if d < (reach if one else reach[k]) + 1e-9 else None)
@@ -194,7 +256,7 @@ class DistanceQuery:
                 c = pin.computeDistances(model, data, gm, gd, q)
                 fk_done = True
             res = results[c]
-            dist.append(res.min_distance + _POINT - radius[i])
+            dist.append(res.min_distance + _POINT + self._thin - radius[i])
             link.append(parent[c])
             last[i] = nearest = res.getNearestPoint1().tolist()
             point += nearest

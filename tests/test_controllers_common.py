@@ -4,6 +4,8 @@ keep a larger clearance than the baseline in the paper's scenarios."""
 
 from __future__ import annotations
 
+import typing
+
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -48,7 +50,9 @@ def test_the_three_oacs_are_registered_with_the_published_defaults(registry):
         assert cls.__doc__ and "eq." in cls.__doc__.lower()
         for fname, field in cls.Params.model_fields.items():
             assert field.description, (name, fname)
-            if field.annotation is not bool:  # every quantity states its unit
+            # every quantity states its unit (a bool switch or a choice of readings has none)
+            if field.annotation is not bool and typing.get_origin(field.annotation) is not \
+                    typing.Literal:
                 assert "[" in field.description, (name, fname)
 
 

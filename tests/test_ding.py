@@ -168,7 +168,9 @@ def approach_run(ctrl, robot, shape, steps=1500, dt=1e-3):
 
 @pytest.mark.parametrize("gradient", [False, True])
 def test_ee_approach_velocity_never_exceeds_xdot_a(robot, gradient):
-    rows = approach_run(_controller(gradient=gradient), robot, xa)
+    # the nearest point exactly (no switch hysteresis: with it the row may sit on a part up
+    # to switch_hysteresis farther than the nearest, see tests/test_fidelity_controllers.py)
+    rows = approach_run(_controller(gradient=gradient, switch_hysteresis=0.0), robot, xa)
     d, approach, bound = rows.T
     inside = d < 0.30
     assert inside.sum() > 200  # it did get close, and stayed

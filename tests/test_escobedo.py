@@ -117,7 +117,8 @@ def test_rows_appear_only_within_d_notice_and_eq17_scales_the_ee_velocity(robot)
 
 
 def test_ee_approach_velocity_never_exceeds_xdot_a(robot):
-    rows = approach_run(_controller(), robot, xa, steps=2500)
+    # the nearest point exactly (no switch hysteresis, see tests/test_fidelity_controllers.py)
+    rows = approach_run(_controller(switch_hysteresis=0.0), robot, xa, steps=2500)
     d, approach, bound = rows.T
     inside = d < 0.30
     assert inside.sum() > 200

@@ -14,12 +14,18 @@ if even the relaxed solve fails, the base class's safe stop stands.
 
 from __future__ import annotations
 
+from typing import Literal
+
 import numpy as np
 from pydantic import Field
 
 from oacfw.controller import QPController, QPControllerParams
 from oacfw.distance import DistanceQuery
 from oacfw_plugins.controllers._shapes import G_MIN2, soften
+
+
+#: [m] default switch hysteresis of the dynamic control points (issue 14, item 3)
+HYSTERESIS = 0.01
 
 
 class RestrictionParams(QPControllerParams):
@@ -30,6 +36,14 @@ class RestrictionParams(QPControllerParams):
     relax: bool = Field(True, description="if a step's QP fails, retry it once with every "
                         "retreat row relaxed to hold (h = 0), as the authors' code does; off: "
                         "the base class's safe stop")
+    distance_geometry: Literal["capsules", "skeleton"] = Field(
+        "capsules", description="what the control points and eq. 12/15 distances are "
+        "measured on: the capsule surfaces (the robot's body, the paper) or the segments "
+        "between joint origins (the authors' code; distances larger by the capsule radius)")
+    switch_hysteresis: float = Field(
+        HYSTERESIS, ge=0.0, le=0.5, description="an obstacle's control point stays on its "
+        "body part while that part is at most this much farther than the nearest one [m]; "
+        "0 = always the nearest part (switches every step between near-tied parts)")
 
 
 class RelaxRetreats:
@@ -73,8 +87,22 @@ class RestrictionController(RelaxRetreats, QPController):
 
     def reset(self, state, obstacles) -> None:
         super().reset(state, obstacles)
-        self._dq = DistanceQuery(self.robot, obstacles.count, include_base=False)
+        p = self.params
+        self._dq = DistanceQuery(self.robot, obstacles.count, include_base=False,
+                                 geometry=p.distance_geometry)
         self._jac = self.robot.data.J
+        self._hyst = float(p.switch_hysteresis)
+        self._part = [-1] * obstacles.count  # body part of each obstacle's control point
+
+    def _closest(self, position, radius: list, use: list, reach):
+        """Closest points of the obstacles ``use`` (see ``DistanceQuery.closest_lists``),
+        keeping each obstacle's previous body part within ``switch_hysteresis``."""
+        part = self._part
+        out = self._dq.closest_lists(position, radius, use, reach,
+                                     [part[i] for i in use], self._hyst)
+        for i, c in zip(use, self._dq.last_parts):
+            part[i] = c
+        return out
 
     def _restriction_rows(self, ctx, act: list, xas: list, G: list, use: list,
                           nrm: list) -> tuple[list, list, list, list]:

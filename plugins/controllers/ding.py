@@ -102,11 +102,21 @@ class Ding(RestrictionController):
     (:mod:`~oacfw_plugins.controllers._relax`; status FALLBACK, counted); only if that fails
     too does the base class's safe stop ``qd = 0`` stand (``relax=False``: at once).
 
-    **One point per obstacle.**  Only the current closest point is constrained.  When two
-    capsules are almost equally close (e.g. two of the hand's) the closest point alternates
-    between them from step to step and the one not constrained in a step may approach — the
-    control-point discontinuity the paper criticises (section V-A); we keep it, it is the
-    method.
+    **One point per obstacle, and switch hysteresis** (docs/fidelity.md, item 3).  Only
+    one closest point per obstacle is constrained.  Where two capsules are almost equally
+    close (capsules overlap at the joints) the one not constrained in a step approaches and
+    is the closest in the next, so with no memory the point alternated every step (3102
+    switches in DRDO, links 5<->6 and 6<->7, 14 cm jumps): an artifact of the capsule model
+    and of choosing afresh at 1 kHz, not the paper's "sudden changes" (the authors' skeleton
+    distances switch 532 times).  ``switch_hysteresis`` (1 cm): an obstacle's point stays on
+    its body part while that part is at most 1 cm farther than the nearest one (67 switches
+    in DRDO); 0 restores the memoryless choice.  The row may then sit on a part up to 1 cm
+    farther than the nearest.
+
+    **Distances** (``distance_geometry``, item 11): to the capsule surfaces (the robot's
+    body, the paper's "closest point on the robot body"; default) or, as the authors' code,
+    to the segments between joint origins (:mod:`oacfw.distance`): the thresholds of eq. (12)
+    then sit 0.045-0.09 m (the capsule radius) closer to the surface.
 
     **Degenerate cases and time.**  Invisible obstacles (NaN) are ignored this step (no
     memory).  A closest point with a non-finite normal (cannot happen with coal's
@@ -165,7 +175,7 @@ class Ding(RestrictionController):
         use = usable(obs.visible.tolist(), obs.position.tolist())
         if not use:
             return
-        dist, pts, nrm, links, seen = self._dq.closest_lists(obs.position, obs.radius.tolist(),
+        dist, pts, nrm, links, seen = self._closest(obs.position, obs.radius.tolist(),
                                                              use, self._reach)
         if not seen:
             return

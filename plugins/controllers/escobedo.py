@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from typing import ClassVar
+from typing import ClassVar, Literal
 
 import numpy as np
 from pydantic import Field, model_validator
@@ -38,6 +38,13 @@ class EscobedoParams(RestrictionParams):
                      "term [1]")
     mid_joint_gain: float = Field(2.0, ge=0.0, le=100.0, description="qd_mid = gain (q_mid "
                                   "- q) of eq. 14 [1/s]")
+    ee_scale_distance: Literal["ee", "closest_point"] = Field(
+        "ee", description="d_lowest of eq. 17: from the EE (tool point; the authors' code) or "
+        "from the closest point of the robot (each obstacle's control point)")
+    ee_scale_law: Literal["paper", "authors"] = Field(
+        "paper", description="eq. 17 as printed, xd * d_lowest/d_max inside d_max, or the "
+        "authors' code: xd * |o - ee|/0.8 inside 0.5 m (0 below 0.08 m) plus an EE repulsion "
+        "(0.5 - |o - ee|) (1.5, 1.5, 0.2) along (ee - o)/|ee - o|, per obstacle")
     decay_time: float = Field(0.5, ge=0.0, le=60.0, description="a vanished obstacle recedes "
                               "linearly and is forgotten after this time [s]; 0 = at once")
 
@@ -69,8 +76,11 @@ class Escobedo(RestrictionController):
     **Eqs. (12), (15)-(16).**  Dynamic control points exactly as
     :class:`~oacfw_plugins.controllers.ding.Ding`'s (closest capsule point ``c_i`` per
     obstacle, base excluded, ``J_ci`` of ``c_i`` fixed on its link, ``n_i`` from ``c_i``
-    towards the obstacle, signed surface distance ``d_i``; one point per obstacle, with the
-    same step-to-step alternation between nearly equidistant capsules).  ``xdot_a`` from
+    towards the obstacle, signed surface distance ``d_i``; one point per obstacle with the
+    same 1 cm ``switch_hysteresis`` and ``distance_geometry`` choice).  Without the
+    hysteresis the SRDO point alternated between links 5 and 4 every step from about 4 s
+    (5638 switches, q6 +0.99/-1.04 rad/s): two nearly tied capsules, the unconstrained one
+    approaching; with it, 75 (docs/fidelity.md, item 3).  ``xdot_a`` from
     :func:`~oacfw_plugins.controllers._shapes.escobedo_approach_velocity` — with the
     exponent's sign of the authors' code (see there):
     about ``-V_max`` at contact, 0 at ``d_crit`` (sign change), about ``+V_max`` near
@@ -79,12 +89,22 @@ class Escobedo(RestrictionController):
 
     **Eq. (17).**  ``d_lowest`` is the smallest EE-to-obstacle distance — from the tool frame
     ``panda_hand_tcp`` (the eq. 3 task point) to the obstacle's surface, ``|p - c| - R``, as
-    in the authors' code (EE position to obstacle).  If ``d_lowest < d_max`` the whole
+    in the authors' code (EE position to obstacle; ``ee_scale_distance="closest_point"``
+    takes the smallest control-point distance instead).  If ``d_lowest < d_max`` the whole
     desired task velocity (feed-forward plus feedback) is scaled by ``max(d_lowest, 0) /
     d_max``; beyond ``d_max`` it is unchanged, so the scale is continuous at ``d_max``.
     ``d_max`` is not given by the paper: 0.5 m, the region in which the authors' code slows
-    the EE.  The EE stops when an obstacle touches the tool point ("slowed to a stop by
-    design", section V-C).
+    the EE.  The EE stops when an obstacle touches the tool point.  The paper's "slowed to a
+    stop by design as the obstacle approached the end-effector" (V-C) does not follow in
+    DRDO: the obstacle never comes within 0.22 m of the EE, so the factor stays >= 0.44 and
+    the EE keeps >= 0.22 m/s after 4 s; only the closest-point reading slows it (mean
+    0.06 m/s) -- docs/fidelity.md, item 2.
+
+    ``ee_scale_law="authors"`` applies what the authors' code does instead (ROS 2 port of
+    their ``HIROAvoidance::alterEEVelocityFromObstacles``): per obstacle within 0.5 m of
+    the EE (centre distance), ``xd <- xd |o - ee|/0.8 + (1.5, 1.5, 0.2) (0.5 - |o - ee|)
+    (ee - o)/|ee - o|`` -- a scale that jumps to 0.625 at 0.5 m and is 0 below 0.08 m, plus
+    an EE repulsion the paper does not print.
 
     **Vanishing obstacles** (the linear decay of [5]).  The last reading of each obstacle is
     kept.  While obstacle ``i`` is invisible, it is taken at its last position but as if it
@@ -123,6 +143,8 @@ class Escobedo(RestrictionController):
         self._soften = float(p.soften)
         self._relax = bool(p.relax)
         self._q_mid = 0.5 * (robot.q_lower + robot.q_upper)
+        self._from_ee = p.ee_scale_distance == "ee"
+        self._authors17 = p.ee_scale_law == "authors"
 
     def max_rows(self, n_obstacles: int) -> int:
         return n_obstacles
@@ -202,7 +224,7 @@ class Escobedo(RestrictionController):
         # the normals are needed for the rows only, i.e. below d_notice after the decay
         decayed = cl is not obs_cl
         reach = [d_notice - off[i] for i in use] if decayed else d_notice
-        dist, pts, nrm, links, seen = self._dq.closest_lists(pos, radius, use, reach)
+        dist, pts, nrm, links, seen = self._closest(pos, radius, use, reach)
         if not seen:  # (visible or remembered, with a finite distance)
             return
         if decayed:
@@ -210,17 +232,13 @@ class Escobedo(RestrictionController):
                 dist[k] += off[use[k]]
         report(ctx.control_points, use, seen, dist, pts, links, n)
         # eq. (17): the EE's distance to the nearest (possibly remembered) obstacle
-        ex, ey, ez = self._ee_t.tolist()
-        d_low = math.inf
-        for k in seen:
-            i = use[k]
-            cx, cy, cz = cl[i]
-            de = math.sqrt((ex - cx) ** 2 + (ey - cy) ** 2 + (ez - cz) ** 2) - radius[i] + off[i]
-            if de < d_low:
-                d_low = de
-        if d_low < self._d_max:
-            self.ee_scale = s = max(d_low, 0.0) / self._d_max
-            ctx.xd *= s  # eq. (17)
+        if self._authors17:
+            self._authors_eq17(ctx, seen, use, cl, off)
+        else:
+            d_low = self._d_lowest(seen, use, cl, radius, off, dist)
+            if d_low < self._d_max:
+                self.ee_scale = s = max(d_low, 0.0) / self._d_max
+                ctx.xd *= s  # eq. (17)
         shape = self._shape  # eqs. (12), (15)-(16)
         act, xas = [], []
         for k in seen:
@@ -234,6 +252,43 @@ class Escobedo(RestrictionController):
                        [nrm[k] for k in act])
         rows, hs, slots, normals = self._restriction_rows(ctx, act, xas, G, use, nrm)
         self._write_rows(ctx, rows, hs, slots, normals)
+
+
+    def _d_lowest(self, seen, use, cl, radius, off, dist) -> float:
+        """d_lowest of eq. (17) [m]: the EE's surface distance to the nearest obstacle, or
+        (``ee_scale_distance="closest_point"``) the smallest control-point distance."""
+        if not self._from_ee:
+            return min(dist[k] for k in seen)
+        ex, ey, ez = self._ee_t.tolist()
+        d_low = math.inf
+        for k in seen:
+            i = use[k]
+            cx, cy, cz = cl[i]
+            de = math.sqrt((ex - cx) ** 2 + (ey - cy) ** 2 + (ez - cz) ** 2) - radius[i] + off[i]
+            d_low = min(d_low, de)
+        return d_low
+
+    def _authors_eq17(self, ctx, seen, use, cl, off) -> None:
+        """Eq. (17) as the authors' code applies it, obstacle by obstacle within 0.5 m of the
+        EE (``alterEEVelocityFromObstacles``): ``xd <- xd |o - ee|/0.8 + g (0.5 - |o - ee|)
+        e`` with ``e = (ee - o)/|ee - o|``, ``g = (1.5, 1.5, 0.2)``, and the scale 0 below
+        0.08 m; centre distances (their obstacles are points), plus the decay offset."""
+        ee = self._ee_t
+        xd = ctx.xd
+        for k in seen:
+            i = use[k]
+            rel = ee - np.asarray(cl[i])
+            d = float(np.linalg.norm(rel)) + off[i]
+            if d > 0.5 or d == 0.0:
+                continue
+            scale = 0.0 if d < 0.08 else d / 0.8
+            xd[:3] = xd[:3] * scale + _AUTHORS_GAIN * (0.5 - d) * rel / np.linalg.norm(rel)
+            if len(xd) > 3:
+                xd[3:] *= scale
+            self.ee_scale = min(self.ee_scale, scale)
+
+
+_AUTHORS_GAIN = np.array([1.5, 1.5, 0.2])  # their per-axis EE repulsion gains [1/s]
 
 
 @oacfw.hookimpl

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from typing import ClassVar
+from typing import ClassVar, Literal
 
 import numpy as np
 from pydantic import Field
@@ -24,6 +24,13 @@ CONTROL_POINTS: tuple[tuple[str, float], ...] = (
     ("panda_link6", 0.5),   # wrist
     ("panda_link7", 0.5),   # flange, above the hand
 )
+
+#: The authors' seven static points (HIRO-group/ros_robotic_skin ``src/FlaccoAvoidance.cpp``,
+#: ``computeBodyRestrictions``): (Pinocchio joint of the body, fraction along the skeleton
+#: segment from that joint's origin to the next distinct one -- to the tool point for link 7).
+#: Their code computes ``A + t B`` where ``A + t (B - A)`` is meant; we use the latter.
+AUTHORS_POINTS: tuple[tuple[int, float], ...] = (
+    (2, 0.33), (2, 0.66), (3, 0.5), (4, 0.33), (4, 0.66), (6, 0.5), (7, 0.5))
 
 _EPS = 1e-9  # [m] below this an obstacle coincides with a point: no direction is defined
 _S0 = 1e-12  # |s_i| [m/s per rad/s] below which joint i does not move the point at all
@@ -47,6 +54,13 @@ class FlaccoParams(QPControllerParams):
         "pivot [m/s]")
     body_limits: bool = Field(True, description="apply the eq. 8-10 joint-velocity limits "
                               "at the static control points")
+    control_points: Literal["paper", "authors"] = Field(
+        "paper", description="static control points of eqs. 8-10: 'paper' = five at capsule "
+        "midpoints of links 3-7 (Fig. 6), 'authors' = the authors' code's seven on the "
+        "skeleton segments of links 2, 3, 4, 6, 7")
+    eq9: Literal["transpose", "pinv"] = Field(
+        "transpose", description="s of eq. 9 from J_p^T (the paper) or pinv(J_p) (the "
+        "authors' code); only the signs of s_i matter for eq. 10")
 
 
 class Flacco(QPController):
@@ -83,11 +97,12 @@ class Flacco(QPController):
     arm, elbow, forearm, wrist, flange; none near the base, following section V-B).  The
     authors' code placed seven at fixed fractions of the segments between joint origins; we
     keep the paper's five (Fig. 6) and put one on the flange (link 7) rather than a second on
-    the forearm, because the hand is what the DRDO obstacle meets.  For each point ``p``:
+    the forearm, because the hand is what the DRDO obstacle meets; ``control_points=
+    "authors"`` uses their seven (:data:`AUTHORS_POINTS`).  For each point ``p``:
     its closest visible obstacle by ``d = |p - c| - R``, ``r = v(p, o_min) / V_max``
     (eq. 8, i.e. eq. 6 with the same ``V_max, rho, alpha``), and ``s = J_p^T d_hat r``
     (eq. 9) with ``J_p`` the point's 3x7 translational Jacobian (the paper's transpose; the
-    authors' code used the pseudo-inverse) and ``d_hat`` from ``p`` to the obstacle.
+    authors' code used the pseudo-inverse: ``eq9="pinv"``) and ``d_hat`` from ``p`` to the obstacle.
     Eq. (10): ``s_i > 0`` (positive motion of joint i moves ``p`` towards the obstacle) caps
     the upper bound at ``V_max,i (1 - r)``, ``s_i < 0`` the lower bound at ``-V_max,i (1 -
     r)``; ``V_max,i`` is joint i's velocity limit (libfranka's).  Interpretation of
@@ -101,7 +116,11 @@ class Flacco(QPController):
     e^-alpha)`` (0.25 % of the joint limit for alpha = 6), not exactly 0.  Eq. (10) only
     *limits* motion towards an obstacle: a body point is never pushed away, so an obstacle
     moving into a robot that holds still (SRDO, whose obstacle never comes within rho of
-    the EE) is not avoided — by construction, not by accident.
+    the EE) is not avoided — by construction, not by accident.  The same holds in DRDO:
+    the links between the points (5 and 7) are hit for 1.1 s (clearance -0.030 m) while
+    the obstacle never comes within 0.097 m of a control point -- the distance the paper
+    plots (Fig. 10) and calls "avoids"; the authors' points or pinv collide as well
+    (docs/fidelity.md, item 1).
 
     **Main task.**  ``lambda0 = 0`` by default: the paper gives Flacco eq. (3) only (eq. 11's
     damping is introduced with Ding); the authors' code used 0.1, ``controller.lambda0=0.1``.
@@ -131,7 +150,9 @@ class Flacco(QPController):
         self._body = bool(p.body_limits)
         self._qd_max = robot.qd_max.tolist()
         self._ee_joint = int(robot.model.frames[robot.ee_frame].parentJoint)
-        self._points = _static_points(robot)  # [(joint, local (3,))]
+        self._pinv = p.eq9 == "pinv"
+        self._points = (_static_points(robot) if p.control_points == "paper"
+                        else _authors_points(robot))  # [(joint, local (3,))]
 
     def n_control_points(self, n_obstacles: int) -> int:
         return len(self._points) + 1
@@ -237,7 +258,7 @@ class Flacco(QPController):
         # --- eqs. (8)-(10) at the static points ----------------------------------------
         # s = J_p^T d_hat (eq. 9) = [d_hat ; p x d_hat]^T J with J the WORLD joint Jacobian
         # (see _shapes.point_rows): one matmul for all points in range
-        W, meta = [], []
+        W, meta, rows_k = [], [], []
         qmax, body, joints = self._qd_max, self._body, self._joints
         for k in range(K):
             px, py, pz = pts[k]
@@ -266,9 +287,13 @@ class Flacco(QPController):
             dx, dy, dz = bx / braw, by / braw, bz / braw  # d_hat, from p to the obstacle
             dirs[k] = (-dx, -dy, -dz)
             W.append((dx, dy, dz, py * dz - pz * dy, pz * dx - px * dz, px * dy - py * dx))
+            rows_k.append(k)
             meta.append((joints[k], lim, len(W) - 1))
         if meta:  # eq. (10)
-            S = (np.array(W) @ self._jac).tolist() if W else None
+            if self._pinv:  # s = pinv(J_p) d_hat (the authors' code), same signs test
+                S = self._pinv_rows(W, rows_k, pts)
+            else:
+                S = (np.array(W) @ self._jac).tolist() if W else None
             lb, ub = ctx.lb.tolist(), ctx.ub.tolist()
             for j, lim, r in meta:
                 if r is None:  # every joint, both bounds
@@ -293,6 +318,24 @@ class Flacco(QPController):
             ctx.bounds[:] = (lb, ub)
         cp.distance[:] = dist_out
         cp.obstacle[:] = obs_out
+
+
+    def _pinv_rows(self, W: list, rows_k: list, pts: list) -> list[list[float]]:
+        """``pinv(J_p) d_hat`` for each row of ``W`` (eq. 9 as the authors' code has it):
+        ``d_hat`` is the row's first three entries, ``rows_k`` the static point of each."""
+        out = []
+        for w, k in zip(W, rows_k):
+            jp = self.robot.point_jacobian(self._joints[k], np.array(pts[k]))
+            out.append((np.linalg.pinv(jp) @ np.array(w[:3])).tolist())
+        return out
+
+
+def _authors_points(robot) -> list[tuple[int, np.ndarray]]:
+    """Resolve :data:`AUTHORS_POINTS` to (joint, point in the joint's frame)."""
+    model = robot.model
+    ends = {j: np.array(model.jointPlacements[j + 1].translation) for j in range(1, 7)}
+    ends[7] = np.array(model.frames[robot.ee_frame].placement.translation)
+    return [(j, frac * ends[j]) for j, frac in AUTHORS_POINTS]
 
 
 def _static_points(robot) -> list[tuple[int, np.ndarray]]:

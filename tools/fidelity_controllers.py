@@ -1,0 +1,117 @@
+"""The numbers of docs/fidelity.md, items 1-3 (controllers): each paper scenario under each
+reading, switched by the controllers' Params.
+
+Usage (from the repository root)::
+
+    python tools/fidelity_controllers.py [--pybullet]
+
+Prints three markdown tables (kinematic plant; ``--pybullet`` adds Escobedo SRDO on the
+PyBullet plant to item 3).  Runs go to a temporary directory.
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from oacfw.runner import run
+from oacfw.trace import Trace
+
+METRICS = ["safety", "manipulability", "jerk"]
+
+
+def _go(tmp: Path, controller: str, scenario: str, plant: str = "kinematic", **params):
+    out = tmp / f"{len(list(tmp.iterdir()))}"
+    r = run({"controller": {"name": controller, "params": params}, "scenario": {"name": scenario},
+             "plant": {"name": plant}, "metrics": METRICS}, out_dir=out)
+    return r, Trace.load(out / "trace.npz")
+
+
+def _row(*cells) -> str:
+    return "| " + " | ".join(str(c) for c in cells) + " |"
+
+
+def item1(tmp: Path) -> None:
+    print("Item 1 -- Flacco, DRDO: link surfaces vs control points\n")
+    print(_row("control points", "eq. 9", "min capsule clearance [m]", "time in collision [s]",
+               "links hit", "min obstacle-to-static-point [m]", "min obstacle-to-EE [m]",
+               "EE error RMS [m]"))
+    print(_row(*["---"] * 8))
+    for cps in ("paper", "authors"):
+        for eq9 in ("transpose", "pinv"):
+            r, tr = _go(tmp, "flacco", "drdo", control_points=cps, eq9=eq9)
+            m, K = r.metrics, tr.cp_dist.shape[1] - 1
+            hit = sorted(set(tr.closest_link[tr.clearance[:, 0] < 0, 0].tolist()))
+            print(_row(cps, eq9, f"{m['min_clearance']:.3f}", f"{m['collision_time']:.2f}",
+                       ", ".join(map(str, hit)), f"{np.nanmin(tr.cp_dist[:, :K]):.3f}",
+                       f"{np.nanmin(tr.cp_dist[:, K]):.3f}", f"{m['ee_error_rms']:.3f}"))
+    print()
+
+
+def item2(tmp: Path) -> None:
+    print("Item 2 -- Escobedo, DRDO: which distance eq. 17 uses\n")
+    print(_row("eq. 17 law", "d_lowest from", "EE speed 4-10 s min / mean [m/s]",
+               "min EE-obstacle [m]", "min eq. 17 factor", "min capsule clearance [m]",
+               "jerk RMS [rad/s^3]", "EE error RMS [m]"))
+    print(_row(*["---"] * 8))
+    for law, frm in (("paper", "ee"), ("paper", "closest_point"), ("authors", "ee")):
+        r, tr = _go(tmp, "escobedo", "drdo", ee_scale_law=law, ee_scale_distance=frm)
+        m = r.metrics
+        v = np.linalg.norm(np.gradient(tr.ee_pos, tr.t, axis=0), axis=1)[tr.t >= 4.0]
+        d_ee = np.linalg.norm(tr.ee_pos - tr.obs_pos[:, 0], axis=1) - tr.obs_radius[0]
+        d_low = d_ee if frm == "ee" else np.nanmin(tr.cp_dist, axis=1)
+        if law == "paper":
+            factor = min(1.0, float(np.clip(np.nanmin(d_low), 0, None)) / 0.5)
+        else:
+            c = float(np.linalg.norm(tr.ee_pos - tr.obs_pos[:, 0], axis=1).min())
+            factor = 0.0 if c < 0.08 else (min(1.0, c / 0.8) if c <= 0.5 else 1.0)
+        print(_row(law, frm, f"{v.min():.3f} / {v.mean():.3f}", f"{d_ee.min():.3f}",
+                   f"{factor:.2f}", f"{m['min_clearance']:.3f}", f"{m['jerk_rms']:.0f}",
+                   f"{m['ee_error_rms']:.3f}"))
+    print()
+
+
+def _switches(tr: Trace) -> int:
+    link = tr.cp_link[:, 0]
+    both = (link[1:] >= 0) & (link[:-1] >= 0)
+    return int(np.sum((link[1:] != link[:-1]) & both))
+
+
+def item3(tmp: Path, pybullet: bool) -> None:
+    print("Item 3 -- closest-point switches: capsules vs skeleton, with and without hysteresis\n")
+    print(_row("controller", "scenario", "plant", "distances", "hysteresis [m]",
+               "control-point switches", "q6 flips > 1 rad/s", "min capsule clearance [m]",
+               "time in collision [s]", "peak jerk / limit", "max EE error [m]"))
+    print(_row(*["---"] * 11))
+    runs = [(c, s, "kinematic", g, h) for c, s in (("escobedo", "srdo"), ("ding", "drdo"))
+            for g in ("capsules", "skeleton") for h in (0.0, 0.01)]
+    if pybullet:
+        runs += [("escobedo", "srdo", "pybullet", "capsules", h) for h in (0.0, 0.01)]
+    for c, s, plant, g, h in runs:
+        r, tr = _go(tmp, c, s, plant, distance_geometry=g, switch_hysteresis=h)
+        m = r.metrics
+        flips = int(np.sum(np.abs(np.diff(tr.qd_cmd[:, 5])) > 1.0))
+        drift = float(np.linalg.norm(tr.ee_pos - tr.ee_pos_des, axis=1).max())
+        print(_row(c, s, plant, g, h, _switches(tr), flips, f"{m['min_clearance']:.3f}",
+                   f"{m['collision_time']:.2f}", f"{m['jerk_limit_ratio']:.1f}", f"{drift:.3f}"))
+    print()
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--pybullet", action="store_true", help="add PyBullet runs to item 3")
+    args = ap.parse_args()
+    warnings.simplefilter("ignore")
+    with tempfile.TemporaryDirectory() as d:
+        tmp = Path(d)
+        item1(tmp)
+        item2(tmp)
+        item3(tmp, args.pybullet)
+
+
+if __name__ == "__main__":
+    main()
