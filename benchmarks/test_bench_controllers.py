@@ -36,11 +36,13 @@ def _five(obs: Obstacles) -> Obstacles:
     return Obstacles(np.array(ring), np.repeat(obs.velocity, n, 0), np.zeros(n), np.ones(n, bool))
 
 
-def _prepared(registry, name, n_obstacles):
+def _prepared(registry, name, n_obstacles, gap=None):
     ctrl, state, obs, ref = make_step(registry, name, t=T)
     if n_obstacles == 5:
         obs = _five(obs)
         ctrl.reset(state, obs)
+    if gap is not None:  # before the first solve: the workspaces are set up with it
+        ctrl.qp.eps_gap = gap
     out = ctrl.step(state, obs, ref)  # warm up (first PIQP setup)
     cp = out.diagnostics.control_points
     assert out.diagnostics.n_rows > 0 or cp.active.any(), "avoidance must be active"
@@ -63,6 +65,16 @@ def test_controller_step(benchmark, registry, name, n_obstacles):
     benchmark.extra_info["n_rows"] = int(ctrl.diagnostics.n_rows)
     out = benchmark(ctrl.step, state, obs, ref)
     _record_p99(benchmark)
+    assert np.all(np.isfinite(out.qd))
+
+
+@pytest.mark.parametrize("name", OACS)
+def test_controller_step_with_piqps_default_duality_gap(benchmark, registry, name):
+    """The same step with PIQP's default eps_duality_gap_abs (1e-8, before issue 14): what
+    the exact null-space answer costs (docs/fidelity.md, item 10)."""
+    ctrl, state, obs, ref = _prepared(registry, name, 1, gap=1e-8)
+    benchmark.group = "controller step, 1 obstacle(s)"
+    out = benchmark(ctrl.step, state, obs, ref)
     assert np.all(np.isfinite(out.qd))
 
 

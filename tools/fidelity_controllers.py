@@ -3,15 +3,19 @@ reading, switched by the controllers' Params.
 
 Usage (from the repository root)::
 
-    python tools/fidelity_controllers.py [--pybullet]
+    python tools/fidelity_controllers.py [--pybullet] [--write docs/fidelity.md]
 
 Prints three markdown tables (kinematic plant; ``--pybullet`` adds Escobedo SRDO on the
-PyBullet plant to item 3).  Runs go to a temporary directory.
+PyBullet plant to item 3); ``--write`` replaces the blocks between
+``<!-- fidelity-controllers:itemN -->`` and ``<!-- /fidelity-controllers:itemN -->`` in the
+given file with them.  Runs go to a temporary directory.
 """
 
 from __future__ import annotations
 
 import argparse
+import io
+import re
 import tempfile
 import warnings
 from pathlib import Path
@@ -85,10 +89,12 @@ def item3(tmp: Path, pybullet: bool) -> None:
     print("Item 3 -- closest-point switches: capsules vs skeleton, with and without hysteresis\n")
     print(_row("controller", "scenario", "plant", "distances", "hysteresis [m]",
                "control-point switches", "q6 flips > 1 rad/s", "min capsule clearance [m]",
-               "time in collision [s]", "peak jerk / limit", "max EE error [m]"))
-    print(_row(*["---"] * 11))
+               "time in collision [s]", "self-collision steps", "peak jerk / limit",
+               "max EE error [m]"))
+    print(_row(*["---"] * 12))
     runs = [(c, s, "kinematic", g, h) for c, s in (("escobedo", "srdo"), ("ding", "drdo"))
             for g in ("capsules", "skeleton") for h in (0.0, 0.01)]
+    runs[5:5] = [("ding", "drdo", "kinematic", "capsules", h) for h in (0.002, 0.005)]
     if pybullet:
         runs += [("escobedo", "srdo", "pybullet", "capsules", h) for h in (0.0, 0.01)]
     for c, s, plant, g, h in runs:
@@ -97,20 +103,42 @@ def item3(tmp: Path, pybullet: bool) -> None:
         flips = int(np.sum(np.abs(np.diff(tr.qd_cmd[:, 5])) > 1.0))
         drift = float(np.linalg.norm(tr.ee_pos - tr.ee_pos_des, axis=1).max())
         print(_row(c, s, plant, g, h, _switches(tr), flips, f"{m['min_clearance']:.3f}",
-                   f"{m['collision_time']:.2f}", f"{m['jerk_limit_ratio']:.1f}", f"{drift:.3f}"))
+                   f"{m['collision_time']:.2f}", f"{m['self_collision_steps']:.0f}",
+                   f"{m['jerk_limit_ratio']:.1f}", f"{drift:.3f}"))
     print()
+
+
+def _captured(fn, *args) -> str:
+    buf = io.StringIO()
+    import contextlib
+
+    with contextlib.redirect_stdout(buf):
+        fn(*args)
+    text = buf.getvalue()
+    print(text, end="")
+    return "\n".join(line for line in text.splitlines() if line.startswith("|"))
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--pybullet", action="store_true", help="add PyBullet runs to item 3")
+    ap.add_argument("--write", type=Path, help="rewrite the marked blocks of this file")
     args = ap.parse_args()
     warnings.simplefilter("ignore")
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
-        item1(tmp)
-        item2(tmp)
-        item3(tmp, args.pybullet)
+        tables = {"item1": _captured(item1, tmp), "item2": _captured(item2, tmp),
+                  "item3": _captured(item3, tmp, args.pybullet)}
+    if args.write:
+        text = args.write.read_text()
+        for name, table in tables.items():
+            tag = f"fidelity-controllers:{name}"
+            text, n = re.subn(rf"(<!-- {tag} -->\n).*?(\n<!-- /{tag} -->)",
+                              lambda mo: mo.group(1) + table + mo.group(2), text, flags=re.S)
+            if n != 1:
+                raise SystemExit(f"{args.write}: no block <!-- {tag} --> ... <!-- /{tag} -->")
+        args.write.write_text(text)
+        print(f"updated {args.write}")
 
 
 if __name__ == "__main__":

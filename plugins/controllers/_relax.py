@@ -24,8 +24,9 @@ from oacfw.distance import DistanceQuery
 from oacfw_plugins.controllers._shapes import G_MIN2, soften
 
 
-#: [m] default switch hysteresis of the dynamic control points (issue 14, item 3)
-HYSTERESIS = 0.01
+#: [m] default switch hysteresis of the dynamic control points: none, the published rule
+#: (issue 14, item 3; 0.01 removes the step-by-step alternation)
+HYSTERESIS = 0.0
 
 
 class RestrictionParams(QPControllerParams):

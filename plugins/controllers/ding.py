@@ -103,15 +103,16 @@ class Ding(RestrictionController):
     too does the base class's safe stop ``qd = 0`` stand (``relax=False``: at once).
 
     **One point per obstacle, and switch hysteresis** (docs/fidelity.md, item 3).  Only
-    one closest point per obstacle is constrained.  Where two capsules are almost equally
-    close (capsules overlap at the joints) the one not constrained in a step approaches and
-    is the closest in the next, so with no memory the point alternated every step (3102
-    switches in DRDO, links 5<->6 and 6<->7, 14 cm jumps): an artifact of the capsule model
-    and of choosing afresh at 1 kHz, not the paper's "sudden changes" (the authors' skeleton
-    distances switch 532 times).  ``switch_hysteresis`` (1 cm): an obstacle's point stays on
-    its body part while that part is at most 1 cm farther than the nearest one (67 switches
-    in DRDO); 0 restores the memoryless choice.  The row may then sit on a part up to 1 cm
-    farther than the nearest.
+    one closest point per obstacle is constrained, chosen afresh every step (the paper's
+    rule; the authors' code likewise keeps no memory).  Where two capsules are almost
+    equally close (capsules overlap at the joints) the one not constrained in a step
+    approaches and is the closest in the next, so the point alternates step by step (3102
+    switches in DRDO, links 5<->6 and 6<->7, 14 cm jumps; the authors' skeleton distances
+    switch 532 times).  That is the method on a capsule body, and the paper's DRDO
+    self-collision of Ding rides on it: with ``switch_hysteresis=0.01`` (an obstacle's
+    point stays on its body part while that part is at most 1 cm farther than the nearest
+    one) the switches drop to 67 and the self-collision (898 steps) disappears.  Default 0:
+    the published rule.
 
     **Distances** (``distance_geometry``, item 11): to the capsule surfaces (the robot's
     body, the paper's "closest point on the robot body"; default) or, as the authors' code,
