@@ -266,7 +266,6 @@ class DistanceQuery:
         return dist, link, point
 
 
-
 @dataclass(slots=True)
 class SelfContact:
     """The closest pair of the robot's own bodies at one configuration.
@@ -367,3 +366,84 @@ class SelfDistance:
             return SelfContact(d_caps, self._caps_pair[c], d_caps)
         h = pin.computeDistances(model, data, self._hulls, self._hd, q)
         return SelfContact(self._hulls_res[h].min_distance, self._hulls_pair[h], d_caps)
+
+
+@dataclass(slots=True)
+class PairPoints:
+    """Closest points of every (obstacle, capsule) pair, for controllers that constrain
+    each link's own closest point (one fixed slot per pair, so no point ever jumps).
+
+    Attributes:
+        distance: signed capsule-surface to obstacle-surface distances, shape (M, C) [m],
+            for the M queried obstacles and the query's C capsules.
+        point: closest point on each capsule's surface, shape (M, C, 3) [m], world frame.
+        normal: the capsule's outward unit normal at ``point``, shape (M, C, 3)
+            (d distance / d point = -normal, as :class:`ClosestPoints`).
+        link: Pinocchio joint index of each capsule's body, shape (C,) int.
+    """
+
+    distance: np.ndarray
+    point: np.ndarray
+    normal: np.ndarray
+    link: np.ndarray
+
+
+def pair_points(query: DistanceQuery, position: np.ndarray, radius: list[float],
+                use: list[int]) -> PairPoints:
+    """Closest points of obstacle ``use[k]`` to *every* capsule of ``query`` (not only the
+    nearest one): one coal ``computeDistances`` per obstacle fills every pair's result.
+
+    Args:
+        query: a :class:`DistanceQuery` on a robot whose kinematics are current.
+        position: obstacle centres (N, 3) [m].
+        radius: obstacle radii [m], N floats.
+        use: indices of the obstacles to query (visible, finite position), M of them.
+
+    Returns:
+        A new :class:`PairPoints` with M rows, aligned with ``use``.
+    """
+    rob, gm, gd = query.robot, query._gm, query._gd
+    pin.updateGeometryPlacements(rob.model, rob.data, gm, gd)
+    results, normals = query._results, query._normals
+    C, M = len(results), len(use)
+    dist, pts, nrm = np.empty((M, C)), np.empty((M, C, 3)), np.empty((M, C, 3))
+    for k, i in enumerate(use):
+        query._pose.translation = position[i]
+        pin.computeDistances(gm, gd)
+        dist[k] = [r.min_distance for r in results]
+        pts[k] = [r.getNearestPoint1() for r in results]
+        nrm[k] = normals
+        dist[k] += _POINT - radius[i]
+    return PairPoints(dist, pts, nrm, np.array(query._parent, np.int64))
+
+
+class SelfPairs:
+    """Closest points of every self-collision pair of the capsule model (the SRDF-filtered
+    pairs of :class:`SelfDistance`), for controllers that keep the links apart.
+
+    Args:
+        robot: the model whose current kinematics (:meth:`RobotModel.update`) are used.
+    """
+
+    def __init__(self, robot: RobotModel):
+        self.robot = robot
+        gm = _srdf_filtered(robot.model, list(robot.capsules.geometryObjects))
+        self._gm, self._gd = gm, pin.GeometryData(gm)
+        self._results = list(self._gd.distanceResults)
+        objs = gm.geometryObjects
+        #: Pinocchio joint index of each pair's two bodies, shape (S, 2) int
+        self.links = np.array([[objs[p.first].parentJoint, objs[p.second].parentJoint]
+                               for p in gm.collisionPairs], np.int64)
+
+    def compute(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(distance (S,) [m], point_a (S, 3), point_b (S, 3), normal (S, 3))``: signed
+        capsule distances, the closest points on each pair's first and second body [m], and
+        the unit normal from the first towards the second (coal's convention)."""
+        rob, gm, gd = self.robot, self._gm, self._gd
+        pin.updateGeometryPlacements(rob.model, rob.data, gm, gd)
+        pin.computeDistances(gm, gd)
+        res = self._results
+        return (np.array([r.min_distance for r in res]),
+                np.array([r.getNearestPoint1() for r in res]),
+                np.array([r.getNearestPoint2() for r in res]),
+                np.array([r.normal for r in res]))
