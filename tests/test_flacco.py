@@ -199,3 +199,49 @@ def test_diagnostics_report_the_five_static_points_and_the_ee(robot):
     q = DistanceQuery(robot, 5, include_base=False)
     d = q.compute(cp.position[:5], np.zeros(5)).distance
     assert np.all(d < -0.04)
+
+
+# --- the float helpers of eqs. (5)-(10) against numpy --------------------------------------
+def test_nearest_and_repulsion_sum_equal_their_numpy_formulas(rng):
+    from oacfw_plugins.controllers.flacco import nearest, repulsion_sum
+
+    for _ in range(50):
+        p = rng.uniform(-0.5, 0.5, 3)
+        c = rng.uniform(-0.5, 0.5, (4, 3))
+        radius = rng.uniform(0.0, 0.05, 4)
+        seen = [(tuple(ci), ri, i, None) for i, (ci, ri) in enumerate(zip(c, radius))]
+        d = np.linalg.norm(c - p, axis=1) - radius
+        dist, index, d_hat = nearest(tuple(p), seen)
+        i = int(np.argmin(d))
+        assert (dist, index) == (pytest.approx(d[i], abs=1e-15), i)
+        np.testing.assert_allclose(d_hat, (c[i] - p) / np.linalg.norm(c[i] - p), atol=1e-15)
+        e = (p - c) / np.linalg.norm(p - c, axis=1)[:, None]
+        v = np.array([repulsion(x, V, RHO, ALPHA) for x in d])
+        np.testing.assert_allclose(repulsion_sum(tuple(p), seen, V, RHO, ALPHA, 1e-3), v @ e,
+                                   atol=1e-15)
+
+
+def test_pivot_turns_an_approaching_obstacles_direction_normal_to_its_path(rng):
+    from oacfw_plugins.controllers.flacco import pivot
+
+    for _ in range(50):
+        e = rng.normal(size=3)
+        e /= np.linalg.norm(e)
+        u = rng.normal(size=3) * 0.2
+        out = np.array(pivot(tuple(e), tuple(u), 1e-3))
+        u_hat = u / np.linalg.norm(u)
+        if e @ u_hat > 0:  # approaching: normal to the path, in the plane of e and u
+            assert abs(out @ u_hat) < 1e-12 and np.linalg.norm(out) == pytest.approx(1.0)
+            assert out @ e > 0 and abs(np.cross(e, u_hat) @ out) < 1e-12
+        else:
+            np.testing.assert_array_equal(out, e)
+    assert pivot((1.0, 0.0, 0.0), (-1.0, 0.0, 0.0), 1e-3) == (1.0, 0.0, 0.0)  # head-on
+    assert pivot((1.0, 0.0, 0.0), (-1e-4, 1e-4, 0.0), 1e-3) == (1.0, 0.0, 0.0)  # too slow
+
+
+def test_eq10_caps_only_the_bound_towards_the_obstacle():
+    from oacfw_plugins.controllers.flacco import limit_towards
+
+    lb, ub = [-2.0] * 4, [2.0] * 4
+    limit_towards(lb, ub, [0.3, -0.2, 0.0, 1e-13], [0.5, 0.6, 0.7, 0.8])
+    assert (lb, ub) == ([-2.0, -0.6, -2.0, -2.0], [0.5, 2.0, 2.0, 2.0])

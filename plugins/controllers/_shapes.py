@@ -57,6 +57,14 @@ def repulsion(d: float, v_max: float, rho: float, alpha: float) -> float:
     return v_max * _logistic((d * (2.0 / rho) - 1.0) * alpha)
 
 
+def repulsion_array(d: np.ndarray, v_max: float, rho: float, alpha: float) -> np.ndarray:
+    """:func:`repulsion` (eq. 6) of every entry of ``d`` [m], shape kept; 0 at ``d >= rho``
+    and for NaN."""
+    d = np.asarray(d, float)
+    x = np.minimum((d * (2.0 / rho) - 1.0) * alpha, _EXP_MAX)
+    return np.where(d < rho, v_max / (1.0 + np.exp(x)), 0.0)
+
+
 def ding_approach_velocity(d: float, d_r: float, d_0l: float, d_0u: float, d_a: float,
                            xdot_r: float, xdot_a: float) -> float:
     """Ding's approach velocity for the eq. (12) row ``n^T J_c qd <= xdot_a(d)``.

@@ -11,7 +11,7 @@ from pydantic import Field
 import oacfw
 from oacfw.controller import QPContext, QPController, QPControllerParams
 from oacfw.types import Obstacles, RobotState
-from oacfw_plugins.controllers._shapes import joint_placements, repulsion
+from oacfw_plugins.controllers._shapes import joint_placements, point_rows, repulsion
 
 #: The static control points along the chain: (capsule of ``panda_collision.urdf``, fraction
 #: along its axis from the end at local -z (0) to the end at +z (1)).  Five points, as in the
@@ -146,7 +146,8 @@ class Flacco(QPController):
         super().__init__(params, robot, dt)
         p = params
         self._vmax, self._rho, self._alpha = float(p.v_max), float(p.rho), float(p.alpha)
-        self._pivot, self._pmin = bool(p.pivot), float(p.pivot_min_speed)
+        self._pivot, self._pmin = bool(p.pivot), float(p.pivot_min_speed)  # (pivot off:
+        # readings() drops the velocities, so repulsion_sum never turns a direction)
         self._body = bool(p.body_limits)
         self._qd_max = robot.qd_max.tolist()
         self._ee_joint = int(robot.model.frames[robot.ee_frame].parentJoint)
@@ -159,8 +160,8 @@ class Flacco(QPController):
 
     def reset(self, state: RobotState, obstacles: Obstacles) -> None:
         super().reset(state, obstacles)
-        self._last_dir: tuple[float, float, float] | None = None
-        self._rep: tuple[float, float, float] | None = None  # V of eq. (5), None: 0
+        self._last_dir: tuple | None = None  # the last V_a / |V_a| of the episode
+        self._rep: tuple | None = None  # V of eq. (5) [m/s], None: 0
         K = self._K = len(self._points)
         data, cp = self.robot.data, self.ctx.control_points
         # live views into the Data (current after each RobotModel.update): no Pinocchio
@@ -184,150 +185,168 @@ class Flacco(QPController):
 
     # ------------------------------------------------------------------------------------
     def avoid(self, ctx: QPContext) -> None:
-        # 1 kHz, ~1 us per numpy call here: plain floats and lists, few numpy calls, and
-        # single-element writes where only a few entries change
+        # Vectors are 3-tuples of floats and the per-obstacle work lives in the small
+        # helpers below: at 1 kHz a numpy call on a 3-vector costs more than its arithmetic
+        # (a numpy version of this method measured 4x slower; docs/fidelity.md, item 9).
         obs, cp, K = ctx.obstacles, ctx.control_points, self._K
         self._rep = None
-        pos = cp.position
-        if self._place is not None:
+        self._place_points(cp)  # p_1..p_K (the static points) and p_EE -> cp.position
+        cp.link[:] = self._links
+        seen = readings(obs, self._pivot)  # the visible obstacles o
+        if not seen:
+            return
+        vmax, rho, alpha = self._vmax, self._rho, self._alpha
+        points = cp.position.tolist()
+        distance, obstacle = [math.inf] * (K + 1), [-1] * (K + 1)
+
+        # --- eqs. (5)-(7): the repulsive velocity V at the EE ----------------------------
+        p = points[K]
+        d_min, o_min, _ = nearest(p, seen)  # o_min and |d_{p,o_min}| (to its surface)
+        distance[K], obstacle[K] = d_min, o_min
+        v_a = repulsion_sum(p, seen, vmax, rho, alpha, self._pmin)  # eq. (7), with the pivot
+        v_min = repulsion(d_min, vmax, rho, alpha)  # eq. (6): v(p, o_min)
+        if v_min > 0.0 and norm(v_a) > 1e-12:
+            self._last_dir = scale(1.0 / norm(v_a), v_a)  # V_a / |V_a|
+        if v_min > 0.0 and self._last_dir is not None:
+            self._rep = V = scale(v_min, self._last_dir)  # eq. (5): V = v(p, o_min) V_a/|V_a|
+            xd = ctx.xd  # xdot_c = xdot_d + V (the linear part)
+            xd[0], xd[1], xd[2] = xd[0] + V[0], xd[1] + V[1], xd[2] + V[2]
+            cp.direction[K], cp.magnitude[K], cp.active[K] = self._last_dir, v_min, True
+
+        # --- eqs. (8)-(10): joint-velocity limits from the static points ----------------
+        risky = []  # (k, r, d_hat) of the points with r > 0
+        for k in range(K):
+            d, o, d_hat = nearest(points[k], seen)  # d_hat: from p_k to o_min (None: at p_k)
+            distance[k], obstacle[k] = d, o
+            v = repulsion(d, vmax, rho, alpha)
+            if v > 0.0:
+                cp.magnitude[k], cp.active[k] = v, True
+                risky.append((k, v / vmax, d_hat))  # eq. (8): r = v(p, o_min) / V_max
+        cp.distance[:], cp.obstacle[:] = distance, obstacle
+        if not (self._body and risky):
+            return
+        lb, ub = ctx.lb.tolist(), ctx.ub.tolist()
+        aimed = [(k, d_hat) for k, _, d_hat in risky if d_hat is not None]
+        toward = iter(self._toward(aimed, points))  # J_p^T d_hat of each aimed point
+        for k, r, d_hat in risky:
+            lim = [(1.0 - r) * q for q in self._qd_max]  # V_max,i (1 - r)
+            if d_hat is None:  # an obstacle at the point: every direction approaches it
+                limit_both(lb, ub, lim)
+                continue
+            cp.direction[k] = scale(-1.0, d_hat)
+            s = [r * t for t in next(toward)]  # eq. (9): s = J_p^T d_hat r
+            limit_towards(lb, ub, s, lim)  # eq. (10)
+        ctx.bounds[:] = (lb, ub)
+
+    def _place_points(self, cp) -> None:
+        """Write the static points and the EE into ``cp.position`` (K + 1, 3) [m]."""
+        if self._place is not None:  # one batched matmul over the live joint placements
             np.matmul(self._place[0], self._place[1], out=self._place[2])
         else:
-            pos[:K] = [M.act(local) for M, local in self._frames]
-        pos[K] = self._ee_t
-        cp.link[:] = self._links
-        n = obs.count
-        if n == 0:
-            return
-        cl = obs.position.tolist()
-        olist = [(*c, r, i) for i, (v, c, r) in
-                 enumerate(zip(obs.visible.tolist(), cl, obs.radius.tolist()))
-                 if v and math.isfinite(c[0])]  # (cx, cy, cz, R, index) of each reading
-        if not olist:
-            return
-        pts = pos.tolist()
-        vmax, rho, alpha = self._vmax, self._rho, self._alpha
-        # --- eqs. (5)-(7) at the EE ---------------------------------------------------
-        ex, ey, ez = pts[K]
-        vel = obs.velocity.tolist() if self._pivot else None
-        pmin = self._pmin
-        sx = sy = sz = 0.0
-        d_min, i_min = math.inf, -1
-        for cx, cy, cz, ri, i in olist:
-            ax, ay, az = ex - cx, ey - cy, ez - cz
-            dist = math.sqrt(ax * ax + ay * ay + az * az)
-            d = dist - ri
-            if d < d_min:
-                d_min, i_min = d, i
-            if not d < rho or dist < _EPS:  # (a NaN d adds v = 0: nothing)
-                continue
-            v = repulsion(d, vmax, rho, alpha)
-            ax, ay, az = ax / dist, ay / dist, az / dist
-            if vel is not None:  # the pivot algorithm (see the class docstring)
-                ux, uy, uz = vel[i]
-                if math.isfinite(ux):
-                    speed = math.sqrt(ux * ux + uy * uy + uz * uz)
-                    if speed > pmin:
-                        ux, uy, uz = ux / speed, uy / speed, uz / speed
-                        along = ax * ux + ay * uy + az * uz
-                        if along > 0.0:  # the obstacle approaches p
-                            bx, by, bz = ax - along * ux, ay - along * uy, az - along * uz
-                            nb = math.sqrt(bx * bx + by * by + bz * bz)
-                            if nb >= 1e-6:  # else head-on: no unique normal, keep fleeing
-                                ax, ay, az = bx / nb, by / nb, bz / nb
-            sx += v * ax
-            sy += v * ay
-            sz += v * az
-        dist_out = [math.inf] * (K + 1)
-        obs_out = [-1] * (K + 1)
-        dist_out[K], obs_out[K] = d_min, i_min
-        mag, act, dirs = cp.magnitude, cp.active, cp.direction  # cleared: write active slots
-        if d_min < rho:
-            v_min = repulsion(d_min, vmax, rho, alpha)  # v(p, o_min)
-            norm = math.sqrt(sx * sx + sy * sy + sz * sz)
-            if v_min > 0.0 and norm > 1e-12:
-                self._last_dir = (sx / norm, sy / norm, sz / norm)
-            if v_min > 0.0 and self._last_dir is not None:
-                ux, uy, uz = dirs[K] = self._last_dir
-                self._rep = (v_min * ux, v_min * uy, v_min * uz)
-                xd = ctx.xd  # its linear part
-                xd[0] += v_min * ux
-                xd[1] += v_min * uy
-                xd[2] += v_min * uz
-                mag[K] = v_min
-                act[K] = True
-        # --- eqs. (8)-(10) at the static points ----------------------------------------
-        # s = J_p^T d_hat (eq. 9) = [d_hat ; p x d_hat]^T J with J the WORLD joint Jacobian
-        # (see _shapes.point_rows): one matmul for all points in range
-        W, meta, rows_k = [], [], []
-        qmax, body, joints = self._qd_max, self._body, self._joints
-        for k in range(K):
-            px, py, pz = pts[k]
-            best = math.inf
-            for cx, cy, cz, ri, i in olist:
-                ax, ay, az = cx - px, cy - py, cz - pz
-                raw = math.sqrt(ax * ax + ay * ay + az * az)
-                if raw - ri < best:
-                    best, ib, braw, bx, by, bz = raw - ri, i, raw, ax, ay, az
-            if best == math.inf:
-                continue  # (only NaN distances)
-            dist_out[k], obs_out[k] = best, ib
-            if best >= rho:
-                continue
-            v = repulsion(best, vmax, rho, alpha)
-            if v <= 0.0:
-                continue
-            mag[k] = v
-            act[k] = True
-            if not body:
-                continue
-            lim = 1.0 - v / vmax  # 1 - r, eq. (8)
-            if braw < _EPS:  # the obstacle is at the point: every direction approaches it
-                meta.append((7, lim, None))
-                continue
-            dx, dy, dz = bx / braw, by / braw, bz / braw  # d_hat, from p to the obstacle
-            dirs[k] = (-dx, -dy, -dz)
-            W.append((dx, dy, dz, py * dz - pz * dy, pz * dx - px * dz, px * dy - py * dx))
-            rows_k.append(k)
-            meta.append((joints[k], lim, len(W) - 1))
-        if meta:  # eq. (10)
-            if self._pinv:  # s = pinv(J_p) d_hat (the authors' code), same signs test
-                S = self._pinv_rows(W, rows_k, pts)
-            else:
-                S = (np.array(W) @ self._jac).tolist() if W else None
-            lb, ub = ctx.lb.tolist(), ctx.ub.tolist()
-            for j, lim, r in meta:
-                if r is None:  # every joint, both bounds
-                    for i in range(7):
-                        b = qmax[i] * lim
-                        if b < ub[i]:
-                            ub[i] = b
-                        if -b > lb[i]:
-                            lb[i] = -b
-                    continue
-                s = S[r]
-                for i in range(j):  # joints beyond the point's link do not move it
-                    si = s[i]
-                    if si > _S0:
-                        b = qmax[i] * lim
-                        if b < ub[i]:
-                            ub[i] = b
-                    elif si < -_S0:
-                        b = -qmax[i] * lim
-                        if b > lb[i]:
-                            lb[i] = b
-            ctx.bounds[:] = (lb, ub)
-        cp.distance[:] = dist_out
-        cp.obstacle[:] = obs_out
+            cp.position[:self._K] = [M.act(local) for M, local in self._frames]
+        cp.position[self._K] = self._ee_t
+
+    def _toward(self, aimed: list, points: list) -> list[list[float]]:
+        """``J_p^T d_hat`` (7-lists) of the static points ``aimed = [(k, d_hat)]``: how fast
+        each joint moves ``p_k`` towards its obstacle (eq. 9 without r; with ``eq9="pinv"``
+        the authors' ``pinv(J_p) d_hat``).  Joints beyond a point's link give 0."""
+        if not aimed:
+            return []
+        if self._pinv:
+            return [(np.linalg.pinv(self.robot.point_jacobian(
+                self._joints[k], np.array(points[k]))) @ np.array(n)).tolist()
+                for k, n in aimed]
+        return point_rows(self._jac, [self._joints[k] for k, _ in aimed],
+                          [points[k] for k, _ in aimed], [n for _, n in aimed])
 
 
-    def _pinv_rows(self, W: list, rows_k: list, pts: list) -> list[list[float]]:
-        """``pinv(J_p) d_hat`` for each row of ``W`` (eq. 9 as the authors' code has it):
-        ``d_hat`` is the row's first three entries, ``rows_k`` the static point of each."""
-        out = []
-        for w, k in zip(W, rows_k):
-            jp = self.robot.point_jacobian(self._joints[k], np.array(pts[k]))
-            out.append((np.linalg.pinv(jp) @ np.array(w[:3])).tolist())
-        return out
+# --- vectors and the per-obstacle work of eqs. (5)-(10), in floats -----------------------
+Vec = tuple  # (x, y, z) floats
+
+
+def norm(a: Vec) -> float:
+    return math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
+
+
+def scale(k: float, a: Vec) -> Vec:
+    return (k * a[0], k * a[1], k * a[2])
+
+
+def readings(obs: Obstacles, with_velocity: bool) -> list[tuple[Vec, float, int, Vec | None]]:
+    """The visible obstacles with a finite position: ``(centre, radius, index, velocity)``
+    (velocity None when not used or unknown)."""
+    vel = obs.velocity.tolist() if with_velocity else None
+    return [(tuple(c), r, i, tuple(vel[i]) if vel and math.isfinite(vel[i][0]) else None)
+            for i, (v, c, r) in enumerate(zip(obs.visible.tolist(), obs.position.tolist(),
+                                              obs.radius.tolist()))
+            if v and math.isfinite(c[0])]
+
+
+def nearest(p: Vec, seen: list) -> tuple[float, int, Vec | None]:
+    """The obstacle nearest to ``p`` by surface distance ``|p - c| - R`` (first on ties):
+    ``(distance [m], index, unit vector from p to its centre)``; the vector is None when
+    the centre is within 1e-9 m of ``p`` (no direction)."""
+    best, index, to_c, length = math.inf, -1, None, 0.0
+    for c, radius, i, _ in seen:
+        a = (c[0] - p[0], c[1] - p[1], c[2] - p[2])
+        size = norm(a)
+        if size - radius < best:
+            best, index, to_c, length = size - radius, i, a, size
+    if to_c is None or length < _EPS:
+        return best, index, None
+    return best, index, scale(1.0 / length, to_c)
+
+
+def repulsion_sum(p: Vec, seen: list, v_max: float, rho: float, alpha: float,
+                  pivot_min_speed: float) -> Vec:
+    """Eq. (7): ``V_a = sum_{o in S} v(p, o) e_o``, S = the obstacles within ``rho`` of
+    ``p``, ``e_o`` the unit vector from ``o`` to ``p`` (away from it: the repulsive sign),
+    turned by :func:`pivot` for an obstacle with a known velocity."""
+    sx = sy = sz = 0.0
+    for c, radius, _, u in seen:
+        away = (p[0] - c[0], p[1] - c[1], p[2] - c[2])
+        size = norm(away)
+        d = size - radius
+        if not d < rho or size < _EPS:  # outside S, or no direction
+            continue
+        e = scale(1.0 / size, away)
+        if u is not None:
+            e = pivot(e, u, pivot_min_speed)
+        v = repulsion(d, v_max, rho, alpha)  # eq. (6)
+        sx, sy, sz = sx + v * e[0], sy + v * e[1], sz + v * e[2]
+    return (sx, sy, sz)
+
+
+def pivot(e: Vec, u: Vec, min_speed: float) -> Vec:
+    """The pivot algorithm: an obstacle moving at ``u`` [m/s] (faster than ``min_speed``)
+    towards ``p`` (``e . u_hat > 0``) turns the away direction ``e`` normal to its path,
+    ``(e - (e . u_hat) u_hat)/|...|``; head-on (that shorter than 1e-6) ``e`` is kept."""
+    speed = norm(u)
+    if not speed > min_speed:
+        return e
+    u_hat = scale(1.0 / speed, u)
+    along = e[0] * u_hat[0] + e[1] * u_hat[1] + e[2] * u_hat[2]
+    if not along > 0.0:
+        return e
+    side = (e[0] - along * u_hat[0], e[1] - along * u_hat[1], e[2] - along * u_hat[2])
+    size = norm(side)
+    return scale(1.0 / size, side) if size >= 1e-6 else e
+
+
+def limit_towards(lb: list, ub: list, s: list, lim: list) -> None:
+    """Eq. (10) in place: ``s_i > 0`` caps ``ub_i`` at ``lim_i``, ``s_i < 0`` caps ``lb_i``
+    at ``-lim_i``; ``|s_i| <= 1e-12`` (joint i does not move the point) leaves it free."""
+    for i, (si, li) in enumerate(zip(s, lim)):
+        if si > _S0:
+            ub[i] = min(ub[i], li)
+        elif si < -_S0:
+            lb[i] = max(lb[i], -li)
+
+
+def limit_both(lb: list, ub: list, lim: list) -> None:
+    """Both bounds of every joint capped at ``lim_i`` (in place)."""
+    for i, li in enumerate(lim):
+        ub[i], lb[i] = min(ub[i], li), max(lb[i], -li)
 
 
 def _authors_points(robot) -> list[tuple[int, np.ndarray]]:
