@@ -286,12 +286,13 @@ def nearest(p: Vec, seen: list) -> tuple[float, int, Vec | None]:
     """The obstacle nearest to ``p`` by surface distance ``|p - c| - R`` (first on ties):
     ``(distance [m], index, unit vector from p to its centre)``; the vector is None when
     the centre is within 1e-9 m of ``p`` (no direction)."""
+    px, py, pz = p  # (unrolled: this runs K x N times a step)
     best, index, to_c, length = math.inf, -1, None, 0.0
-    for c, radius, i, _ in seen:
-        a = (c[0] - p[0], c[1] - p[1], c[2] - p[2])
-        size = norm(a)
+    for (cx, cy, cz), radius, i, _ in seen:
+        ax, ay, az = cx - px, cy - py, cz - pz
+        size = math.sqrt(ax * ax + ay * ay + az * az)
         if size - radius < best:
-            best, index, to_c, length = size - radius, i, a, size
+            best, index, to_c, length = size - radius, i, (ax, ay, az), size
     if to_c is None or length < _EPS:
         return best, index, None
     return best, index, scale(1.0 / length, to_c)
@@ -302,9 +303,10 @@ def repulsion_sum(p: Vec, seen: list, v_max: float, rho: float, alpha: float,
     """Eq. (7): ``V_a = sum_{o in S} v(p, o) e_o``, S = the obstacles within ``rho`` of
     ``p``, ``e_o`` the unit vector from ``o`` to ``p`` (away from it: the repulsive sign),
     turned by :func:`pivot` for an obstacle with a known velocity."""
+    px, py, pz = p
     sx = sy = sz = 0.0
-    for c, radius, _, u in seen:
-        away = (p[0] - c[0], p[1] - c[1], p[2] - c[2])
+    for (cx, cy, cz), radius, _, u in seen:
+        away = (px - cx, py - cy, pz - cz)
         size = norm(away)
         d = size - radius
         if not d < rho or size < _EPS:  # outside S, or no direction
