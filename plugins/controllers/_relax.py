@@ -21,7 +21,7 @@ from pydantic import Field
 
 from oacfw.controller import QPController, QPControllerParams
 from oacfw.distance import DistanceQuery
-from oacfw_plugins.controllers._shapes import G_MIN2, soften
+from oacfw_plugins.controllers._shapes import G_MIN2, soften, sq_norm
 
 
 #: [m] default switch hysteresis of the dynamic control points: none, the published rule
@@ -118,9 +118,7 @@ class RestrictionController(RelaxRetreats, QPController):
         rows, hs, slots, normals = [], [], [], []
         soft = self._soften
         for k, h, g in zip(act, xas, G):
-            g0, g1, g2, g3, g4, g5, g6 = g
-            if h != h or (g0 * g0 + g1 * g1 + g2 * g2 + g3 * g3 + g4 * g4 + g5 * g5
-                          + g6 * g6) < G_MIN2:
+            if h != h or sq_norm(g) < G_MIN2:  # no limit here, or a point that cannot move
                 continue
             if h < 0.0:
                 if lb is None:  # the bounds as floats, once per step

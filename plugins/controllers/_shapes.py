@@ -184,6 +184,11 @@ def joint_placements(data) -> np.ndarray | None:
     return blk
 
 
+def sq_norm(g: list) -> float:
+    """``|g|^2`` of a row (a list of floats)."""
+    return sum(x * x for x in g)
+
+
 def box_min(g: list, lb: list, ub: list) -> float:
     """``min g . qd`` over the box ``lb <= qd <= ub`` (<= 0 when the box contains 0)."""
     total = 0.0

@@ -14,7 +14,7 @@ from oacfw.types import Obstacles, RobotState
 from oacfw_plugins.controllers._relax import (RestrictionController, RestrictionParams,
                                                     report)
 from oacfw_plugins.controllers._shapes import (G_MIN2, ding_approach_velocity, point_rows,
-                                               repulsion, usable)
+                                               repulsion, sq_norm, usable)
 
 
 class DingParams(RestrictionParams):
@@ -201,17 +201,11 @@ class Ding(RestrictionController):
             wl[use[k]] = w
         self._w_list = wl
         wmax = max(ws)
-        if wmax > 0.0:
-            grad = None  # sum_i w_i n_i^T J_ci
-            for w, g in zip(ws, G):
-                if w > 0.0:
-                    grad = [w * b for b in g] if grad is None else [
-                        a + w * b for a, b in zip(grad, g)]
-            self._grad_list = [-a for a in grad]  # J_c of eq. (13) = sum_i w_i grad_q d_i
-            g0, g1, g2, g3, g4, g5, g6 = grad
-            if (g0 * g0 + g1 * g1 + g2 * g2 + g3 * g3 + g4 * g4 + g5 * g5
-                    + g6 * g6) >= G_MIN2 * wmax * wmax:
-                rows.append(grad)  # -J_c qd <= 0
+        if wmax > 0.0:  # eq. (13): J_c = sum_i w_i grad_q d_i, with grad_q d_i = -n_i^T J_ci
+            grad = [sum(w * g[j] for w, g in zip(ws, G)) for j in range(7)]  # sum w_i n_i^T J_ci
+            self._grad_list = [-a for a in grad]  # J_c
+            if sq_norm(grad) >= G_MIN2 * wmax * wmax:
+                rows.append(grad)  # -J_c qd <= 0: the weighted distances may not decrease
                 hs.append(0.0)
                 slots.append(-1)
                 normals.append(_NO_NORMAL)
