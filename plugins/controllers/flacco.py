@@ -11,7 +11,7 @@ from pydantic import Field
 import oacfw
 from oacfw.controller import QPContext, QPController, QPControllerParams
 from oacfw.types import Obstacles, RobotState
-from oacfw_plugins.controllers._shapes import joint_placements, point_rows, repulsion
+from oacfw_plugins.controllers._shapes import joint_placements, repulsion
 
 #: The static control points along the chain: (capsule of ``panda_collision.urdf``, fraction
 #: along its axis from the end at local -z (0) to the end at +z (1)).  Five points, as in the
@@ -32,6 +32,7 @@ CONTROL_POINTS: tuple[tuple[str, float], ...] = (
 AUTHORS_POINTS: tuple[tuple[int, float], ...] = (
     (2, 0.33), (2, 0.66), (3, 0.5), (4, 0.33), (4, 0.66), (6, 0.5), (7, 0.5))
 
+_ZEROS = [0.0] * 7
 _EPS = 1e-9  # [m] below this an obstacle coincides with a point: no direction is defined
 _S0 = 1e-12  # |s_i| [m/s per rad/s] below which joint i does not move the point at all
 
@@ -256,8 +257,13 @@ class Flacco(QPController):
             return [(np.linalg.pinv(self.robot.point_jacobian(
                 self._joints[k], np.array(points[k]))) @ np.array(n)).tolist()
                 for k, n in aimed]
-        return point_rows(self._jac, [self._joints[k] for k, _ in aimed],
-                          [points[k] for k, _ in aimed], [n for _, n in aimed])
+        # n^T J_p = [n ; p x n]^T J with J the WORLD joint Jacobian (see _shapes.point_rows):
+        # one matmul for all points, then the joints beyond each point's link set to 0
+        w = [(*n, *cross(points[k], n)) for k, n in aimed]
+        rows = (np.array(w) @ self._jac).tolist()
+        for row, (k, _) in zip(rows, aimed):
+            row[self._joints[k]:] = _ZEROS[self._joints[k]:]
+        return rows
 
 
 # --- vectors and the per-obstacle work of eqs. (5)-(10), in floats -----------------------
@@ -266,6 +272,10 @@ Vec = tuple  # (x, y, z) floats
 
 def norm(a: Vec) -> float:
     return math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
+
+
+def cross(a: Vec, b: Vec) -> Vec:
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
 
 def scale(k: float, a: Vec) -> Vec:
@@ -303,19 +313,21 @@ def repulsion_sum(p: Vec, seen: list, v_max: float, rho: float, alpha: float,
     """Eq. (7): ``V_a = sum_{o in S} v(p, o) e_o``, S = the obstacles within ``rho`` of
     ``p``, ``e_o`` the unit vector from ``o`` to ``p`` (away from it: the repulsive sign),
     turned by :func:`pivot` for an obstacle with a known velocity."""
-    px, py, pz = p
+    px, py, pz = p  # (unrolled: this runs N times a step)
     sx = sy = sz = 0.0
     for (cx, cy, cz), radius, _, u in seen:
-        away = (px - cx, py - cy, pz - cz)
-        size = norm(away)
+        ax, ay, az = px - cx, py - cy, pz - cz
+        size = math.sqrt(ax * ax + ay * ay + az * az)
         d = size - radius
         if not d < rho or size < _EPS:  # outside S, or no direction
             continue
-        e = scale(1.0 / size, away)
+        e = (ax / size, ay / size, az / size)
         if u is not None:
             e = pivot(e, u, pivot_min_speed)
         v = repulsion(d, v_max, rho, alpha)  # eq. (6)
-        sx, sy, sz = sx + v * e[0], sy + v * e[1], sz + v * e[2]
+        sx += v * e[0]
+        sy += v * e[1]
+        sz += v * e[2]
     return (sx, sy, sz)
 
 
@@ -340,9 +352,10 @@ def limit_towards(lb: list, ub: list, s: list, lim: list) -> None:
     at ``-lim_i``; ``|s_i| <= 1e-12`` (joint i does not move the point) leaves it free."""
     for i, (si, li) in enumerate(zip(s, lim)):
         if si > _S0:
-            ub[i] = min(ub[i], li)
-        elif si < -_S0:
-            lb[i] = max(lb[i], -li)
+            if li < ub[i]:
+                ub[i] = li
+        elif si < -_S0 and -li > lb[i]:
+            lb[i] = -li
 
 
 def limit_both(lb: list, ub: list, lim: list) -> None:
