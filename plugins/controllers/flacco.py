@@ -103,7 +103,8 @@ class Flacco(QPController):
     its closest visible obstacle by ``d = |p - c| - R``, ``r = v(p, o_min) / V_max``
     (eq. 8, i.e. eq. 6 with the same ``V_max, rho, alpha``), and ``s = J_p^T d_hat r``
     (eq. 9) with ``J_p`` the point's 3x7 translational Jacobian (the paper's transpose; the
-    authors' code used the pseudo-inverse: ``eq9="pinv"``) and ``d_hat`` from ``p`` to the obstacle.
+    authors' code used the pseudo-inverse: ``eq9="pinv"``) and ``d_hat`` from ``p`` to the
+    obstacle.
     Eq. (10): ``s_i > 0`` (positive motion of joint i moves ``p`` towards the obstacle) caps
     the upper bound at ``V_max,i (1 - r)``, ``s_i < 0`` the lower bound at ``-V_max,i (1 -
     r)``; ``V_max,i`` is joint i's velocity limit (libfranka's).  Interpretation of
