@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from typing import ClassVar
+from typing import ClassVar, Literal
 
 import numpy as np
 from pydantic import Field
@@ -25,6 +25,14 @@ CONTROL_POINTS: tuple[tuple[str, float], ...] = (
     ("panda_link7", 0.5),   # flange, above the hand
 )
 
+#: The authors' seven static points (HIRO-group/ros_robotic_skin ``src/FlaccoAvoidance.cpp``,
+#: ``computeBodyRestrictions``): (Pinocchio joint of the body, fraction along the skeleton
+#: segment from that joint's origin to the next distinct one -- to the tool point for link 7).
+#: Their code computes ``A + t B`` where ``A + t (B - A)`` is meant; we use the latter.
+AUTHORS_POINTS: tuple[tuple[int, float], ...] = (
+    (2, 0.33), (2, 0.66), (3, 0.5), (4, 0.33), (4, 0.66), (6, 0.5), (7, 0.5))
+
+_ZEROS = [0.0] * 7
 _EPS = 1e-9  # [m] below this an obstacle coincides with a point: no direction is defined
 _S0 = 1e-12  # |s_i| [m/s per rad/s] below which joint i does not move the point at all
 
@@ -47,6 +55,13 @@ class FlaccoParams(QPControllerParams):
         "pivot [m/s]")
     body_limits: bool = Field(True, description="apply the eq. 8-10 joint-velocity limits "
                               "at the static control points")
+    control_points: Literal["paper", "authors"] = Field(
+        "paper", description="static control points of eqs. 8-10: 'paper' = five at capsule "
+        "midpoints of links 3-7 (Fig. 6), 'authors' = the authors' code's seven on the "
+        "skeleton segments of links 2, 3, 4, 6, 7")
+    eq9: Literal["transpose", "pinv"] = Field(
+        "transpose", description="s of eq. 9 from J_p^T (the paper) or pinv(J_p) (the "
+        "authors' code); only the signs of s_i matter for eq. 10")
 
 
 class Flacco(QPController):
@@ -83,11 +98,13 @@ class Flacco(QPController):
     arm, elbow, forearm, wrist, flange; none near the base, following section V-B).  The
     authors' code placed seven at fixed fractions of the segments between joint origins; we
     keep the paper's five (Fig. 6) and put one on the flange (link 7) rather than a second on
-    the forearm, because the hand is what the DRDO obstacle meets.  For each point ``p``:
+    the forearm, because the hand is what the DRDO obstacle meets; ``control_points=
+    "authors"`` uses their seven (:data:`AUTHORS_POINTS`).  For each point ``p``:
     its closest visible obstacle by ``d = |p - c| - R``, ``r = v(p, o_min) / V_max``
     (eq. 8, i.e. eq. 6 with the same ``V_max, rho, alpha``), and ``s = J_p^T d_hat r``
     (eq. 9) with ``J_p`` the point's 3x7 translational Jacobian (the paper's transpose; the
-    authors' code used the pseudo-inverse) and ``d_hat`` from ``p`` to the obstacle.
+    authors' code used the pseudo-inverse: ``eq9="pinv"``) and ``d_hat`` from ``p`` to the
+    obstacle.
     Eq. (10): ``s_i > 0`` (positive motion of joint i moves ``p`` towards the obstacle) caps
     the upper bound at ``V_max,i (1 - r)``, ``s_i < 0`` the lower bound at ``-V_max,i (1 -
     r)``; ``V_max,i`` is joint i's velocity limit (libfranka's).  Interpretation of
@@ -101,7 +118,11 @@ class Flacco(QPController):
     e^-alpha)`` (0.25 % of the joint limit for alpha = 6), not exactly 0.  Eq. (10) only
     *limits* motion towards an obstacle: a body point is never pushed away, so an obstacle
     moving into a robot that holds still (SRDO, whose obstacle never comes within rho of
-    the EE) is not avoided — by construction, not by accident.
+    the EE) is not avoided — by construction, not by accident.  The same holds in DRDO:
+    the links between the points (5 and 7) are hit for 1.1 s (clearance -0.030 m) while
+    the obstacle never comes within 0.097 m of a control point -- the distance the paper
+    plots (Fig. 10) and calls "avoids"; the authors' points or pinv collide as well
+    (docs/fidelity.md, item 1).
 
     **Main task.**  ``lambda0 = 0`` by default: the paper gives Flacco eq. (3) only (eq. 11's
     damping is introduced with Ding); the authors' code used 0.1, ``controller.lambda0=0.1``.
@@ -127,19 +148,22 @@ class Flacco(QPController):
         super().__init__(params, robot, dt)
         p = params
         self._vmax, self._rho, self._alpha = float(p.v_max), float(p.rho), float(p.alpha)
-        self._pivot, self._pmin = bool(p.pivot), float(p.pivot_min_speed)
+        self._pivot, self._pmin = bool(p.pivot), float(p.pivot_min_speed)  # (pivot off:
+        # readings() drops the velocities, so repulsion_sum never turns a direction)
         self._body = bool(p.body_limits)
         self._qd_max = robot.qd_max.tolist()
         self._ee_joint = int(robot.model.frames[robot.ee_frame].parentJoint)
-        self._points = _static_points(robot)  # [(joint, local (3,))]
+        self._pinv = p.eq9 == "pinv"
+        self._points = (_static_points(robot) if p.control_points == "paper"
+                        else _authors_points(robot))  # [(joint, local (3,))]
 
     def n_control_points(self, n_obstacles: int) -> int:
         return len(self._points) + 1
 
     def reset(self, state: RobotState, obstacles: Obstacles) -> None:
         super().reset(state, obstacles)
-        self._last_dir: tuple[float, float, float] | None = None
-        self._rep: tuple[float, float, float] | None = None  # V of eq. (5), None: 0
+        self._last_dir: tuple | None = None  # the last V_a / |V_a| of the episode
+        self._rep: tuple | None = None  # V of eq. (5) [m/s], None: 0
         K = self._K = len(self._points)
         data, cp = self.robot.data, self.ctx.control_points
         # live views into the Data (current after each RobotModel.update): no Pinocchio
@@ -163,136 +187,190 @@ class Flacco(QPController):
 
     # ------------------------------------------------------------------------------------
     def avoid(self, ctx: QPContext) -> None:
-        # 1 kHz, ~1 us per numpy call here: plain floats and lists, few numpy calls, and
-        # single-element writes where only a few entries change
+        # Vectors are 3-tuples of floats and the per-obstacle work lives in the small
+        # helpers below: at 1 kHz a numpy call on a 3-vector costs more than its arithmetic
+        # (a numpy version of this method measured 4x slower; docs/fidelity.md, item 9).
         obs, cp, K = ctx.obstacles, ctx.control_points, self._K
         self._rep = None
-        pos = cp.position
-        if self._place is not None:
+        self._place_points(cp)  # p_1..p_K (the static points) and p_EE -> cp.position
+        cp.link[:] = self._links
+        seen = readings(obs, self._pivot)  # the visible obstacles o
+        if not seen:
+            return
+        vmax, rho, alpha = self._vmax, self._rho, self._alpha
+        points = cp.position.tolist()
+        distance, obstacle = [math.inf] * (K + 1), [-1] * (K + 1)
+
+        # --- eqs. (5)-(7): the repulsive velocity V at the EE ----------------------------
+        p = points[K]
+        d_min, o_min, _ = nearest(p, seen)  # o_min and |d_{p,o_min}| (to its surface)
+        distance[K], obstacle[K] = d_min, o_min
+        v_a = repulsion_sum(p, seen, vmax, rho, alpha, self._pmin)  # eq. (7), with the pivot
+        v_min = repulsion(d_min, vmax, rho, alpha)  # eq. (6): v(p, o_min)
+        if v_min > 0.0 and norm(v_a) > 1e-12:
+            self._last_dir = scale(1.0 / norm(v_a), v_a)  # V_a / |V_a|
+        if v_min > 0.0 and self._last_dir is not None:
+            self._rep = V = scale(v_min, self._last_dir)  # eq. (5): V = v(p, o_min) V_a/|V_a|
+            xd = ctx.xd  # xdot_c = xdot_d + V (the linear part)
+            xd[0], xd[1], xd[2] = xd[0] + V[0], xd[1] + V[1], xd[2] + V[2]
+            cp.direction[K], cp.magnitude[K], cp.active[K] = self._last_dir, v_min, True
+
+        # --- eqs. (8)-(10): joint-velocity limits from the static points ----------------
+        risky = []  # (k, r, d_hat) of the points with r > 0
+        for k in range(K):
+            d, o, d_hat = nearest(points[k], seen)  # d_hat: from p_k to o_min (None: at p_k)
+            distance[k], obstacle[k] = d, o
+            v = repulsion(d, vmax, rho, alpha)
+            if v > 0.0:
+                cp.magnitude[k], cp.active[k] = v, True
+                risky.append((k, v / vmax, d_hat))  # eq. (8): r = v(p, o_min) / V_max
+        cp.distance[:], cp.obstacle[:] = distance, obstacle
+        if not (self._body and risky):
+            return
+        lb, ub = ctx.lb.tolist(), ctx.ub.tolist()
+        aimed = [(k, d_hat) for k, _, d_hat in risky if d_hat is not None]
+        toward = iter(self._toward(aimed, points))  # J_p^T d_hat of each aimed point
+        for k, r, d_hat in risky:
+            lim = [(1.0 - r) * q for q in self._qd_max]  # V_max,i (1 - r)
+            if d_hat is None:  # an obstacle at the point: every direction approaches it
+                limit_both(lb, ub, lim)
+                continue
+            cp.direction[k] = scale(-1.0, d_hat)
+            s = [r * t for t in next(toward)]  # eq. (9): s = J_p^T d_hat r
+            limit_towards(lb, ub, s, lim)  # eq. (10)
+        ctx.bounds[:] = (lb, ub)
+
+    def _place_points(self, cp) -> None:
+        """Write the static points and the EE into ``cp.position`` (K + 1, 3) [m]."""
+        if self._place is not None:  # one batched matmul over the live joint placements
             np.matmul(self._place[0], self._place[1], out=self._place[2])
         else:
-            pos[:K] = [M.act(local) for M, local in self._frames]
-        pos[K] = self._ee_t
-        cp.link[:] = self._links
-        n = obs.count
-        if n == 0:
-            return
-        cl = obs.position.tolist()
-        olist = [(*c, r, i) for i, (v, c, r) in
-                 enumerate(zip(obs.visible.tolist(), cl, obs.radius.tolist()))
-                 if v and math.isfinite(c[0])]  # (cx, cy, cz, R, index) of each reading
-        if not olist:
-            return
-        pts = pos.tolist()
-        vmax, rho, alpha = self._vmax, self._rho, self._alpha
-        # --- eqs. (5)-(7) at the EE ---------------------------------------------------
-        ex, ey, ez = pts[K]
-        vel = obs.velocity.tolist() if self._pivot else None
-        pmin = self._pmin
-        sx = sy = sz = 0.0
-        d_min, i_min = math.inf, -1
-        for cx, cy, cz, ri, i in olist:
-            ax, ay, az = ex - cx, ey - cy, ez - cz
-            dist = math.sqrt(ax * ax + ay * ay + az * az)
-            d = dist - ri
-            if d < d_min:
-                d_min, i_min = d, i
-            if not d < rho or dist < _EPS:  # (a NaN d adds v = 0: nothing)
-                continue
-            v = repulsion(d, vmax, rho, alpha)
-            ax, ay, az = ax / dist, ay / dist, az / dist
-            if vel is not None:  # the pivot algorithm (see the class docstring)
-                ux, uy, uz = vel[i]
-                if math.isfinite(ux):
-                    speed = math.sqrt(ux * ux + uy * uy + uz * uz)
-                    if speed > pmin:
-                        ux, uy, uz = ux / speed, uy / speed, uz / speed
-                        along = ax * ux + ay * uy + az * uz
-                        if along > 0.0:  # the obstacle approaches p
-                            bx, by, bz = ax - along * ux, ay - along * uy, az - along * uz
-                            nb = math.sqrt(bx * bx + by * by + bz * bz)
-                            if nb >= 1e-6:  # else head-on: no unique normal, keep fleeing
-                                ax, ay, az = bx / nb, by / nb, bz / nb
-            sx += v * ax
-            sy += v * ay
-            sz += v * az
-        dist_out = [math.inf] * (K + 1)
-        obs_out = [-1] * (K + 1)
-        dist_out[K], obs_out[K] = d_min, i_min
-        mag, act, dirs = cp.magnitude, cp.active, cp.direction  # cleared: write active slots
-        if d_min < rho:
-            v_min = repulsion(d_min, vmax, rho, alpha)  # v(p, o_min)
-            norm = math.sqrt(sx * sx + sy * sy + sz * sz)
-            if v_min > 0.0 and norm > 1e-12:
-                self._last_dir = (sx / norm, sy / norm, sz / norm)
-            if v_min > 0.0 and self._last_dir is not None:
-                ux, uy, uz = dirs[K] = self._last_dir
-                self._rep = (v_min * ux, v_min * uy, v_min * uz)
-                xd = ctx.xd  # its linear part
-                xd[0] += v_min * ux
-                xd[1] += v_min * uy
-                xd[2] += v_min * uz
-                mag[K] = v_min
-                act[K] = True
-        # --- eqs. (8)-(10) at the static points ----------------------------------------
-        # s = J_p^T d_hat (eq. 9) = [d_hat ; p x d_hat]^T J with J the WORLD joint Jacobian
-        # (see _shapes.point_rows): one matmul for all points in range
-        W, meta = [], []
-        qmax, body, joints = self._qd_max, self._body, self._joints
-        for k in range(K):
-            px, py, pz = pts[k]
-            best = math.inf
-            for cx, cy, cz, ri, i in olist:
-                ax, ay, az = cx - px, cy - py, cz - pz
-                raw = math.sqrt(ax * ax + ay * ay + az * az)
-                if raw - ri < best:
-                    best, ib, braw, bx, by, bz = raw - ri, i, raw, ax, ay, az
-            if best == math.inf:
-                continue  # (only NaN distances)
-            dist_out[k], obs_out[k] = best, ib
-            if best >= rho:
-                continue
-            v = repulsion(best, vmax, rho, alpha)
-            if v <= 0.0:
-                continue
-            mag[k] = v
-            act[k] = True
-            if not body:
-                continue
-            lim = 1.0 - v / vmax  # 1 - r, eq. (8)
-            if braw < _EPS:  # the obstacle is at the point: every direction approaches it
-                meta.append((7, lim, None))
-                continue
-            dx, dy, dz = bx / braw, by / braw, bz / braw  # d_hat, from p to the obstacle
-            dirs[k] = (-dx, -dy, -dz)
-            W.append((dx, dy, dz, py * dz - pz * dy, pz * dx - px * dz, px * dy - py * dx))
-            meta.append((joints[k], lim, len(W) - 1))
-        if meta:  # eq. (10)
-            S = (np.array(W) @ self._jac).tolist() if W else None
-            lb, ub = ctx.lb.tolist(), ctx.ub.tolist()
-            for j, lim, r in meta:
-                if r is None:  # every joint, both bounds
-                    for i in range(7):
-                        b = qmax[i] * lim
-                        if b < ub[i]:
-                            ub[i] = b
-                        if -b > lb[i]:
-                            lb[i] = -b
-                    continue
-                s = S[r]
-                for i in range(j):  # joints beyond the point's link do not move it
-                    si = s[i]
-                    if si > _S0:
-                        b = qmax[i] * lim
-                        if b < ub[i]:
-                            ub[i] = b
-                    elif si < -_S0:
-                        b = -qmax[i] * lim
-                        if b > lb[i]:
-                            lb[i] = b
-            ctx.bounds[:] = (lb, ub)
-        cp.distance[:] = dist_out
-        cp.obstacle[:] = obs_out
+            cp.position[:self._K] = [M.act(local) for M, local in self._frames]
+        cp.position[self._K] = self._ee_t
+
+    def _toward(self, aimed: list, points: list) -> list[list[float]]:
+        """``J_p^T d_hat`` (7-lists) of the static points ``aimed = [(k, d_hat)]``: how fast
+        each joint moves ``p_k`` towards its obstacle (eq. 9 without r; with ``eq9="pinv"``
+        the authors' ``pinv(J_p) d_hat``).  Joints beyond a point's link give 0."""
+        if not aimed:
+            return []
+        if self._pinv:
+            return [(np.linalg.pinv(self.robot.point_jacobian(
+                self._joints[k], np.array(points[k]))) @ np.array(n)).tolist()
+                for k, n in aimed]
+        # n^T J_p = [n ; p x n]^T J with J the WORLD joint Jacobian (see _shapes.point_rows):
+        # one matmul for all points, then the joints beyond each point's link set to 0
+        w = [(*n, *cross(points[k], n)) for k, n in aimed]
+        rows = (np.array(w) @ self._jac).tolist()
+        for row, (k, _) in zip(rows, aimed):
+            row[self._joints[k]:] = _ZEROS[self._joints[k]:]
+        return rows
+
+
+# --- vectors and the per-obstacle work of eqs. (5)-(10), in floats -----------------------
+Vec = tuple  # (x, y, z) floats
+
+
+def norm(a: Vec) -> float:
+    return math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
+
+
+def cross(a: Vec, b: Vec) -> Vec:
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def scale(k: float, a: Vec) -> Vec:
+    return (k * a[0], k * a[1], k * a[2])
+
+
+def readings(obs: Obstacles, with_velocity: bool) -> list[tuple[Vec, float, int, Vec | None]]:
+    """The visible obstacles with a finite position: ``(centre, radius, index, velocity)``
+    (velocity None when not used or unknown)."""
+    vel = obs.velocity.tolist() if with_velocity else None
+    return [(tuple(c), r, i, tuple(vel[i]) if vel and math.isfinite(vel[i][0]) else None)
+            for i, (v, c, r) in enumerate(zip(obs.visible.tolist(), obs.position.tolist(),
+                                              obs.radius.tolist()))
+            if v and math.isfinite(c[0])]
+
+
+def nearest(p: Vec, seen: list) -> tuple[float, int, Vec | None]:
+    """The obstacle nearest to ``p`` by surface distance ``|p - c| - R`` (first on ties):
+    ``(distance [m], index, unit vector from p to its centre)``; the vector is None when
+    the centre is within 1e-9 m of ``p`` (no direction)."""
+    px, py, pz = p  # (unrolled: this runs K x N times a step)
+    best, index, to_c, length = math.inf, -1, None, 0.0
+    for (cx, cy, cz), radius, i, _ in seen:
+        ax, ay, az = cx - px, cy - py, cz - pz
+        size = math.sqrt(ax * ax + ay * ay + az * az)
+        if size - radius < best:
+            best, index, to_c, length = size - radius, i, (ax, ay, az), size
+    if to_c is None or length < _EPS:
+        return best, index, None
+    return best, index, scale(1.0 / length, to_c)
+
+
+def repulsion_sum(p: Vec, seen: list, v_max: float, rho: float, alpha: float,
+                  pivot_min_speed: float) -> Vec:
+    """Eq. (7): ``V_a = sum_{o in S} v(p, o) e_o``, S = the obstacles within ``rho`` of
+    ``p``, ``e_o`` the unit vector from ``o`` to ``p`` (away from it: the repulsive sign),
+    turned by :func:`pivot` for an obstacle with a known velocity."""
+    px, py, pz = p  # (unrolled: this runs N times a step)
+    sx = sy = sz = 0.0
+    for (cx, cy, cz), radius, _, u in seen:
+        ax, ay, az = px - cx, py - cy, pz - cz
+        size = math.sqrt(ax * ax + ay * ay + az * az)
+        d = size - radius
+        if not d < rho or size < _EPS:  # outside S, or no direction
+            continue
+        e = (ax / size, ay / size, az / size)
+        if u is not None:
+            e = pivot(e, u, pivot_min_speed)
+        v = repulsion(d, v_max, rho, alpha)  # eq. (6)
+        sx += v * e[0]
+        sy += v * e[1]
+        sz += v * e[2]
+    return (sx, sy, sz)
+
+
+def pivot(e: Vec, u: Vec, min_speed: float) -> Vec:
+    """The pivot algorithm: an obstacle moving at ``u`` [m/s] (faster than ``min_speed``)
+    towards ``p`` (``e . u_hat > 0``) turns the away direction ``e`` normal to its path,
+    ``(e - (e . u_hat) u_hat)/|...|``; head-on (that shorter than 1e-6) ``e`` is kept."""
+    speed = norm(u)
+    if not speed > min_speed:
+        return e
+    u_hat = scale(1.0 / speed, u)
+    along = e[0] * u_hat[0] + e[1] * u_hat[1] + e[2] * u_hat[2]
+    if not along > 0.0:
+        return e
+    side = (e[0] - along * u_hat[0], e[1] - along * u_hat[1], e[2] - along * u_hat[2])
+    size = norm(side)
+    return scale(1.0 / size, side) if size >= 1e-6 else e
+
+
+def limit_towards(lb: list, ub: list, s: list, lim: list) -> None:
+    """Eq. (10) in place: ``s_i > 0`` caps ``ub_i`` at ``lim_i``, ``s_i < 0`` caps ``lb_i``
+    at ``-lim_i``; ``|s_i| <= 1e-12`` (joint i does not move the point) leaves it free."""
+    for i, (si, li) in enumerate(zip(s, lim)):
+        if si > _S0:
+            if li < ub[i]:
+                ub[i] = li
+        elif si < -_S0 and -li > lb[i]:
+            lb[i] = -li
+
+
+def limit_both(lb: list, ub: list, lim: list) -> None:
+    """Both bounds of every joint capped at ``lim_i`` (in place)."""
+    for i, li in enumerate(lim):
+        ub[i], lb[i] = min(ub[i], li), max(lb[i], -li)
+
+
+def _authors_points(robot) -> list[tuple[int, np.ndarray]]:
+    """Resolve :data:`AUTHORS_POINTS` to (joint, point in the joint's frame)."""
+    model = robot.model
+    ends = {j: np.array(model.jointPlacements[j + 1].translation) for j in range(1, 7)}
+    ends[7] = np.array(model.frames[robot.ee_frame].placement.translation)
+    return [(j, frac * ends[j]) for j, frac in AUTHORS_POINTS]
 
 
 def _static_points(robot) -> list[tuple[int, np.ndarray]]:
