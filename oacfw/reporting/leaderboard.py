@@ -188,13 +188,18 @@ class Leaderboard:
     runs: list[Run]
     unreadable: list[tuple[Path, str]]
     show_plant: bool
+    _cells: dict = field(default_factory=dict, repr=False, compare=False)  # cell() cache
 
     def row_label(self, row: tuple[str, str]) -> str:
         return f"{row[0]} ({row[1]})" if self.show_plant else row[0]
 
     def cell(self, row: tuple[str, str], scenario: str, key: str) -> Cell:
-        g = self.groups.get((*row, scenario), Group())
-        return aggregate(g, key, self.info[key])
+        """The aggregated cell (computed once: every output format asks for it)."""
+        at = (row, scenario, key)
+        if at not in self._cells:
+            g = self.groups.get((*row, scenario), Group())
+            self._cells[at] = aggregate(g, key, self.info[key])
+        return self._cells[at]
 
     def status(self, row: tuple[str, str], scenario: str) -> str:
         return self.groups.get((*row, scenario), Group()).status_text()

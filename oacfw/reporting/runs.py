@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Iterable, Sequence
+import functools
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -27,7 +28,7 @@ class Run:
     path: Path
     result: RunResult
 
-    @property
+    @functools.cached_property
     def values(self) -> dict[str, float | None]:
         v = dict(self.result.metrics)
         ct = self.result.compute_time
@@ -53,15 +54,32 @@ def find_results(paths: Iterable[str | Path]) -> list[Path]:
     return sorted(found)
 
 
-def load_runs(paths: Iterable[str | Path]) -> tuple[list[Run], list[tuple[Path, str]]]:
-    """Load every run under ``paths``; unreadable results are returned, not dropped."""
-    runs, bad = [], []
-    for f in find_results(paths):
-        try:
-            runs.append(Run(f.parent, RunResult.load(f)))
-        except Exception as exc:  # a corrupt file must not hide the others
-            bad.append((f, f"{type(exc).__name__}: {exc}"))
-    return runs, bad
+def load_runs(paths: Iterable[str | Path], use_index: bool = True
+              ) -> tuple[list[Run], list[tuple[Path, str]]]:
+    """Load every run under ``paths``; unreadable results are returned, not dropped.
+
+    A directory is read through its results index (:mod:`oacfw.reporting.index`: one file
+    instead of one per run, checked against every ``result.json``'s size, mtime and inode);
+    ``use_index=False`` reads every file (hidden directories are skipped either way).
+    """
+    from oacfw.reporting.index import RunIndex
+
+    found: dict[Path, Run] = {}
+    bad: list[tuple[Path, str]] = []
+    for p in map(Path, paths):
+        if p.is_file() and p.name == "result.json":
+            try:
+                found[p.resolve()] = Run(p.resolve().parent, RunResult.load(p))
+            except Exception as exc:
+                bad.append((p.resolve(), f"{type(exc).__name__}: {exc}"))
+        elif p.is_dir():
+            index = RunIndex(p, write=use_index)
+            runs, unreadable = index.refresh(use_index)
+            found.update((f, Run(f.parent, r)) for f, r in runs)
+            bad.extend(unreadable)
+        else:
+            raise FileNotFoundError(f"no run directory or result.json at {p}")
+    return [found[f] for f in sorted(found)], sorted(set(bad))
 
 
 def _fmt_param(v) -> str:
@@ -90,9 +108,12 @@ def variant_keys(runs: Sequence[Run], kind: str) -> dict[int, str]:
     for name, rs in by_name.items():
         valid = [r for r in rs if r.result.status != "invalid"]
         params = [getattr(r.result, kind).params for r in valid]
-        values: dict[str, set[str]] = {}  # parameter -> its distinct values (one pass)
-        for k in {k for p in params for k in p}:
-            values[k] = {json.dumps(q.get(k), sort_keys=True) for q in params}
+        # distinct parameter sets first (a sweep of 10^4 runs has a handful), then each
+        # parameter's distinct values among them: linear in the runs
+        distinct = list({json.dumps(p, sort_keys=True): p for p in params}.values())
+        values: dict[str, set[str]] = {}
+        for k in {k for p in distinct for k in p}:
+            values[k] = {json.dumps(q.get(k), sort_keys=True) for q in distinct}
         keys = sorted(k for k, v in values.items() if len(v) > 1)
         for r in rs:
             p = getattr(r.result, kind).params
