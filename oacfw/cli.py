@@ -33,6 +33,17 @@ def register_configs(registry: Registry) -> None:
             cs.store(group=kind, name=name, node={"name": name, **defaults})
 
 
+def yaml_options(kind: str) -> set[str]:
+    """Names of the YAML entries shipped in ``conf/<kind>/`` (plugin presets such as the
+    suite's ``crossing_faults``), which are valid choices besides the plugin names."""
+    from importlib.resources import files
+
+    folder = files("oacfw.conf") / kind
+    if not folder.is_dir():
+        return set()
+    return {f.name[:-5] for f in folder.iterdir() if f.name.endswith(".yaml")}
+
+
 _OVERRIDE = re.compile(r"^\+{0,2}(controller|scenario|plant)=(.*)$")
 
 
@@ -51,8 +62,10 @@ def check_overrides(argv: Sequence[str], registry: Registry) -> None:
         given.add(kind)
         if "(" in value or "${" in value:  # sweep functions (choice, range...): Hydra checks
             continue
+        presets = yaml_options(kind)
         for name in filter(None, (v.strip() for v in value.split(","))):
-            registry.get(kind, name)
+            if name not in presets:
+                registry.get(kind, name)
     if any(re.match(r"^\+{0,2}experiment=", a) for a in argv):
         return  # an experiment config (conf/experiment/) chooses the plugins; Hydra checks
     if any(a in _INFO_FLAGS or a.startswith(("--info", "--cfg")) for a in argv):

@@ -70,6 +70,11 @@ class ParameterError(ConfigError, ValueError):
         super().__init__(f"Bad parameter for {plugin}: {lines}.")
 
 
+class ScenarioSamplingError(ConfigError):
+    """A seeded scenario family found no feasible instance within its draws (its ranges
+    admit none, or too few), or was used before :meth:`~oacfw.scenario.Scenario.reset`."""
+
+
 class RunError(OacfwError):
     """An episode could not be run to its end (plant failure, controller exception...)."""
 

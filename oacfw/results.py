@@ -75,6 +75,9 @@ class RunResult(_Model):
     created_at: str
     controller: PluginInfo
     scenario: PluginInfo
+    scenario_id: str | None = Field(
+        None, description="versioned scenario ID, e.g. 'drdo-v1' (None: written before "
+        "scenarios had versions, or nothing ran)")
     plant: PluginInfo
     seed: int
     control_rate_hz: float

@@ -19,6 +19,7 @@ from oacfw.params import validate_params
 from oacfw.registry import PluginSpec, Registry, default_registry
 from oacfw.results import ErrorInfo, MetricInfo, PluginInfo, RunResult, TimingStats
 from oacfw.robot import RobotModel
+from oacfw.scenario import scenario_id
 from oacfw.trace import RunData, Trace, TraceRecorder
 from oacfw.types import FALLBACK_STATUSES, NO_EVENTS, Obstacles
 
@@ -140,6 +141,7 @@ def run(spec: RunSpec | Mapping[str, Any], out_dir: str | Path | None = None,
         oacfw_version=oacfw.__version__,
         created_at=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
         controller=res.info("controller"), scenario=res.info("scenario"),
+        scenario_id=scenario_id(s_spec.cls),
         plant=res.info("plant"), seed=spec.seed, control_rate_hz=spec.control_rate_hz,
     )
     wall0 = time.perf_counter()
@@ -158,7 +160,8 @@ def run(spec: RunSpec | Mapping[str, Any], out_dir: str | Path | None = None,
         seen = Obstacles(obs.position.copy(), obs.velocity.copy(), obs.radius.copy(),
                          obs.visible.copy())
         state = plant.reset(q0, obs)
-        controller.reset(state, _perceive(obs, seen))
+        sense = scenario.perceive
+        controller.reset(state, _perceive(sense(0.0, obs), seen))
         n_steps = int(round(scenario.duration / dt))
         query = DistanceQuery(observer, n_obs, include_base=True)
         recorder = TraceRecorder(n_steps, n_obs, controller.max_control_points)
@@ -169,7 +172,7 @@ def run(spec: RunSpec | Mapping[str, Any], out_dir: str | Path | None = None,
             t = state.t
             obs = scenario.obstacles(t)
             ref = scenario.reference(t)
-            view = _perceive(obs, seen)
+            view = _perceive(sense(t, obs), seen)
             t0 = clock()
             cmd = controller.step(state, view, ref)
             us = (clock() - t0) * 1e-3
@@ -242,10 +245,16 @@ def invalid_result(spec_like: Mapping[str, Any], error: Exception) -> RunResult:
         params = bad.get(kind, {}) if bad else dict(c.get("params", {}))
         return PluginInfo(kind=kind, name=str(c.get("name", "?")), params=params)
 
+    s_name = str((spec_like.get("scenario") or {}).get("name", "?"))
+    try:
+        s_id = scenario_id(default_registry().get("scenario", s_name).cls)
+    except ConfigError:  # an unknown scenario: no version to record
+        s_id = None
     return RunResult(
         oacfw_version=oacfw.__version__,
         created_at=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
         controller=info("controller"), scenario=info("scenario"), plant=info("plant"),
+        scenario_id=s_id,
         seed=int(spec_like.get("seed", 0) or 0),
         control_rate_hz=float(spec_like.get("control_rate_hz", 1000.0) or 1000.0),
         status="invalid", trace_file=None,

@@ -28,7 +28,10 @@ class Scenario(ABC):
     """A benchmark scenario.
 
     Subclasses set ``name`` and ``Params`` and implement :meth:`initial_configuration`,
-    :meth:`reference` and :meth:`obstacles`.  ``reference``/``obstacles`` are pure
+    :meth:`reference` and :meth:`obstacles`.  ``version`` numbers the scenario's
+    definition: a change that would change any score (a default, a sampling law) bumps
+    it, and results record :func:`scenario_id` (``drdo-v1``) so that tables never mix
+    versions.  ``reference``/``obstacles`` are pure
     functions of time after :meth:`reset`, so a run is reproducible from its seed.  Their
     results may be one reused object, overwritten by the next call (the ownership rule of
     :mod:`oacfw.types`): the built-in scenarios do so, since they run at 1 kHz.
@@ -38,6 +41,7 @@ class Scenario(ABC):
     """
 
     name: ClassVar[str]
+    version: ClassVar[int] = 1
     Params: ClassVar[type[PluginParams]] = ScenarioParams
 
     def __init__(self, params: PluginParams):
@@ -68,3 +72,15 @@ class Scenario(ABC):
     @abstractmethod
     def obstacles(self, t: float) -> Obstacles:
         """Ground-truth obstacles at time ``t`` [s] (``visible`` = seen by the sensor)."""
+
+    def perceive(self, t: float, truth: Obstacles) -> Obstacles:
+        """What the sensor reports of ``truth`` (this step's :meth:`obstacles`) at ``t``
+        [s]: the controller gets this, the metrics keep the ground truth.  The default is
+        a perfect sensor (``truth`` itself); families with perception faults add noise.
+        Invisible rows are blanked to NaN by the runner afterwards."""
+        return truth
+
+
+def scenario_id(cls: type[Scenario]) -> str:
+    """Versioned scenario ID, ``<name>-v<version>`` (e.g. ``drdo-v1``)."""
+    return f"{cls.name}-v{int(cls.version)}"

@@ -38,25 +38,25 @@ def test_rows_scenarios_and_statuses(board):
     # the rejected configuration is a row of its own, labelled with its parameters
     assert board.rows == [("baseline", "kinematic"), ("ding", "kinematic"),
                           ("ding [d_r=-1]", "kinematic"), ("crashing", "kinematic")]
-    assert board.scenarios == ["srdo", "drdo"]  # the paper's order
+    assert board.scenarios == ["srdo-v1", "drdo-v1"]  # the paper's order
     assert not board.show_plant
-    assert board.status(("baseline", "kinematic"), "srdo") == "2 completed"
-    assert board.status(("ding", "kinematic"), "srdo") == "1 completed"
-    assert board.status(("ding [d_r=-1]", "kinematic"), "srdo") == "1 invalid (ValueError)"
-    assert board.status(("ding [d_r=-1]", "kinematic"), "drdo") == "—"
-    assert board.status(("crashing", "kinematic"), "drdo") == "1 failed (RuntimeError)"
-    assert board.status(("crashing", "kinematic"), "srdo") == "—"
+    assert board.status(("baseline", "kinematic"), "srdo-v1") == "2 completed"
+    assert board.status(("ding", "kinematic"), "srdo-v1") == "1 completed"
+    assert board.status(("ding [d_r=-1]", "kinematic"), "srdo-v1") == "1 invalid (ValueError)"
+    assert board.status(("ding [d_r=-1]", "kinematic"), "drdo-v1") == "—"
+    assert board.status(("crashing", "kinematic"), "drdo-v1") == "1 failed (RuntimeError)"
+    assert board.status(("crashing", "kinematic"), "srdo-v1") == "—"
     assert len(board.runs) == 7
 
 
 def test_failed_run_is_shown_not_dropped(board):
-    cell = board.cell(("crashing", "kinematic"), "drdo", "ee_error_rms")
+    cell = board.cell(("crashing", "kinematic"), "drdo-v1", "ee_error_rms")
     assert cell.value is None and cell.n == 0 and "failed" in cell.text
     md = to_markdown(board)
     row = next(line for line in md.splitlines() if line.startswith("| crashing")
                and "failed" in line)
     assert row.count("1 failed (RuntimeError)") >= 2  # status column and value cells
-    c = board.cell(("ding [d_r=-1]", "kinematic"), "srdo", "ee_error_rms")
+    c = board.cell(("ding [d_r=-1]", "kinematic"), "srdo-v1", "ee_error_rms")
     assert c.value is None and c.text == "1 invalid (ValueError)"
 
 
@@ -92,16 +92,16 @@ def test_mean_ci_and_other_aggregations(runs_dir, tmp_path):
     runs, bad = load_runs([_seeded_copies(runs_dir, tmp_path, vals)])
     lb = build(runs, bad)
     row = ("ding", "kinematic")
-    c = lb.cell(row, "srdo", "ee_error_rms")  # aggregation mean -> mean ± t CI
+    c = lb.cell(row, "srdo-v1", "ee_error_rms")  # aggregation mean -> mean ± t CI
     assert c.value == pytest.approx(7.0 / 3.0)
     assert c.ci95 == pytest.approx(ci95([1.0, 2.0, 4.0]))
     assert c.ci95 == pytest.approx(3.7946, rel=1e-4)
     assert c.n == 3 and "±" in c.text and "(n=3)" in c.text
-    c = lb.cell(row, "srdo", "min_clearance")  # aggregation min -> the worst seed
+    c = lb.cell(row, "srdo-v1", "min_clearance")  # aggregation min -> the worst seed
     assert c.value == 0.1 and c.ci95 is None and c.n == 3
-    c = lb.cell(row, "srdo", "jerk_peak")  # aggregation max
+    c = lb.cell(row, "srdo-v1", "jerk_peak")  # aggregation max
     assert c.value == 9.0 and c.ci95 is None
-    c = lb.cell(row, "srdo", "collision_time")
+    c = lb.cell(row, "srdo-v1", "collision_time")
     assert c.value == 0.0 and c.ci95 == 0.0
 
 
@@ -110,9 +110,9 @@ def test_csv_files_load_in_pandas(board, tmp_path):
     paths = write_leaderboard(board, tmp_path)
     df = pd.read_csv(paths["csv"])
     assert list(df["controller"]) == ["baseline", "ding", "ding [d_r=-1]", "crashing"]
-    assert df.loc[0, "srdo/runs"] == 2 and df.loc[0, "srdo/ee_error_rms/n"] == 2
-    assert df.loc[0, "srdo/ee_error_rms/ci95"] == pytest.approx(0.0)
-    assert pd.isna(df.loc[3, "drdo/ee_error_rms"]) and df.loc[3, "drdo/status"].startswith(
+    assert df.loc[0, "srdo-v1/runs"] == 2 and df.loc[0, "srdo-v1/ee_error_rms/n"] == 2
+    assert df.loc[0, "srdo-v1/ee_error_rms/ci95"] == pytest.approx(0.0)
+    assert pd.isna(df.loc[3, "drdo-v1/ee_error_rms"]) and df.loc[3, "drdo-v1/status"].startswith(
         "1 failed")
     meta = pd.read_csv(paths["metrics_csv"]).set_index("metric")
     assert meta.loc["min_clearance", "direction"] == "higher"
@@ -129,8 +129,8 @@ def test_expected_combinations_appear_as_missing(runs_dir):
     lb = build(runs, bad, expected_controllers=["baseline", "flacco"],
                expected_scenarios=["srdo", "drdo"])
     assert ("flacco", "kinematic") in lb.rows
-    assert lb.status(("flacco", "kinematic"), "drdo") == "missing"
-    assert lb.cell(("flacco", "kinematic"), "srdo", "ee_error_rms").text == "missing"
+    assert lb.status(("flacco", "kinematic"), "drdo-v1") == "missing"
+    assert lb.cell(("flacco", "kinematic"), "srdo-v1", "ee_error_rms").text == "missing"
 
 
 def test_unreadable_result_is_reported(runs_dir, tmp_path):
@@ -324,20 +324,20 @@ def test_html_sorts_in_headless_chromium(runs_dir, tmp_path):
                 if r.result.scenario.name == "drdo" and r.result.status == "completed"}
         best_first = sorted(vals, key=vals.get)
         assert len(set(vals.values())) == 2  # distinct, so one of the two orders reorders
-        b.eval(f"document.querySelector('th[data-id=\"drdo/{key}\"]').click()")
+        b.eval(f"document.querySelector('th[data-id=\"drdo-v1/{key}\"]').click()")
         empty = ["crashing", "ding [d_r=-1]"]  # no drdo value: last, by name
         assert b.eval(ROWS) == [*best_first, *empty]
-        assert b.eval("document.body.getAttribute('data-sorted')") == f"drdo/{key}:asc"
-        b.eval(f"document.querySelector('th[data-id=\"drdo/{key}\"]').click()")
+        assert b.eval("document.body.getAttribute('data-sorted')") == f"drdo-v1/{key}:asc"
+        b.eval(f"document.querySelector('th[data-id=\"drdo-v1/{key}\"]').click()")
         assert b.eval(ROWS) == [*best_first[::-1], *empty]  # toggled; empty still last
         # min_clearance is higher-better: a first click puts the largest first
-        b.eval("document.querySelector('th[data-id=\"srdo/min_clearance\"]').click()")
+        b.eval("document.querySelector('th[data-id=\"srdo-v1/min_clearance\"]').click()")
         mc = {r.result.controller.name: r.result.metrics["min_clearance"] for r in runs
               if r.result.scenario.name == "srdo" and r.result.status == "completed"}
         assert b.eval(ROWS)[:2] == sorted(mc, key=mc.get, reverse=True)
         assert b.eval("document.querySelectorAll('#lb tbody tr').length") == before
         # the URL parameter sorts on load, through the same click handler
-        b.navigate(html_path.as_uri() + f"?sort=drdo/{key}&dir=desc")
+        b.navigate(html_path.as_uri() + f"?sort=drdo-v1/{key}&dir=desc")
         assert b.eval(ROWS) == [*best_first[::-1], *empty]
         # "show all metrics" reveals the extra columns
         hidden = "Array.from(document.querySelectorAll('th.extra')).filter(" \
@@ -428,8 +428,8 @@ def test_terminated_run_contributes_and_is_flagged(runs_dir, tmp_path):
     runs, bad = load_runs([tmp_path])
     lb = build(runs, bad)
     row = ("ding", "kinematic")
-    assert lb.status(row, "drdo") == "1 terminated (self_collision)"
-    assert lb.cell(row, "drdo", "ee_error_rms").value == src.metrics["ee_error_rms"]
+    assert lb.status(row, "drdo-v1") == "1 terminated (self_collision)"
+    assert lb.cell(row, "drdo-v1", "ee_error_rms").value == src.metrics["ee_error_rms"]
     assert "1 terminated (self_collision)" in to_markdown(lb)
 
 
@@ -444,5 +444,5 @@ def test_parameter_variants_are_separate_rows(runs_dir, tmp_path):
     lb = build(*load_runs([tmp_path]), expected_controllers=["baseline"])
     assert sorted(lb.rows) == [("baseline [lambda0=0.1]", "kinematic"),
                                ("baseline [lambda0=0]", "kinematic")]  # not "missing" either
-    assert lb.cell(("baseline [lambda0=0.1]", "kinematic"), "srdo", "ee_error_rms").n == 2
-    assert lb.cell(("baseline [lambda0=0]", "kinematic"), "srdo", "ee_error_rms").n == 1
+    assert lb.cell(("baseline [lambda0=0.1]", "kinematic"), "srdo-v1", "ee_error_rms").n == 2
+    assert lb.cell(("baseline [lambda0=0]", "kinematic"), "srdo-v1", "ee_error_rms").n == 1

@@ -93,7 +93,7 @@ def load_fig_runs(paths: Iterable[str | Path], registry=None) -> list[FigRun]:
     for p, err in bad:
         log.warning("skipping unreadable %s: %s", p, err)
     # parameter variants of a plugin are told apart as in the leaderboard
-    ckey, skey = variant_keys(runs, "controller"), variant_keys(runs, "scenario")
+    ckey, skey = variant_keys(runs, "controller"), variant_keys(runs, "scenario", False)
     rank = {"completed": 0, "terminated": 0, "failed": 1}
     chosen: dict[tuple[str, str, str], object] = {}
     for r in runs:

@@ -6,6 +6,8 @@ metric values, units, directions and aggregations are read from the results them
 
 Runs of the same plugin with different parameters are different rows (or scenario columns)
 labelled with the differing parameters, e.g. ``flacco [rho=0.3]`` (:func:`variant_keys`).
+Scenario columns are versioned IDs (``drdo-v1``): versions are never mixed in one column
+(a result from before versions is its own column, under the bare name).
 Aggregation across runs of the same controller, plant and scenario (different seeds)
 follows each scalar's declared ``aggregation``: ``mean`` shows mean ± the half-width of
 the 95 % confidence interval of the mean from Student's t distribution
@@ -44,7 +46,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from oacfw.reporting.runs import (Run, base_name, find_results, load_runs, row_order,
-                                  scenario_key, variant_keys)
+                                  scenario_key, scenario_label, unversioned, variant_keys)
 from oacfw.results import MetricInfo
 
 log = logging.getLogger(__name__)
@@ -241,7 +243,7 @@ def build(runs: list[Run], unreadable: list[tuple[Path, str]] | None = None,
             info[k] = mi
             order.append(k)
     plants = sorted({k[1] for k in groups}) or ["kinematic"]
-    have_s = {base_name(k[2]) for k in groups}
+    have_s = {base_name(k[2]) for k in groups} | {unversioned(k[2]) for k in groups}
     scenarios = sorted({k[2] for k in groups} | (set(expected_scenarios) - have_s),
                        key=lambda s: (scenario_key(base_name(s)), s))
     have_c = {base_name(k[0]) for k in groups}
@@ -252,7 +254,8 @@ def build(runs: list[Run], unreadable: list[tuple[Path, str]] | None = None,
         for s in scenarios:
             g = groups.setdefault((c, p, s), Group())
             g.expected = (base_name(c) in expected_controllers
-                          and base_name(s) in (expected_scenarios or scenarios))
+                          and (base_name(s) in (expected_scenarios or scenarios)
+                               or unversioned(s) in expected_scenarios))
     return Leaderboard(rows, scenarios, order, info, groups, runs, list(unreadable or []),
                        len(plants) > 1)
 
@@ -320,14 +323,14 @@ def write_metrics_csv(lb: Leaderboard, path: Path) -> None:
 def write_runs_csv(lb: Leaderboard, path: Path) -> None:
     with path.open("w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(["run_dir", "controller", "plant", "scenario", "seed", "status",
+        w.writerow(["run_dir", "controller", "plant", "scenario", "scenario_id", "seed", "status",
                     "termination", "error", *lb.metrics])
         for r in sorted(lb.runs, key=lambda r: (r.result.controller.name, r.result.scenario.name,
                                                 r.result.seed, str(r.path))):
             res, vals = r.result, r.values
             err = f"{res.error.type}: {res.error.message}" if res.error else ""
             w.writerow([str(r.path), res.controller.name, res.plant.name, res.scenario.name,
-                        res.seed, res.status, res.termination or "", err,
+                        scenario_label(res), res.seed, res.status, res.termination or "", err,
                         *("" if vals.get(m) is None else repr(vals[m]) for m in lb.metrics)])
 
 

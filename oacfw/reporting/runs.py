@@ -7,6 +7,7 @@ callback) reads runs through :func:`load_runs`; nothing in the core imports this
 from __future__ import annotations
 
 import json
+import re
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -72,20 +73,38 @@ def _fmt_param(v) -> str:
     return str(v)
 
 
-def variant_keys(runs: Sequence[Run], kind: str) -> dict[int, str]:
+_VERSION = re.compile(r"-v\d+$")
+
+
+def scenario_label(result: RunResult) -> str:
+    """A run's scenario as tables show it: the versioned ID (``drdo-v1``), or the bare
+    name for a result written before scenarios had versions (never merged with either)."""
+    return result.scenario_id or result.scenario.name
+
+
+def unversioned(label: str) -> str:
+    """``drdo-v1 [seed=..]`` -> ``drdo``: the plugin name of a scenario label."""
+    return _VERSION.sub("", base_name(label))
+
+
+def variant_keys(runs: Sequence[Run], kind: str, versioned: bool = True) -> dict[int, str]:
     """Display key of each run's ``kind`` plugin: its name, plus the parameters that differ.
 
     Runs of the same plugin with different parameters (a parameter sweep) must not be
     averaged together as if they were seeds: the parameters whose values differ among the
     runs of a plugin are appended, e.g. ``flacco [rho=0.3]``.  An ``invalid`` run carries
-    only the raw parameters it was given; they are all shown.
+    only the raw parameters it was given; they are all shown.  Scenarios are keyed by
+    their versioned ID (:func:`scenario_label`), so two versions of a scenario are never
+    one column (``versioned=False``: by plugin name, as the paper's figures are drawn).
 
     Returns:
         ``id(run)`` -> key.
     """
     by_name: dict[str, list[Run]] = {}
     for r in runs:
-        by_name.setdefault(getattr(r.result, kind).name, []).append(r)
+        name = (scenario_label(r.result) if kind == "scenario" and versioned
+                else getattr(r.result, kind).name)
+        by_name.setdefault(name, []).append(r)
     out: dict[int, str] = {}
     for name, rs in by_name.items():
         valid = [r for r in rs if r.result.status != "invalid"]
@@ -113,6 +132,7 @@ def row_order(name: str) -> tuple[int, str]:
 
 
 def scenario_key(name: str) -> tuple[int, str]:
-    """Sort key: the paper's scenarios first, in the paper's order."""
-    return ((SCENARIO_ORDER.index(name), name) if name in SCENARIO_ORDER
+    """Sort key: the paper's scenarios first, in the paper's order (any version)."""
+    plain = unversioned(name)
+    return ((SCENARIO_ORDER.index(plain), name) if plain in SCENARIO_ORDER
             else (len(SCENARIO_ORDER), name))

@@ -9,6 +9,7 @@ from pydantic import Field
 
 import oacfw
 from oacfw_plugins.scenarios._linear import LinearObstacleParams, LinearObstacleScenario, Vec3
+from oacfw_plugins.scenarios._paths import smooth_phase
 
 
 class DRDOParams(LinearObstacleParams):
@@ -51,12 +52,8 @@ class DRDO(LinearObstacleScenario):
 
     def reference(self, t: float):
         """The circle point at ``t`` [s]; the returned object is reused by the next call."""
-        p, w, T = self.params, self._omega, self.params.ramp_time
-        if T > 0 and t < T:
-            u = t / T
-            theta, rate = w * T * (u**3 - 0.5 * u**4), w * (3 * u**2 - 2 * u**3)
-        else:
-            theta, rate = w * (t - 0.5 * T), w
+        p = self.params
+        theta, rate = smooth_phase(t, self._omega, p.ramp_time)
         theta = p.start_angle + self._sign * theta
         rate *= self._sign
         c, s, r = math.cos(theta), math.sin(theta), p.circle_radius
