@@ -67,11 +67,13 @@ def _check_feasible(sc, robot):
         q = robot.inverse_kinematics(target, None, q)  # raises if unreachable
         assert np.all(q >= robot.q_lower) and np.all(q <= robot.q_upper)
     robot.update(q0)
-    query = DistanceQuery(robot, sc.n_obstacles)
+    drawn = len(sc.instance.obstacles)
+    assert p.n_obstacles[0] <= drawn <= p.n_obstacles[1] == sc.n_obstacles
+    query = DistanceQuery(robot, drawn)
     obs = sc.obstacles(0.0)
-    d = query.compute(obs.position, obs.radius).distance
+    d = query.compute(obs.position[:drawn], obs.radius[:drawn]).distance
     assert np.all(d >= p.start_clearance - 1e-9), d
-    assert 1 <= sc.n_obstacles <= p.n_obstacles[1]
+    assert np.isnan(obs.position[drawn:]).all() and not obs.visible[drawn:].any()
     for o in sc.instance.obstacles:
         assert min(o.start[2], o.end[2]) >= o.radius
         assert p.obstacle_speed[0] <= o.speed <= p.obstacle_speed[1]
@@ -111,12 +113,12 @@ def test_perception_faults_change_the_view_only(registry):
         truth = faulty.obstacles(t)
         np.testing.assert_array_equal(truth.position, clean.obstacles(t).position)
         view = faulty.perceive(t, truth)
-        vis = truth.visible.copy()
-        hidden += int((~vis).sum())
+        hidden += int((~truth.visible[:len(faulty.instance.obstacles)]).sum())
         late += int(sum(t < o.detect_at for o in faulty.instance.obstacles))
         seen.append(view.position - truth.position)
         assert clean.perceive(t, clean.obstacles(t)) is clean.obstacles(t)
     noise = np.concatenate(seen)
+    noise = noise[np.isfinite(noise)]  # the empty slots are NaN
     assert 0.005 < noise.std() < 0.015  # noise_std = 0.01 m per axis
     assert hidden > late > 0  # late detection plus dropouts
 

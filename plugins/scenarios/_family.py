@@ -101,7 +101,8 @@ class FamilyParams(ScenarioParams):
                               "the box this thick [m]")
     dwell: Range = Field((0.2, 0.5), description="rest at pick and place [s]")
     start_rest: float = Field(0.5, ge=0.0, description="rest before the task moves [s]")
-    n_obstacles: IntRange = Field((1, 3), description="number of obstacles (inclusive)")
+    n_obstacles: IntRange = Field((1, 3), description="number of obstacles, inclusive "
+                                  "(n_obstacles = the upper end: unused slots are empty) [1]")
     obstacle_radius: Range = Field((0.0, 0.05), description="obstacle sphere radius [m]")
     obstacle_speed: Range = Field((0.1, 0.35), description="obstacle speed [m/s]")
     targets: tuple[Target, ...] = Field(
@@ -130,7 +131,7 @@ class FamilyParams(ScenarioParams):
     max_tracking_error: float = Field(0.01, gt=0.0, description="max baseline EE error [m]")
     check_rate_hz: float = Field(50.0, ge=10.0, le=1000.0, description="rate of the "
                                  "feasibility rollout [Hz]")
-    max_attempts: int = Field(200, ge=1, le=10000, description="draws before giving up")
+    max_attempts: int = Field(200, ge=1, le=10000, description="draws before giving up [1]")
 
 
 @dataclass(frozen=True)
@@ -328,13 +329,13 @@ class FamilyScenario(Scenario):
                      obstacles: list[SampledObstacle]) -> list[SampledObstacle]:
         p = self.params
         self._frames = int(math.ceil(p.duration * p.sensor_rate_hz)) + 1
-        n = len(obstacles)
+        n = self.n_obstacles
         if not p.perception_faults:
             self._dropout = np.zeros((self._frames, n), bool)
             self._noise = np.zeros((self._frames, n, 3))
             return obstacles
         self._dropout = rng.random((self._frames, n)) < p.dropout_probability
-        self._noise = rng.normal(0.0, p.noise_std, (self._frames, n, 3))
+        self._noise = rng.normal(0.0, p.noise_std, (self._frames, n, 3))  # NaN + noise: NaN
         return [SampledObstacle(o.start, o.end, o.speed, o.radius, o.t_start, o.t_hit,
                                 o.target, o.t_start + _uniform(rng, p.detection_delay))
                 for o in obstacles]
@@ -342,7 +343,7 @@ class FamilyScenario(Scenario):
     # --- the episode -------------------------------------------------------------------
     def _build(self) -> None:
         obs = self.instance.obstacles
-        n = len(obs)
+        n = self.n_obstacles
         self._start = [list(o.start) for o in obs]
         self._end = [list(o.end) for o in obs]
         self._travel = [math.dist(o.start, o.end) / o.speed for o in obs]
@@ -351,10 +352,13 @@ class FamilyScenario(Scenario):
         self._v = [[o.speed * c for c in u] for o, u in zip(obs, self._u)]
         self._t0 = [o.t_start for o in obs]
         self._detect = [o.detect_at for o in obs]
-        radius = np.array([o.radius for o in obs])
-        self._obs = Obstacles(np.zeros((n, 3)), np.zeros((n, 3)), radius, np.ones(n, bool))
-        self._seen = Obstacles(np.zeros((n, 3)), np.zeros((n, 3)), radius.copy(),
-                               np.ones(n, bool))
+        radius = np.zeros(n)
+        radius[:len(obs)] = [o.radius for o in obs]
+        # slots beyond the drawn count stay empty: NaN, never visible (distance inf)
+        self._obs = Obstacles(np.full((n, 3), np.nan), np.full((n, 3), np.nan), radius,
+                              np.zeros(n, bool))
+        self._seen = Obstacles(np.full((n, 3), np.nan), np.full((n, 3), np.nan),
+                               radius.copy(), np.zeros(n, bool))
         p = self.params
         self._ref = TaskReference(np.zeros(3), self.rotation, np.zeros(3), np.zeros(3),
                                   p.task_space, p.position_gain, p.orientation_gain)
@@ -367,8 +371,9 @@ class FamilyScenario(Scenario):
 
     @property
     def n_obstacles(self) -> int:
-        self._require()
-        return len(self.instance.obstacles)
+        """Obstacle slots N: the upper end of ``n_obstacles`` (constant, known before
+        :meth:`reset`); an instance with fewer obstacles leaves the last slots empty."""
+        return int(self.params.n_obstacles[1])
 
     def initial_configuration(self, robot: RobotModel) -> np.ndarray:
         """The baseline rollout's start: IK of the reference at t = 0 from the ready pose."""

@@ -18,7 +18,7 @@ from oacfw_plugins.scenarios._family import (FamilyParams, FamilyScenario, IntRa
 class ApproachParams(FamilyParams):
     tasks: tuple[Task, ...] = Field(("hold",), min_length=1,
                                     description="robot tasks to draw from (equally likely)")
-    n_obstacles: IntRange = Field((1, 1), description="number of obstacles (inclusive)")
+    n_obstacles: IntRange = Field((1, 1), description="number of obstacles, inclusive [1]")
 
 
 class Approach(FamilyScenario):
@@ -33,7 +33,7 @@ class Approach(FamilyScenario):
 class CrossingParams(FamilyParams):
     tasks: tuple[Task, ...] = Field(("circle", "line"), min_length=1,
                                     description="robot tasks to draw from (equally likely)")
-    n_obstacles: IntRange = Field((1, 3), description="number of obstacles (inclusive)")
+    n_obstacles: IntRange = Field((1, 3), description="number of obstacles, inclusive [1]")
 
 
 class Crossing(FamilyScenario):
@@ -48,7 +48,7 @@ class Crossing(FamilyScenario):
 class PickPlaceParams(FamilyParams):
     tasks: tuple[Task, ...] = Field(("point_to_point",), min_length=1,
                                     description="robot tasks to draw from (equally likely)")
-    n_obstacles: IntRange = Field((1, 2), description="number of obstacles (inclusive)")
+    n_obstacles: IntRange = Field((1, 2), description="number of obstacles, inclusive [1]")
     targets: tuple[Target, ...] = Field(
         ("ee", "forearm"), min_length=1,
         description="body points obstacles are aimed at (equally likely)")
