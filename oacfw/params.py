@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import difflib
+import re
 from collections.abc import Mapping
 from typing import Any
 
 import pydantic
 from pydantic import BaseModel, ConfigDict
+from pydantic.fields import FieldInfo
 
 from oacfw.errors import ParameterError
 
@@ -25,6 +27,17 @@ class PluginParams(BaseModel):
     model_config = ConfigDict(frozen=True, extra="forbid", validate_default=True)
 
 
+def field_bounds(field: FieldInfo) -> str:
+    """A field's numeric bounds as text, e.g. ``"> 0.0 and <= 5.0"`` (``""`` if none)."""
+    parts = []
+    for meta in field.metadata:
+        for attr, sym in (("gt", ">"), ("ge", ">="), ("lt", "<"), ("le", "<=")):
+            val = getattr(meta, attr, None)
+            if val is not None:
+                parts.append(f"{sym} {val}")
+    return " and ".join(parts)
+
+
 def _allowed(model: type[BaseModel], loc: tuple, err: Mapping[str, Any]) -> str:
     """Describe what the failing field accepts: the pydantic message plus its bounds."""
     msg = err.get("msg", "invalid value")
@@ -35,14 +48,9 @@ def _allowed(model: type[BaseModel], loc: tuple, err: Mapping[str, Any]) -> str:
         return f"unknown parameter; {hint}known parameters: {', '.join(sorted(model.model_fields))}"
     if field is None:
         return msg
-    parts = []
-    for meta in field.metadata:
-        for attr, sym in (("gt", ">"), ("ge", ">="), ("lt", "<"), ("le", "<=")):
-            val = getattr(meta, attr, None)
-            if val is not None:
-                parts.append(f"{sym} {val}")
+    bounds = field_bounds(field)
     ann = getattr(field.annotation, "__name__", str(field.annotation))
-    allowed = f"{msg}; expected {ann}" + (f" {' and '.join(parts)}" if parts else "")
+    allowed = f"{msg}; expected {ann}" + (f" {bounds}" if bounds else "")
     if field.description:
         allowed += f" ({field.description})"
     return allowed
@@ -71,13 +79,28 @@ def validate_params(
 def problems_of(model: type[BaseModel], exc: pydantic.ValidationError,
                 prefix: str = "") -> list[tuple[str, Any, str]]:
     """``(dotted field, value, what is allowed)`` for each error of a pydantic validation
-    of ``model`` (``prefix`` is prepended to the field path, e.g. ``"controller"``)."""
+    of ``model`` (``prefix`` is prepended to the field path, e.g. ``"controller"``).  A
+    cross-field (model) validator's error names the fields it is about, not the dict."""
     problems = []
     for err in exc.errors():
         loc = tuple(err.get("loc", ()))
+        if not loc and isinstance(err.get("input"), Mapping):
+            problems += _cross_field(model, dict(err["input"]), prefix, err)
+            continue
         path = ".".join([*([prefix] if prefix else []), *map(str, loc)]) or "(top level)"
         problems.append((path, err.get("input"), _allowed(model, loc, err)))
     return problems
+
+
+def _cross_field(model: type[BaseModel], values: dict[str, Any], prefix: str,
+                 err: Mapping[str, Any]) -> list[tuple[str, Any, str]]:
+    """One problem per field a model validator's message names (its value as given, else
+    its default), or per field the user set when the message names none."""
+    msg = err.get("msg", "invalid combination")
+    named = [f for f in model.model_fields if re.search(rf"\b{re.escape(f)}\b", msg)]
+    fields = named or list(values) or list(model.model_fields)
+    return [(".".join([*([prefix] if prefix else []), f]),
+             values.get(f, model.model_fields[f].default), msg) for f in fields]
 
 
 def check_constructor(plugin: object, params: PluginParams, dt: float | None = None) -> None:
