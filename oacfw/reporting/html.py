@@ -110,13 +110,14 @@ def _best(lb: Leaderboard, s: str, m: str) -> set[tuple[str, str]]:
 
 
 def to_html(lb: Leaderboard, figures: Sequence[Path] = (), title: str = "oacfw leaderboard",
-            base: Path | None = None) -> str:
+            base: Path | None = None, sections: Sequence[str] = ()) -> str:
     """A self-contained page: inline CSS and JS, PNG figures embedded as data URIs.
 
     The table sorts by a click on a column header (best first, then toggling); the URL
     parameters ``?sort=<scenario>/<metric>&dir=asc|desc`` sort on load (``?all=1`` shows
     every metric, not only the headline ones).  Each embedded figure links to its SVG
-    (relative to ``base``, the page's directory).
+    (relative to ``base``, the page's directory).  ``sections`` are HTML fragments shown
+    below the table (the statistics of :mod:`oacfw.reporting.stats`).
     """
     e = html.escape
     head = set(lb.headline())
@@ -188,6 +189,7 @@ def to_html(lb: Leaderboard, figures: Sequence[Path] = (), title: str = "oacfw l
 <div class="wrap"><table id="lb"><thead><tr>{"".join(top)}</tr><tr>{"".join(sub)}</tr></thead>
 <tbody>{"".join(body)}</tbody></table></div>
 {notes}
+{"".join(sections)}
 <div class="figs">{"".join(figs)}</div>
 <script>{_JS}</script>
 </body></html>

@@ -1,12 +1,15 @@
 """Writing a leaderboard: every output format, and the ``oacfw-leaderboard`` command.
 
 Sits on top of :mod:`oacfw.reporting.leaderboard` (the table), :mod:`oacfw.reporting.html`
-(its page) and :mod:`oacfw.reporting.figures` (Figs. 6-10, rendered on request).
+(its page), :mod:`oacfw.reporting.stats` (the paired statistics: ``stats.{md,csv}`` and a
+section of ``leaderboard.{md,html}``) and :mod:`oacfw.reporting.figures` (Figs. 6-10,
+rendered on request).
 """
 
 from __future__ import annotations
 
 import argparse
+import logging
 import sys
 from collections.abc import Iterable, Sequence
 from pathlib import Path
@@ -17,6 +20,12 @@ from oacfw.reporting.html import to_html
 from oacfw.reporting.leaderboard import (Leaderboard, build, to_markdown, write_csv,
                                          write_metrics_csv, write_runs_csv)
 from oacfw.reporting.runs import load_runs
+from oacfw.reporting.stats import compute as compute_stats
+from oacfw.reporting.stats import to_html as stats_html
+from oacfw.reporting.stats import to_markdown as stats_markdown
+from oacfw.reporting.stats import write_csv as write_stats_csv
+
+log = logging.getLogger(__name__)
 
 
 def write_leaderboard(lb: Leaderboard, out_dir: str | Path, figures: Sequence[Path] = (),
@@ -27,13 +36,25 @@ def write_leaderboard(lb: Leaderboard, out_dir: str | Path, figures: Sequence[Pa
     paths = {"md": out / "leaderboard.md", "csv": out / "leaderboard.csv",
              "metrics_csv": out / "metrics.csv", "runs_csv": out / "runs.csv",
              "html": out / "leaderboard.html"}
-    write_text_atomic(paths["md"], f"# {title}\n\n" + to_markdown(lb))
+    st_md, st_html = "", ""
+    try:  # the statistics must never cost the table
+        st = compute_stats(lb)
+    except Exception as exc:
+        log.exception("oacfw: the statistics failed")
+        st_md = st_html = f"Statistics failed: {type(exc).__name__}: {exc}\n"
+    else:
+        st_md, st_html = stats_markdown(st), stats_html(st)
+        paths["stats_md"], paths["stats_csv"] = out / "stats.md", out / "stats.csv"
+        write_text_atomic(paths["stats_md"], f"# {title}: statistics\n\n" + st_md)
+        with atomic_path(paths["stats_csv"]) as tmp:
+            write_stats_csv(st, tmp)
+    write_text_atomic(paths["md"], f"# {title}\n\n" + to_markdown(lb) + "\n" + st_md)
     for key, writer in (("csv", write_csv), ("metrics_csv", write_metrics_csv),
                         ("runs_csv", write_runs_csv)):
         with atomic_path(paths[key]) as tmp:
             writer(lb, tmp)
     pngs = [Path(f) for f in figures if str(f).endswith(".png")]
-    write_text_atomic(paths["html"], to_html(lb, pngs, title, base=out))
+    write_text_atomic(paths["html"], to_html(lb, pngs, title, base=out, sections=[st_html]))
     return paths
 
 
