@@ -73,7 +73,7 @@ def _check_feasible(sc, robot):
     obs = sc.obstacles(0.0)
     d = query.compute(obs.position[:drawn], obs.radius[:drawn]).distance
     assert np.all(d >= p.start_clearance - 1e-9), d
-    assert np.isnan(obs.position[drawn:]).all() and not obs.visible[drawn:].any()
+    assert np.all(obs.position[drawn:, 2] == -100.0) and not obs.visible[drawn:].any()
     for o in sc.instance.obstacles:
         assert min(o.start[2], o.end[2]) >= o.radius
         assert p.obstacle_speed[0] <= o.speed <= p.obstacle_speed[1]
@@ -118,7 +118,6 @@ def test_perception_faults_change_the_view_only(registry):
         seen.append(view.position - truth.position)
         assert clean.perceive(t, clean.obstacles(t)) is clean.obstacles(t)
     noise = np.concatenate(seen)
-    noise = noise[np.isfinite(noise)]  # the empty slots are NaN
     assert 0.005 < noise.std() < 0.015  # noise_std = 0.01 m per axis
     assert hidden > late > 0  # late detection plus dropouts
 
@@ -180,7 +179,7 @@ def test_suite_v1_is_the_fixed_family_by_seed_matrix(registry):
     finally:
         GlobalHydra.instance().clear()
     assert params["+scenario"] == "approach,crossing,pick_place,crossing_faults"
-    assert params.seed == "0,1,2,3,4"
+    assert params.seed == "0,1,2,3,4,5,6,7"
     # the resolver keeps the installed ones, in order (the paper's four are built in)
     assert params["+controller"].startswith("baseline,flacco,ding,escobedo")
     assert faults.scenario.name == "crossing" and faults.scenario.perception_faults is True

@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from oacfw.reporting.leaderboard import ARROW
-from oacfw.reporting.readme import Sweep, block
+from oacfw.reporting.readme import OtherSweep, Sweep, block
 from oacfw.reporting.runs import PAPER_CONTROLLERS, SCENARIO_ORDER
 
 #: The README's results table: (metric, column title).
@@ -47,11 +47,15 @@ def _table(head: list[str], rows: list[list[str]], right_from: int = 2) -> str:
 
 
 def _paper_pairs(sweep: Sweep):
+    """(controller, scenario, leaderboard column) of the paper matrix: the paper's
+    scenarios as defined by the paper, i.e. version 1 (``srdo-v1``)."""
     lb = sweep.leaderboard
-    for s in SCENARIO_ORDER:
-        for c in PAPER_CONTROLLERS:
-            if (c, "kinematic", s) in lb.groups and lb.groups[(c, "kinematic", s)].runs:
-                yield c, s
+    pairs = [(c, s, f"{s}-v1") for s in SCENARIO_ORDER for c in PAPER_CONTROLLERS
+             if lb.groups.get((c, "kinematic", f"{s}-v1")) and
+             lb.groups[(c, "kinematic", f"{s}-v1")].runs]
+    if not pairs:
+        raise OtherSweep(f"{sweep.root}: no paper run (srdo-v1/drdo-v1 on the kinematic plant)")
+    return pairs
 
 
 @block("paper-table")
@@ -62,10 +66,10 @@ def paper_table(sweep: Sweep) -> str:
     head = ["scenario", "controller", "status",
             *(f"{t} [{lb.info[k].unit}] {ARROW[lb.info[k].direction]}" for k, t in cols)]
     rows = []
-    for c, s in _paper_pairs(sweep):
+    for c, s, key in _paper_pairs(sweep):
         row = (c, "kinematic")
-        rows.append([s, c, lb.status(row, s).removeprefix("1 "),
-                     *(fmt(lb.cell(row, s, k).value) for k, _ in cols)])
+        rows.append([s, c, lb.status(row, key).removeprefix("1 "),
+                     *(fmt(lb.cell(row, key, k).value) for k, _ in cols)])
     return _table(head, rows, 3)
 
 
@@ -82,7 +86,7 @@ def self_collision(sweep: Sweep) -> str:
             "pair", "deepest [m]", "capsule-model steps", "capsules first [s]",
             "plant-reported steps"]
     rows = []
-    for c, s in _paper_pairs(sweep):
+    for c, s, _ in _paper_pairs(sweep):
         d = sweep.data(c, s)
         tr, m = d.trace, d.result.metrics
         sc = tr.self_clearance
@@ -108,7 +112,7 @@ def jerk_limits(sweep: Sweep) -> str:
             "first rejected [s]", "first rejected after 1 s [s]"]
     rows, verdicts = [], []
     i51 = SENSITIVITY_WINDOWS.index(0.051)
-    for c, s in _paper_pairs(sweep):
+    for c, s, _ in _paper_pairs(sweep):
         d = sweep.data(c, s)
         tr, m = d.trace, d.result.metrics
         paper, direct = window_sensitivity(tr.qd, tr.q, tr.dt)

@@ -11,7 +11,9 @@ returning Markdown).  The command reads every run below ``SWEEP`` (a sweep or pa
 directory, e.g. the one ``oacfw -m +experiment=paper`` writes), regenerates every block of
 every file named and writes the files back; ``--check`` writes nothing and exits 1 with a
 diff when a block differs.  Text outside the markers is never touched; a marker with no
-generator is an error naming the known ones.  Numbers in README.md and docs/ come from
+generator is an error naming the known ones; a block whose generator needs another kind of
+sweep (it raises :class:`OtherSweep`: the suite's blocks, ``python -m oacfw.reporting.readme
+suite-v1/<run> README.md``) is kept as it is.  Numbers in README.md and docs/ come from
 here, never from typing them in (``tests/test_readme_blocks.py`` holds that in place).
 
 Adding a block: decorate a function ``(Sweep) -> str`` with ``@block("my-name")`` in a
@@ -36,10 +38,16 @@ from oacfw.reporting.runs import Run, load_runs, variant_keys
 from oacfw.trace import RunData
 
 #: Modules whose ``@block`` generators the command knows (imported on first use).
-BLOCK_MODULES = ("oacfw.reporting.blocks",)
+BLOCK_MODULES = ("oacfw.reporting.blocks", "oacfw.reporting.suite_blocks")
 BLOCKS: dict[str, Callable[[Sweep], str]] = {}
 MARKER = re.compile(r"<!-- oacfw:(?P<name>[a-z0-9][a-z0-9-]*) -->\n(?P<body>.*?)"
                     r"<!-- /oacfw:(?P=name) -->", re.S)
+
+
+class OtherSweep(OacfwError):
+    """Raised by a generator whose block comes from another kind of sweep (the suite's
+    blocks from a suite run, the paper's from a paper run): :func:`render` keeps that
+    block as it is, so one file can hold blocks of both."""
 
 
 def block(name: str) -> Callable[[Callable[[Sweep], str]], Callable[[Sweep], str]]:
@@ -82,7 +90,9 @@ class Sweep:
 
     @functools.cached_property
     def _keys(self) -> dict[int, tuple[str, str, str]]:
-        c, s = variant_keys(self.runs, "controller"), variant_keys(self.runs, "scenario")
+        # by the scenarios' plain names (``drdo``), as the paper names them
+        c = variant_keys(self.runs, "controller")
+        s = variant_keys(self.runs, "scenario", versioned=False)
         return {id(r): (c[id(r)], s[id(r)], r.result.plant.name) for r in self.runs}
 
     def find(self, controller: str, scenario: str, plant: str = "kinematic") -> Run:
@@ -106,7 +116,8 @@ class Sweep:
 
 
 def render(text: str, sweep: Sweep, path: str = "<text>") -> str:
-    """``text`` with every block regenerated from ``sweep``."""
+    """``text`` with every block regenerated from ``sweep`` (blocks of another kind of
+    sweep kept)."""
     blocks = known_blocks()
 
     def one(m: re.Match) -> str:
@@ -114,7 +125,10 @@ def render(text: str, sweep: Sweep, path: str = "<text>") -> str:
         if name not in blocks:
             raise OacfwError(f"{path}: unknown block <!-- oacfw:{name} -->; known: "
                              f"{', '.join(sorted(blocks))}")
-        body = blocks[name](sweep).rstrip("\n") + "\n"
+        try:
+            body = blocks[name](sweep).rstrip("\n") + "\n"
+        except OtherSweep:
+            return m.group(0)
         return f"<!-- oacfw:{name} -->\n{body}<!-- /oacfw:{name} -->"
 
     return MARKER.sub(one, text)

@@ -30,7 +30,9 @@ Sampling law (all uniform on the given ranges unless stated; ranges are ``[lo, h
    ``place_band`` of the box, lifted by ``lift_height`` in between
    (A, A+h, B+h, B, B+h, A+h, A, ...), minimum-jerk segments of peak speed ``ee_speed``,
    ``dwell`` at A and B.  Every task first rests ``start_rest`` [s].
-2. obstacles: a count in ``n_obstacles`` (integers, inclusive); each one independently:
+2. obstacles: a count in ``n_obstacles`` (integers, inclusive; the scenario has the upper
+   end's number of slots, the unused ones empty: never visible, parked 100 m below the
+   base); each one independently:
    radius ``obstacle_radius``, speed ``obstacle_speed``, a body point to aim at from
    ``targets`` (``ee`` = the tool frame; ``forearm`` = midpoint of joints 4 and 5;
    ``elbow`` = joint 4; ``upper_arm`` = midpoint of joints 2 and 4, Pinocchio joint
@@ -80,6 +82,8 @@ def _ordered(r: tuple[float, float]) -> tuple[float, float]:
 Range = Annotated[tuple[float, float], AfterValidator(_ordered)]
 IntRange = Annotated[tuple[int, int], AfterValidator(_ordered)]
 
+#: where an empty obstacle slot is parked (never visible; 100 m below the base) [m]
+PARKED = (0.0, 0.0, -100.0)
 #: body points an obstacle can be aimed at: Pinocchio joints whose origins are averaged
 BODY_POINTS: dict[str, tuple[int, ...]] = {"forearm": (4, 5), "elbow": (4,), "upper_arm": (2, 4)}
 
@@ -335,7 +339,7 @@ class FamilyScenario(Scenario):
             self._noise = np.zeros((self._frames, n, 3))
             return obstacles
         self._dropout = rng.random((self._frames, n)) < p.dropout_probability
-        self._noise = rng.normal(0.0, p.noise_std, (self._frames, n, 3))  # NaN + noise: NaN
+        self._noise = rng.normal(0.0, p.noise_std, (self._frames, n, 3))
         return [SampledObstacle(o.start, o.end, o.speed, o.radius, o.t_start, o.t_hit,
                                 o.target, o.t_start + _uniform(rng, p.detection_delay))
                 for o in obstacles]
@@ -354,11 +358,11 @@ class FamilyScenario(Scenario):
         self._detect = [o.detect_at for o in obs]
         radius = np.zeros(n)
         radius[:len(obs)] = [o.radius for o in obs]
-        # slots beyond the drawn count stay empty: NaN, never visible (distance inf)
-        self._obs = Obstacles(np.full((n, 3), np.nan), np.full((n, 3), np.nan), radius,
-                              np.zeros(n, bool))
-        self._seen = Obstacles(np.full((n, 3), np.nan), np.full((n, 3), np.nan),
-                               radius.copy(), np.zeros(n, bool))
+        # slots beyond the drawn count stay empty: parked far away, never visible
+        parked = np.tile(PARKED, (n, 1))
+        self._obs = Obstacles(parked, np.zeros((n, 3)), radius, np.zeros(n, bool))
+        self._seen = Obstacles(parked.copy(), np.zeros((n, 3)), radius.copy(),
+                               np.zeros(n, bool))
         p = self.params
         self._ref = TaskReference(np.zeros(3), self.rotation, np.zeros(3), np.zeros(3),
                                   p.task_space, p.position_gain, p.orientation_gain)
@@ -372,7 +376,8 @@ class FamilyScenario(Scenario):
     @property
     def n_obstacles(self) -> int:
         """Obstacle slots N: the upper end of ``n_obstacles`` (constant, known before
-        :meth:`reset`); an instance with fewer obstacles leaves the last slots empty."""
+        :meth:`reset`); an instance with fewer obstacles leaves the last slots empty:
+        never visible, parked at :data:`PARKED` (so no clearance is ever theirs)."""
         return int(self.params.n_obstacles[1])
 
     def initial_configuration(self, robot: RobotModel) -> np.ndarray:

@@ -1,0 +1,61 @@
+"""The README's suite headline, generated from a suite run (``oacfw -m +experiment=suite-v1``):
+``python -m oacfw.reporting.readme suite-v1/<run> README.md`` (see :mod:`.readme`).
+
+``suite-ranking``: the overall ranking with its bootstrap stability, and each controller's
+success rate per family (the statistics of :mod:`oacfw.reporting.stats`, computed as the
+sweep's ``stats.md``).
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+
+from oacfw.reporting.readme import OtherSweep, Sweep, block
+from oacfw.reporting.stats import compute
+
+#: the suite's families (plugin names); a sweep without any is not a suite run
+FAMILIES = ("approach", "crossing", "pick_place")
+
+
+def _suite(sweep: Sweep):
+    fams = [s for s in sweep.leaderboard.scenarios
+            if s.split("-v", 1)[0] in FAMILIES]
+    if not fams:
+        raise OtherSweep(f"{sweep.root}: no suite run (families {', '.join(FAMILIES)})")
+    return compute(sweep.leaderboard)
+
+
+@block("suite-ranking")
+def suite_ranking(sweep: Sweep) -> str:
+    """Ranking (mean rank on min_clearance, bootstrap intervals) and success rates."""
+    st = _suite(sweep)
+    short = {f: f.replace(" [perception_faults=True]", " + faults")
+             .replace(" [perception_faults=False]", "") for f in st.families}
+    head = ["position", "controller", "mean rank (95 % CI)", "P(first)",
+            *(f"success {short[f]}" for f in st.families)]
+    rate = {(r.family, r.controller): r for r in st.rates if r.kind == "success"}
+    rows = []
+    for r in st.ranking:
+        pos = (f"{r.position}" if r.position_ci[0] == r.position_ci[1]
+               else f"{r.position} ({r.position_ci[0]}–{r.position_ci[1]})")
+        rows.append([pos, r.controller,
+                     f"{r.score:.2f} [{r.score_ci[0]:.2f}, {r.score_ci[1]:.2f}]",
+                     f"{100 * r.p_first:.0f} %",
+                     *(f"{rate[f, r.controller].k}/{rate[f, r.controller].n}"
+                       for f in st.families)])
+    lines = ["| " + " | ".join(head) + " |",
+             "|---:|---|---:|---:|" + "---:|" * len(st.families)]
+    lines += ["| " + " | ".join(row) + " |" for row in rows]
+    runs = sweep.runs
+    status = {}
+    for r in runs:
+        status[r.result.status] = status.get(r.result.status, 0) + 1
+    stamps = sorted(dt.datetime.fromisoformat(r.result.created_at) for r in runs)
+    span = (stamps[-1] - stamps[0]).total_seconds() if stamps else 0.0
+    seeds = sorted({s for v in st.seeds.values() for s in v})
+    lines += ["", f"{len(runs)} runs ({', '.join(f'{n} {k}' for k, n in sorted(status.items()))}"
+              f"), seeds {seeds[0]}–{seeds[-1]} per family, first to last run start "
+              f"{span:.0f} s; ranked on `{st.rank_metric}` (position: 95 % bootstrap "
+              f"interval, {st.n_boot} resamples of the seeds); success = completed without "
+              "a collision or self-collision step."]
+    return "\n".join(lines)
