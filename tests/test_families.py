@@ -179,7 +179,7 @@ def test_suite_v1_is_the_fixed_family_by_seed_matrix(registry):
     finally:
         GlobalHydra.instance().clear()
     assert params["+scenario"] == "approach,crossing,pick_place,crossing_faults"
-    assert params.seed == "0,1,2,3,4,5,6,7"
+    assert params.seed == "0,1,2,3,4,5"
     # the resolver keeps the installed ones, in order (the paper's four are built in)
     assert params["+controller"].startswith("baseline,flacco,ding,escobedo")
     assert faults.scenario.name == "crossing" and faults.scenario.perception_faults is True

@@ -1,6 +1,6 @@
 # @package _global_
 # suite-v1 at cluster size: the same family instances and controllers as suite-v1.yaml, on
-# seeds 0-99 (seeds 0-7 are suite-v1's runs).  Meant for a cluster launcher, e.g.
+# seeds 0-99 (seeds 0-5 are suite-v1's runs).  Meant for a cluster launcher, e.g.
 #
 #   oacfw -m +experiment=suite-v1-full hydra/launcher=ray    (or submitit_slurm)
 #

@@ -3,7 +3,7 @@
 #
 #   oacfw -m +experiment=suite-v1
 #
-# 4 family instances x 8 seeds x every installed controller of the list below, 5 s each
+# 4 family instances x 6 seeds x every installed controller of the list below, 5 s each
 # (the families' defaults), kinematic plant at 1 kHz.  Family instances: approach-v1,
 # crossing-v1, pick_place-v1 and crossing-v1 with perception faults (conf/scenario/
 # crossing_faults.yaml).  Controllers that are not installed are skipped (a warning names
@@ -17,7 +17,7 @@ hydra:
     params:
       +controller: ${oacfw_installed:controller,baseline,flacco,ding,escobedo,velocity_damper,cbf,oacfw_ref}
       +scenario: approach,crossing,pick_place,crossing_faults
-      seed: 0,1,2,3,4,5,6,7
+      seed: 0,1,2,3,4,5
   callbacks:
     leaderboard:
       expected_controllers: [baseline, flacco, ding, escobedo, velocity_damper, cbf, oacfw_ref]
