@@ -15,10 +15,10 @@ from oacfw_plugins.controllers.escobedo import Escobedo, EscobedoParams
 from oacfw_plugins.controllers.flacco import AUTHORS_POINTS, Flacco, FlaccoParams
 
 
-def _run(tmp_path, controller: str, scenario: str, **params):
+def _run(tmp_path, controller: str, scenario: str, plant: str = "kinematic", **params):
     out = tmp_path / f"{controller}_{scenario}_{len(list(tmp_path.iterdir()))}"
     result = run({"controller": {"name": controller, "params": params},
-                  "scenario": {"name": scenario},
+                  "scenario": {"name": scenario}, "plant": {"name": plant},
                   "metrics": ["safety", "manipulability"]}, out_dir=out)
     assert result.status == "completed"
     return result, Trace.load(out / "trace.npz")
@@ -111,6 +111,15 @@ def test_escobedo_srdo_switches_every_step_without_hysteresis_and_rarely_with_it
     assert np.sum(np.abs(np.diff(q6)) > 1.0) > 3000  # q6 flips by ~2 rad/s every step
     assert _link_switches(held) < 200
     assert np.nanmin(held.clearance[:, 0]) > 0.02  # still clear of the body
+
+
+def test_escobedo_srdo_chatter_lets_the_ee_drift_on_pybullet_and_hysteresis_holds_it(tmp_path):
+    """Only the physics plant shows what the chatter does to the task: the EE drifts
+    0.135 m; with the 1 cm hysteresis it stays within 4 mm."""
+    raw, _ = _run(tmp_path, "escobedo", "srdo", "pybullet")
+    held, _ = _run(tmp_path, "escobedo", "srdo", "pybullet", switch_hysteresis=0.01)
+    assert raw.metrics["ee_error_max"] > 0.1
+    assert held.metrics["ee_error_max"] < 0.01
 
 
 def test_skeleton_distances_are_to_the_segments_between_joint_origins(rng):
