@@ -83,6 +83,8 @@ def test_every_builtin_controller_runs_drdo_on_the_simulator_and_the_leaderboard
         assert tr.control_success_rate.min() > 0.0 and np.isfinite(tr.tau_j).all()
         # libfranka's limits on every command written, move to start and ramp-down included
         assert_stream_within_limits(tr.stream_qd, _limits({}))
+        m = RobotModel()
+        assert np.all(tr.q >= m.q_lower) and np.all(tr.q <= m.q_upper)  # measured
         phases = tr.stream_phase
         assert set(np.unique(phases)) == {0, 1, 2} and phases[-1] == 2
         assert np.count_nonzero(phases == 1) == res.n_steps
@@ -248,3 +250,23 @@ def test_the_plant_itself_ramps_down_on_a_nan_command_when_driven_directly(sim):
     assert_stream_within_limits(cols["stream_qd"], _limits({}))
     assert np.isnan(cols["qd_sent"][150]).all() and np.isfinite(cols["qd_sent"][:150]).all()
     assert (cols["stream_phase"] == 2).sum() > 10  # it was moving at 0.1 rad/s
+
+
+def test_a_100_hz_controller_is_interpolated_continuously_at_1_khz(sim, tmp_path):
+    """control_rate_hz=100: ten robot cycles per controller step, the target ramped
+    linearly from the previous command to the new one (no staircase), within the limits."""
+    spec = {**_spec("flacco", sim.host, duration=1.0), "control_rate_hz": 100.0}
+    result = run(spec, tmp_path)
+    assert result.status == "completed", result.error
+    tr = RunData.load(tmp_path).trace
+    assert result.n_steps == len(tr) == 100
+    sent = tr.stream_qd[tr.stream_phase == 1].reshape(100, 10, 7)
+    assert_stream_within_limits(tr.stream_qd, _limits({}))
+    # after the ramp-in the filter follows the smooth target exactly: the last cycle of
+    # step k sends command k, the 5th cycle the midpoint of commands k-1 and k
+    cmd = tr.qd_cmd
+    k = np.arange(20, 100)
+    np.testing.assert_allclose(sent[k, 9], cmd[k], atol=1e-12)
+    np.testing.assert_allclose(sent[k, 4], cmd[k - 1] + 0.5 * (cmd[k] - cmd[k - 1]), atol=1e-12)
+    assert np.abs(cmd[k] - cmd[k - 1]).max() > 1e-4  # the command did change between steps
+    np.testing.assert_allclose(np.diff(tr.t), 0.01, atol=2e-3)  # the robot's clock
