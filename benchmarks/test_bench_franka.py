@@ -111,3 +111,39 @@ def test_franka_drdo_cycle_time(benchmark, sim, registry, controller):
           f"(kinematic run: {kin.compute_time.p50_us:.0f} us); "
           f"{info['cpu']}")
     assert np.isfinite([ft.p50_us, kt.p50_us]).all()
+
+
+@pytest.mark.parametrize("controller", [c for c in OACS])
+def test_controller_step_after_a_robot_like_pause(benchmark, registry, controller):
+    """The floor of the Franka cycle without a robot: the controller's step when the
+    process sleeps 0.7 ms between steps (as it waits in ``readOnce``), against the same
+    step back to back.  A process that sleeps every cycle runs its next step with cold
+    caches (and, on a shared machine, after other processes ran on its core), so the
+    ratio says how much of the Franka cycle is that, not oacfw's code."""
+    import time
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from conftest import make_step
+
+    ctrl, state, obs, ref = make_step(registry, controller)
+
+    def steps(pause: float) -> np.ndarray:
+        out = np.empty(1000)
+        for i in range(out.size):
+            t0 = time.perf_counter_ns()
+            ctrl.step(state, obs, ref)
+            out[i] = (time.perf_counter_ns() - t0) * 1e-3
+            if pause:
+                time.sleep(pause)
+        return out
+
+    hot = steps(0.0)
+    cold = benchmark.pedantic(steps, args=(7e-4,), rounds=1, iterations=1)
+    info = dict(cpu=cpu_model(), hot_p50_us=float(np.median(hot)),
+                paused_p50_us=float(np.median(cold)),
+                paused_p99_us=float(np.percentile(cold, 99)),
+                ratio_p50=float(np.median(cold) / np.median(hot)))
+    benchmark.extra_info.update(info)
+    print(f"\n{controller}: step p50 {info['hot_p50_us']:.0f} us back to back, "
+          f"{info['paused_p50_us']:.0f} us (p99 {info['paused_p99_us']:.0f}) after 0.7 ms "
+          f"pauses: x{info['ratio_p50']:.1f}; {info['cpu']}")

@@ -207,6 +207,16 @@ def test_no_robot_at_the_address_is_a_clear_error_within_seconds(tmp_path):
     assert elapsed < 15
 
 
+def test_enforcing_real_time_without_a_real_time_kernel_says_what_to_do(sim, tmp_path):
+    result = run(_spec("baseline", sim.host, realtime="enforce"), tmp_path)
+    if result.status == "completed":  # this machine has a real-time kernel after all
+        pytest.skip("the kernel has real-time capabilities")
+    msg = result.error.message
+    assert result.status == "failed" and result.error.phase == "setup"
+    assert f"Franka robot at {sim.host}: connecting failed" in msg
+    assert "realtime capabilities" in msg and "plant.realtime=ignore" in msg
+
+
 def test_without_robot_ip_nothing_moves_and_the_field_is_named():
     with pytest.raises(ParameterError, match=r"plant\.robot_ip=None is invalid: required"):
         run({"controller": {"name": "baseline"}, "scenario": {"name": "drdo"},

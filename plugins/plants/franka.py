@@ -180,7 +180,11 @@ class FrankaPlant(Plant):
                 pass
         if isinstance(exc, self._fr.NetworkException):
             detail += " The connection is lost; the robot stops by itself when commands stop."
-        return RobotError(f"Franka robot at {ip}: {what} failed: {exc}.{detail}")
+        if isinstance(exc, self._fr.RealtimeException):
+            detail += (" A real robot needs a PREEMPT_RT kernel (docs/franka.md); for the "
+                       "simulator use plant.realtime=ignore.")
+        reason = str(exc).strip().rstrip(".")
+        return RobotError(f"Franka robot at {ip}: {what} failed: {reason}.{detail}")
 
     def _connect(self) -> None:
         fr, p = self._fr, self.params
