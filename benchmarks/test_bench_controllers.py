@@ -12,7 +12,8 @@ The step is measured in DRDO at t = 1.4 s with the robot at its start configurat
 obstacle is 11 cm from the hand, so every controller's avoidance is active (Ding's and
 Escobedo's rows, Flacco's tightened bounds); with 5 obstacles the extra four sit on a 10 cm
 ring around it (3-11 cm from the robot).  Every benchmarked step solves its QP at the first
-attempt (asserted), so no fallback path is timed.
+attempt (asserted), so no fallback path is timed; oacfw_ref, whose bounds depend on its
+previous command, is first stepped on the same inputs until it does (a steady command).
 """
 
 from __future__ import annotations
@@ -37,12 +38,18 @@ def _five(obs: Obstacles) -> Obstacles:
     return Obstacles(np.array(ring), np.repeat(obs.velocity, n, 0), np.zeros(n), np.ones(n, bool))
 
 
-def _prepared(registry, name, n_obstacles):
+def _prepared(registry, name, n_obstacles, gap=None):
     ctrl, state, obs, ref = make_step(registry, name, t=T)
     if n_obstacles == 5:
         obs = _five(obs)
         ctrl.reset(state, obs)
+    if gap is not None:  # before the first solve: the workspaces are set up with it
+        ctrl.qp.eps_gap = gap
     out = ctrl.step(state, obs, ref)  # warm up (first PIQP setup)
+    for _ in range(1000):  # oacfw_ref: its acceleration box opens from the previous command;
+        if out.diagnostics.status.name == "SOLVED":  # the same inputs converge to a steady
+            break  # command (the others are SOLVED at once)
+        out = ctrl.step(state, obs, ref)
     cp = out.diagnostics.control_points
     assert out.diagnostics.n_rows > 0 or cp.active.any(), "avoidance must be active"
     assert out.diagnostics.status.name == "SOLVED"
@@ -64,6 +71,16 @@ def test_controller_step(benchmark, registry, name, n_obstacles):
     benchmark.extra_info["n_rows"] = int(ctrl.diagnostics.n_rows)
     out = benchmark(ctrl.step, state, obs, ref)
     _record_p99(benchmark)
+    assert np.all(np.isfinite(out.qd))
+
+
+@pytest.mark.parametrize("name", OACS)
+def test_controller_step_with_piqps_default_duality_gap(benchmark, registry, name):
+    """The same step with PIQP's default eps_duality_gap_abs (1e-8, before issue 14): what
+    the exact null-space answer costs (docs/fidelity.md, item 10)."""
+    ctrl, state, obs, ref = _prepared(registry, name, 1, gap=1e-8)
+    benchmark.group = "controller step, 1 obstacle(s)"
+    out = benchmark(ctrl.step, state, obs, ref)
     assert np.all(np.isfinite(out.qd))
 
 

@@ -12,7 +12,7 @@ import time
 import traceback
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import pydantic
@@ -59,6 +59,10 @@ class RunSpec(BaseModel):
                                    description="control loop rate [Hz], 0 < rate <= 10000")
     metrics: list[str] | None = Field(None, description="metric names; None = all installed")
     save_trace: bool = Field(True, description="true or false: write trace.npz")
+    trace_storage: Literal["compact", "light", "full"] = Field(
+        "compact", description="trace.npz layout (oacfw.trace_storage): compact = exact "
+        "where a metric needs it, light = smaller (float32, no constraint diagnostics), "
+        "full = every column as recorded (float64)")
 
 
 def validate_spec(spec: RunSpec | Mapping[str, Any]) -> RunSpec:
@@ -324,16 +328,19 @@ def run(spec: RunSpec | Mapping[str, Any], out_dir: str | Path | None = None,
                 result_kw["error"] = error = _error(exc, "ground_truth", None)
         meta = {"dt": dt, "controller": c_spec.name, "scenario": s_spec.name,
                 "plant": p_spec.name, "seed": spec.seed}
-        trace = Trace(recorder.arrays(obs_radius, meta, plant_columns))
+        trace = None
         if out is not None and spec.save_trace:
-            try:
-                recorder.save(out / "trace.npz", obs_radius, meta, plant_columns)
+            try:  # score the trace as stored: re-scoring the file gives the same numbers
+                trace = recorder.save(out / "trace.npz", obs_radius, meta, plant_columns,
+                                      spec.trace_storage)
                 result_kw["trace_file"] = "trace.npz"
             except Exception as exc:  # the metrics below still come from memory
                 if error is None:
                     result_kw["status"] = "failed"
                     result_kw["error"] = error = _error(
                         exc, "write", None, f"writing {out / 'trace.npz'}: ")
+        if trace is None:
+            trace = Trace(recorder.arrays(obs_radius, meta, plant_columns))
         st = trace.status
         timing = _timing(trace.compute_us, dt)
         result_kw.update(
