@@ -49,6 +49,15 @@ def experiments() -> list[str]:
     return sorted(f.name[:-5] for f in files if f.name.endswith(".yaml"))
 
 
+def presets(kind: str) -> set[str]:
+    """Names of the YAML entries shipped in ``conf/<kind>/`` (plugin presets such as the
+    suite's ``scenario/crossing_faults``): valid choices besides the plugin names."""
+    folder = importlib.resources.files("oacfw.conf").joinpath(kind)
+    if not folder.is_dir():
+        return set()
+    return {f.name[:-5] for f in folder.iterdir() if f.name.endswith(".yaml")}
+
+
 def _unknown(kind: str, name: str, registry: Registry) -> UnknownPluginError:
     try:
         registry.get(kind, name)
@@ -92,7 +101,7 @@ def check_overrides(argv: Sequence[str], registry: Registry) -> None:
                     hint = f" Did you mean +experiment={near[0]}?" if near else ""
                     raise ConfigError(f"Unknown experiment {name!r}.{hint} Known experiments "
                                       f"(conf/experiment/): {', '.join(experiments())}.")
-            elif name not in registry.names(kind):
+            elif name not in registry.names(kind) and name not in presets(kind):
                 raise _unknown(kind, name, registry)
     if "experiment" in given:
         return  # an experiment config (conf/experiment/) chooses the plugins; Hydra checks
