@@ -5,12 +5,17 @@
 # `oacfw-plugins` lists them.  Plugins validate their parameters with their pydantic model.
 defaults:
   - plant: kinematic
+  # -m runs on every core (Hydra's joblib launcher, n_jobs=-1); hydra.launcher.n_jobs=N to
+  # limit it, hydra/launcher=basic for one process, ray or submitit_slurm to scale out
+  # (docs/sweeps.md)
+  - override hydra/launcher: joblib
   - _self_
 
 seed: 0                 # seeds the scenario's random variation (the paper's SRDO/DRDO have none)
 control_rate_hz: 1000.0 # control loop rate [Hz]; the plant steps at the same rate
 metrics: null           # null = every installed metric, or a list of metric names
 save_trace: true        # write trace.npz next to result.json
+trace_storage: compact  # trace.npz layout: compact, light or full (oacfw/trace_storage.py, docs/sweeps.md)
 resume: false           # re-running a sweep into its hydra.sweep.dir: skip complete runs (same config hash)
 overwrite: false        # allow writing into a run directory that holds another run's results
 
@@ -34,3 +39,9 @@ hydra:
       expected_controllers: []
       expected_scenarios: []
       title: null
+    # after the leaderboard: Hydra ends callbacks in reverse order, so the bar closes
+    # first; live progress (a bar on a terminal) and the sweep's exit code (oacfw/sweep.py)
+    progress:
+      _target_: oacfw.sweep.SweepProgress
+      interval_s: 0.5
+      bar: null
