@@ -27,6 +27,7 @@ from oacfw.params import problems_of, validate_params
 from oacfw.registry import PluginSpec, Registry, default_registry
 from oacfw.results import ErrorInfo, MetricInfo, PluginInfo, RunResult, TimingStats
 from oacfw.robot import RobotModel
+from oacfw.scenario import scenario_id
 from oacfw.rundir import claim, new_run_id, release
 from oacfw.trace import RunData, Trace, TraceRecorder
 from oacfw.types import FALLBACK_STATUSES, NO_EVENTS, Obstacles
@@ -229,6 +230,7 @@ def run(spec: RunSpec | Mapping[str, Any], out_dir: str | Path | None = None,
         oacfw_version=oacfw.__version__,
         created_at=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
         controller=res.info("controller"), scenario=res.info("scenario"),
+        scenario_id=scenario_id(s_spec.cls),
         plant=res.info("plant"), seed=spec.seed, control_rate_hz=spec.control_rate_hz,
     )
     wall0 = time.perf_counter()
@@ -251,7 +253,8 @@ def run(spec: RunSpec | Mapping[str, Any], out_dir: str | Path | None = None,
                          obs.visible.copy())
         state = plant.reset(q0, obs)
         guard.state(state, 0)
-        controller.reset(state, _perceive(obs, seen))
+        sense = scenario.perceive
+        controller.reset(state, _perceive(sense(0.0, obs), seen))
         n_steps = int(round(scenario.duration / dt))
         query = DistanceQuery(observer, n_obs, include_base=True)
         _check_memory(TraceRecorder.bytes_needed(n_steps, n_obs, controller.max_control_points),
@@ -270,7 +273,7 @@ def run(spec: RunSpec | Mapping[str, Any], out_dir: str | Path | None = None,
             obs = g_obs(scenario.obstacles(t), k)
             ref = scenario.reference(t)
             g_ref(ref, k)
-            view = _perceive(obs, seen)
+            view = _perceive(sense(t, obs), seen)
             t0 = clock()
             cmd = controller.step(state, view, ref)
             us = (clock() - t0) * 1e-3
@@ -422,11 +425,18 @@ def invalid_result(spec_like: Mapping[str, Any], error: Exception,
                                                          else {})
         return PluginInfo(kind=kind, name=str(c.get("name", "?")), params=params)
 
+    s_choice = spec_like.get("scenario")
+    s_name = str(s_choice.get("name", "?") if isinstance(s_choice, Mapping) else "?")
+    try:
+        s_id = scenario_id(default_registry().get("scenario", s_name).cls)
+    except ConfigError:  # an unknown scenario: no version to record
+        s_id = None
     return RunResult(
         run_id=run_id or new_run_id(),
         oacfw_version=oacfw.__version__,
         created_at=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
         controller=info("controller"), scenario=info("scenario"), plant=info("plant"),
+        scenario_id=s_id,
         seed=_number(spec_like.get("seed", 0), int),
         control_rate_hz=_number(spec_like.get("control_rate_hz", 1000.0), float),
         status="invalid", trace_file=None,
