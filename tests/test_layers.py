@@ -43,4 +43,7 @@ def test_reporting_modules_import_each_other_without_a_cycle():
 
     for m in graph:
         visit(m)
-    assert graph["oacfw.reporting.runs"] <= set()  # loading runs is the bottom layer
+    # loading runs is the bottom layer: runs.py over its results index, which imports
+    # nothing of reporting
+    assert graph["oacfw.reporting.runs"] <= {"oacfw.reporting.index"}
+    assert graph["oacfw.reporting.index"] == set()
