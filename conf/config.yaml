@@ -34,3 +34,4 @@ hydra:
       expected_controllers: []
       expected_scenarios: []
       title: null
+      reference_runs: []

@@ -52,7 +52,8 @@ def rewrite_overrides(argv: Sequence[str]) -> list[str]:
     return [f"++{a}" if _PARAM.match(a) else a for a in argv]
 
 
-def _spec_dict(cfg) -> dict:
+def spec_dict(cfg) -> dict:
+    """The run-spec dictionary (:class:`oacfw.runner.RunSpec` fields) of a composed config."""
     from omegaconf import OmegaConf
 
     raw = OmegaConf.to_container(cfg, resolve=True)
@@ -168,7 +169,7 @@ def _task(cfg) -> None:
     spec_like: dict = {}
     claimed = False
     try:
-        spec_like = _spec_dict(cfg)
+        spec_like = spec_dict(cfg)
         opts = _options(cfg)
         if opts.resume and (done := _already_complete(out_dir, spec_like)) is not None:
             print(f"{done.controller.name} on {done.scenario.name}: {done.status} already "

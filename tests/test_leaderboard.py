@@ -446,3 +446,42 @@ def test_parameter_variants_are_separate_rows(runs_dir, tmp_path):
                                ("baseline [lambda0=0]", "kinematic")]  # not "missing" either
     assert lb.cell(("baseline [lambda0=0.1]", "kinematic"), "srdo", "ee_error_rms").n == 2
     assert lb.cell(("baseline [lambda0=0]", "kinematic"), "srdo", "ee_error_rms").n == 1
+
+
+LABELS = """Array.from(document.querySelectorAll('#lb th.scen span')).map(s => {
+  const r = s.getBoundingClientRect(), th = s.parentElement.getBoundingClientRect();
+  return [s.textContent, r.left, r.right, th.left, th.right]; })"""
+
+
+@pytest.mark.skipif(CHROMIUM is None, reason="Debian's chromium is not installed "
+                    "(apt-get install chromium); .ci/run installs it")
+def test_scenario_labels_stay_in_view_at_1400_px(runs_dir, tmp_path):
+    # issue 14 item 7: each scenario's label was centred over its ~21 columns, out of view
+    runs, bad = load_runs([runs_dir])
+    html_path = tmp_path / "leaderboard.html"
+    html_path.write_text(to_html(build(runs, bad)))
+    b = Browser(tmp_path / "profile")
+    try:
+        b.open("about:blank")
+        b.send("Emulation.setDeviceMetricsOverride", width=1400, height=900,
+               deviceScaleFactor=1, mobile=False)
+        b.navigate(html_path.as_uri() + "?all=1")  # every metric: the widest table
+        lead = b.eval("document.querySelector('#lb th').getBoundingClientRect().right")
+        wrap = b.eval("document.querySelector('.wrap').getBoundingClientRect().right")
+        assert b.eval("document.querySelector('#lb').scrollWidth") > 3 * wrap  # it scrolls
+        labels = b.eval(LABELS)
+        assert [x[0] for x in labels] == ["srdo", "drdo"]
+        srdo = labels[0]
+        assert lead - 1 <= srdo[1] < lead + 20 and srdo[2] < wrap  # at the left, in view
+        # scroll into the middle of the drdo columns: its label follows
+        b.eval("(() => { const w = document.querySelector('.wrap');"
+               " const th = document.querySelectorAll('#lb th.scen')[1];"
+               " w.scrollLeft = th.offsetLeft + 600; })()")
+        drdo = b.eval(LABELS)[1]
+        assert drdo[3] < lead < drdo[4]  # its span starts off to the left ...
+        assert lead - 1 <= drdo[1] < lead + 20 and drdo[2] < wrap  # ... the label is shown
+        png = b.send("Page.captureScreenshot", format="png")["data"]
+        (tmp_path / "scrolled.png").write_bytes(__import__("base64").b64decode(png))
+        assert b.errors() == []
+    finally:
+        b.close()

@@ -21,4 +21,8 @@ hydra:
       figures: true
       expected_controllers: [baseline, flacco, ding, escobedo]
       expected_scenarios: [srdo, drdo]
+      # Fig. 9(a) of the paper is the baseline with no obstacle at all
+      reference_runs:
+        - {name: baseline_drdo_no_obstacle, controller: baseline, scenario: drdo,
+           scenario_params: {obstacle_enabled: false}}
       title: oacfw - reproduction of the paper's experiments

@@ -128,3 +128,59 @@ def jerk_limits(sweep: Sweep) -> str:
             + (f"would have rejected the command stream (first at {first} s)"
                if m["cmd_would_abort"] else "would have accepted the command stream") + ".")
     return _table(head, rows) + "\n\n" + "\n".join(verdicts)
+
+
+def _eq6_fraction_distance(f: float, rho: float, alpha: float) -> float:
+    """Distance [m] where eq. (6) is the fraction ``f`` of V_max (inverting the logistic)."""
+    return rho / 2.0 * (1.0 + np.log(1.0 / f - 1.0) / alpha)
+
+
+@block("fig10-shape")
+def fig10_shape(sweep: Sweep) -> str:
+    """Item 6: Flacco's eq. (6) in the SRDO run against the paper's "sharp rise at 0.3 m",
+    and the parameters that would give that shape."""
+    from oacfw_plugins.controllers._shapes import repulsion
+    from oacfw_plugins.metrics.virtual_constraints import VirtualConstraints
+
+    d = sweep.data("flacco", "srdo")
+    par = d.result.controller.params
+    vmax, rho, alpha = float(par["v_max"]), float(par["rho"]), float(par["alpha"])
+    ser = VirtualConstraints().compute(d).series
+    mag, dist, t = ser["vc_magnitude"], ser["vc_distance"], d.trace.t
+    ok = np.isfinite(mag) & np.isfinite(dist)
+
+    def first(frac):
+        k = np.flatnonzero(ok & (mag >= frac * vmax))
+        return (t[k[0]], dist[k[0]]) if k.size else (np.nan, np.nan)
+
+    (t5, d5), (t90, d90) = first(0.05), first(0.90)
+    kmax = int(np.nanargmax(np.where(ok, mag, -np.inf)))
+    speed = float(d.result.scenario.params["obstacle_speed"])
+    lines = [
+        f"Run (SRDO, Flacco, V_max = {fmt(vmax)} m/s, rho = {fmt(rho)} m, alpha = {fmt(alpha)}):"
+        f" the force at the closest control point first exceeds 5 % of V_max at "
+        f"{fmt(d5)} m (t = {fmt(t5)} s) and 90 % at {fmt(d90)} m (t = {fmt(t90)} s), "
+        f"{fmt(t90 - t5)} s later; its largest value is {fmt(mag[kmax] / vmax * 100)} % of "
+        f"V_max at {fmt(dist[kmax])} m.  Eq. (6) at 0.3 m: {fmt(repulsion(0.3, vmax, rho, alpha))}"
+        f" m/s ({fmt(repulsion(0.3, 1.0, rho, alpha) * 100)} % of V_max).", "",
+    ]
+    head = ["reading of eq. (6)", "rho [m]", "alpha [1]", "v(0.3 m) / V_max",
+            "10 % at [m]", "50 % at [m]", "90 % at [m]", "10-90 % width [m]",
+            f"fastest 10-90 % rise at {fmt(speed)} m/s [s]"]
+    sharp = 0.05  # [m] a "sharp" rise: 10-90 % within 5 cm
+    rho6 = 0.6  # the rho that puts the 50 % point at 0.3 m (v(rho/2) = V_max/2)
+    readings = [
+        ("as published (oacfw's default)", rho, alpha),
+        ("50 % point at 0.3 m, published alpha", rho6, alpha),
+        ("50 % point at 0.3 m, 10-90 % within 5 cm", rho6, rho6 * np.log(9.0) / sharp),
+        ("10 % point at 0.3 m, 10-90 % within 5 cm", None, None),
+    ]
+    rows = []
+    for name, r, a in readings:
+        if a is None:  # d10 = 0.3 and width = 5 cm: rho/2 + width/2 = 0.3
+            r = 2.0 * (0.3 - sharp / 2.0)
+            a = r * np.log(9.0) / sharp
+        d10, d50, d90 = (_eq6_fraction_distance(f, r, a) for f in (0.1, 0.5, 0.9))
+        rows.append([name, fmt(r), fmt(a), fmt(repulsion(0.3, 1.0, r, a)), fmt(d10), fmt(d50),
+                     fmt(d90), fmt(d10 - d90), fmt((d10 - d90) / speed)])
+    return "\n".join(lines) + "\n" + _table(head, rows, 1)

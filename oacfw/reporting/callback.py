@@ -9,6 +9,8 @@ Registered in ``conf/config.yaml`` under ``hydra.callbacks.leaderboard``::
           figures: false              # also render Figs. 6-10 into <sweep>/figures
           expected_controllers: []    # rows that must appear ("missing" if not run)
           expected_scenarios: []
+          reference_runs: []          # extra runs a figure needs, e.g. Fig. 9a's baseline
+                                      # without obstacle (see LeaderboardCallback)
 
 ``on_multirun_end`` writes ``leaderboard.{md,csv,html}``, ``metrics.csv`` and ``runs.csv``
 into the sweep directory from every run found below it.  A failure here is logged, never
@@ -38,10 +40,21 @@ log = logging.getLogger(__name__)
 
 
 class LeaderboardCallback(Callback):
-    """Write the leaderboard (and, with ``figures=True``, Figs. 6-10) after a sweep."""
+    """Write the leaderboard (and, with ``figures=True``, Figs. 6-10) after a sweep.
+
+    ``reference_runs``: runs outside the sweep's product that a figure needs, each a
+    mapping ``{name, controller, scenario, scenario_params}``; they run (unless already
+    there) into ``<sweep>/reference/<name>/`` with the sweep's plant, seed, rate and
+    ordinary overrides, and the scenario parameters given on top.  The paper experiment
+    adds its "no obstacle" baseline for Fig. 9(a) this way (a Hydra sweep is a product of
+    its parameters, and this one run is not in it).  A reference run that fails is
+    reported in the leaderboard like any run.
+    """
 
     def __init__(self, figures: bool = False, expected_controllers: Any = (),
-                 expected_scenarios: Any = (), title: str | None = None) -> None:
+                 expected_scenarios: Any = (), title: str | None = None,
+                 reference_runs: Any = ()) -> None:
+        self.reference_runs = [dict(r) for r in (reference_runs or ())]
         self.figures = bool(figures)
         self.expected_controllers = [str(c) for c in (expected_controllers or ())]
         self.expected_scenarios = [str(s) for s in (expected_scenarios or ())]
@@ -50,10 +63,37 @@ class LeaderboardCallback(Callback):
     def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
         sweep_dir = Path(str(config.hydra.sweep.dir))
         try:
+            self.run_references(config, sweep_dir)
+        except Exception:  # the sweep's own runs are on disk either way
+            log.exception("oacfw: a reference run failed to start")
+        try:
             self.write(sweep_dir)
         except Exception:  # the sweep's runs are on disk; never lose them to a table
             log.exception("oacfw: writing the leaderboard into %s failed; rebuild it with "
                           "`oacfw-leaderboard %s -o %s`", sweep_dir, sweep_dir, sweep_dir)
+
+    def run_references(self, config: DictConfig, sweep_dir: Path) -> list[Path]:
+        """Run every missing reference run (see the class docstring); returns their dirs."""
+        from oacfw.cli import spec_dict
+        from oacfw.reporting.runs import REFERENCE_DIR
+        from oacfw.runner import run
+
+        from omegaconf import OmegaConf
+
+        # the run keys only: the hydra node holds per-job interpolations (hydra.job.num)
+        base = spec_dict(OmegaConf.masked_copy(config, [k for k in config if k != "hydra"]))
+        done = []
+        for ref in self.reference_runs:
+            out = sweep_dir / REFERENCE_DIR / str(ref["name"])
+            done.append(out)
+            if (out / "result.json").exists():
+                continue
+            scenario_params = {**base["scenario"]["params"], **dict(ref.get("scenario_params") or {})}
+            spec = {**base, "controller": {"name": str(ref["controller"]), "params": {}},
+                    "scenario": {"name": str(ref["scenario"]), "params": scenario_params}}
+            log.info("oacfw: reference run %s -> %s", ref["name"], out)
+            run(spec, out)
+        return done
 
     def write(self, sweep_dir: Path) -> dict[str, Path]:
         runs, bad = load_runs([sweep_dir])

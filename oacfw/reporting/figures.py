@@ -71,6 +71,7 @@ class FigRun:
     trace: object
     series: dict[str, np.ndarray]
     label: str = ""
+    reference: bool = False  # a sweep's reference run (runs.REFERENCE_DIR)
 
 
 def colour_map(controllers: Iterable[str]) -> dict[str, str]:
@@ -130,7 +131,8 @@ def load_fig_runs(paths: Iterable[str | Path], registry=None) -> list[FigRun]:
                 series.update(m.compute(data).series)
             except Exception as exc:  # one broken metric must not lose every figure
                 log.warning("metric %s failed on %s: %s", m.name, r.path, exc)
-        out.append(FigRun(r.path, c, s, p, r.result.seed, r.result.status, data.trace, series))
+        out.append(FigRun(r.path, c, s, p, r.result.seed, r.result.status, data.trace, series,
+                          reference=r.reference))
     plants = {fr.plant for fr in out}
     for fr in out:
         fr.label = fr.controller + (f" ({fr.plant})" if len(plants) > 1 else "")
@@ -169,30 +171,46 @@ def _save(fig, out: Path, name: str) -> Path:
     return png
 
 
+def _cp_name(r: FigRun, k: int, links: np.ndarray) -> str:
+    """Legend name of control-point slot ``k``: "EE point" when it is the end-effector."""
+    tr = r.trace
+    used = tr.cp_link[:, k] >= 0
+    at_ee = bool(np.allclose(tr.cp_pos[used, k], tr.ee_pos[used], atol=1e-6))
+    where = f" (link {links[0]})" if links.size == 1 else ""
+    return f"EE point{where}" if at_ee else f"CP {k + 1}{where}"
+
+
 def fig6_manipulability(runs: Sequence[FigRun], scenario: str):
+    """Eq. (20) at the control points (3x7 translational Jacobians: w in m^3) on the top
+    row; at the EE (6x7 Jacobian, translational and rotational rows mixed, so its value
+    depends on the choice of units and is not comparable to the top row) on the bottom."""
     rs = [r for r in runs if r.scenario == scenario and "ee_manipulability" in r.series]
     if not rs:
         return None
-    fig, axes = _figure(len(rs), sharey=True)
-    for ax, r in zip(axes[0], rs):
+    fig, axes = _figure(len(rs), 2, height=3.0, sharex="col", sharey="row")
+    for col, r in enumerate(rs):
+        top, bottom = axes[0][col], axes[1][col]
         t = r.trace.t
-        ax.plot(t, r.series["ee_manipulability"], color="black", lw=1.6, label="EE (6x7)")
         w = r.series.get("cp_manipulability", np.zeros((len(t), 0)))
         link = r.trace.cp_link
         for k in range(w.shape[1]):
             used = link[:, k] >= 0
             if not used.any():
                 continue
-            links = np.unique(link[used, k])
-            name = f"CP {k + 1}" + (f" (link {links[0]})" if links.size == 1 else "")
-            ax.plot(t, w[:, k], lw=1.0, label=name)
-        ax.set_title(r.label)
-        ax.set_xlabel("time [s]")
-        ax.legend(fontsize=7, loc="best")
-        ax.grid(alpha=0.3)
-    for ax in axes[0]:
-        ax.set_ylabel("manipulability w [m³]")
-    fig.suptitle(f"Fig. 6 - manipulability at control points (3x7) and EE (6x7), {scenario}")
+            top.plot(t, w[:, k], lw=1.0, label=_cp_name(r, k, np.unique(link[used, k])))
+        bottom.plot(t, r.series["ee_manipulability"], color="black", lw=1.4)
+        top.set_title(r.label)
+        bottom.set_xlabel("time [s]")
+        if top.lines:  # below the panel, never over the curves
+            top.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.04),
+                       ncol=3, frameon=False)
+        else:
+            top.text(0.5, 0.5, "no control points", ha="center", transform=top.transAxes)
+        for ax in (top, bottom):
+            ax.grid(alpha=0.3)
+    axes[0][0].set_ylabel("w at control points\n3x7 J_p [m³]")
+    axes[1][0].set_ylabel("w at the EE, 6x7 J\n(m and rad rows mixed)")
+    fig.suptitle(f"Fig. 6 - manipulability (eq. 20) at the control points and the EE, {scenario}")
     return fig
 
 
@@ -203,10 +221,15 @@ def fig7_ee_path(runs: Sequence[FigRun], scenario: str, style: _Style):
     fig, axes = _figure(1, width=5.5, height=5.0)
     ax = axes[0, 0]
     des = rs[0].trace.ee_pos_des
-    ax.plot(des[:, 0], des[:, 1], color="black", ls="--", lw=1.2, label="desired")
-    for r in rs:
+    # drawing order: the OACs, then the baseline as a wide halo (it follows the desired path
+    # closely and would hide under it), then the desired path dashed on top of everything
+    for r in sorted(rs, key=lambda r: r.controller == "baseline"):
         p = r.trace.ee_pos
-        ax.plot(p[:, 0], p[:, 1], lw=1.3, label=r.label, **style(r))
+        base = r.controller == "baseline"
+        ax.plot(p[:, 0], p[:, 1], lw=5.0 if base else 1.3, alpha=0.45 if base else 0.9,
+                zorder=2 if base else 3, label=r.label, **style(r))
+    ax.plot(des[:, 0], des[:, 1], color="black", ls=(0, (4, 3)), lw=1.1, zorder=5,
+            label="desired")
     obs = rs[0].trace.obs_pos
     for i in range(obs.shape[1]):
         ax.plot(obs[:, i, 0], obs[:, i, 1], color="red", ls=":", lw=1.5,
@@ -251,12 +274,17 @@ def _per_window(t: np.ndarray, wm: np.ndarray, width: float = 1.0):
     return t[0] + b[first] * width, wm[first]
 
 
-def fig9_jerk(runs: Sequence[FigRun], scenario: str):
+def fig9_jerk(runs: Sequence[FigRun], scenario: str, references: Sequence[FigRun] = ()):
+    """One panel per controller; first, the reference runs of the same scenario (the
+    paper's panel (a): the baseline with no obstacle), titled with their parameters."""
     rs = [r for r in runs if r.scenario == scenario and "jerk_window_max" in r.series]
     if not rs:
         return None
+    refs = [r for r in references if r.scenario.split(" [")[0] == scenario
+            and "jerk_window_max" in r.series]
+    rs = [*refs, *rs]
     fig, axes = _figure(len(rs), sharey=True)
-    for ax, r in zip(axes[0], rs):
+    for i, (ax, r) in enumerate(zip(axes[0], rs)):
         wm = r.series["jerk_window_max"]
         if len(r.trace.t) and np.isfinite(wm).all():
             ts, vals = _per_window(r.trace.t, wm)
@@ -267,10 +295,14 @@ def fig9_jerk(runs: Sequence[FigRun], scenario: str):
                 ax.step(ts, vals[:, j], where="post", color=JOINT_COLOURS[j % 7], lw=1.1,
                         label=f"q{j + 1}")
         ax.set_yscale("log")
-        ax.set_title(r.label)
+        ref = r.scenario.partition(" [")[2].rstrip("]") if r.reference else ""
+        ax.set_title(f"({chr(97 + i)}) {r.label}" + (f"\n{ref}" if ref else ""),
+                     fontsize=10)
         ax.set_xlabel("time [s]")
-        ax.legend(fontsize=7, ncol=2)
         ax.grid(alpha=0.3)
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    if handles:  # one legend for every panel (same joint colours), below them
+        fig.legend(handles, labels, loc="outside lower center", ncol=7, fontsize=8)
     for ax in axes[0]:
         ax.set_ylabel("max |jerk| per 1 s [rad/s³]")
     fig.suptitle(f"Fig. 9 - maximum joint jerk per 1 s window, {scenario} (log scale; values "
@@ -349,13 +381,15 @@ def render(runs: Sequence[FigRun], out_dir: str | Path) -> list[Path]:
     """Draw every figure for the prepared runs; returns the PNG paths (SVGs beside them)."""
     out = Path(out_dir)
     style = _Style(runs)
+    references = [r for r in runs if r.reference]
+    runs = [r for r in runs if not r.reference]
     scenarios = sorted({r.scenario for r in runs},
                        key=lambda s: (scenario_key(s.split(" [")[0]), s))
     written: list[Path] = []
     for s in scenarios:
         for name, fig in ((f"fig6_manipulability_{s}", fig6_manipulability(runs, s)),
                           (f"fig7_ee_path_{s}", fig7_ee_path(runs, s, style)),
-                          (f"fig9_jerk_{s}", fig9_jerk(runs, s)),
+                          (f"fig9_jerk_{s}", fig9_jerk(runs, s, references)),
                           (f"fig10_virtual_constraints_{s}",
                            fig10_virtual_constraints(runs, s, style))):
             if fig is not None:

@@ -29,7 +29,9 @@ td.bad{color:#b00;font-style:italic}
 td.best{font-weight:bold;background:#eaffea}
 .wrap{overflow-x:auto;max-width:100%}
 #lb tbody td:first-child,#lb thead tr:first-child th:first-child{
-  position:sticky;left:0;background:#fff}
+  position:sticky;left:0;background:#fff;z-index:2}
+th.scen{text-align:left}
+th.scen span{display:inline-block;position:sticky;left:var(--lead,0px);padding:0 .4em}
 .extra{display:none}
 body.all .extra{display:table-cell}
 .figs img{max-width:100%;border:1px solid #ddd;margin:.5em 0}
@@ -40,6 +42,11 @@ _JS = r"""
 (function(){
   var table = document.getElementById('lb');
   var tbody = table.tBodies[0];
+  function lead(){  // scenario labels stick just right of the sticky controller column
+    table.style.setProperty('--lead', table.rows[0].cells[0].offsetWidth + 'px');
+  }
+  lead();
+  window.addEventListener('resize', lead);
   function key(td){
     var v = td.getAttribute('data-v');
     return (v === null || v === '') ? null : parseFloat(v);
@@ -81,6 +88,7 @@ _JS = r"""
     var groups = table.querySelectorAll('th[data-all]');
     for (var g = 0; g < groups.length; g++)
       groups[g].colSpan = parseInt(groups[g].getAttribute(on ? 'data-all' : 'data-head'), 10);
+    lead();
   }
   box.addEventListener('change', function(){ showAll(box.checked); });
   var params = new URLSearchParams(window.location.search);
@@ -133,8 +141,10 @@ def to_html(lb: Leaderboard, figures: Sequence[Path] = (), title: str = "oacfw l
     for s in lb.scenarios:
         n_head = 1 + len([m for m in lb.metrics if m in head])
         n_all = 1 + len(lb.metrics)
-        top.append(f'<th colspan="{n_head}" data-head="{n_head}" data-all="{n_all}">'
-                   f'{e(s)}</th>')
+        # the label sits at the left of its span and stays in view while the table
+        # scrolls sideways (sticky, past the sticky controller column)
+        top.append(f'<th class="scen" colspan="{n_head}" data-head="{n_head}" '
+                   f'data-all="{n_all}"><span>{e(s)}</span></th>')
         for m in ["", *metrics]:
             if not m:
                 sub.append(f'<th class="sortable" data-col="{ci}" data-id="{e(s)}/status" '

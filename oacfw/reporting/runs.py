@@ -18,6 +18,10 @@ BASELINE = "baseline"
 PAPER_CONTROLLERS = (BASELINE, "flacco", "ding", "escobedo")
 #: Scenarios in the paper's order; others follow alphabetically.
 SCENARIO_ORDER = ("srdo", "drdo")
+#: Name of the folder of a sweep's reference runs (e.g. the paper's no-obstacle baseline of
+#: Fig. 9a, written by the sweep callback): drawn and tabled, but never the reason the other
+#: runs get a parameter label.
+REFERENCE_DIR = "reference"
 
 
 @dataclass
@@ -26,6 +30,11 @@ class Run:
 
     path: Path
     result: RunResult
+
+    @property
+    def reference(self) -> bool:
+        """A reference run: its directory is inside a :data:`REFERENCE_DIR` folder."""
+        return self.path.parent.name == REFERENCE_DIR
 
     @property
     def values(self) -> dict[str, float | None]:
@@ -78,7 +87,10 @@ def variant_keys(runs: Sequence[Run], kind: str) -> dict[int, str]:
     Runs of the same plugin with different parameters (a parameter sweep) must not be
     averaged together as if they were seeds: the parameters whose values differ among the
     runs of a plugin are appended, e.g. ``flacco [rho=0.3]``.  An ``invalid`` run carries
-    only the raw parameters it was given; they are all shown.
+    only the raw parameters it was given; they are all shown.  :attr:`Run.reference` runs
+    do not count when the others' labels are chosen; a reference run is labelled with the
+    parameters in which it differs from them, e.g. ``drdo [obstacle_enabled=False]``
+    beside plain ``drdo``.
 
     Returns:
         ``id(run)`` -> key.
@@ -87,14 +99,20 @@ def variant_keys(runs: Sequence[Run], kind: str) -> dict[int, str]:
     for r in runs:
         by_name.setdefault(getattr(r.result, kind).name, []).append(r)
     out: dict[int, str] = {}
+
+    def differing(params: list[dict]) -> set[str]:
+        return {k for p in params for k in p
+                if len({json.dumps(q.get(k), sort_keys=True) for q in params}) > 1}
+
     for name, rs in by_name.items():
         valid = [r for r in rs if r.result.status != "invalid"]
-        params = [getattr(r.result, kind).params for r in valid]
-        keys = sorted({k for p in params for k in p
-                       if len({json.dumps(q.get(k), sort_keys=True) for q in params}) > 1})
+        main = [getattr(r.result, kind).params for r in valid if not r.reference]
+        keys = sorted(differing(main))
         for r in rs:
             p = getattr(r.result, kind).params
             shown = keys if r.result.status != "invalid" else sorted(p)
+            if r.reference and r.result.status != "invalid":
+                shown = sorted(set(keys) | (differing([*main, p]) if main else set()))
             var = ", ".join(f"{k}={_fmt_param(p.get(k))}" for k in shown)
             out[id(r)] = f"{name} [{var}]" if var else name
     return out
