@@ -37,30 +37,57 @@ def test_run_selection(runs):
     assert len(runs[-1].trace) == 500
 
 
-def test_fig6_one_panel_per_controller_lines_per_control_point(runs):
+def test_fig6_control_points_and_ee_on_separate_rows_with_their_units(runs):
     fig = F.fig6_manipulability(runs, "drdo")
     axes = fig.get_axes()
     rs = _by(runs, "drdo")
-    assert len(axes) == len(rs) == 3
-    for ax, r in zip(axes, rs):
+    n = len(rs)
+    assert len(axes) == 2 * n == 6
+    top, bottom = axes[:n], axes[n:]
+    for ax_t, ax_b, r in zip(top, bottom, rs):
         used_slots = int(np.count_nonzero((r.trace.cp_link >= 0).any(axis=0)))
-        assert len(ax.get_lines()) == 1 + used_slots
-        assert ax.get_title() == r.label
-        np.testing.assert_allclose(ax.get_lines()[0].get_ydata(),
-                                   r.series["ee_manipulability"])
-    assert len(axes[0].get_lines()) == 1  # the baseline has no control point
-    assert len(axes[1].get_lines()) >= 2  # ding has at least one
-    _units(axes[0])
+        assert len(ax_t.get_lines()) == used_slots
+        assert ax_t.get_title() == r.label
+        (ee,) = ax_b.get_lines()
+        np.testing.assert_allclose(ee.get_ydata(), r.series["ee_manipulability"])
+        legend = ax_t.get_legend()
+        if used_slots:  # below the panel: its top edge under the axes' bottom
+            assert legend is not None
+            fig.canvas.draw()
+            box = legend.get_window_extent()
+            assert box.y1 <= ax_t.get_window_extent().y0 + 1
+    assert len(top[0].get_lines()) == 0 and "no control points" in top[0].texts[0].get_text()
+    assert len(top[1].get_lines()) >= 1  # ding has at least one
+    assert "3x7" in top[0].get_ylabel() and "[m³]" in top[0].get_ylabel()
+    assert "6x7" in bottom[0].get_ylabel() and "mixed" in bottom[0].get_ylabel()
+    assert "m³" not in bottom[0].get_ylabel()  # a mixed-unit Jacobian has no clean unit
 
 
-def test_fig7_paths(runs):
+def test_cp_slot_at_the_ee_is_named_ee_point():
+    from oac_synthetic import make_trace
+
+    T = 5
+    ee = np.tile([0.5, 0.0, 0.3], (T, 1))
+    cp_pos = np.stack([ee, ee + [0.0, 0.0, 0.2]], axis=1)
+    tr = make_trace(T, K=2, ee_pos=ee, cp_pos=cp_pos, cp_link=np.tile([7, 5], (T, 1)))
+    r = F.FigRun(None, "flacco", "drdo", "kinematic", 0, "completed", tr, {})
+    assert F._cp_name(r, 0, np.array([7])) == "EE point (link 7)"
+    assert F._cp_name(r, 1, np.array([5])) == "CP 2 (link 5)"
+
+
+def test_fig7_desired_path_on_top_and_baseline_not_hidden(runs):
     fig = F.fig7_ee_path(runs, "drdo", F._Style(runs))
     (ax,) = fig.get_axes()
-    labels = [ln.get_label() for ln in ax.get_lines()]
-    assert labels == ["desired", "baseline", "ding", "crashing [failed]", "obstacle"]
-    ding = ax.get_lines()[2]
+    lines = {ln.get_label(): ln for ln in ax.get_lines()}
+    assert list(lines) == ["ding", "crashing [failed]", "baseline", "desired", "obstacle"]
+    ding = lines["ding"]
     assert mcolors.same_color(ding.get_color(), "tab:orange")
     np.testing.assert_allclose(ding.get_xdata(), _by(runs, "drdo")[1].trace.ee_pos[:, 0])
+    # the desired path is drawn above every run; the baseline, which follows it, is a band
+    # wider than the others' lines, so both stay visible
+    assert lines["desired"].get_zorder() > max(ln.get_zorder() for k, ln in lines.items()
+                                               if k not in ("desired", "obstacle"))
+    assert lines["baseline"].get_linewidth() > 2 * ding.get_linewidth()
     _units(ax)
 
 
@@ -156,3 +183,29 @@ def test_parameter_variants_are_drawn_apart(tmp_path_factory, tmp_path):
     fig = F.fig7_ee_path(runs, "drdo", F._Style(runs))
     colours = [ln.get_color() for ln in fig.get_axes()[0].get_lines()[1:3]]
     assert colours[0] != colours[1]
+
+
+def test_reference_run_is_fig9_panel_a_and_relabels_nothing(tmp_path_factory, tmp_path):
+    import shutil
+
+    from oacfw.results import RunResult
+
+    root = fixture_runs(tmp_path_factory)
+    for name in ("1_baseline_drdo", "3_ding_drdo"):
+        shutil.copytree(root / name, tmp_path / name)
+    ref = tmp_path / "reference" / "baseline_no_obstacle"
+    shutil.copytree(root / "1_baseline_drdo", ref)
+    res = RunResult.load(ref / "result.json")
+    sc = res.scenario.model_copy(update={"params": {**res.scenario.params,
+                                                    "obstacle_enabled": False}})
+    res.model_copy(update={"scenario": sc}).save(ref / "result.json")
+    runs = F.load_fig_runs([tmp_path], registry())
+    assert sorted((r.controller, r.scenario, r.reference) for r in runs) == [
+        ("baseline", "drdo", False), ("baseline", "drdo [obstacle_enabled=False]", True),
+        ("ding", "drdo", False)]
+    main = [r for r in runs if not r.reference]
+    fig = F.fig9_jerk(main, "drdo", [r for r in runs if r.reference])
+    titles = [a.get_title() for a in fig.get_axes()]
+    assert titles == ["(a) baseline\nobstacle_enabled=False", "(b) baseline", "(c) ding"]
+    pngs = F.render(runs, tmp_path / "figs")
+    assert not any("obstacle_enabled" in p.name for p in pngs)  # drawn only as panel (a)
