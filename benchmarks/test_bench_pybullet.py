@@ -93,7 +93,11 @@ def test_pybullet_drdo_episode_10s(benchmark, controller):
         t0 = time.perf_counter()
         run(kin, registry=reg)
         kinematic_s = min(kinematic_s, time.perf_counter() - t0)
-    mean = benchmark.stats.stats.min  # the least disturbed round (shared 2-core machine)
+    stats = getattr(getattr(benchmark, "stats", None), "stats", None)
+    # the least disturbed round (shared 2-core machine); under --benchmark-disable there are
+    # no rounds, only the one run, whose own wall time stands in
+    mean = stats.min if stats is not None else result.wall_time_s
+    assert result.n_steps == 10_000 or result.status == "terminated", result.n_steps
     simulated = result.n_steps * 1e-3
     benchmark.extra_info.update(
         status=result.status, termination=result.termination, simulated_s=simulated,

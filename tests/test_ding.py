@@ -20,6 +20,21 @@ def xa(d):
     return ding_approach_velocity(d, *PUBLISHED)
 
 
+def xa_ref(d):
+    """The published step shape, independent of the production function: linear
+    interpolation (numpy) through (d_r, xdot_r), (d_0l, 0), (d_0u, 0), (d_a, xdot_a), held
+    at xdot_r below d_r, no row (NaN) from d_a on."""
+    d_r, d_0l, d_0u, d_a, xdot_r, xdot_a = PUBLISHED
+    return float(np.interp(d, [d_r, d_0l, d_0u, d_a], [xdot_r, 0.0, 0.0, xdot_a])) \
+        if d < d_a else math.nan
+
+
+def test_shape_matches_the_independent_reference():
+    for d in np.linspace(-0.05, 0.35, 401):
+        a, b = xa(d), xa_ref(d)
+        assert (math.isnan(a) and math.isnan(b)) or a == pytest.approx(b, abs=1e-12), d
+
+
 # --- the stepwise approach velocity ------------------------------------------------------------
 def test_steps_at_the_published_distances():
     assert DingParams().model_dump(include={"d_r", "d_0l", "d_0u", "d_a", "xdot_r", "xdot_a"}) \
@@ -91,8 +106,8 @@ def test_rows_appear_only_within_d_a_and_the_gradient_only_within_grad_rho(robot
             assert cp.active[0] == (d < 0.30)
             assert cp.distance[0] == pytest.approx(d) and cp.link[0] >= 1
             if d < 0.30:
-                assert cp.magnitude[0] == pytest.approx(-xa(d))
-                np.testing.assert_allclose(ctrl.ctx.h[0], xa(d), atol=1e-12)
+                assert cp.magnitude[0] == pytest.approx(-xa_ref(d))
+                np.testing.assert_allclose(ctrl.ctx.h[0], xa_ref(d), atol=1e-12)
                 away = cp.position[0] - obs.position[0]  # from the obstacle to the point
                 assert cp.direction[0] @ away == pytest.approx(np.linalg.norm(away))
             seen.add(expected)
@@ -168,7 +183,7 @@ def approach_run(ctrl, robot, shape, steps=1500, dt=1e-3):
 
 @pytest.mark.parametrize("gradient", [False, True])
 def test_ee_approach_velocity_never_exceeds_xdot_a(robot, gradient):
-    rows = approach_run(_controller(gradient=gradient), robot, xa)
+    rows = approach_run(_controller(gradient=gradient), robot, xa_ref)
     d, approach, bound = rows.T
     inside = d < 0.30
     assert inside.sum() > 200  # it did get close, and stayed

@@ -25,6 +25,23 @@ def xa(d):
     return escobedo_approach_velocity(d, *SHAPE)
 
 
+def xa_ref(d):
+    """Eqs. (15)-(16) written out with numpy, independent of the production function, with
+    the authors' exponent sign (e^{-alpha(...)}, see the production docstring)."""
+    v, a, d_crit, d_notice, d_rep = SHAPE
+    if d >= d_notice:
+        return math.nan
+    if d < d_rep:
+        return float(v / (1.0 + np.exp(-a * (2.0 * d / d_crit - 1.0))) - v)
+    return float(v / (1.0 + np.exp(-a * (2.0 * (d - d_crit) / (d_notice - d_crit) - 1.0))))
+
+
+def test_shape_matches_the_independent_reference():
+    for d in np.linspace(-0.05, 0.35, 401):
+        a, b = xa(d), xa_ref(d)
+        assert (math.isnan(a) and math.isnan(b)) or a == pytest.approx(b, abs=1e-12), d
+
+
 # --- eqs. (15)-(16) ----------------------------------------------------------------------------
 def test_published_defaults():
     assert (P.d_crit, P.d_notice, P.v_max, P.alpha) == (0.12, 0.30, 0.3, 10.0)
@@ -107,8 +124,8 @@ def test_rows_appear_only_within_d_notice_and_eq17_scales_the_ee_velocity(robot)
         cp = out.diagnostics.control_points
         assert cp.active[0] == (d < 0.30) and cp.distance[0] == pytest.approx(d)
         if d < 0.30:
-            assert ctrl.ctx.h[0] == pytest.approx(xa(d), abs=1e-12)
-            assert cp.magnitude[0] == pytest.approx(-xa(d))
+            assert ctrl.ctx.h[0] == pytest.approx(xa_ref(d), abs=1e-12)
+            assert cp.magnitude[0] == pytest.approx(-xa_ref(d))
         scale = min(s, 0.5) / 0.5  # the EE distance is s (tool point to point obstacle)
         assert ctrl.ee_scale == pytest.approx(scale)
         np.testing.assert_allclose(ctrl.ctx.xd, scale * xd0, atol=1e-12)
@@ -117,7 +134,7 @@ def test_rows_appear_only_within_d_notice_and_eq17_scales_the_ee_velocity(robot)
 
 
 def test_ee_approach_velocity_never_exceeds_xdot_a(robot):
-    rows = approach_run(_controller(), robot, xa, steps=2500)
+    rows = approach_run(_controller(), robot, xa_ref, steps=2500)
     d, approach, bound = rows.T
     inside = d < 0.30
     assert inside.sum() > 200

@@ -184,3 +184,104 @@ def fig10_shape(sweep: Sweep) -> str:
         rows.append([name, fmt(r), fmt(a), fmt(repulsion(0.3, 1.0, r, a)), fmt(d10), fmt(d50),
                      fmt(d90), fmt(d10 - d90), fmt((d10 - d90) / speed)])
     return "\n".join(lines) + "\n" + _table(head, rows, 1)
+
+
+def _cp_slot_means(d) -> list[tuple[int, float]]:
+    """(link, mean manipulability) of each used control-point slot of a run."""
+    from oacfw_plugins.metrics.manipulability import Manipulability
+
+    w = Manipulability().compute(d).series["cp_manipulability"]
+    out = []
+    for k in range(w.shape[1]):
+        used = d.trace.cp_link[:, k] >= 0
+        links = np.unique(d.trace.cp_link[used, k])
+        if used.any() and links.size == 1:
+            out.append((int(links[0]), float(np.nanmean(w[used, k]))))
+    return out
+
+
+@block("findings")
+def findings(sweep: Sweep) -> str:
+    """The section V findings with the number that decides each, from the paper run.
+
+    The verdict of a finding owned by another item says "see item N" (its section decides).
+    """
+    m = {(c, s): sweep.data(c, s).result.metrics for c, s in _paper_pairs(sweep)}
+    rows = []
+
+    def row(sec, finding, number, verdict, where, item="—"):
+        rows.append([sec, finding, number, verdict, where, item])
+
+    fj = [m[("flacco", s)]["manip_jumps"] for s in SCENARIO_ORDER]
+    row("V-A", "Flacco's control-point manipulability is smooth",
+        f"Flacco `manip_jumps` SRDO / DRDO: {fmt(fj[0])} / {fmt(fj[1])}",
+        "reproduced" if max(fj) == 0 else "not", "Fig. 6")
+    dj = [m[(c, s)]["manip_jumps"] for c in ("ding", "escobedo") for s in SCENARIO_ORDER]
+    row("V-A", "Ding's and Escobedo's control points jump, with sudden manipulability changes",
+        "`manip_jumps` Ding SRDO / DRDO, Escobedo SRDO / DRDO: " + " / ".join(map(fmt, dj)),
+        "reproduced" if min(dj) > 0 else "partly", "Fig. 6", "3")
+    e_d, e_b = m[("ding", "drdo")]["ee_error_max"], m[("baseline", "drdo")]["ee_error_max"]
+    row("V-A", "the discontinuity shows in Ding's EE path",
+        f"`ee_error_max` DRDO Ding {fmt(e_d)} m vs baseline {fmt(e_b)} m",
+        "reproduced" if e_d > 10 * e_b else "not", "Fig. 7")
+    slots = _cp_slot_means(sweep.data("flacco", "drdo"))
+    proximal = max((v for k, v in slots if k <= 4), default=np.nan)
+    distal = min((v for k, v in slots if k >= 6), default=np.nan)
+    rising = proximal < distal  # links 3-4 below links 6-7
+    row("V-B", "control points near the base have low manipulability",
+        "Flacco DRDO mean `w` by link: " + ", ".join(f"{k}: {fmt(v)}" for k, v in slots) + " m³",
+        "reproduced" if rising else "partly", "Fig. 6")
+    pa = [m[(c, s)]["projection_above_0_9"] for c in ("flacco", "ding", "escobedo")
+          for s in SCENARIO_ORDER]
+    row("V-B", "the avoidance direction is often along the least-manipulable axis",
+        "`projection_above_0_9` Flacco, Ding, Escobedo (SRDO / DRDO): " + " / ".join(map(fmt, pa)),
+        "reproduced" if max(pa) > 0 else "not", "Fig. 8")
+    try:
+        ref = sweep.data("baseline", "drdo [obstacle_enabled=False]").result.metrics
+        row("V-C", "the no-obstacle baseline has small, non-zero jerk",
+            f"`jerk_peak` {fmt(ref['jerk_peak'])} rad/s³, `jerk_limit_ratio` "
+            f"{fmt(ref['jerk_limit_ratio'])}", "reproduced" if 0 < ref["jerk_limit_ratio"] < 0.1
+            else "not", "Fig. 9(a)", "7")
+    except Exception:  # a sweep without the reference run
+        row("V-C", "the no-obstacle baseline has small, non-zero jerk", "no reference run",
+            "—", "Fig. 9(a)", "7")
+    fc = m[("flacco", "drdo")]
+    row("V-C", "Flacco successfully avoids the obstacle",
+        f"DRDO `min_clearance` {fmt(fc['min_clearance'])} m, `collision_time` "
+        f"{fmt(fc['collision_time'])} s", "see item 1", "Fig. 9(b)", "1")
+    d = sweep.data("ding", "drdo")
+    hit = np.flatnonzero(d.trace.self_clearance < 0)
+    t0 = float(d.trace.t[hit[0]]) if hit.size else float("nan")
+    row("V-C", "Ding runs about 8 s, then self-collides",
+        f"first self-collision (ground truth) at {fmt(t0)} s, "
+        + (str(d.trace.self_pair_names[d.trace.self_pair[hit[0]]]) if hit.size else "none"),
+        "reproduced" if 7.0 <= t0 <= 10.0 else "not", "Fig. 9(c)", "4")
+    e = sweep.data("escobedo", "drdo")
+    ee = e.trace.ee_pos
+    speed = np.r_[np.linalg.norm(np.diff(ee, axis=0), axis=1), 0.0] / e.trace.dt
+    late = e.trace.t >= 4.0
+    row("V-C", "Escobedo slows to a stop near the obstacle, low jerk after 4 s",
+        f"DRDO EE speed after 4 s: min {fmt(float(speed[late][:-1].min()))} m/s",
+        "see item 2", "Fig. 9(d)", "2")
+    aborts = [m[(c, s)]["cmd_would_abort"] for c in ("ding", "escobedo") for s in SCENARIO_ORDER]
+    row("V-C", "Ding's and Escobedo's restrictions are not smooth",
+        "`cmd_would_abort` Ding, Escobedo (SRDO / DRDO): " + " / ".join(map(fmt, aborts))
+        + f"; `jerk_limit_ratio` DRDO Ding {fmt(m[('ding', 'drdo')]['jerk_limit_ratio'])}",
+        "partly (item 5)", "Fig. 9, fig9s", "5")
+    q6 = {c: m[(c, "drdo")]["jerk_peak_q6"] for c in ("flacco", "ding", "escobedo")}
+    row("V-C", "Escobedo's q6 jerk is less pronounced than Flacco's and Ding's",
+        "DRDO `jerk_peak_q6` " + ", ".join(f"{c} {fmt(v)}" for c, v in q6.items()) + " rad/s³",
+        "reproduced" if q6["escobedo"] < min(q6["flacco"], q6["ding"]) else "not", "Fig. 9")
+    fl = sweep.data("flacco", "srdo").result.controller.params
+    from oacfw_plugins.controllers._shapes import repulsion
+
+    share = repulsion(0.3, 1.0, float(fl["rho"]), float(fl["alpha"]))
+    row("V-D", "Flacco's force rises sharply at 0.3 m and quickly reaches its maximum",
+        f"eq. (6) at 0.3 m: {fmt(share * 100)} % of V_max", "not" if share < 0.5 else "reproduced",
+        "Fig. 10", "6")
+    vc = {c: m[(c, "srdo")]["vc_magnitude_max"] for c in ("flacco", "escobedo")}
+    row("V-D", "Escobedo's force is mitigated by the EE velocity scaling (eq. 17)",
+        "SRDO `vc_magnitude_max` " + ", ".join(f"{c} {fmt(v)}" for c, v in vc.items()) + " m/s",
+        "see item 2", "Fig. 10", "2")
+    return _table(["§", "finding of the paper", "number (paper run)", "oacfw", "figure", "item"],
+                  rows, 6)
