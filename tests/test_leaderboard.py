@@ -379,7 +379,10 @@ def test_paper_experiment_writes_leaderboard_and_figures(tmp_path):
     md = (sweep / "leaderboard.md").read_text()
     for c in paper:  # every paper controller has a row: run, or "missing"
         expect = f"| {c} | 1 completed |" if c in have else f"| {c} | missing |"
-        assert md.count(expect) == 2, (c, md)
+        # the baseline also has Fig. 9(a)'s reference run, a column of its own
+        assert md.count(expect) == 2 + (c == "baseline"), (c, md)
+    assert (sweep / "reference" / "baseline_drdo_no_obstacle" / "result.json").exists()
+    assert "### drdo [obstacle_enabled=False]" in md
     figs = {p.name for p in (sweep / "figures").iterdir()}
     for stem in ("fig6_manipulability_drdo", "fig7_ee_path_drdo", "fig8_projection",
                  "fig9_jerk_drdo", "fig10_virtual_constraints_srdo"):

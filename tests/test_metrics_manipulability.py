@@ -141,3 +141,23 @@ def test_no_control_points_gives_nan_cp_statistics():
     out = Manipulability().compute(run_of(make_trace(10)))
     assert np.isnan(out.scalars["cp_manip_min"]) and np.isnan(out.scalars["cp_manip_mean"])
     assert out.scalars["manip_jumps"] == 0 and out.scalars["ee_manip_min"] > 0
+
+
+def test_jump_threshold_is_relative_to_the_larger_manipulability(robot):
+    # a switch between two points of link 4 whose w differ by ~30 % of the larger one (and
+    # by more than 40 % of the smaller): jump_rel decides, relative to the larger
+    from oacfw_plugins.metrics.manipulability import ManipulabilityParams
+
+    T = 20
+    q = np.tile(robot.q_lower * 0.3 + robot.q_upper * 0.2, (T, 1))
+    robot.update(q[0])
+    pa, pb = (robot.point_on_link(4, np.array([x, 0.0, 0.0])).copy() for x in (0.33, 0.40))
+    wa, wb = (manipulability(robot.point_jacobian(4, p)) for p in (pa, pb))
+    rel = abs(wb - wa) / max(wa, wb)
+    assert 0.25 < rel < 0.35 and abs(wb - wa) / min(wa, wb) > 0.4
+    pos = np.where(np.arange(T)[:, None] < 10, pa, pb)[:, None, :]
+    tr = make_trace(T, q=q, K=1, cp_link=np.full((T, 1), 4), cp_pos=pos)
+    for jump_rel, n in ((0.2, 1), (rel - 0.01, 1), (rel + 0.01, 0), (0.4, 0)):
+        out = Manipulability(ManipulabilityParams(jump_rel=jump_rel)).compute(run_of(tr))
+        assert out.scalars["manip_jumps"] == n, jump_rel
+        assert out.scalars["manip_jump_max"] == pytest.approx(abs(wb - wa), rel=1e-9)
