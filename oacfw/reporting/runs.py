@@ -101,7 +101,8 @@ def variant_keys(runs: Sequence[Run], kind: str) -> dict[int, str]:
     out: dict[int, str] = {}
 
     def differing(params: list[dict]) -> set[str]:
-        return {k for p in params for k in p
+        """Parameters with more than one value among ``params`` (one pass per key)."""
+        return {k for k in {k for p in params for k in p}
                 if len({json.dumps(q.get(k), sort_keys=True) for q in params}) > 1}
 
     for name, rs in by_name.items():
