@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from oacfw.reporting.leaderboard import ARROW
-from oacfw.reporting.readme import Sweep, block
+from oacfw.reporting.readme import OtherSweep, Sweep, block
 from oacfw.reporting.runs import PAPER_CONTROLLERS, SCENARIO_ORDER
 
 #: The README's results table: (metric, column title).
@@ -47,11 +47,15 @@ def _table(head: list[str], rows: list[list[str]], right_from: int = 2) -> str:
 
 
 def _paper_pairs(sweep: Sweep):
+    """(controller, scenario, leaderboard column) of the paper matrix: the paper's
+    scenarios as defined by the paper, i.e. version 1 (``srdo-v1``)."""
     lb = sweep.leaderboard
-    for s in SCENARIO_ORDER:
-        for c in PAPER_CONTROLLERS:
-            if (c, "kinematic", s) in lb.groups and lb.groups[(c, "kinematic", s)].runs:
-                yield c, s
+    pairs = [(c, s, f"{s}-v1") for s in SCENARIO_ORDER for c in PAPER_CONTROLLERS
+             if lb.groups.get((c, "kinematic", f"{s}-v1")) and
+             lb.groups[(c, "kinematic", f"{s}-v1")].runs]
+    if not pairs:
+        raise OtherSweep(f"{sweep.root}: no paper run (srdo-v1/drdo-v1 on the kinematic plant)")
+    return pairs
 
 
 @block("paper-table")
@@ -62,10 +66,10 @@ def paper_table(sweep: Sweep) -> str:
     head = ["scenario", "controller", "status",
             *(f"{t} [{lb.info[k].unit}] {ARROW[lb.info[k].direction]}" for k, t in cols)]
     rows = []
-    for c, s in _paper_pairs(sweep):
+    for c, s, key in _paper_pairs(sweep):
         row = (c, "kinematic")
-        rows.append([s, c, lb.status(row, s).removeprefix("1 "),
-                     *(fmt(lb.cell(row, s, k).value) for k, _ in cols)])
+        rows.append([s, c, lb.status(row, key).removeprefix("1 "),
+                     *(fmt(lb.cell(row, key, k).value) for k, _ in cols)])
     return _table(head, rows, 3)
 
 
@@ -82,7 +86,7 @@ def self_collision(sweep: Sweep) -> str:
             "pair", "deepest [m]", "capsule-model steps", "capsules first [s]",
             "plant-reported steps"]
     rows = []
-    for c, s in _paper_pairs(sweep):
+    for c, s, _ in _paper_pairs(sweep):
         d = sweep.data(c, s)
         tr, m = d.trace, d.result.metrics
         sc = tr.self_clearance
@@ -108,7 +112,7 @@ def jerk_limits(sweep: Sweep) -> str:
             "first rejected [s]", "first rejected after 1 s [s]"]
     rows, verdicts = [], []
     i51 = SENSITIVITY_WINDOWS.index(0.051)
-    for c, s in _paper_pairs(sweep):
+    for c, s, _ in _paper_pairs(sweep):
         d = sweep.data(c, s)
         tr, m = d.trace, d.result.metrics
         paper, direct = window_sensitivity(tr.qd, tr.q, tr.dt)
@@ -206,7 +210,7 @@ def findings(sweep: Sweep) -> str:
 
     The verdict of a finding owned by another item says "see item N" (its section decides).
     """
-    m = {(c, s): sweep.data(c, s).result.metrics for c, s in _paper_pairs(sweep)}
+    m = {(c, s): sweep.data(c, s).result.metrics for c, s, _ in _paper_pairs(sweep)}
     rows = []
 
     def row(sec, finding, number, verdict, where, item="—"):
@@ -248,7 +252,8 @@ def findings(sweep: Sweep) -> str:
     fc = m[("flacco", "drdo")]
     row("V-C", "Flacco successfully avoids the obstacle",
         f"DRDO `min_clearance` {fmt(fc['min_clearance'])} m, `collision_time` "
-        f"{fmt(fc['collision_time'])} s", "see item 1", "Fig. 9(b)", "1")
+        f"{fmt(fc['collision_time'])} s", "reproduced for the obstacle-to-control-point "
+        "distance, not for the link surfaces (item 1)", "Fig. 9(b)", "1")
     d = sweep.data("ding", "drdo")
     hit = np.flatnonzero(d.trace.self_clearance < 0)
     t0 = float(d.trace.t[hit[0]]) if hit.size else float("nan")
@@ -262,7 +267,7 @@ def findings(sweep: Sweep) -> str:
     late = e.trace.t >= 4.0
     row("V-C", "Escobedo slows to a stop near the obstacle, low jerk after 4 s",
         f"DRDO EE speed after 4 s: min {fmt(float(speed[late][:-1].min()))} m/s",
-        "see item 2", "Fig. 9(d)", "2")
+        "not with eq. 17 from the EE (the authors' code; item 2)", "Fig. 9(d)", "2")
     aborts = [m[(c, s)]["cmd_would_abort"] for c in ("ding", "escobedo") for s in SCENARIO_ORDER]
     row("V-C", "Ding's and Escobedo's restrictions are not smooth",
         "`cmd_would_abort` Ding, Escobedo (SRDO / DRDO): " + " / ".join(map(fmt, aborts))
