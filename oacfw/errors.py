@@ -84,6 +84,11 @@ class ParameterError(ConfigError, ValueError):
         super().__init__(f"Bad parameter for {plugin}: {'; '.join(parts)}.")
 
 
+class ScenarioSamplingError(ConfigError):
+    """A seeded scenario family found no feasible instance within its draws (its ranges
+    admit none, or too few), or was used before :meth:`~oacfw.scenario.Scenario.reset`."""
+
+
 class RunDirectoryInUseError(ConfigError):
     """A run directory already belongs to another run (its results, or a run in progress).
 
