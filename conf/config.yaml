@@ -39,6 +39,7 @@ hydra:
       expected_controllers: []
       expected_scenarios: []
       title: null
+      reference_runs: []
     # after the leaderboard: Hydra ends callbacks in reverse order, so the bar closes
     # first; live progress (a bar on a terminal) and the sweep's exit code (oacfw/sweep.py)
     progress:
