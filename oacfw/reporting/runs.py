@@ -20,6 +20,10 @@ BASELINE = "baseline"
 PAPER_CONTROLLERS = (BASELINE, "flacco", "ding", "escobedo")
 #: Scenarios in the paper's order; others follow alphabetically.
 SCENARIO_ORDER = ("srdo", "drdo")
+#: Name of the folder of a sweep's reference runs (e.g. the paper's no-obstacle baseline of
+#: Fig. 9a, written by the sweep callback): drawn and tabled, but never the reason the other
+#: runs get a parameter label.
+REFERENCE_DIR = "reference"
 
 
 @dataclass
@@ -28,6 +32,11 @@ class Run:
 
     path: Path
     result: RunResult
+
+    @property
+    def reference(self) -> bool:
+        """A reference run: its directory is inside a :data:`REFERENCE_DIR` folder."""
+        return self.path.parent.name == REFERENCE_DIR
 
     @functools.cached_property
     def values(self) -> dict[str, float | None]:
@@ -111,7 +120,10 @@ def variant_keys(runs: Sequence[Run], kind: str, versioned: bool = True) -> dict
     Runs of the same plugin with different parameters (a parameter sweep) must not be
     averaged together as if they were seeds: the parameters whose values differ among the
     runs of a plugin are appended, e.g. ``flacco [rho=0.3]``.  An ``invalid`` run carries
-    only the raw parameters it was given; they are all shown.  Scenarios are keyed by
+    only the raw parameters it was given; they are all shown.  :attr:`Run.reference` runs
+    do not count when the others' labels are chosen; a reference run is labelled with the
+    parameters in which it differs from them, e.g. ``drdo [obstacle_enabled=False]``
+    beside plain ``drdo``.  Scenarios are keyed by
     their versioned ID (:func:`scenario_label`), so two versions of a scenario are never
     one column (``versioned=False``: by plugin name, as the paper's figures are drawn).
 
@@ -124,19 +136,23 @@ def variant_keys(runs: Sequence[Run], kind: str, versioned: bool = True) -> dict
                 else getattr(r.result, kind).name)
         by_name.setdefault(name, []).append(r)
     out: dict[int, str] = {}
+
+    def differing(params: list[dict]) -> set[str]:
+        """Parameters with more than one value among ``params``: over the distinct
+        parameter sets (a sweep of 10^4 runs has a handful), linear in the runs."""
+        distinct = list({json.dumps(p, sort_keys=True): p for p in params}.values())
+        return {k for k in {k for p in distinct for k in p}
+                if len({json.dumps(q.get(k), sort_keys=True) for q in distinct}) > 1}
+
     for name, rs in by_name.items():
         valid = [r for r in rs if r.result.status != "invalid"]
-        params = [getattr(r.result, kind).params for r in valid]
-        # distinct parameter sets first (a sweep of 10^4 runs has a handful), then each
-        # parameter's distinct values among them: linear in the runs
-        distinct = list({json.dumps(p, sort_keys=True): p for p in params}.values())
-        values: dict[str, set[str]] = {}
-        for k in {k for p in distinct for k in p}:
-            values[k] = {json.dumps(q.get(k), sort_keys=True) for q in distinct}
-        keys = sorted(k for k, v in values.items() if len(v) > 1)
+        main = [getattr(r.result, kind).params for r in valid if not r.reference]
+        keys = sorted(differing(main))
         for r in rs:
             p = getattr(r.result, kind).params
             shown = keys if r.result.status != "invalid" else sorted(p)
+            if r.reference and r.result.status != "invalid":
+                shown = sorted(set(keys) | (differing([*main, p]) if main else set()))
             var = ", ".join(f"{k}={_fmt_param(p.get(k))}" for k in shown)
             out[id(r)] = f"{name} [{var}]" if var else name
     return out

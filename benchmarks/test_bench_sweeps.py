@@ -1,0 +1,140 @@
+"""Sweep speed (issue 11): parallel throughput, per-run overhead, the paper experiment, the
+results index and the trace size.  Every figure is a ratio to a floor measured in the same
+run; absolute numbers and the CPU model go into ``extra_info``.
+
+    python -m pytest benchmarks/test_bench_sweeps.py --benchmark-enable -s
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from oacfw.reporting.runs import load_runs
+
+CPU = next((ln.split(":", 1)[1].strip() for ln in subprocess.run(
+    ["lscpu"], capture_output=True, text=True).stdout.splitlines()
+    if ln.startswith("Model name")), "unknown")
+
+
+def sweep(out: Path, *args: str) -> float:
+    """Run ``oacfw -m ARGS`` into ``out``; its wall time [s]."""
+    env = {**os.environ, "PYTHONWARNINGS": "ignore"}
+    t0 = time.perf_counter()
+    proc = subprocess.run([sys.executable, "-m", "oacfw", "-m", *args,
+                           f"hydra.sweep.dir={out}"], capture_output=True, text=True, env=env,
+                          timeout=1800)
+    wall = time.perf_counter() - t0
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return wall
+
+
+def results(out: Path) -> list[dict]:
+    return [json.loads(f.read_text()) for f in sorted(out.glob("*/result.json"))]
+
+
+def report(benchmark, **info) -> None:
+    benchmark.extra_info.update(cpu=CPU, **info)
+    print(f"\n[{CPU}] " + ", ".join(f"{k}={v:.3g}" if isinstance(v, float) else f"{k}={v}"
+                                   for k, v in info.items()))
+
+
+def test_40_short_runs_on_2_workers_vs_1(benchmark, tmp_path):
+    args = ("+controller=baseline", "+scenario=srdo", "seed=range(0,40)",
+            "scenario.duration=0.5")
+    one = sweep(tmp_path / "one", *args, "hydra.launcher.n_jobs=1")
+    two = benchmark.pedantic(sweep, args=(tmp_path / "two", *args, "hydra.launcher.n_jobs=2"),
+                             rounds=1, iterations=1)
+    assert len(results(tmp_path / "two")) == 40
+    report(benchmark, wall_1_worker_s=one, wall_2_workers_s=two, speedup=one / two,
+           target=1.8)
+
+
+def test_per_run_overhead_outside_the_episode_of_10s_drdo(benchmark, tmp_path):
+    """Overhead = sweep wall x workers - sum of the runs' own wall times (``wall_time_s``:
+    set-up, episode, ground truth, metrics, trace writing), per run: process start-up,
+    composition, worker start, Hydra's job set-up.  For a lone run and per run of a 4-run
+    sweep on 1 worker (start-up shared)."""
+    base = ("+controller=flacco", "+scenario=drdo", "hydra.launcher.n_jobs=1")
+    lone = sweep(tmp_path / "lone", *base)
+    lone_run = sum(r["wall_time_s"] for r in results(tmp_path / "lone"))
+    wall = benchmark.pedantic(sweep, args=(tmp_path / "four", *base, "seed=0,1,2,3"),
+                              rounds=1, iterations=1)
+    rs = results(tmp_path / "four")
+    run_s = [r["wall_time_s"] for r in rs]
+    per_run = (wall - sum(run_s)) / len(rs)
+    report(benchmark, run_wall_s=sum(run_s) / len(rs), lone_overhead_s=lone - lone_run,
+           lone_overhead_ratio=(lone - lone_run) / lone_run,
+           sweep_overhead_per_run_s=per_run,
+           sweep_overhead_ratio=per_run / (sum(run_s) / len(rs)), target=0.15)
+
+
+def test_paper_experiment_end_to_end_vs_half_the_sum_of_its_episodes(benchmark, tmp_path):
+    wall = benchmark.pedantic(sweep, args=(tmp_path / "paper", "+experiment=paper"),
+                              rounds=1, iterations=1)
+    rs = results(tmp_path / "paper")
+    assert len(rs) == 8
+    runs = sum(r["wall_time_s"] for r in rs)
+    report(benchmark, wall_s=wall, sum_run_walls_s=runs,
+           ratio_to_half_sum_of_runs=wall / (runs / 2))
+
+
+@pytest.fixture(scope="module")
+def ten_thousand_runs(tmp_path_factory):
+    """10^4 run directories generated from the results of a real 4-run sweep."""
+    import random
+
+    src = tmp_path_factory.mktemp("seed") / "sweep"
+    sweep(src, "+controller=baseline,flacco", "+scenario=srdo,drdo", "scenario.duration=0.3")
+    base = results(src)
+    root = tmp_path_factory.mktemp("big")
+    rng = random.Random(0)
+    for i in range(10_000):
+        r = json.loads(json.dumps(base[i % len(base)]))
+        r["seed"] = i // len(base)
+        r["metrics"] = {k: v * (1 + 0.01 * rng.random()) if isinstance(v, float) else v
+                        for k, v in r["metrics"].items()}
+        d = root / f"{i}_{r['controller']['name']}_{r['scenario']['name']}_s{r['seed']}"
+        d.mkdir()
+        (d / "result.json").write_text(json.dumps(r, indent=2))
+    return root
+
+
+def leaderboard(root: Path, out: Path) -> float:
+    t0 = time.perf_counter()
+    proc = subprocess.run([sys.executable, "-m", "oacfw.reporting.publish", str(root), "-o",
+                           str(out)], capture_output=True, text=True, timeout=1800)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    return time.perf_counter() - t0
+
+
+def test_leaderboard_over_10k_run_directories(benchmark, ten_thousand_runs, tmp_path):
+    t0 = time.perf_counter()
+    direct, _ = load_runs([ten_thousand_runs], use_index=False)
+    read_all = time.perf_counter() - t0
+    cold = leaderboard(ten_thousand_runs, tmp_path / "cold")  # builds the index
+    warm = benchmark.pedantic(leaderboard, args=(ten_thousand_runs, tmp_path / "warm"),
+                              rounds=1, iterations=1)
+    assert len(direct) == 10_000
+    report(benchmark, runs=len(direct), load_every_file_s=read_all,
+           leaderboard_first_s=cold, leaderboard_indexed_s=warm, target_s=10.0)
+
+
+def test_trace_size_of_a_10s_drdo_run_per_layout(benchmark, tmp_path):
+    from oacfw.runner import run
+
+    sizes = {}
+    for ctrl in ("baseline", "flacco", "ding", "escobedo"):
+        for lay in ("compact", "light", "full"):
+            d = tmp_path / f"{ctrl}_{lay}"
+            run({"controller": {"name": ctrl}, "scenario": {"name": "drdo"},
+                 "trace_storage": lay}, d)
+            sizes[f"{ctrl}_{lay}_MB"] = (d / "trace.npz").stat().st_size / 1e6
+    benchmark.pedantic(lambda: None, rounds=1, iterations=1)
+    report(benchmark, **sizes, target_compact_MB=1.5)
