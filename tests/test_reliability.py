@@ -306,5 +306,140 @@ def test_reliability_matrix_names_only_existing_tests():
             tree = ast.parse((ROOT / path).read_text())
             defined[path] = {n.name for n in ast.walk(tree) if isinstance(n, ast.FunctionDef)}
         assert test in defined[path], f"docs/reliability.md names {path}::{test}, which is gone"
-    here = {n for n in defined.get("tests/test_reliability.py", set()) if n.startswith("test_")}
-    assert here <= {t for _, t in named}, "every reliability test is in the matrix"
+    for path in ("tests/test_reliability.py", "tests/test_reliability_processes.py"):
+        tree = ast.parse((ROOT / path).read_text())
+        here = {n.name for n in tree.body if isinstance(n, ast.FunctionDef)
+                and n.name.startswith("test_")}
+        missing = here - {t for p, t in named if p == path}
+        assert not missing, f"tests of {path} missing from docs/reliability.md: {missing}"
+
+
+# --- leaderboard inputs -----------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def one_run(tmp_path_factory):
+    d = tmp_path_factory.mktemp("one") / "run"
+    run(spec(), d)
+    return d
+
+
+def test_the_same_run_given_twice_or_copied_counts_once(one_run, tmp_path):
+    import shutil
+
+    from oacfw.reporting.leaderboard import build
+    from oacfw.reporting.runs import load_runs
+
+    shutil.copytree(one_run, tmp_path / "copy")
+    runs, bad = load_runs([one_run, one_run / "result.json", tmp_path / "copy", one_run])
+    assert len(runs) == 1 and bad == []
+    lb = build(runs, bad)
+    assert lb.cell(lb.rows[0], "drdo", "min_clearance").n == 1
+
+
+def test_partial_runs_are_listed_not_ignored(one_run, tmp_path, capsys):
+    import shutil
+
+    from oacfw.reporting.leaderboard import build, to_markdown
+    from oacfw.reporting.publish import main as leaderboard_main
+    from oacfw.reporting.runs import load_runs
+
+    shutil.copytree(one_run, tmp_path / "ok")
+    (tmp_path / "killed" / ".hydra").mkdir(parents=True)  # Hydra's files, then SIGKILL
+    (tmp_path / "claimed").mkdir()
+    (tmp_path / "claimed" / ".oacfw-run").write_text('{"run_id": "x", "pid": null}')
+    runs, bad = load_runs([tmp_path])
+    assert len(runs) == 1
+    assert sorted(p.name for p, _ in bad) == ["claimed", "killed"]
+    assert all("partial run: no result.json (killed" in why for _, why in bad)
+    assert "not counted: " in to_markdown(build(runs, bad))
+    assert leaderboard_main([str(tmp_path), "-o", str(tmp_path / "lb")]) == 0
+    assert "not counted" in capsys.readouterr().err
+
+
+def test_a_leaderboard_over_only_unreadable_runs_fails_clearly(tmp_path, capsys):
+    from oacfw.reporting.publish import main as leaderboard_main
+
+    (tmp_path / "a").mkdir()
+    (tmp_path / "a" / "result.json").write_text("{half a res")
+    (tmp_path / "b" / ".hydra").mkdir(parents=True)
+    assert leaderboard_main([str(tmp_path), "-o", str(tmp_path / "lb")]) == 1
+    err = capsys.readouterr().err
+    assert "no readable run" in err and "2 result(s) could not be counted" in err
+    assert "partial run" in err and "cannot read result" in err
+    assert not (tmp_path / "lb").exists()
+
+
+# --- fuzzing (hypothesis, bounded) ---------------------------------------------------------
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+ANY_SCALAR = st.one_of(st.none(), st.booleans(), st.integers(-10**12, 10**12),
+                       st.floats(allow_nan=True, allow_infinity=True), st.text(max_size=6))
+JSON = st.recursive(ANY_SCALAR, lambda inner: st.one_of(
+    st.lists(inner, max_size=3), st.dictionaries(st.text(max_size=5), inner, max_size=3)),
+    max_leaves=6)
+FUZZ = settings(max_examples=60, deadline=None,
+                suppress_health_check=[HealthCheck.function_scoped_fixture])
+
+
+@FUZZ
+@given(top=st.dictionaries(st.sampled_from(["seed", "control_rate_hz", "save_trace", "metrics",
+                                            "bogus"]), JSON, max_size=4),
+       params=st.dictionaries(st.sampled_from(["lambda0", "mu", "rho", "bogus"]), JSON,
+                              max_size=3))
+def test_fuzzed_configurations_are_valid_or_a_config_error_with_an_invalid_result(top, params):
+    from oacfw.errors import ConfigError
+
+    s = spec(**top)
+    s["controller"]["params"] = params
+    try:
+        config_hash(s)
+    except ConfigError as exc:
+        msg = str(exc)
+        assert "\n" not in msg and ("=" in msg or "Unknown" in msg)
+        result = invalid_result(s, exc)
+        assert result.status == "invalid"
+        assert RunResult.model_validate_json(result.model_dump_json()) == result
+
+
+def _mutate(doc, path, value):
+    node = doc
+    for key in path[:-1]:
+        node = node[key]
+    if value is _DELETE:
+        del node[path[-1]]
+    else:
+        node[path[-1]] = value
+
+
+_DELETE = object()
+
+
+def _paths(doc, prefix=()):
+    out = []
+    items = doc.items() if isinstance(doc, dict) else enumerate(doc) if isinstance(doc, list) else ()
+    for k, v in items:
+        out.append((*prefix, k))
+        out += _paths(v, (*prefix, k))
+    return out
+
+
+@FUZZ
+@given(data=st.data())
+def test_fuzzed_result_files_load_or_raise_a_trace_error(one_run, tmp_path, data):
+    from oacfw.errors import TraceError
+
+    text = (one_run / "result.json").read_text()
+    doc = json.loads(text)
+    kind = data.draw(st.sampled_from(["replace", "delete", "truncate"]))
+    if kind == "truncate":
+        text = text[:data.draw(st.integers(0, len(text) - 1))]
+    else:
+        path = data.draw(st.sampled_from(_paths(doc)))
+        _mutate(doc, path, _DELETE if kind == "delete" else data.draw(JSON))
+        text = json.dumps(doc)
+    f = tmp_path / "result.json"
+    f.write_text(text)
+    try:
+        RunResult.load(f)
+    except TraceError as exc:
+        assert str(f) in str(exc)

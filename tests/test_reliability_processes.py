@@ -105,3 +105,41 @@ def test_two_runs_with_default_directories_in_the_same_second_both_survive(tmp_p
     assert sorted(seeds_agree(d) for d in dirs) == [1, 2]
     ids = {RunResult.load(d / "result.json").run_id for d in dirs}
     assert len(ids) == 2
+
+
+# --- process faults: a killed sweep, resumed ------------------------------------------------
+def test_a_killed_sweep_resumes_every_run_once_and_keeps_the_completed_ones(tmp_path):
+    sweep = tmp_path / "sweep"
+    args = ["-m", "+controller=baseline", "+scenario=srdo", "scenario.duration=0.2",
+            "seed=0,1,2,3,4,5", f"hydra.sweep.dir={sweep}"]
+    proc = oacfw(*args, wait=False)
+    deadline = time.monotonic() + 240
+    while len(list(sweep.glob("*/result.json"))) < 2:
+        assert proc.poll() is None, "the sweep ended before the test could kill it"
+        assert time.monotonic() < deadline
+        time.sleep(0.02)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.communicate()
+    done = {p.parent.name: (p.stat().st_mtime_ns, RunResult.load(p).run_id)
+            for p in sweep.glob("*/result.json")}
+    assert 2 <= len(done) < 6
+    from oacfw.reporting.runs import load_runs
+
+    runs, bad = load_runs([sweep])  # the interrupted run is listed, not ignored
+    assert len(runs) == len(done) and all("partial run" in why for _, why in bad)
+
+    again = oacfw(*args, "resume=true")
+    assert again.returncode == 0, again.stderr
+    results = {p.parent.name: RunResult.load(p) for p in sweep.glob("*/result.json")}
+    assert sorted(r.seed for r in results.values()) == [0, 1, 2, 3, 4, 5]
+    assert all(r.status == "completed" and r.n_steps == 200 for r in results.values())
+    for name, (mtime, run_id) in done.items():  # not redone
+        assert (sweep / name / "result.json").stat().st_mtime_ns == mtime
+        assert results[name].run_id == run_id
+    assert again.stdout.count("skipped (resume=true)") == len(done)
+    assert len({r.run_id for r in results.values()}) == 6
+    for name in results:
+        seeds_agree(sweep / name)
+    assert "| baseline | 6 completed |" in (sweep / "leaderboard.md").read_text()
+    runs, bad = load_runs([sweep])
+    assert len(runs) == 6 and bad == []

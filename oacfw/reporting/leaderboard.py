@@ -283,7 +283,8 @@ def _notes(lb: Leaderboard) -> list[str]:
              "↑ higher is better, ↓ lower is better. Failed and invalid runs contribute no "
              "values and are counted in the status column."]
     for path, err in lb.unreadable:
-        notes.append(f"unreadable result {path}: {err}")
+        what = "unreadable result" if path.name == "result.json" else "not counted:"
+        notes.append(f"{what} {path}: {err}")
     return notes
 
 

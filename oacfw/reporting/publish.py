@@ -77,6 +77,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"oacfw-leaderboard: error: no result.json under {' '.join(args.dirs)}",
               file=sys.stderr)
         return 2
+    if not runs:
+        print(f"oacfw-leaderboard: error: no readable run under {' '.join(args.dirs)}: "
+              f"{len(bad)} result(s) could not be counted; no leaderboard written",
+              file=sys.stderr)
+        for path, err in bad:
+            print(f"  {path}: {err}", file=sys.stderr)
+        return 1
     figures: list[Path] = []
     if args.figures:
         figures = render_figures([r.path for r in runs], Path(args.out) / "figures")
@@ -95,7 +102,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(to_markdown(lb, shown or None), end="")
     print(f"-> {paths['html']}")
     for path, err in bad:
-        print(f"oacfw-leaderboard: warning: unreadable {path}: {err}", file=sys.stderr)
+        print(f"oacfw-leaderboard: warning: not counted {path}: {err}", file=sys.stderr)
     return 0
 
 

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from oacfw.results import RunResult
+from oacfw.rundir import CLAIM, read_claim
 
 BASELINE = "baseline"
 #: The paper's controllers in the paper's order (rows and colours follow it).
@@ -53,14 +54,47 @@ def find_results(paths: Iterable[str | Path]) -> list[Path]:
     return sorted(found)
 
 
+def find_partial(paths: Iterable[str | Path]) -> list[Path]:
+    """Run directories under ``paths`` without a ``result.json``: a run that was killed
+    (or is still running) leaves its claim (``.oacfw-run``) or ``.hydra/`` and no result."""
+    found: set[Path] = set()
+    for p in map(Path, paths):
+        if not p.is_dir():
+            continue
+        for marker in (CLAIM, ".hydra"):
+            found.update(m.parent.resolve() for m in p.rglob(marker)
+                         if not (m.parent / "result.json").exists())
+    return sorted(found)
+
+
 def load_runs(paths: Iterable[str | Path]) -> tuple[list[Run], list[tuple[Path, str]]]:
-    """Load every run under ``paths``; unreadable results are returned, not dropped."""
+    """Load every run under ``paths``, each run id once (the same run directory given
+    twice, or copied, counts once).
+
+    Returns:
+        ``(runs, bad)``: the runs, and what could not be counted, never dropped silently:
+        each unreadable ``result.json`` with the reason, and each partial run directory
+        (no ``result.json``: killed or still running).
+    """
+    paths = list(paths)
     runs, bad = [], []
+    seen: set[str] = set()
     for f in find_results(paths):
         try:
-            runs.append(Run(f.parent, RunResult.load(f)))
+            result = RunResult.load(f)
         except Exception as exc:  # a corrupt file must not hide the others
             bad.append((f, f"{type(exc).__name__}: {exc}"))
+            continue
+        if result.run_id is not None:
+            if result.run_id in seen:
+                continue
+            seen.add(result.run_id)
+        runs.append(Run(f.parent, result))
+    for d in find_partial(paths):
+        holder = read_claim(d)
+        why = ("still running" if holder is not None and holder.alive()
+               else "killed or interrupted before its result was written")
+        bad.append((d, f"partial run: no result.json ({why})"))
     return runs, bad
 
 
