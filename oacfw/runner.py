@@ -185,6 +185,12 @@ def _timing(us: np.ndarray, dt: float) -> TimingStats | None:
                        over_budget_steps=int(np.count_nonzero(us > dt * 1e6)))
 
 
+def _cycle_timing(ends: np.ndarray, waits: np.ndarray, dt: float) -> TimingStats | None:
+    """Per completed step: its wall time less the plant's wait [us] (zeros: not run)."""
+    n = int(np.count_nonzero(ends[1:])) + 1
+    return _timing((np.diff(ends[:n]) - np.diff(waits[:n])) * 1e-3, dt)
+
+
 def run(spec: RunSpec | Mapping[str, Any], out_dir: str | Path | None = None,
         registry: Registry | None = None, *, run_id: str | None = None,
         overwrite: bool = False, takeover: bool = False) -> RunResult:
@@ -251,6 +257,9 @@ def run(spec: RunSpec | Mapping[str, Any], out_dir: str | Path | None = None,
         clock = time.perf_counter_ns
         record = recorder.record
         g_obs, g_ref, g_cmd, g_state = guard.obstacles, guard.reference, guard.command, guard.state
+        # per step: its end [ns] and the plant's total wait so far (index 0: the start)
+        ends, waits = np.zeros(n_steps + 1, np.int64), np.zeros(n_steps + 1, np.int64)
+        ends[0], waits[0] = clock(), plant.wait_ns
         phase = "episode"
         for k in range(n_steps):
             t = state.t
@@ -264,6 +273,7 @@ def run(spec: RunSpec | Mapping[str, Any], out_dir: str | Path | None = None,
             g_cmd(cmd.qd, k)
             record(state, obs, ref, cmd, us)
             state = plant.step(cmd.qd, obs)
+            ends[k + 1], waits[k + 1] = clock(), plant.wait_ns
             g_state(state, k + 1)
             events = plant.events
             if events is not NO_EVENTS:
@@ -283,6 +293,17 @@ def run(spec: RunSpec | Mapping[str, Any], out_dir: str | Path | None = None,
                 plant.close()
             except Exception as exc:  # the episode's data is intact; say so, keep it
                 notes.append(f"plant {p_spec.name} close() failed: {type(exc).__name__}: {exc}")
+    plant_columns: dict[str, np.ndarray] = {}
+    if plant is not None:
+        if plant.close_error and error is None:  # e.g. a robot's final ramp-down failed
+            status = "failed"
+            error = ErrorInfo(type="RobotError", message=plant.close_error, phase="episode")
+        if recorder is not None:
+            try:
+                plant_columns = plant.trace_columns(recorder.n)
+            except Exception as exc:  # keep the trace without them
+                notes.append(f"plant {p_spec.name} trace_columns() failed: "
+                             f"{type(exc).__name__}: {exc}; its columns are not in the trace")
 
     result_kw: dict[str, Any] = dict(status=status, termination=termination, error=error,
                                      trace_file=None)
@@ -303,10 +324,10 @@ def run(spec: RunSpec | Mapping[str, Any], out_dir: str | Path | None = None,
                 result_kw["error"] = error = _error(exc, "ground_truth", None)
         meta = {"dt": dt, "controller": c_spec.name, "scenario": s_spec.name,
                 "plant": p_spec.name, "seed": spec.seed}
-        trace = Trace(recorder.arrays(obs_radius, meta))
+        trace = Trace(recorder.arrays(obs_radius, meta, plant_columns))
         if out is not None and spec.save_trace:
             try:
-                recorder.save(out / "trace.npz", obs_radius, meta)
+                recorder.save(out / "trace.npz", obs_radius, meta, plant_columns)
                 result_kw["trace_file"] = "trace.npz"
             except Exception as exc:  # the metrics below still come from memory
                 if error is None:
@@ -317,6 +338,7 @@ def run(spec: RunSpec | Mapping[str, Any], out_dir: str | Path | None = None,
         timing = _timing(trace.compute_us, dt)
         result_kw.update(
             n_steps=len(trace), end_time_s=float(trace.t[-1] + dt), compute_time=timing,
+            cycle_time=_cycle_timing(ends, waits, dt),
             qp_fallbacks=int(np.isin(st, [int(s) for s in FALLBACK_STATUSES]).sum()),
         )
         if timing is not None and timing.over_budget_steps > OVER_BUDGET_WARN_FRACTION * len(trace):
