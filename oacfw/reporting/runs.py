@@ -69,7 +69,8 @@ def find_partial(paths: Iterable[str | Path]) -> list[Path]:
 
 def load_runs(paths: Iterable[str | Path]) -> tuple[list[Run], list[tuple[Path, str]]]:
     """Load every run under ``paths``, each run id once (the same run directory given
-    twice, or copied, counts once).
+    twice, or copied, counts once; a copy whose plugins, parameters, seed or status were
+    edited is a different run).
 
     Returns:
         ``(runs, bad)``: the runs, and what could not be counted, never dropped silently:
@@ -85,10 +86,13 @@ def load_runs(paths: Iterable[str | Path]) -> tuple[list[Run], list[tuple[Path, 
         except Exception as exc:  # a corrupt file must not hide the others
             bad.append((f, f"{type(exc).__name__}: {exc}"))
             continue
-        if result.run_id is not None:
-            if result.run_id in seen:
+        if result.run_id is not None:  # a copy edited into another run is another run
+            key = json.dumps([result.run_id, result.seed, result.status, *(
+                (i.name, i.params) for i in (result.controller, result.scenario, result.plant))],
+                sort_keys=True, default=str)
+            if key in seen:
                 continue
-            seen.add(result.run_id)
+            seen.add(key)
         runs.append(Run(f.parent, result))
     for d in find_partial(paths):
         holder = read_claim(d)
