@@ -411,7 +411,7 @@ def invalid_result(spec_like: Mapping[str, Any], error: Exception,
         c = spec_like.get(kind)
         c = c if isinstance(c, Mapping) else {}
         raw = c.get("params")
-        params = bad.get(kind, {}) if bad else _jsonable(dict(raw) if isinstance(raw, Mapping)
+        params = bad.get(kind, {}) if bad else _jsonable(raw if isinstance(raw, Mapping)
                                                          else {})
         return PluginInfo(kind=kind, name=str(c.get("name", "?")), params=params)
 
@@ -437,8 +437,14 @@ def _number(value: Any, kind: type) -> Any:
 
 
 def _jsonable(value: Any) -> Any:
-    """``value`` made JSON-safe (what JSON cannot hold becomes its repr)."""
-    try:
-        return json.loads(json.dumps(value, default=repr, allow_nan=False))
-    except (ValueError, TypeError):
-        return repr(value)
+    """``value`` made JSON-safe: containers element-wise, a non-finite float or an object
+    JSON cannot hold becomes its repr."""
+    if isinstance(value, Mapping):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if value is None or isinstance(value, (bool, int, str)):
+        return value
+    if isinstance(value, float):
+        return value if np.isfinite(value) else repr(value)
+    return repr(value)

@@ -118,7 +118,7 @@ def reg():
     reg = Registry()
     for s in default_registry():
         reg.register(s.kind, s.cls, s.distribution, s.version)
-    for cls in (NaNReference, *(_obstacle_scenario(*c) for c in OBSTACLE_CASES)):
+    for cls in (NaNReference, BrokenSetup, *(_obstacle_scenario(*c) for c in OBSTACLE_CASES)):
         reg.register("scenario", cls)
     for cls in (Slow, _shape_controller((6,)), _shape_controller((7, 1))):
         reg.register("controller", cls)
@@ -223,6 +223,31 @@ def test_a_metric_returning_garbage_is_that_metrics_error_only(tmp_path, reg):
     assert result.metrics["min_clearance"] is not None and result.metrics["jerk_peak"] is not None
 
 
+class BrokenSetup(DRDO):
+    name = "broken_setup"
+
+    def initial_configuration(self, robot):
+        raise RuntimeError("no inverse kinematics solution")
+
+
+def test_a_failing_setup_leaves_a_failed_result_naming_the_phase(tmp_path, reg):
+    result = run(spec(scenario="broken_setup"), tmp_path, registry=reg)
+    assert result.status == "failed" and result.error.phase == "setup"
+    assert "no inverse kinematics solution" in result.error.message and result.n_steps == 0
+    assert RunResult.load(tmp_path / "result.json").error.phase == "setup"
+
+
+def test_a_result_that_cannot_be_written_is_an_error_naming_the_file(tmp_path, monkeypatch):
+    from oacfw.errors import RunError
+
+    def read_only(self, path):
+        raise PermissionError(13, "Permission denied")
+
+    monkeypatch.setattr(RunResult, "save", read_only)
+    with pytest.raises(RunError, match="cannot write .*result.json: .*Permission denied"):
+        run(spec(), tmp_path)
+
+
 # --- the non-finite contract (oacfw/types.py) -----------------------------------------------
 @pytest.mark.parametrize("field, axis, value", OBSTACLE_CASES)
 def test_non_finite_obstacle_data_follows_the_contract(tmp_path, reg, field, axis, value):
@@ -293,6 +318,21 @@ def test_a_huge_trace_is_announced_with_its_memory_before_it_is_reserved(
     assert any("the trace buffer needs" in w and "MiB" in w for w in result.warnings)
     # 3600 s at 10 kHz (the issue's 15 GB of rows, plus the ground-truth pass)
     assert TraceRecorder.bytes_needed(36_000_000, 1, 0) > 15e9
+
+
+def test_a_run_larger_than_the_machines_memory_fails_in_setup_before_reserving(
+        tmp_path, monkeypatch):
+    import os
+
+    import oacfw.runner as runner
+
+    monkeypatch.setattr(runner, "TRACE_WARN_BYTES", 0)
+    monkeypatch.setattr(os, "sysconf", lambda name: {"SC_PAGE_SIZE": 4096,
+                                                     "SC_PHYS_PAGES": 10}[name])
+    result = run(spec(), tmp_path)
+    assert result.status == "failed" and result.error.phase == "setup"
+    assert "more than this machine's 0.0 MiB of memory" in result.error.message
+    assert "shorten scenario.duration or lower control_rate_hz" in result.error.message
 
 
 # --- the matrix ---------------------------------------------------------------------------

@@ -81,6 +81,26 @@ def test_a_sweep_of_invalid_and_valid_runs_ends_with_its_leaderboard(tmp_path):
     assert "2 invalid (ParameterError)" in board and "1 completed" in board
 
 
+def test_an_internal_error_in_one_job_keeps_the_sweep_and_its_leaderboard(tmp_path, capsys,
+                                                                          monkeypatch):
+    import oacfw.runner
+
+    real = oacfw.runner.run
+
+    def flaky(spec, out_dir, **kw):
+        if spec.seed == 1:
+            raise RuntimeError("simulated oacfw bug")
+        return real(spec, out_dir, **kw)
+
+    monkeypatch.setattr(oacfw.runner, "run", flaky)
+    assert main(["-m", *RUN, "seed=0,1,2", f"hydra.sweep.dir={tmp_path}"]) == 1
+    err = capsys.readouterr().err
+    assert "failed outside the episode: RuntimeError: simulated oacfw bug" in err
+    assert sorted(RunResult.load(p).seed for p in tmp_path.glob("*/result.json")) == [0, 2]
+    board = (tmp_path / "leaderboard.md").read_text()
+    assert "| baseline | 2 completed |" in board and "partial run" in board
+
+
 # --- concurrency --------------------------------------------------------------------------
 def test_two_runs_into_one_explicit_directory_one_refuses_nothing_is_mixed(tmp_path):
     run_dir = tmp_path / "shared"
