@@ -14,7 +14,7 @@ from oacfw.types import Obstacles, RobotState
 from oacfw_plugins.controllers._relax import (RestrictionController, RestrictionParams,
                                                     report)
 from oacfw_plugins.controllers._shapes import (G_MIN2, ding_approach_velocity, point_rows,
-                                               repulsion, usable)
+                                               repulsion, sq_norm, usable)
 
 
 class DingParams(RestrictionParams):
@@ -102,11 +102,22 @@ class Ding(RestrictionController):
     (:mod:`~oacfw_plugins.controllers._relax`; status FALLBACK, counted); only if that fails
     too does the base class's safe stop ``qd = 0`` stand (``relax=False``: at once).
 
-    **One point per obstacle.**  Only the current closest point is constrained.  When two
-    capsules are almost equally close (e.g. two of the hand's) the closest point alternates
-    between them from step to step and the one not constrained in a step may approach — the
-    control-point discontinuity the paper criticises (section V-A); we keep it, it is the
-    method.
+    **One point per obstacle, and switch hysteresis** (docs/fidelity.md, item 3).  Only
+    one closest point per obstacle is constrained, chosen afresh every step (the paper's
+    rule; the authors' code likewise keeps no memory).  Where two capsules are almost
+    equally close (capsules overlap at the joints) the one not constrained in a step
+    approaches and is the closest in the next, so the point alternates step by step (3102
+    switches in DRDO, links 5<->6 and 6<->7, 14 cm jumps; the authors' skeleton distances
+    switch 532 times).  That is the method on a capsule body, and the paper's DRDO
+    self-collision of Ding rides on it: with ``switch_hysteresis=0.01`` (an obstacle's
+    point stays on its body part while that part is at most 1 cm farther than the nearest
+    one) the switches drop to 67 and the self-collision (898 steps) disappears.  Default 0:
+    the published rule.
+
+    **Distances** (``distance_geometry``, item 11): to the capsule surfaces (the robot's
+    body, the paper's "closest point on the robot body"; default) or, as the authors' code,
+    to the segments between joint origins (:mod:`oacfw.distance`): the thresholds of eq. (12)
+    then sit 0.045-0.09 m (the capsule radius) closer to the surface.
 
     **Degenerate cases and time.**  Invisible obstacles (NaN) are ignored this step (no
     memory).  A closest point with a non-finite normal (cannot happen with coal's
@@ -165,7 +176,7 @@ class Ding(RestrictionController):
         use = usable(obs.visible.tolist(), obs.position.tolist())
         if not use:
             return
-        dist, pts, nrm, links, seen = self._dq.closest_lists(obs.position, obs.radius.tolist(),
+        dist, pts, nrm, links, seen = self._closest(obs.position, obs.radius.tolist(),
                                                              use, self._reach)
         if not seen:
             return
@@ -190,17 +201,11 @@ class Ding(RestrictionController):
             wl[use[k]] = w
         self._w_list = wl
         wmax = max(ws)
-        if wmax > 0.0:
-            grad = None  # sum_i w_i n_i^T J_ci
-            for w, g in zip(ws, G):
-                if w > 0.0:
-                    grad = [w * b for b in g] if grad is None else [
-                        a + w * b for a, b in zip(grad, g)]
-            self._grad_list = [-a for a in grad]  # J_c of eq. (13) = sum_i w_i grad_q d_i
-            g0, g1, g2, g3, g4, g5, g6 = grad
-            if (g0 * g0 + g1 * g1 + g2 * g2 + g3 * g3 + g4 * g4 + g5 * g5
-                    + g6 * g6) >= G_MIN2 * wmax * wmax:
-                rows.append(grad)  # -J_c qd <= 0
+        if wmax > 0.0:  # eq. (13): J_c = sum_i w_i grad_q d_i, with grad_q d_i = -n_i^T J_ci
+            grad = [sum(w * g[j] for w, g in zip(ws, G)) for j in range(7)]  # sum w_i n_i^T J_ci
+            self._grad_list = [-a for a in grad]  # J_c
+            if sq_norm(grad) >= G_MIN2 * wmax * wmax:
+                rows.append(grad)  # -J_c qd <= 0: the weighted distances may not decrease
                 hs.append(0.0)
                 slots.append(-1)
                 normals.append(_NO_NORMAL)
