@@ -71,7 +71,8 @@ def test_an_override_hydra_refuses_exits_2(tmp_path, capsys):
 
 
 def test_a_sweep_of_invalid_and_valid_runs_ends_with_its_leaderboard(tmp_path):
-    proc = oacfw("-m", *RUN, "seed=-1,abc,2", f"hydra.sweep.dir={tmp_path}")
+    proc = oacfw("-m", *RUN, "seed=-1,abc,2", "hydra/launcher=basic",
+                 f"hydra.sweep.dir={tmp_path}")
     assert proc.returncode == 2, proc.stderr
     results = {p.parent.name: RunResult.load(p) for p in tmp_path.glob("*/result.json")}
     assert sorted(r.status for r in results.values()) == ["completed", "invalid", "invalid"]
@@ -93,7 +94,8 @@ def test_an_internal_error_in_one_job_keeps_the_sweep_and_its_leaderboard(tmp_pa
         return real(spec, out_dir, **kw)
 
     monkeypatch.setattr(oacfw.runner, "run", flaky)
-    assert main(["-m", *RUN, "seed=0,1,2", f"hydra.sweep.dir={tmp_path}"]) == 1
+    assert main(["-m", *RUN, "seed=0,1,2", "hydra/launcher=basic",  # jobs in this process
+                 f"hydra.sweep.dir={tmp_path}"]) == 1
     err = capsys.readouterr().err
     assert "failed outside the episode: RuntimeError: simulated oacfw bug" in err
     assert sorted(RunResult.load(p).seed for p in tmp_path.glob("*/result.json")) == [0, 2]
@@ -131,7 +133,7 @@ def test_two_runs_with_default_directories_in_the_same_second_both_survive(tmp_p
 def test_a_killed_sweep_resumes_every_run_once_and_keeps_the_completed_ones(tmp_path):
     sweep = tmp_path / "sweep"
     args = ["-m", "+controller=baseline", "+scenario=srdo", "scenario.duration=0.2",
-            "seed=0,1,2,3,4,5", f"hydra.sweep.dir={sweep}"]
+            "seed=0,1,2,3,4,5", "hydra/launcher=basic", f"hydra.sweep.dir={sweep}"]
     proc = oacfw(*args, wait=False)
     deadline = time.monotonic() + 240
     while len(list(sweep.glob("*/result.json"))) < 2:
