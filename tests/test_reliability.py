@@ -372,7 +372,7 @@ def test_the_same_run_given_twice_or_copied_counts_once(one_run, tmp_path):
     runs, bad = load_runs([one_run, one_run / "result.json", tmp_path / "copy", one_run])
     assert len(runs) == 1 and bad == []
     lb = build(runs, bad)
-    assert lb.cell(lb.rows[0], "drdo", "min_clearance").n == 1
+    assert lb.cell(lb.rows[0], lb.scenarios[0], "min_clearance").n == 1
 
 
 def test_partial_runs_are_listed_not_ignored(one_run, tmp_path, capsys):

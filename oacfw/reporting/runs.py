@@ -70,8 +70,7 @@ def find_partial(paths: Iterable[str | Path]) -> list[Path]:
 
 def load_runs(paths: Iterable[str | Path]) -> tuple[list[Run], list[tuple[Path, str]]]:
     """Load every run under ``paths``, each run id once (the same run directory given
-    twice, or copied, counts once; a copy whose plugins, parameters, seed or status were
-    edited is a different run).
+    twice, or copied, counts once; a copy whose result was edited is a different run).
 
     Returns:
         ``(runs, bad)``: the runs, and what could not be counted, never dropped silently:
@@ -80,7 +79,7 @@ def load_runs(paths: Iterable[str | Path]) -> tuple[list[Run], list[tuple[Path, 
     """
     paths = list(paths)
     runs, bad = [], []
-    seen: set[str] = set()
+    seen: set[tuple[str, str]] = set()
     for f in find_results(paths):
         try:
             result = RunResult.load(f)
@@ -88,9 +87,7 @@ def load_runs(paths: Iterable[str | Path]) -> tuple[list[Run], list[tuple[Path, 
             bad.append((f, f"{type(exc).__name__}: {exc}"))
             continue
         if result.run_id is not None:  # a copy edited into another run is another run
-            key = json.dumps([result.run_id, result.seed, result.status, *(
-                (i.name, i.params) for i in (result.controller, result.scenario, result.plant))],
-                sort_keys=True, default=str)
+            key = (result.run_id, result.model_dump_json())
             if key in seen:
                 continue
             seen.add(key)
