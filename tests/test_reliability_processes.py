@@ -71,7 +71,8 @@ def test_an_override_hydra_refuses_exits_2(tmp_path, capsys):
 
 
 def test_a_sweep_of_invalid_and_valid_runs_ends_with_its_leaderboard(tmp_path):
-    proc = oacfw("-m", *RUN, "seed=-1,abc,2", f"hydra.sweep.dir={tmp_path}")
+    proc = oacfw("-m", *RUN, "seed=-1,abc,2", "hydra/launcher=basic",
+                 f"hydra.sweep.dir={tmp_path}")
     assert proc.returncode == 2, proc.stderr
     results = {p.parent.name: RunResult.load(p) for p in tmp_path.glob("*/result.json")}
     assert sorted(r.status for r in results.values()) == ["completed", "invalid", "invalid"]
@@ -79,6 +80,27 @@ def test_a_sweep_of_invalid_and_valid_runs_ends_with_its_leaderboard(tmp_path):
     assert "seed=-1 is invalid" in messages and "seed='abc' is invalid" in messages
     board = (tmp_path / "leaderboard.md").read_text()
     assert "2 invalid (ParameterError)" in board and "1 completed" in board
+
+
+def test_an_internal_error_in_one_job_keeps_the_sweep_and_its_leaderboard(tmp_path, capsys,
+                                                                          monkeypatch):
+    import oacfw.runner
+
+    real = oacfw.runner.run
+
+    def flaky(spec, out_dir, **kw):
+        if spec.seed == 1:
+            raise RuntimeError("simulated oacfw bug")
+        return real(spec, out_dir, **kw)
+
+    monkeypatch.setattr(oacfw.runner, "run", flaky)
+    assert main(["-m", *RUN, "seed=0,1,2", "hydra/launcher=basic",  # jobs in this process
+                 f"hydra.sweep.dir={tmp_path}"]) == 1
+    err = capsys.readouterr().err
+    assert "failed outside the episode: RuntimeError: simulated oacfw bug" in err
+    assert sorted(RunResult.load(p).seed for p in tmp_path.glob("*/result.json")) == [0, 2]
+    board = (tmp_path / "leaderboard.md").read_text()
+    assert "| baseline | 2 completed |" in board and "partial run" in board
 
 
 # --- concurrency --------------------------------------------------------------------------
@@ -105,3 +127,41 @@ def test_two_runs_with_default_directories_in_the_same_second_both_survive(tmp_p
     assert sorted(seeds_agree(d) for d in dirs) == [1, 2]
     ids = {RunResult.load(d / "result.json").run_id for d in dirs}
     assert len(ids) == 2
+
+
+# --- process faults: a killed sweep, resumed ------------------------------------------------
+def test_a_killed_sweep_resumes_every_run_once_and_keeps_the_completed_ones(tmp_path):
+    sweep = tmp_path / "sweep"
+    args = ["-m", "+controller=baseline", "+scenario=srdo", "scenario.duration=0.2",
+            "seed=0,1,2,3,4,5", "hydra/launcher=basic", f"hydra.sweep.dir={sweep}"]
+    proc = oacfw(*args, wait=False)
+    deadline = time.monotonic() + 240
+    while len(list(sweep.glob("*/result.json"))) < 2:
+        assert proc.poll() is None, "the sweep ended before the test could kill it"
+        assert time.monotonic() < deadline
+        time.sleep(0.02)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.communicate()
+    done = {p.parent.name: (p.stat().st_mtime_ns, RunResult.load(p).run_id)
+            for p in sweep.glob("*/result.json")}
+    assert 2 <= len(done) < 6
+    from oacfw.reporting.runs import load_runs
+
+    runs, bad = load_runs([sweep])  # the interrupted run is listed, not ignored
+    assert len(runs) == len(done) and all("partial run" in why for _, why in bad)
+
+    again = oacfw(*args, "resume=true")
+    assert again.returncode == 0, again.stderr
+    results = {p.parent.name: RunResult.load(p) for p in sweep.glob("*/result.json")}
+    assert sorted(r.seed for r in results.values()) == [0, 1, 2, 3, 4, 5]
+    assert all(r.status == "completed" and r.n_steps == 200 for r in results.values())
+    for name, (mtime, run_id) in done.items():  # not redone
+        assert (sweep / name / "result.json").stat().st_mtime_ns == mtime
+        assert results[name].run_id == run_id
+    assert again.stdout.count("skipped (resume=true)") == len(done)
+    assert len({r.run_id for r in results.values()}) == 6
+    for name in results:
+        seeds_agree(sweep / name)
+    assert "| baseline | 6 completed |" in (sweep / "leaderboard.md").read_text()
+    runs, bad = load_runs([sweep])
+    assert len(runs) == 6 and bad == []

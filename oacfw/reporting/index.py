@@ -90,10 +90,9 @@ class RunIndex:
 
     def _read(self, f: Path) -> dict[str, Any]:
         """Read and validate one ``result.json``; the entry to index."""
-        with open(f, "rb") as fh:
-            data = fh.read()
+        with open(f, "rb") as fh:  # the stamp is taken before the read: never newer
             stamp = _stamp(os.fstat(fh.fileno()))
-        result = RunResult.model_validate_json(data)  # the schema's own migration/validation
+            result = RunResult.load(f)  # the schema's own checks and messages
         raw = result.model_dump(mode="json")
         info = raw.pop("metric_info")
         digest = hashlib.sha1(json.dumps(info, sort_keys=True).encode()).hexdigest()

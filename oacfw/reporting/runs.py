@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from oacfw.results import RunResult
+from oacfw.rundir import CLAIM, read_claim
 
 BASELINE = "baseline"
 #: The paper's controllers in the paper's order (rows and colours follow it).
@@ -64,32 +65,66 @@ def find_results(paths: Iterable[str | Path]) -> list[Path]:
     return sorted(found)
 
 
+def find_partial(paths: Iterable[str | Path]) -> list[Path]:
+    """Run directories under ``paths`` without a ``result.json``: a run that was killed
+    (or is still running) leaves its claim (``.oacfw-run``) or ``.hydra/`` and no result."""
+    found: set[Path] = set()
+    for p in map(Path, paths):
+        if not p.is_dir():
+            continue
+        for marker in (CLAIM, ".hydra"):
+            found.update(m.parent.resolve() for m in p.rglob(marker)
+                         if not (m.parent / "result.json").exists())
+    return sorted(found)
+
+
 def load_runs(paths: Iterable[str | Path], use_index: bool = True
               ) -> tuple[list[Run], list[tuple[Path, str]]]:
-    """Load every run under ``paths``; unreadable results are returned, not dropped.
+    """Load every run under ``paths``, each run id once (the same run directory given
+    twice, or copied, counts once; a copy whose result was edited is a different run).
 
     A directory is read through its results index (:mod:`oacfw.reporting.index`: one file
     instead of one per run, checked against every ``result.json``'s size, mtime and inode);
     ``use_index=False`` reads every file (hidden directories are skipped either way).
+
+    Returns:
+        ``(runs, bad)``: the runs, and what could not be counted, never dropped silently:
+        each unreadable ``result.json`` with the reason, and each partial run directory
+        (no ``result.json``: killed or still running).
     """
     from oacfw.reporting.index import RunIndex
 
-    found: dict[Path, Run] = {}
+    paths = list(paths)
+    found: dict[Path, RunResult] = {}
     bad: list[tuple[Path, str]] = []
     for p in map(Path, paths):
         if p.is_file() and p.name == "result.json":
             try:
-                found[p.resolve()] = Run(p.resolve().parent, RunResult.load(p))
-            except Exception as exc:
+                found[p.resolve()] = RunResult.load(p)
+            except Exception as exc:  # a corrupt file must not hide the others
                 bad.append((p.resolve(), f"{type(exc).__name__}: {exc}"))
         elif p.is_dir():
-            index = RunIndex(p, write=use_index)
-            runs, unreadable = index.refresh(use_index)
-            found.update((f, Run(f.parent, r)) for f, r in runs)
+            runs, unreadable = RunIndex(p, write=use_index).refresh(use_index)
+            found.update(runs)
             bad.extend(unreadable)
         else:
             raise FileNotFoundError(f"no run directory or result.json at {p}")
-    return [found[f] for f in sorted(found)], sorted(set(bad))
+    runs_out: list[Run] = []
+    seen: set[tuple[str, str]] = set()
+    for f in sorted(found):
+        result = found[f]
+        if result.run_id is not None:  # a copy edited into another run is another run
+            key = (result.run_id, result.model_dump_json())
+            if key in seen:
+                continue
+            seen.add(key)
+        runs_out.append(Run(f.parent, result))
+    for d in find_partial(paths):
+        holder = read_claim(d)
+        why = ("still running" if holder is not None and holder.alive()
+               else "killed or interrupted before its result was written")
+        bad.append((d, f"partial run: no result.json ({why})"))
+    return runs_out, bad
 
 
 def _fmt_param(v) -> str:
