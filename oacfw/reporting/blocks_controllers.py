@@ -10,9 +10,12 @@ seed of each pair, as :meth:`~oacfw.reporting.readme.Sweep.find`).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 from oacfw.reporting.blocks import _table, fmt
-from oacfw.reporting.readme import Sweep, block
+from oacfw.reporting.readme import OtherSweep, Sweep, block
 from oacfw.reporting.runs import PAPER_CONTROLLERS
+from oacfw.reporting.suite_blocks import FAMILIES
 
 #: the controllers of issue 13, after the paper's
 NEW_CONTROLLERS = ("velocity_damper", "cbf", "oacfw_ref")
@@ -30,6 +33,8 @@ BOARD_COLUMNS = (
 
 def _pairs(sweep: Sweep) -> tuple[list[str], list[str], dict]:
     keys = {sweep._keys[id(r)] for r in sweep.runs if sweep._keys[id(r)][2] == "kinematic"}
+    if not {s.split(" [", 1)[0] for _, s, _ in keys} & {"srdo", "drdo"}:
+        raise OtherSweep(f"{sweep.root}: no SRDO/DRDO run (the suite has its own block)")
     order = PAPER_CONTROLLERS + NEW_CONTROLLERS
     ctrls = sorted({c for c, _, _ in keys}, key=lambda c: (order.index(c) if c in order
                                                              else len(order), c))
@@ -45,6 +50,53 @@ def _pairs(sweep: Sweep) -> tuple[list[str], list[str], dict]:
 
 def _collided(v: dict) -> bool:
     return bool((v.get("collision_steps") or 0) > 0 or (v.get("self_collision_steps") or 0) > 0)
+
+
+@dataclass
+class Claims:
+    """oacfw_ref's four claims on one scene (a scenario, or a family instance and seed)."""
+
+    free: bool  # collision-free (obstacles and self) wherever any controller is
+    n_free: int  # controllers that were collision-free
+    violations: float  # commanded acceleration + jerk violations [steps]
+    jumps: float  # control-point jumps [events]
+    error: float | None  # oacfw_ref's EE error RMS [m]
+    best: float | None  # best EE error RMS of Flacco, Ding, Escobedo [m]
+    best_by: str
+
+    @property
+    def no_violation(self) -> bool:
+        return self.violations == 0
+
+    @property
+    def no_jump(self) -> bool:
+        return self.jumps == 0
+
+    @property
+    def tracking(self) -> bool:
+        return self.best is None or (self.error is not None and self.error <= self.best)
+
+    @property
+    def verdict(self) -> tuple[bool, bool, bool, bool]:
+        return (self.free, self.no_violation, self.no_jump, self.tracking)
+
+
+def _claims(by_controller: dict[str, dict]) -> Claims:
+    """The claims from each controller's metric values on the same scene."""
+    v = by_controller[REFERENCE]
+    n_free = sum(not _collided(x) for x in by_controller.values())
+    paper = [(x["ee_error_rms"], c) for c, x in by_controller.items()
+             if c in PAPER_CONTROLLERS[1:] and x.get("ee_error_rms") is not None]
+    best, who = min(paper) if paper else (None, "-")
+    return Claims(free=not n_free or not _collided(v), n_free=n_free,
+                  violations=(v.get("cmd_acc_violations") or 0)
+                  + (v.get("cmd_jerk_violations") or 0),
+                  jumps=v.get("cp_switches") or 0, error=v.get("ee_error_rms"),
+                  best=best, best_by=who)
+
+
+def _yes(ok: bool) -> str:
+    return "yes" if ok else "NO"
 
 
 @block("controllers-board")
@@ -72,22 +124,41 @@ def reference_claims(sweep: Sweep) -> str:
     for s in scens:
         if (REFERENCE, s) not in vals:
             continue
-        v = vals[REFERENCE, s]
-        free = [c for c in ctrls if (c, s) in vals and not _collided(vals[c, s])]
-        ok_free = not free or not _collided(v)
-        viol = (v.get("cmd_acc_violations") or 0) + (v.get("cmd_jerk_violations") or 0)
-        jumps = v.get("cp_switches") or 0
-        paper = [(vals[c, s]["ee_error_rms"], c) for c in PAPER_CONTROLLERS[1:]
-                 if (c, s) in vals and vals[c, s].get("ee_error_rms") is not None]
-        best, who = min(paper) if paper else (None, "-")
-        mine = v.get("ee_error_rms")
-        ok_err = best is None or (mine is not None and mine <= best)
-        verdict = [ok_free, viol == 0, jumps == 0, ok_err]
-        held += sum(verdict)
+        c = _claims({c: vals[c, s] for c in ctrls if (c, s) in vals})
+        held += sum(c.verdict)
         total += 4
-        rows.append([s, f"{'yes' if ok_free else 'NO'} ({len(free)} of {len(ctrls)} free)",
-                     f"{'yes' if viol == 0 else 'NO'} ({fmt(viol)})",
-                     f"{'yes' if jumps == 0 else 'NO'} ({fmt(jumps)})",
-                     f"{'yes' if ok_err else 'NO'} ({fmt(mine)} / {fmt(best)} {who})"])
+        rows.append([s, f"{_yes(c.free)} ({c.n_free} of {len(ctrls)} free)",
+                     f"{_yes(c.no_violation)} ({fmt(c.violations)})",
+                     f"{_yes(c.no_jump)} ({fmt(c.jumps)})",
+                     f"{_yes(c.tracking)} ({fmt(c.error)} / {fmt(c.best)} {c.best_by})"])
     return (_table(head, rows, 1) + f"\n\n{held} of {total} claims hold on this sweep "
             "(kinematic plant).")
+
+
+@block("suite-claims")
+def suite_claims(sweep: Sweep) -> str:
+    """oacfw_ref's four claims on a suite run, counted over the seeds of each family
+    instance (kinematic plant): in how many (family, seed) scenes each claim holds."""
+    scenes: dict[tuple[str, int], dict[str, dict]] = {}
+    for r in sweep.runs:
+        c, fam, plant = sweep._keys[id(r)]
+        if plant != "kinematic" or fam.split(" [", 1)[0] not in FAMILIES:
+            continue
+        scenes.setdefault((fam, r.result.seed), {})[c] = (
+            r.values if r.result.status in ("completed", "terminated")
+            else {"collision_steps": 1})  # a failed run counts as not collision-free
+    if not scenes:
+        raise OtherSweep(f"{sweep.root}: no suite run (families {', '.join(FAMILIES)})")
+    fams = sorted({f for f, _ in scenes})
+    head = ["family", "seeds", "collision-free where any is", "no cmd limit violation",
+            "no control-point jump", "EE error RMS <= best of the paper's three"]
+    rows, held, total = [], [0] * 4, 0
+    for f in fams:
+        claims = [_claims(by_c) for (g, _), by_c in sorted(scenes.items())
+                  if g == f and REFERENCE in by_c]
+        counts = [sum(c.verdict[i] for c in claims) for i in range(4)]
+        held = [h + k for h, k in zip(held, counts)]
+        total += len(claims)
+        rows.append([f, str(len(claims)), *(f"{k}/{len(claims)}" for k in counts)])
+    rows.append(["all", str(total), *(f"{k}/{total}" for k in held)])
+    return _table(head, rows, 2)
