@@ -60,6 +60,18 @@ class MetricInfo(_Model):
     description: str = ""
 
 
+class PhaseTimes(_Model):
+    """Wall time of each phase of :func:`oacfw.runner.run` [s]; they sum to ``wall_time_s``
+    up to the bookkeeping between them.  Everything but ``episode_s`` is overhead of the
+    benchmark, not of the controller."""
+
+    setup_s: float = Field(0.0, description="plugins built, scenario drawn, plant reset")
+    episode_s: float = Field(0.0, description="the control loop")
+    ground_truth_s: float = Field(0.0, description="EE pose and clearances of every step")
+    write_s: float = Field(0.0, description="trace.npz encoded and written")
+    metrics_s: float = Field(0.0, description="every metric computed")
+
+
 class RunResult(_Model):
     """Everything known about one run; written as ``result.json`` in its run directory.
 
@@ -94,6 +106,8 @@ class RunResult(_Model):
     error: ErrorInfo | None = None
     n_steps: int = 0
     wall_time_s: float = 0.0
+    phase_times: PhaseTimes | None = Field(
+        None, description="where wall_time_s went (None: written before phases were timed)")
     compute_time: TimingStats | None = None
     cycle_time: TimingStats | None = Field(
         None, description="wall time of each control step spent in oacfw (controller, "

@@ -25,7 +25,8 @@ from oacfw.guard import InputGuard
 from oacfw.metric import MetricOutput
 from oacfw.params import problems_of, validate_params
 from oacfw.registry import PluginSpec, Registry, default_registry
-from oacfw.results import ErrorInfo, MetricInfo, PluginInfo, RunResult, TimingStats
+from oacfw.results import (ErrorInfo, MetricInfo, PhaseTimes, PluginInfo, RunResult,
+                           TimingStats)
 from oacfw.robot import RobotModel
 from oacfw.scenario import scenario_id
 from oacfw.rundir import claim, new_run_id, release
@@ -239,6 +240,7 @@ def run(spec: RunSpec | Mapping[str, Any], out_dir: str | Path | None = None,
     notes: list[str] = []
     logged = 0  # notes[:logged] were logged when they arose
     phase, k = "setup", None
+    laps = _Laps()
     try:
         scenario = s_spec.cls(s_par)
         scenario.reset(np.random.default_rng(spec.seed))
@@ -268,6 +270,7 @@ def run(spec: RunSpec | Mapping[str, Any], out_dir: str | Path | None = None,
         ends, waits = np.zeros(n_steps + 1, np.int64), np.zeros(n_steps + 1, np.int64)
         ends[0], waits[0] = clock(), plant.wait_ns
         phase = "episode"
+        laps.lap("setup_s")
         for k in range(n_steps):
             t = state.t
             obs = g_obs(scenario.obstacles(t), k)
@@ -295,6 +298,7 @@ def run(spec: RunSpec | Mapping[str, Any], out_dir: str | Path | None = None,
         status = "failed"
         error = _error(exc, phase, exc.step if isinstance(exc, NonFiniteError) else k)
     finally:
+        laps.lap("episode_s" if phase == "episode" else "setup_s")
         if plant is not None:
             try:
                 plant.close()
@@ -312,6 +316,7 @@ def run(spec: RunSpec | Mapping[str, Any], out_dir: str | Path | None = None,
                 notes.append(f"plant {p_spec.name} trace_columns() failed: "
                              f"{type(exc).__name__}: {exc}; its columns are not in the trace")
 
+    laps.lap("episode_s")  # closing the plant (a robot's ramp-down) is the episode's
     result_kw: dict[str, Any] = dict(status=status, termination=termination, error=error,
                                      trace_file=None)
     if guard is not None and guard.hidden_steps:
@@ -329,6 +334,7 @@ def run(spec: RunSpec | Mapping[str, Any], out_dir: str | Path | None = None,
             if error is None:
                 result_kw["status"] = "failed"
                 result_kw["error"] = error = _error(exc, "ground_truth", None)
+        laps.lap("ground_truth_s")
         meta = {"dt": dt, "controller": c_spec.name, "scenario": s_spec.name,
                 "plant": p_spec.name, "seed": spec.seed}
         trace = None
@@ -344,6 +350,7 @@ def run(spec: RunSpec | Mapping[str, Any], out_dir: str | Path | None = None,
                         exc, "write", None, f"writing {out / 'trace.npz'}: ")
         if trace is None:
             trace = Trace(recorder.arrays(obs_radius, meta, plant_columns))
+        laps.lap("write_s")
         st = trace.status
         timing = _timing(trace.compute_us, dt)
         result_kw.update(
@@ -358,10 +365,11 @@ def run(spec: RunSpec | Mapping[str, Any], out_dir: str | Path | None = None,
                 f"us): it could not run in real time at {spec.control_rate_hz:g} Hz")
         values, infos, errors = score(RunData(trace, None, out), res.metrics)
         result_kw.update(metrics=values, metric_info=infos, metric_errors=errors)
+        laps.lap("metrics_s")
     for note in notes[logged:]:
         log.warning("oacfw: warning: %s", note)
     result = RunResult(**base, wall_time_s=time.perf_counter() - wall0, warnings=notes,
-                       **result_kw)
+                       phase_times=PhaseTimes(**laps.times), **result_kw)
     if out is not None:
         try:
             result.save(out / "result.json")
@@ -370,6 +378,19 @@ def run(spec: RunSpec | Mapping[str, Any], out_dir: str | Path | None = None,
                            f"lost on disk (status {result.status})") from exc
         release(out, run_id)
     return result
+
+
+class _Laps:
+    """Wall time per phase of a run [s] (:class:`oacfw.results.PhaseTimes` fields)."""
+
+    def __init__(self) -> None:
+        self.times: dict[str, float] = {}
+        self._t = time.perf_counter()
+
+    def lap(self, name: str) -> None:
+        now = time.perf_counter()
+        self.times[name] = self.times.get(name, 0.0) + now - self._t
+        self._t = now
 
 
 def _error(exc: BaseException, phase: str, step: int | None, prefix: str = "") -> ErrorInfo:
