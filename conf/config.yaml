@@ -9,6 +9,9 @@ defaults:
   # limit it, hydra/launcher=basic for one process, ray or submitit_slurm to scale out
   # (docs/sweeps.md)
   - override hydra/launcher: joblib
+  # Hydra's basic sweeper, composing at sweep scale (oacfw/compose.py); hydra/sweeper=basic
+  # for Hydra's own
+  - override hydra/sweeper: oacfw
   - _self_
 
 seed: 0                 # seeds the scenario's random variation (the paper's SRDO/DRDO have none)

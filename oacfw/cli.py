@@ -31,6 +31,9 @@ def register_configs(registry: Registry) -> None:
     """Store one Hydra config-group entry per registered controller, scenario and plant."""
     from hydra.core.config_store import ConfigStore
 
+    from oacfw.compose import register_sweeper
+
+    register_sweeper()  # hydra/sweeper=oacfw, the default (conf/config.yaml)
     cs = ConfigStore.instance()
     for kind in GROUPS:
         for name in registry.names(kind):

@@ -39,7 +39,9 @@ def count_jobs(config: DictConfig) -> int | None:
     from hydra.core.override_parser.overrides_parser import OverridesParser
 
     sweeper = config.hydra.sweeper
-    if sweeper.get("_target_") != "hydra._internal.core_plugins.basic_sweeper.BasicSweeper":
+    if sweeper.get("_target_") not in (
+            "hydra._internal.core_plugins.basic_sweeper.BasicSweeper",
+            "hydra_plugins.oacfw_sweeper.oacfw_sweeper.OacfwSweeper"):
         return None
     try:
         params = [f"{k}={v}" for k, v in (sweeper.get("params") or {}).items()]

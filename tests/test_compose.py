@@ -1,0 +1,121 @@
+"""Composition at sweep scale (oacfw/compose.py, hydra/sweeper=oacfw): the same configs as
+Hydra's own composition, one early check per override shape, and the sweeper found however
+oacfw is installed."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+from hydra import compose, initialize_config_module
+from hydra.core.global_hydra import GlobalHydra
+from omegaconf import OmegaConf
+
+from oacfw.cli import register_configs
+from oacfw.compose import SharedConfigRepository, representatives, share_composition
+from oacfw.registry import default_registry
+
+CASES = [
+    ["+controller=baseline", "+scenario=srdo", "seed=3"],
+    ["+controller=flacco", "+scenario=drdo", "plant=pybullet", "++controller.rho=0.3"],
+    ["+controller=ding", "+scenario=crossing", "++scenario.duration=2", "trace_storage=light"],
+    ["+experiment=paper"],
+    ["+controller=escobedo", "+scenario=srdo", "hydra/launcher=basic", "hydra.job.chdir=false"],
+    ["+controller=cbf", "+scenario=approach", "~overwrite", "hydra.sweep.subdir=x${seed}"],
+]
+
+
+@pytest.fixture(scope="module")
+def composer():
+    register_configs(default_registry())
+    GlobalHydra.instance().clear()
+    with initialize_config_module("oacfw.conf", version_base="1.3"):
+        yield GlobalHydra.instance().config_loader()
+    GlobalHydra.instance().clear()
+
+
+def composed(overrides):
+    cfg = compose("config", overrides=overrides, return_hydra_config=True)
+    return OmegaConf.to_container(cfg, resolve=False)
+
+
+def test_the_shared_repository_composes_exactly_what_hydra_composes(composer):
+    stock = [composed(c) for c in CASES]
+    original = composer.repository
+    share_composition(composer)
+    try:
+        assert isinstance(composer.repository, SharedConfigRepository)
+        shared = [composed(c) for c in CASES]
+        again = [composed(c) for c in CASES]  # from the cache, which hands out copies
+    finally:
+        composer.repository = original
+    for case, a, b, c in zip(CASES, stock, shared, again):
+        assert a == b == c, case
+
+
+def test_a_cached_config_cannot_be_changed_through_what_it_handed_out(composer):
+    original = composer.repository
+    share_composition(composer)
+    try:
+        repo = composer.repository
+        first = repo.load_config("config")
+        first.config.seed = 12345
+        assert repo.load_config("config").config.seed == 0
+    finally:
+        composer.repository = original
+
+
+def is_group(key: str) -> bool:
+    return key.lstrip("+~").split("@")[0] in {"controller", "scenario", "plant",
+                                               "experiment", "hydra/launcher"}
+
+
+def test_one_early_check_per_override_shape():
+    seeds = [["+controller=flacco", "+scenario=drdo", f"seed={s}"] for s in range(100)]
+    assert representatives(seeds, is_group) == [seeds[0]]
+    ctrls = [[f"+controller={c}", "+scenario=drdo", f"seed={s}"]
+             for c in ("flacco", "ding") for s in range(3)]
+    assert representatives(ctrls, is_group) == [ctrls[0], ctrls[3]]
+    # a hydra.* value is checked against Hydra's schema: every value is its own shape
+    hyd = [["+controller=flacco", "+scenario=drdo", f"hydra.job.chdir={v}"]
+           for v in ("false", "maybe")]
+    assert representatives(hyd, is_group) == hyd
+    # a different set of keys, or a different kind of override, is a new shape
+    keys = [["+controller=flacco", "seed=1"], ["+controller=flacco", "++seed=1"],
+            ["+controller=flacco", "seed=1", "++scenario.duration=2"]]
+    assert representatives(keys, is_group) == keys
+
+
+def oacfw(*args, cwd):
+    env = {**os.environ, "PYTHONWARNINGS": "ignore"}
+    return subprocess.run([sys.executable, "-m", "oacfw", *args], capture_output=True,
+                          text=True, env=env, timeout=300, cwd=cwd)
+
+
+def test_sweeps_use_the_oacfw_sweeper_from_any_working_directory(tmp_path):
+    # outside the repository the hydra_plugins namespace holds only what is installed: an
+    # editable install's portion is reachable through oacfw.compose.register_sweeper only
+    sweep = tmp_path / "sweep"
+    proc = oacfw("-m", "+controller=baseline", "+scenario=srdo", "seed=0,1",
+                 "scenario.duration=0.2", "hydra.launcher.n_jobs=1",
+                 f"hydra.sweep.dir={sweep}", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    import yaml
+
+    sweeper = yaml.safe_load((sweep / "multirun.yaml").read_text())["hydra"]["sweeper"]
+    assert sweeper["_target_"] == "hydra_plugins.oacfw_sweeper.oacfw_sweeper.OacfwSweeper"
+    seeds = sorted(json.loads(f.read_text())["seed"] for f in sweep.glob("*/result.json"))
+    assert seeds == [0, 1]
+
+
+def test_a_job_that_cannot_be_composed_stops_the_sweep_before_any_run(tmp_path):
+    sweep = tmp_path / "sweep"
+    proc = oacfw("-m", "+controller=baseline", "+scenario=srdo", "scenario.duration=0.2",
+                 "hydra.job.chdir=false,maybe", "hydra.launcher.n_jobs=1",
+                 f"hydra.sweep.dir={sweep}", cwd=tmp_path)
+    assert proc.returncode != 0
+    assert "maybe" in proc.stderr + proc.stdout
+    assert not list(sweep.glob("*/result.json"))
