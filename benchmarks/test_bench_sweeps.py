@@ -45,34 +45,65 @@ def report(benchmark, **info) -> None:
                                    for k, v in info.items()))
 
 
+def run_window(out: Path) -> float:
+    """Wall time [s] from the first run's start to the last run's end in sweep ``out``:
+    a run starts when it writes ``.hydra/config.yaml`` (just before ``run()``) and ends
+    when it writes ``result.json``."""
+    starts = [f.stat().st_mtime for f in out.glob("*/.hydra/config.yaml")]
+    ends = [f.stat().st_mtime for f in out.glob("*/result.json")]
+    return max(ends) - min(starts)
+
+
 def test_40_short_runs_on_2_workers_vs_1(benchmark, tmp_path):
+    """Throughput of 40 short runs (baseline, SRDO, 0.5 s simulated) on 1 and 2 joblib
+    workers: end to end (``oacfw -m`` from process start to its exit: start-up, worker
+    start, the leaderboard at the end) and in the sweep's run window (first run start to
+    last run end: what more workers speed up)."""
     args = ("+controller=baseline", "+scenario=srdo", "seed=range(0,40)",
             "scenario.duration=0.5")
     one = sweep(tmp_path / "one", *args, "hydra.launcher.n_jobs=1")
     two = benchmark.pedantic(sweep, args=(tmp_path / "two", *args, "hydra.launcher.n_jobs=2"),
                              rounds=1, iterations=1)
     assert len(results(tmp_path / "two")) == 40
-    report(benchmark, wall_1_worker_s=one, wall_2_workers_s=two, speedup=one / two,
+    w1, w2 = run_window(tmp_path / "one"), run_window(tmp_path / "two")
+    runs = sum(r["wall_time_s"] for r in results(tmp_path / "one")) / 40
+    report(benchmark, wall_1_worker_s=one, wall_2_workers_s=two, speedup_end_to_end=one / two,
+           window_1_worker_s=w1, window_2_workers_s=w2, speedup_run_window=w1 / w2,
+           fixed_1_worker_s=one - w1, fixed_2_workers_s=two - w2, mean_run_wall_s=runs,
            target=1.8)
 
 
+def overhead(out: Path, wall: float, workers: int = 1) -> dict[str, float]:
+    """Per-run overhead of a sweep [s] and as a fraction of the mean episode: everything
+    but the control loop (``phase_times.episode_s``) of the sweep's core-seconds
+    (``wall x workers``), split into what ``run()`` spends outside the loop (set-up, ground
+    truth, trace writing, metrics) and what is outside ``run()`` (process and worker
+    start, composition, Hydra's job set-up, the leaderboard)."""
+    rs = results(out)
+    episode = sum(r["phase_times"]["episode_s"] for r in rs) / len(rs)
+    in_run = sum(r["wall_time_s"] - r["phase_times"]["episode_s"] for r in rs) / len(rs)
+    per_run = (wall * workers) / len(rs) - episode
+    return {"episode_s": episode, "overhead_s": per_run, "in_run_s": in_run,
+            "outside_run_s": per_run - in_run, "ratio": per_run / episode}
+
+
 def test_per_run_overhead_outside_the_episode_of_10s_drdo(benchmark, tmp_path):
-    """Overhead = sweep wall x workers - sum of the runs' own wall times (``wall_time_s``:
-    set-up, episode, ground truth, metrics, trace writing), per run: process start-up,
-    composition, worker start, Hydra's job set-up.  For a lone run and per run of a 4-run
-    sweep on 1 worker (start-up shared)."""
-    base = ("+controller=flacco", "+scenario=drdo", "hydra.launcher.n_jobs=1")
-    lone = sweep(tmp_path / "lone", *base)
-    lone_run = sum(r["wall_time_s"] for r in results(tmp_path / "lone"))
-    wall = benchmark.pedantic(sweep, args=(tmp_path / "four", *base, "seed=0,1,2,3"),
-                              rounds=1, iterations=1)
-    rs = results(tmp_path / "four")
-    run_s = [r["wall_time_s"] for r in rs]
-    per_run = (wall - sum(run_s)) / len(rs)
-    report(benchmark, run_wall_s=sum(run_s) / len(rs), lone_overhead_s=lone - lone_run,
-           lone_overhead_ratio=(lone - lone_run) / lone_run,
-           sweep_overhead_per_run_s=per_run,
-           sweep_overhead_ratio=per_run / (sum(run_s) / len(rs)), target=0.15)
+    """Overhead per run of 10 s DRDO Flacco runs (:func:`overhead`): a lone run, sweeps of 4
+    and 12 runs on 1 worker, 12 runs on 2 workers, and the marginal cost of one more run in
+    a sweep (the slope from 4 to 12 runs on 1 worker: what a large sweep pays per run)."""
+    base = ("+controller=flacco", "+scenario=drdo")
+    lone = sweep(tmp_path / "lone", *base, "hydra.launcher.n_jobs=1")
+    four = sweep(tmp_path / "four", *base, "seed=range(0,4)", "hydra.launcher.n_jobs=1")
+    twelve = benchmark.pedantic(sweep, args=(tmp_path / "twelve", *base, "seed=range(0,12)",
+                                             "hydra.launcher.n_jobs=1"), rounds=1, iterations=1)
+    two = sweep(tmp_path / "two", *base, "seed=range(0,12)", "hydra.launcher.n_jobs=2")
+    o = {name: overhead(tmp_path / name, wall, workers) for name, wall, workers in
+         (("lone", lone, 1), ("four", four, 1), ("twelve", twelve, 1), ("two", two, 2))}
+    ep = o["twelve"]["episode_s"]
+    marginal = (twelve - four) / 8 - ep
+    info = {f"{name}_{k}": v for name, d in o.items() for k, v in d.items()}
+    report(benchmark, **info, marginal_overhead_s=marginal, marginal_ratio=marginal / ep,
+           target=0.15)
 
 
 def test_paper_experiment_end_to_end_vs_half_the_sum_of_its_episodes(benchmark, tmp_path):
