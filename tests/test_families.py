@@ -10,10 +10,11 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from oacfw.distance import DistanceQuery
+from oacfw.distance import DistanceQuery, SelfDistance
 from oacfw.errors import ScenarioSamplingError
 from oacfw.params import validate_params
 from oacfw.results import RunResult
+from oacfw.robot import RobotModel
 from oacfw.runner import run
 from oacfw_plugins.scenarios._paths import Circle, Waypoints, min_jerk
 
@@ -67,6 +68,9 @@ def _check_feasible(sc, robot):
         q = robot.inverse_kinematics(target, None, q)  # raises if unreachable
         assert np.all(q >= robot.q_lower) and np.all(q <= robot.q_upper)
     robot.update(q0)
+    own = SelfDistance(robot)
+    times, qs = sc._rollout(RobotModel(), sc.instance.path, own)  # what the draw checked
+    assert min(own.closest(q).distance for q in qs) > 0.0
     drawn = len(sc.instance.obstacles)
     assert p.n_obstacles[0] <= drawn <= p.n_obstacles[1] == sc.n_obstacles
     query = DistanceQuery(robot, drawn)
@@ -96,6 +100,14 @@ def test_an_aimed_obstacle_passes_through_its_body_point(registry, robot):
     from oacfw_plugins.scenarios._family import body_point
 
     assert np.linalg.norm(pos - body_point(robot, o.target)) < 0.02  # 50 Hz rollout drift
+
+
+def test_a_task_the_robot_cannot_do_without_hitting_itself_is_never_drawn(registry):
+    # holding the EE (pointing down) at floor level beside the base folds link 7 onto the
+    # base: the link hulls interpenetrate (found by a grid search of IK solutions)
+    with pytest.raises(ScenarioSamplingError, match=r"self-collision \(5x\)"):
+        _sample(registry, "approach", 0, tasks=["hold"], workspace_min=(0.14, -0.21, 0.0),
+                workspace_max=(0.16, -0.19, 0.01), max_attempts=5)
 
 
 def test_infeasible_ranges_raise_a_clear_error(registry):

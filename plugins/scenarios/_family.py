@@ -12,7 +12,9 @@ failing.  The checks:
   on) tracks the reference without obstacles at ``check_rate_hz`` with exact velocity
   integration (as the kinematic plant), starting from the IK solution of the reference at
   t = 0; the EE must stay within ``max_tracking_error`` of the reference and every joint
-  at least ``joint_margin`` inside its limits for the whole episode;
+  at least ``joint_margin`` inside its limits for the whole episode, and free of
+  self-collision (:class:`oacfw.distance.SelfDistance`, the test the plants and the
+  ``self_collision_steps`` metric use: the link hulls' distance stays positive);
 * **no obstacle starts inside (or near) the robot**: its sphere's distance to the robot's
   capsule model (coal, :class:`oacfw.distance.DistanceQuery`) is at least
   ``start_clearance`` at every checked instant while it waits at its start, along the
@@ -61,7 +63,7 @@ from typing import Annotated, Literal
 import numpy as np
 from pydantic import AfterValidator, Field
 
-from oacfw.distance import DistanceQuery
+from oacfw.distance import DistanceQuery, SelfDistance
 from oacfw.errors import ScenarioSamplingError
 from oacfw.robot import Q_READY, RobotModel
 from oacfw.scenario import Scenario, ScenarioParams
@@ -187,10 +189,11 @@ class FamilyScenario(Scenario):
         robot = RobotModel()
         robot.update(Q_READY)
         self.rotation = robot.ee_rotation().copy()
+        own = SelfDistance(robot)
         why: dict[str, int] = {}
         for attempt in range(1, p.max_attempts + 1):
             task, path = self._draw_task(rng)
-            roll = (self._rollout(robot, path) if self._in_workspace(path)
+            roll = (self._rollout(robot, path, own) if self._in_workspace(path)
                     else "task leaves the workspace box")
             if isinstance(roll, str):
                 why[roll] = why.get(roll, 0) + 1
@@ -259,8 +262,10 @@ class FamilyScenario(Scenario):
         pts = np.asarray(pts)
         return bool(np.all(pts >= lo) and np.all(pts <= hi))
 
-    def _rollout(self, robot: RobotModel, path) -> tuple[np.ndarray, np.ndarray] | str:
-        """The baseline tracking ``path`` without obstacles, or the failed check's name."""
+    def _rollout(self, robot: RobotModel, path,
+                 own: SelfDistance) -> tuple[np.ndarray, np.ndarray] | str:
+        """The baseline tracking ``path`` without obstacles (times (n,) [s], joint
+        positions (n, 7) [rad]), or the failed check's name."""
         from oacfw_plugins.controllers.baseline import Baseline
 
         p = self.params
@@ -283,6 +288,8 @@ class FamilyScenario(Scenario):
             qs[k] = q
             if np.any(q < lo) or np.any(q > hi):
                 return "joint limits"
+            if own.closest(q).distance <= 0.0:
+                return "self-collision"
             pos, vel = path(t)
             ref.position[:], ref.linear_velocity[:] = pos, vel
             robot.update(q)
