@@ -161,3 +161,19 @@ def test_jump_threshold_is_relative_to_the_larger_manipulability(robot):
         out = Manipulability(ManipulabilityParams(jump_rel=jump_rel)).compute(run_of(tr))
         assert out.scalars["manip_jumps"] == n, jump_rel
         assert out.scalars["manip_jump_max"] == pytest.approx(abs(wb - wa), rel=1e-9)
+
+
+def test_a_switch_between_two_points_of_zero_manipulability_is_no_jump(robot):
+    # two points on link 2: w = 0 exactly in theory (joints 1-3 meet at the shoulder), a few
+    # 1e-16 m^3 in floating point; a switch between them changes w by ~100 % of the larger
+    # one, which is rounding noise, not a jump (it differed between CPUs)
+    T = 20
+    q = np.tile(robot.q_lower * 0.3 + robot.q_upper * 0.2, (T, 1))
+    robot.update(q[0])
+    pa, pb = (robot.point_on_link(2, np.array([0.0, y, 0.0])).copy() for y in (-0.05, -0.3))
+    pos = np.where(np.arange(T)[:, None] < 10, pa, pb)[:, None, :]
+    tr = make_trace(T, q=q, K=1, cp_link=np.full((T, 1), 2), cp_pos=pos)
+    out = Manipulability().compute(run_of(tr))
+    assert out.series["cp_switch"][:, 0].sum() == 1
+    assert np.nanmax(out.series["cp_manipulability"]) < 1e-9
+    assert out.scalars["manip_jumps"] == 0

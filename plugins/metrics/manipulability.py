@@ -17,6 +17,9 @@ class ManipulabilityParams(PluginParams):
     jump_rel: float = Field(
         0.2, gt=0.0, description="a switch is a manipulability jump when |dw| exceeds this "
         "fraction of the larger of the two values [1]")
+    w_zero: float = Field(
+        1e-9, gt=0.0, description="a manipulability below this is zero up to rounding: a "
+        "switch between two such points is no jump [m^3]")
 
 
 class Manipulability(Metric):
@@ -32,7 +35,13 @@ class Manipulability(Metric):
       determinant does not depend on the reference point or frame of the linear rows).
     * **Jumps**: a control-point *switch* is a slot whose point jumps to another body or
       place (see :func:`~oacfw_plugins.metrics._kinematics.control_point_switches`); it is a
-      manipulability *jump* when ``|w(t) - w(t-1)| > jump_rel * max(w(t), w(t-1))``.
+      manipulability *jump* when ``|w(t) - w(t-1)| > jump_rel * max(w(t), w(t-1))`` and
+      that larger value exceeds ``w_zero`` (1e-9 m^3).  Points on links 1-3 have w = 0
+      exactly in theory and 1e-16-1e-11 m^3 in floating point, with rounding that differs
+      between CPUs (BLAS kernels): without the floor a switch between two such points
+      counted as a jump by the noise alone (Ding's SRDO run counted 325 jumps on an Intel
+      Xeon and 330 on an AMD EPYC, 329 of them between points with w < 1e-11 m^3; with the
+      floor, 1).
       The paper's Fig. 6 shows such jumps for Ding and Escobedo and none for Flacco.
 
     ``cp_manip_min``/``cp_manip_mean`` are over the (step, slot) samples where a constraint
@@ -79,7 +88,8 @@ class Manipulability(Metric):
         dw[1:] = np.abs(w_cp[1:] - w_cp[:-1])
         at_switch = dw[sw]
         big = np.fmax(w_cp[1:], w_cp[:-1])[sw[1:]] if T > 1 else np.zeros(0)
-        n_jumps = int(np.count_nonzero(at_switch > self.params.jump_rel * big))
+        p = self.params
+        n_jumps = int(np.count_nonzero((at_switch > p.jump_rel * big) & (big > p.w_zero)))
         samples = w_cp[used & tr.cp_active]
         nan = float("nan")
         return MetricOutput(
