@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import functools
 import json
+import math
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_serializer
 
 from oacfw.errors import TraceError
 from oacfw.files import write_text_atomic
@@ -20,13 +22,32 @@ class _Model(BaseModel):
 
 
 class PluginInfo(_Model):
-    """One plugin used by a run."""
+    """One plugin used by a run.
+
+    ``params`` are written to JSON with non-finite floats as the strings ``"inf"``,
+    ``"-inf"`` and ``"nan"`` (JSON has no such numbers, and ``null`` would lose the value):
+    a plugin's pydantic model reads them back, so a run can be re-run from its result.
+    """
 
     kind: str
     name: str
     distribution: str | None = None
     version: str | None = None
     params: dict[str, Any] = Field(default_factory=dict, description="validated parameters")
+
+    @field_serializer("params", when_used="json")
+    def _params_json(self, params: dict[str, Any]) -> dict[str, Any]:
+        return _named_non_finite(params)
+
+
+def _named_non_finite(value: Any) -> Any:
+    if isinstance(value, float) and not math.isfinite(value):
+        return "nan" if math.isnan(value) else ("inf" if value > 0 else "-inf")
+    if isinstance(value, dict):
+        return {k: _named_non_finite(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_named_non_finite(v) for v in value]
+    return value
 
 
 class TimingStats(_Model):
@@ -58,6 +79,47 @@ class MetricInfo(_Model):
     direction: Literal["lower", "higher"]
     aggregation: Literal["mean", "max", "min", "sum"]
     description: str = ""
+
+
+class HostInfo(_Model):
+    """The machine and numerical stack a run ran on.
+
+    Timings compare only between runs of one CPU model, and results are bit-identical per
+    seed on one machine but may differ in the last bits between CPUs (BLAS kernels and
+    SIMD paths round differently), so both are recorded.
+    """
+
+    cpu: str = Field(description="CPU model name (/proc/cpuinfo), 'unknown' if unreadable")
+    python: str
+    packages: dict[str, str] = Field(default_factory=dict,
+                                     description="versions of the numerical libraries")
+
+    @classmethod
+    def current(cls) -> HostInfo:
+        """This process's host (read once, then cached)."""
+        return _host()
+
+
+@functools.cache
+def _host() -> HostInfo:
+    import platform
+    from importlib import metadata
+
+    cpu = "unknown"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        cpu = platform.processor() or "unknown"
+    packages = {}
+    for dist in ("numpy", "scipy", "pin", "coal", "piqp"):
+        try:
+            packages[dist] = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            pass
+    return HostInfo(cpu=cpu, python=platform.python_version(), packages=packages)
 
 
 class PhaseTimes(_Model):
@@ -92,6 +154,8 @@ class RunResult(_Model):
     config_hash: str | None = None
     oacfw_version: str
     created_at: str
+    host: HostInfo | None = Field(None, description="the machine (None: written before "
+                                  "hosts were recorded)")
     controller: PluginInfo
     scenario: PluginInfo
     scenario_id: str | None = Field(

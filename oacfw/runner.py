@@ -25,7 +25,7 @@ from oacfw.guard import InputGuard
 from oacfw.metric import MetricOutput
 from oacfw.params import problems_of, validate_params
 from oacfw.registry import PluginSpec, Registry, default_registry
-from oacfw.results import (ErrorInfo, MetricInfo, PhaseTimes, PluginInfo, RunResult,
+from oacfw.results import (ErrorInfo, HostInfo, MetricInfo, PhaseTimes, PluginInfo, RunResult,
                            TimingStats)
 from oacfw.robot import RobotModel
 from oacfw.scenario import scenario_id
@@ -228,7 +228,7 @@ def run(spec: RunSpec | Mapping[str, Any], out_dir: str | Path | None = None,
         res.plugins["controller"], res.plugins["scenario"], res.plugins["plant"])
     base = dict(
         run_id=run_id, config_hash=res.config_hash(),
-        oacfw_version=oacfw.__version__,
+        oacfw_version=oacfw.__version__, host=HostInfo.current(),
         created_at=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
         controller=res.info("controller"), scenario=res.info("scenario"),
         scenario_id=scenario_id(s_spec.cls),
@@ -454,7 +454,7 @@ def invalid_result(spec_like: Mapping[str, Any], error: Exception,
         s_id = None
     return RunResult(
         run_id=run_id or new_run_id(),
-        oacfw_version=oacfw.__version__,
+        oacfw_version=oacfw.__version__, host=HostInfo.current(),
         created_at=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
         controller=info("controller"), scenario=info("scenario"), plant=info("plant"),
         scenario_id=s_id,

@@ -202,3 +202,17 @@ def test_an_invalid_result_names_only_the_rejected_parameters():
     result = invalid_result(spec, exc.value)
     assert result.status == "invalid" and result.error.phase == "config"
     assert result.scenario.params == {"circle_radius": 0.2} and result.controller.params == {}
+
+
+def test_a_run_is_rerun_from_its_recorded_parameters_even_infinite_ones(tmp_path):
+    # cbf's d_detect defaults to inf: JSON has no infinity, so it is recorded as "inf"
+    spec = {"controller": {"name": "cbf"},
+            "scenario": {"name": "drdo", "params": {"duration": 0.05}}}
+    first = run(spec, tmp_path / "a")
+    raw = json.loads((tmp_path / "a" / "result.json").read_text())
+    assert raw["controller"]["params"]["d_detect"] == "inf"
+    recorded = RunResult.load(tmp_path / "a" / "result.json")
+    again = run({kind: {"name": info.name, "params": info.params} for kind, info in
+                 (("controller", recorded.controller), ("scenario", recorded.scenario),
+                  ("plant", recorded.plant))}, tmp_path / "b")
+    assert again.config_hash == first.config_hash and again.metrics == first.metrics
