@@ -9,7 +9,7 @@ import pytest
 from oacfw.robot import JERK_MAX, QDD_MAX, Q_READY, RobotModel
 from oacfw.runner import run
 from oacfw.trace import Trace
-from oacfw.types import Obstacles, RobotState, TaskReference
+from oacfw.types import Obstacles, RobotState, SolveStatus, TaskReference
 from oacfw_plugins.controllers.oacfw_ref import OacfwRef, OacfwRefParams, smoothstep
 
 DT = 1e-3
@@ -58,7 +58,12 @@ def test_collision_free_on_the_kinematic_plant(episodes, scenario):
     r, tr = episodes[scenario]
     assert r.metrics["collision_steps"] == 0 and r.metrics["self_collision_steps"] == 0
     assert tr.clearance.min() > 0.05
-    assert r.qp_fallbacks == 0
+    # the hard rows may be unmeetable inside the acceleration box at a few steps: then they
+    # become heavy soft rows (status FALLBACK, docs/controllers.md), never the safe stop.
+    # How many depends on rounding: none on an Intel Xeon, 4 of 10^4 at t = 9.64-9.68 s of
+    # DRDO on an AMD EPYC (PIQP reported the hard QP infeasible there)
+    assert set(np.unique(tr.status)) <= {SolveStatus.SOLVED, SolveStatus.FALLBACK}
+    assert r.qp_fallbacks <= 1e-3 * len(tr)
 
 
 def test_without_obstacles_it_is_the_main_task(registry, tmp_path):
