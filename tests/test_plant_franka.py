@@ -124,13 +124,19 @@ class Sleeping(QPController):
 
 
 class KillsTheSimulator(QPController):
-    """Ends the simulator's process from inside the episode (at t = 0.2 s)."""
+    """Ends the simulator's process from inside the episode, at its 200th step (counted,
+    not timed: on a loaded machine the simulator's clock runs ahead of the step count)."""
 
     name = "kills_the_simulator"
     victim = None
 
+    def reset(self, state, obstacles):
+        self._steps = 0
+        return super().reset(state, obstacles)
+
     def step(self, state, obstacles, reference):
-        if state.t >= 0.2 and self.victim is not None:
+        self._steps += 1
+        if self._steps >= 200 and self.victim is not None:
             self.victim.kill()
             type(self).victim = None
         return super().step(state, obstacles, reference)
