@@ -76,7 +76,7 @@ import numpy as np
 
 from oacfw.errors import TraceError
 from oacfw.files import atomic_path
-from oacfw.trace_storage import Layout, decode, encode, ground_truth
+from oacfw.trace_storage import Layout, as_decoded, decode, encode, ground_truth
 
 if TYPE_CHECKING:
     from oacfw.distance import DistanceQuery, SelfDistance
@@ -237,9 +237,10 @@ class TraceRecorder:
              plant_columns: dict[str, np.ndarray] | None = None,
              layout: Layout = "compact") -> Trace:
         """Write ``trace.npz`` in ``layout`` (see :mod:`oacfw.trace_storage`) and return the
-        trace as stored: what re-scoring the file gives (the ground truth columns, which the
-        file recomputes from ``q``, are taken from memory when ``q`` is stored exactly).
-        Written atomically (:func:`oacfw.files.atomic_path`)."""
+        trace as stored: what re-scoring the file gives.  Where that follows from the
+        recorded columns (:func:`~oacfw.trace_storage.as_decoded`: ``compact``, whose
+        lossy columns are only rounded to float32) it is built from them, else the written
+        arrays are decoded.  Written atomically (:func:`oacfw.files.atomic_path`)."""
         arrays = self.arrays(obs_radius, meta, plant_columns)
         if layout == "full":
             with atomic_path(path) as tmp:
@@ -248,9 +249,11 @@ class TraceRecorder:
         stored = _encode_file(arrays, layout)
         with atomic_path(path) as tmp:
             np.savez_compressed(tmp, **stored)
-        trace = Trace.from_stored(stored, str(path))
-        if layout == "compact":
-            trace.prefill(arrays)
+        same = as_decoded({k: v for k, v in arrays.items() if k != "meta"}, layout)
+        if same is None:
+            return Trace.from_stored(stored, str(path))
+        trace = Trace({**same[0], "meta": stored["meta"]})
+        trace._dropped, trace._source = same[1], str(path)
         return trace
 
     @staticmethod
@@ -323,14 +326,6 @@ class Trace:
         with atomic_path(path) as tmp:
             np.savez_compressed(tmp, **(arrays if layout == "full" else
                                         _encode_file(arrays, layout)))
-
-    def prefill(self, columns: dict[str, np.ndarray]) -> None:
-        """Take the derived columns still to compute from ``columns`` where it has them all
-        (values known to equal the recomputation: they are then not recomputed)."""
-        for name, group in list(self._pending.items()):
-            if all(k in columns for k in group.keys):
-                self._a.update({k: columns[k] for k in group.keys})
-                del self._pending[name]
 
     def _derive(self, key: str) -> bool:
         for name, group in self._pending.items():

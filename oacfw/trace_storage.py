@@ -356,6 +356,49 @@ def encode(cols: Mapping[str, np.ndarray], dt: float, layout: Layout = "compact"
     return out
 
 
+def _needs(pol: Policy) -> tuple[str, ...]:
+    """The columns a column of policy ``pol`` is restored or recomputed from."""
+    if isinstance(pol, Derived):
+        return DERIVED_GROUPS[pol.group].needs
+    return getattr(pol, "needs", ())
+
+
+def as_decoded(cols: Mapping[str, np.ndarray], layout: Layout = "compact",
+               ) -> tuple[dict[str, np.ndarray], list[str]] | None:
+    """What :func:`decode` gives for ``encode(cols, dt, layout)``, without the round trip.
+
+    Decoding restores the lossless columns bit for bit and a :class:`Float32` one as its
+    float32 rounding; a predicted, integrated or derived column is restored (recomputed)
+    from other stored columns, so it equals its value in ``cols`` only if those inputs are
+    themselves stored losslessly (``light`` stores ``qd`` as float32, from which ``q`` is
+    then integrated: there the file has to be decoded).
+
+    Args:
+        cols: every column as recorded (as :func:`encode` takes them), derived ones
+            included where they were computed.
+
+    Returns:
+        ``(columns, dropped)`` as :func:`decode` returns them (no derived group pending:
+        the derived columns are those of ``cols``), or ``None`` when some column is
+        restored from inputs stored lossily.
+    """
+    pols = {k: policy_for(k, np.asarray(a), layout) for k, a in cols.items()}
+    lossy = (Float32, Dropped, Derived)
+    for pol in pols.values():
+        if any(n not in pols or isinstance(pols[n], lossy) for n in _needs(pol)):
+            return None
+    out, dropped = {}, []
+    for key, a in cols.items():
+        a, pol = np.asarray(a), pols[key]
+        if isinstance(pol, Dropped):
+            dropped.append(key)
+        elif isinstance(pol, Float32) and a.dtype.kind == "f" and a.ndim >= 1 and a.shape[0]:
+            out[key] = a.astype(np.float32).astype(a.dtype)
+        else:
+            out[key] = a
+    return out, dropped
+
+
 def decode(arrays: Mapping[str, np.ndarray], columns: Mapping[str, Mapping[str, Any]],
            dt: float) -> tuple[dict[str, np.ndarray], dict[str, DerivedGroup], list[str]]:
     """Decode a ``trace_version`` 2 file.

@@ -14,7 +14,7 @@ from oacfw.errors import TraceError
 from oacfw.registry import default_registry
 from oacfw.runner import run, score
 from oacfw.trace import RunData, Trace
-from oacfw.trace_storage import decode, encode
+from oacfw.trace_storage import as_decoded, decode, encode
 
 DATA = Path(__file__).parent / "data"
 #: A fast obstacle through the arm in 1 s: contacts, active constraints, penetration.
@@ -50,7 +50,7 @@ def _assert_close(a: dict, b: dict, rtol: float) -> None:
 def runs(tmp_path_factory):
     base = tmp_path_factory.mktemp("storage")
     return {lay: run({**SPEC, "trace_storage": lay}, base / lay)
-            for lay in ("compact", "full")}, base
+            for lay in ("compact", "light", "full")}, base
 
 
 def test_rescoring_a_compact_trace_reproduces_the_runs_metrics_exactly(runs):
@@ -58,6 +58,62 @@ def test_rescoring_a_compact_trace_reproduces_the_runs_metrics_exactly(runs):
     data = RunData.load(base / "compact")
     assert data.trace.meta["trace_version"] == 2
     assert _rescore(data.trace) == results["compact"].metrics
+
+
+def test_rescoring_a_light_trace_reproduces_the_runs_metrics_exactly(runs):
+    """A light run scores its decoded file (float32 columns, q integrated from them)."""
+    results, base = runs
+    values, _, errors = score(RunData.load(base / "light"), _metrics())
+    assert set(errors) == set(results["light"].metric_errors)
+    assert values == results["light"].metrics
+
+
+def _recorded_columns(rng, n: int = 400) -> dict[str, np.ndarray]:
+    """Columns as a recorder gives them: kinematic-plant q/qd/qd_cmd, float32-stored
+    ones with NaNs, integers, flags, strings, a plant's own column and the ground truth."""
+    dt = 1e-3
+    qd = np.cumsum(rng.normal(size=(n, 7)), axis=0) * 1e-2
+    q = np.zeros((n, 7))
+    for k in range(1, n):
+        q[k] = q[k - 1] + dt * qd[k]
+    obs_vel = rng.normal(size=(n, 2, 3))
+    obs_vel[5] = np.nan
+    qd_cmd = np.zeros_like(qd)
+    qd_cmd[:-1] = qd[1:]
+    return {"t": np.arange(n) * dt, "q": q, "qd": qd, "qd_cmd": qd_cmd,
+            "obs_pos": rng.normal(size=(n, 2, 3)), "obs_vel": obs_vel,
+            "obs_radius": np.array([0.05, 0.1]), "cp_link": rng.integers(-1, 9, (n, 4)),
+            "cp_pos": rng.normal(size=(n, 4, 3)), "cp_dir": rng.normal(size=(n, 4, 3)),
+            "cp_mag": rng.random((n, 4)), "compute_us": rng.random(n) * 300,
+            "cp_active": rng.random((n, 4)) < 0.5, "tau_j": rng.normal(size=(n, 7)),
+            "ee_pos": rng.normal(size=(n, 3)), "ee_rot": rng.normal(size=(n, 3, 3)),
+            "clearance": rng.normal(size=(n, 2)), "closest_link": rng.integers(0, 8, (n, 2)),
+            "closest_point": rng.normal(size=(n, 2, 3)),
+            "contact_link": np.array(["panda_link3"], dtype="U64")}
+
+
+def test_the_in_memory_stored_trace_equals_decoding_the_file_bit_for_bit(rng):
+    """What a compact run scores without decoding its file is what decoding gives."""
+    cols = _recorded_columns(rng)
+    same = as_decoded(cols, "compact")
+    assert same is not None
+    got, dropped = same
+    enc = encode(cols, 1e-3, "compact")
+    out, pending, gone = decode(dict(enc.arrays), enc.columns, 1e-3)
+    assert dropped == gone == []
+    assert set(pending) == {"ground_truth"}
+    for key in pending["ground_truth"].keys:
+        assert got[key] is cols[key]  # derived: recomputed from exact q, obs_pos, radius
+    assert set(got) == set(out) | set(pending["ground_truth"].keys)
+    for key, a in out.items():
+        assert got[key].dtype == a.dtype and got[key].shape == a.shape, key
+        assert got[key].tobytes() == a.tobytes(), key  # bit patterns, NaNs included
+    assert not np.array_equal(got["cp_dir"], cols["cp_dir"])  # float32-rounded, as stored
+
+
+def test_a_layout_restoring_columns_from_float32_ones_is_decoded_not_shortcut(rng):
+    """light stores qd as float32 and integrates q from it: only decoding says what q is."""
+    assert as_decoded(_recorded_columns(rng), "light") is None
 
 
 def test_compact_and_full_traces_of_the_same_run_score_alike(runs):
