@@ -69,6 +69,7 @@ from __future__ import annotations
 import functools
 import json
 import struct
+import zipfile
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -244,11 +245,11 @@ class TraceRecorder:
         arrays = self.arrays(obs_radius, meta, plant_columns)
         if layout == "full":
             with atomic_path(path) as tmp:
-                np.savez_compressed(tmp, **arrays)
+                save_npz(tmp, arrays)
             return Trace(arrays)
         stored = _encode_file(arrays, layout)
         with atomic_path(path) as tmp:
-            np.savez_compressed(tmp, **stored)
+            save_npz(tmp, stored)
         same = as_decoded({k: v for k, v in arrays.items() if k != "meta"}, layout)
         if same is None:
             return Trace.from_stored(stored, str(path))
@@ -262,6 +263,21 @@ class TraceRecorder:
         ground-truth pass and the flags (before any copy made for writing)."""
         width = sum(int(np.prod(shape)) for _, shape, _ in _columns(n_obstacles, n_points))
         return n_steps * (8 * (width + 12 + 5 * n_obstacles) + 2)
+
+
+#: zlib level of ``trace.npz``: on a 10 s DRDO Flacco compact trace, level 1 wrote in
+#: 38 ms what ``np.savez_compressed`` (level 6) wrote in 77 ms, 1.01 MB instead of 0.95
+#: (AMD EPYC, medians of 7)
+ZLIB_LEVEL = 1
+
+
+def save_npz(path: str | Path, arrays: dict[str, np.ndarray], level: int = ZLIB_LEVEL) -> None:
+    """``np.savez_compressed(path, **arrays)`` at zlib ``level`` (no pickles): the same
+    NPZ format, which :func:`numpy.load` reads whatever the level."""
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED, compresslevel=level) as zf:
+        for key, a in arrays.items():
+            with zf.open(f"{key}.npy", "w", force_zip64=True) as f:
+                np.lib.format.write_array(f, np.asanyarray(a), allow_pickle=False)
 
 
 def _encode_file(arrays: dict[str, np.ndarray], layout: Layout) -> dict[str, np.ndarray]:
@@ -324,8 +340,7 @@ class Trace:
         """Write this trace to ``path`` in ``layout`` (e.g. to make old runs lighter)."""
         arrays = self.columns()
         with atomic_path(path) as tmp:
-            np.savez_compressed(tmp, **(arrays if layout == "full" else
-                                        _encode_file(arrays, layout)))
+            save_npz(tmp, arrays if layout == "full" else _encode_file(arrays, layout))
 
     def _derive(self, key: str) -> bool:
         for name, group in self._pending.items():

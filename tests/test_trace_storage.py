@@ -13,7 +13,7 @@ import pytest
 from oacfw.errors import TraceError
 from oacfw.registry import default_registry
 from oacfw.runner import run, score
-from oacfw.trace import RunData, Trace
+from oacfw.trace import RunData, Trace, save_npz
 from oacfw.trace_storage import as_decoded, decode, encode
 
 DATA = Path(__file__).parent / "data"
@@ -109,6 +109,18 @@ def test_the_in_memory_stored_trace_equals_decoding_the_file_bit_for_bit(rng):
         assert got[key].dtype == a.dtype and got[key].shape == a.shape, key
         assert got[key].tobytes() == a.tobytes(), key  # bit patterns, NaNs included
     assert not np.array_equal(got["cp_dir"], cols["cp_dir"])  # float32-rounded, as stored
+
+
+def test_trace_files_are_plain_npz_archives_that_np_load_reads_back(rng, tmp_path):
+    arrays = {"q": rng.normal(size=(50, 7)), "cp_link": rng.integers(-1, 9, (50, 4)),
+              "names": np.array(["panda_link2-panda_link6"], dtype="U64"),
+              "meta": np.array(json.dumps({"dt": 1e-3}))}
+    save_npz(tmp_path / "a.npz", arrays)
+    np.savez_compressed(tmp_path / "b.npz", **arrays)
+    with np.load(tmp_path / "a.npz", allow_pickle=False) as a, np.load(tmp_path / "b.npz") as b:
+        assert a.files == b.files
+        for key in a.files:
+            assert a[key].dtype == b[key].dtype and a[key].tobytes() == b[key].tobytes()
 
 
 def test_a_layout_restoring_columns_from_float32_ones_is_decoded_not_shortcut(rng):
