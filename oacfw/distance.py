@@ -359,13 +359,24 @@ class SelfDistance:
 
     def closest(self, q: np.ndarray) -> SelfContact:
         """The closest pair of bodies at ``q`` (7,) [rad] (see :class:`SelfContact`)."""
-        model, data = self._model, self._data
-        c = pin.computeDistances(model, data, self._caps, self._cd, q)
+        c = pin.computeDistances(self._model, self._data, self._caps, self._cd, q)
+        return SelfContact(*self._verdict(c, self._data))
+
+    def closest_at(self, data: pin.Data) -> tuple[float, int, float]:
+        """:meth:`closest`'s ``(distance [m], pair, capsule_distance [m])`` at the joint
+        placements ``data.oMi`` already holds (forward kinematics of this robot's model
+        done by the caller, e.g. for the clearance of the same configuration)."""
+        pin.updateGeometryPlacements(self._model, data, self._caps, self._cd)
+        return self._verdict(pin.computeDistances(self._caps, self._cd), data)
+
+    def _verdict(self, c: int, data: pin.Data) -> tuple[float, int, float]:
+        """The hulls' closest pair where the capsules' closest pair ``c`` overlaps."""
         d_caps = self._caps_res[c].min_distance
         if d_caps >= 0.0:
-            return SelfContact(d_caps, self._caps_pair[c], d_caps)
-        h = pin.computeDistances(model, data, self._hulls, self._hd, q)
-        return SelfContact(self._hulls_res[h].min_distance, self._hulls_pair[h], d_caps)
+            return d_caps, self._caps_pair[c], d_caps
+        pin.updateGeometryPlacements(self._model, data, self._hulls, self._hd)
+        h = pin.computeDistances(self._hulls, self._hd)
+        return self._hulls_res[h].min_distance, self._hulls_pair[h], d_caps
 
 
 @dataclass(slots=True)

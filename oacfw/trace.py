@@ -185,15 +185,9 @@ class TraceRecorder:
             self_distance: the self-collision test on the same capsules; ``None`` leaves
                 the ``self_*`` columns out.
         """
-        qs = self._block("q")
-        self._truth = ground_truth(robot, query, qs, self._block("obs_pos"), radius)
+        self._truth = ground_truth(robot, query, self._block("q"), self._block("obs_pos"),
+                                   radius, self_distance)
         if self_distance is not None:
-            closest = self_distance.closest
-            found = [closest(qs[k]) for k in range(self.n)]
-            self._truth["self_clearance"] = np.array([c.distance for c in found], float)
-            self._truth["self_pair"] = np.array([c.pair for c in found], np.int64)
-            self._truth["self_clearance_capsule"] = np.array(
-                [c.capsule_distance for c in found], float)
             self._self_pair_names = list(self_distance.pair_names)
 
     def _block(self, key: str) -> np.ndarray:
@@ -262,7 +256,7 @@ class TraceRecorder:
         """Memory [bytes] the buffers of a run of ``n_steps`` take: the recorded rows, the
         ground-truth pass and the flags (before any copy made for writing)."""
         width = sum(int(np.prod(shape)) for _, shape, _ in _columns(n_obstacles, n_points))
-        return n_steps * (8 * (width + 12 + 5 * n_obstacles) + 2)
+        return n_steps * (8 * (width + 15 + 5 * n_obstacles) + 2)
 
 
 #: zlib level of ``trace.npz``: on a 10 s DRDO Flacco compact trace, level 1 wrote in

@@ -181,9 +181,15 @@ def _ground_truth_group(cols: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]
     return ground_truth(robot, query, cols["q"], cols["obs_pos"], radius.tolist())
 
 
-def ground_truth(robot, query, q: np.ndarray, obs_pos: np.ndarray,
-                 radius: list[float]) -> dict[str, np.ndarray]:
-    """EE pose and clearance columns of every step (the runner's after-loop pass).
+def ground_truth(robot, query, q: np.ndarray, obs_pos: np.ndarray, radius: list[float],
+                 self_distance=None) -> dict[str, np.ndarray]:
+    """EE pose, clearance and self-clearance columns of every step (the runner's
+    after-loop pass).
+
+    One forward kinematics per step (:meth:`DistanceQuery.clearance_lists
+    <oacfw.distance.DistanceQuery.clearance_lists>`) feeds the EE frame, the clearance and
+    the self-distance (:meth:`~oacfw.distance.SelfDistance.closest_at`); the EE pose is
+    read through live views of ``robot.data.oMf`` (no SE3 conversion per step).
 
     Args:
         robot: a :class:`~oacfw.robot.RobotModel` (its ``Data`` is overwritten).
@@ -191,33 +197,46 @@ def ground_truth(robot, query, q: np.ndarray, obs_pos: np.ndarray,
             with the base capsule (it carries state from one step to the next).
         q: joint positions (T, 7) [rad]; obs_pos: obstacle centres (T, N, 3) [m].
         radius: obstacle radii [m], N floats.
+        self_distance: a :class:`~oacfw.distance.SelfDistance` on ``robot``'s model, or
+            ``None`` to leave the ``self_*`` columns out.
 
     Returns:
         ``ee_pos`` (T, 3), ``ee_rot`` (T, 3, 3), ``clearance`` (T, N), ``closest_link``
-        (T, N) int64, ``closest_point`` (T, N, 3).
+        (T, N) int64, ``closest_point`` (T, N, 3) [m]; with ``self_distance`` also
+        ``self_clearance`` (T,) [m], ``self_pair`` (T,) int64 and
+        ``self_clearance_capsule`` (T,) [m].
     """
     import struct
 
     import pinocchio as pin
 
     n, N = q.shape[0], len(radius)
-    width = 12 + 5 * N
+    width = 12 + 5 * N + (3 if self_distance is not None else 0)
     rows = np.zeros((n, width))
     pack, stride = struct.Struct(f"={width}d").pack_into, 8 * width
     model, data, frame = robot.model, robot.data, robot.ee_frame
     clearance, place = query.clearance_lists, pin.updateFramePlacement
+    pose = data.oMf[frame]
+    rot, pos = pose.rotation, pose.translation  # views of data's memory, live across calls
+    self_at = self_distance.closest_at if self_distance is not None else None
     for k in range(n):
         dist, link, point = clearance(q[k], obs_pos[k], radius)
-        (r0, r1, r2, _) = place(model, data, frame).homogeneous.tolist()
-        pack(rows, k * stride, *r0, *r1, *r2, *dist, *link, *point)
-    ee = rows[:, :12].reshape(n, 3, 4)
-    return {
-        "ee_pos": np.ascontiguousarray(ee[:, :, 3]),
-        "ee_rot": np.ascontiguousarray(ee[:, :, :3]),
+        place(model, data, frame)
+        r0, r1, r2 = rot.tolist()
+        extra = self_at(data) if self_at is not None else ()
+        pack(rows, k * stride, *r0, *r1, *r2, *pos.tolist(), *dist, *link, *point, *extra)
+    c = 12 + 5 * N
+    out = {
+        "ee_pos": rows[:, 9:12].copy(),
+        "ee_rot": rows[:, :9].reshape(n, 3, 3).copy(),
         "clearance": rows[:, 12:12 + N].copy(),
         "closest_link": rows[:, 12 + N:12 + 2 * N].astype(np.int64),
-        "closest_point": rows[:, 12 + 2 * N:].reshape(n, N, 3).copy(),
+        "closest_point": rows[:, 12 + 2 * N:c].reshape(n, N, 3).copy(),
     }
+    if self_at is not None:
+        out.update(self_clearance=rows[:, c].copy(), self_pair=rows[:, c + 1].astype(np.int64),
+                   self_clearance_capsule=rows[:, c + 2].copy())
+    return out
 
 
 DERIVED_GROUPS: dict[str, DerivedGroup] = {

@@ -7,9 +7,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from oacfw.distance import DistanceQuery
+from oacfw.distance import DistanceQuery, SelfDistance, _hull_objects, _srdf_filtered
 from oacfw.robot import Q_READY, RobotModel
 from oacfw.trace import TraceRecorder
+from oacfw.trace_storage import ground_truth
 from oacfw.types import (ControlOutput, ControlPoints, Diagnostics, Obstacles, PlantEvents,
                          RobotState, SolveStatus, TaskReference)
 
@@ -119,6 +120,63 @@ def test_ground_truth_after_the_loop_equals_the_robot_model_and_distance_query(r
         np.testing.assert_array_equal(cols["closest_point"][k], c.point)  # (stale if NaN)
     assert np.isinf(cols["clearance"][[4, 5, 11], 1]).all()
     assert cols["closest_link"].dtype == np.int64 and cols["closest_point"].shape == (30, 2, 3)
+
+
+#: hand folded onto link 2 (tests/test_self_collision.py): capsules and meshes overlap
+Q_SELF_COLLISION = np.array([0.044, 0.034, 0.851, -2.73, 0.581, 0.538, -0.078])
+
+
+class _SelfReference:
+    """Self-distance the way it was computed per step before the shared pass: forward
+    kinematics, placements and distances in one Pinocchio call per geometry (capsules;
+    the mesh hulls where they overlap), with geometry data kept from step to step (coal's
+    hull queries start from the previous step's result)."""
+
+    def __init__(self, robot):
+        self.model, self.data = robot.model, robot.model.createData()
+        self.caps = _srdf_filtered(self.model, list(robot.capsules.geometryObjects))
+        self.hulls = _srdf_filtered(self.model, list(_hull_objects(robot.meshes)))
+        self.cd, self.hd = pin.GeometryData(self.caps), pin.GeometryData(self.hulls)
+
+    def __call__(self, q):
+        c = pin.computeDistances(self.model, self.data, self.caps, self.cd, q)
+        d_caps = self.cd.distanceResults[c].min_distance
+        if d_caps >= 0.0:
+            return d_caps, d_caps
+        h = pin.computeDistances(self.model, self.data, self.hulls, self.hd, q)
+        return self.hd.distanceResults[h].min_distance, d_caps
+
+
+def test_shared_fk_ground_truth_equals_separate_queries_to_the_bit(rng):
+    """One forward kinematics per step for the EE pose, the clearance and the
+    self-distance gives the numbers of separate from-scratch queries, bit for bit, also
+    where the capsules overlap and the hulls decide."""
+    n, n_obs = 40, 2
+    qs = np.where(np.arange(n)[:, None] % 2, Q_READY, Q_SELF_COLLISION) + rng.uniform(
+        -0.05, 0.05, (n, 7))
+    ps = rng.uniform([-0.2, -0.6, 0.0], [0.8, 0.6, 1.0], (n, n_obs, 3))
+    ps[3, 1] = np.nan
+    radius = [0.0, 0.07]
+    robot = RobotModel()
+    sd = SelfDistance(robot)
+    got = ground_truth(robot, DistanceQuery(robot, n_obs), qs, ps, radius, sd)
+    ref_robot, ref_sd = RobotModel(), SelfDistance(RobotModel())
+    ref_query, ref_self = DistanceQuery(ref_robot, n_obs), _SelfReference(ref_robot)
+    for k in range(n):
+        ref_robot.update(qs[k])
+        c = ref_query.compute(ps[k], np.array(radius))
+        assert got["ee_pos"][k].tobytes() == ref_robot.ee_position().tobytes()
+        assert got["ee_rot"][k].tobytes() == np.ascontiguousarray(ref_robot.ee_rotation()).tobytes()
+        assert got["clearance"][k].tobytes() == c.distance.tobytes()
+        assert got["closest_point"][k].tobytes() == c.point.tobytes()
+        np.testing.assert_array_equal(got["closest_link"][k], c.link)
+        dist, caps = ref_self(qs[k])
+        assert (got["self_clearance"][k], got["self_clearance_capsule"][k]) == (dist, caps)
+        found = ref_sd.closest(qs[k])  # the plant's per-step query, same sequence
+        assert (found.distance, found.capsule_distance) == (dist, caps)
+        assert sd.pair_names[got["self_pair"][k]] == ref_sd.pair_names[found.pair]
+    hulls = got["self_clearance"] != got["self_clearance_capsule"]
+    assert 0 < hulls.sum() < n and (got["self_clearance"][hulls] < 0).any()
 
 
 def test_ground_truth_without_obstacles_has_the_ee_pose_and_empty_clearance(rng):
