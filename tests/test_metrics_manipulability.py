@@ -117,6 +117,32 @@ def test_point_jacobians_match_robot_model(robot, rng):
                                        atol=1e-12)
 
 
+def test_trace_kinematics_are_the_per_step_pinocchio_values_and_numpy_formula_bit_for_bit(
+        robot, rng):
+    """Live views of data.J and the EE frame give the copies Pinocchio returns per call;
+    the in-place cross products and mask give what the expression ``(v + w x p) * mask``
+    gives, to the bit (unused slots and base points included)."""
+    n, K = 30, 4
+    qs = random_qs(robot, rng, n)
+    link = rng.integers(-1, 8, (n, K))
+    pos = rng.uniform(-0.5, 0.5, (n, K, 3))
+    kin = trace_kinematics(run_of(make_trace(n, q=qs, K=K, cp_link=link, cp_pos=pos)))
+    model, data = robot.model, robot.model.createData()
+    for k in range(n):
+        pin.computeJointJacobians(model, data, qs[k])
+        assert kin.J[k].tobytes() == np.ascontiguousarray(data.J).tobytes()
+        ee = pin.updateFramePlacement(model, data, robot.ee_frame).translation
+        assert kin.ee_pos[k].tobytes() == ee.tobytes()
+    v, w = kin.J[:, None, :3, :], kin.J[:, None, 3:, :]
+    p = pos[..., None]
+    cross = np.stack((w[..., 1, :] * p[..., 2, :] - w[..., 2, :] * p[..., 1, :],
+                      w[..., 2, :] * p[..., 0, :] - w[..., 0, :] * p[..., 2, :],
+                      w[..., 0, :] * p[..., 1, :] - w[..., 1, :] * p[..., 0, :]), axis=-2)
+    mask = kin.support[np.clip(link, 0, None)] & (link >= 0)[..., None]
+    expect = (v + cross) * mask[..., None, :]
+    assert kin.point_jacobians(link, pos).tobytes() == expect.tobytes()
+
+
 def test_jumps_at_control_point_switches(robot):
     # one slot: on link 7 for 50 steps, then on link 4 (a switch with a large jump), then
     # unused for 10 steps, then link 4 again (re-activation is not a switch).

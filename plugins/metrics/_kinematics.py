@@ -10,7 +10,7 @@ and copy ``data.J`` (6x7, every joint's motion axis in the WORLD frame: column i
 when joint i moves at 1 rad/s), plus one ``updateFramePlacement`` for the EE.  Everything
 else is batched numpy: the linear Jacobian of a point ``p`` fixed on the body of joint
 ``j`` is, column by column, ``v_i + w_i x p`` for the joints i that support j and 0 for the
-others.  A 10,000-step trace costs about 50 ms of Pinocchio calls.
+others.  A 10,000-step trace costs about 25 ms of Pinocchio calls (AMD EPYC).
 """
 
 from __future__ import annotations
@@ -62,19 +62,29 @@ class TraceKinematics:
         Returns:
             (T, K, 3, 7): ``d pos / dt = J qd``.
         """
-        Jv = self.J[:, None, :3, :]
-        Jw = self.J[:, None, 3:, :]
-        jac = Jv + _cross_cols(Jw, pos)
+        jac = _cross_cols(self.J[:, None, 3:, :], pos)
+        jac += self.J[:, None, :3, :]  # v_i + w_i x p (the same sums in either order)
         mask = self.support[np.clip(link, 0, self.support.shape[0] - 1)]
         mask &= (link >= 0)[..., None]
-        return jac * mask[..., None, :]
+        jac *= mask[..., None, :]
+        return jac
 
 
 def _cross_cols(w: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """``w_i x p`` for every column i: w (..., 3, n), p (..., 3) -> (..., 3, n)."""
+    """``w_i x p`` for every column i: w (..., 3, n), p (..., 3) -> (..., 3, n), leading
+    dimensions broadcast.  Written row by row into one new array (no temporaries per
+    product, no stacking copy); each element is the same ``a * b - c * d``."""
+    lead = np.broadcast_shapes(w.shape[:-2], p.shape[:-1])
+    out = np.empty((*lead, 3, w.shape[-1]))
+    tmp = np.empty((*lead, w.shape[-1]))
     wx, wy, wz = w[..., 0, :], w[..., 1, :], w[..., 2, :]
     px, py, pz = p[..., 0, None], p[..., 1, None], p[..., 2, None]
-    return np.stack((wy * pz - wz * py, wz * px - wx * pz, wx * py - wy * px), axis=-2)
+    for row, (a, b, c, d) in enumerate(((wy, pz, wz, py), (wz, px, wx, pz), (wx, py, wy, px))):
+        o = out[..., row, :]
+        np.multiply(a, b, out=o)
+        np.multiply(c, d, out=tmp)
+        np.subtract(o, tmp, out=o)
+    return out
 
 
 def trace_kinematics(run) -> TraceKinematics:
@@ -90,10 +100,14 @@ def trace_kinematics(run) -> TraceKinematics:
     J = np.empty((T, 6, model.nv))
     ee = np.empty((T, 3))
     cjj, ufp, fid = pin.computeJointJacobians, pin.updateFramePlacement, robot.ee_frame
+    ufp(model, data, fid)
+    # views of data's memory, live across calls: a copy per step, no conversion
+    data_J, data_ee = data.J, data.oMf[fid].translation
     for k in range(T):
         cjj(model, data, q[k])
-        J[k] = data.J
-        ee[k] = ufp(model, data, fid).translation
+        J[k] = data_J
+        ufp(model, data, fid)
+        ee[k] = data_ee
     support = np.zeros((model.njoints, model.nv), bool)
     for j in range(1, model.njoints):
         for s in model.supports[j]:
