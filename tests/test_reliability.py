@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import oacfw.trace
 from oacfw.controller import QPController
 from oacfw.errors import NonFiniteError, ParameterError, RunDirectoryInUseError
 from oacfw.files import atomic_path
@@ -198,11 +199,11 @@ def test_top_level_config_errors_name_field_value_and_allowed(top, field, allowe
 
 def test_a_trace_that_cannot_be_written_fails_the_run_but_keeps_result_and_metrics(
         tmp_path, monkeypatch):
-    def disk_full(path, **arrays):
+    def disk_full(path, arrays):
         Path(path).write_bytes(b"PK\x03\x04 half")
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(np, "savez_compressed", disk_full)
+    monkeypatch.setattr(oacfw.trace, "save_npz", disk_full)  # the trace.npz writer
     result = run(spec(), tmp_path)
     assert result.status == "failed" and result.error.phase == "write"
     assert "trace.npz" in result.error.message and "No space left" in result.error.message
