@@ -69,6 +69,7 @@ from __future__ import annotations
 import functools
 import json
 import struct
+import zipfile
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -76,7 +77,7 @@ import numpy as np
 
 from oacfw.errors import TraceError
 from oacfw.files import atomic_path
-from oacfw.trace_storage import Layout, decode, encode, ground_truth
+from oacfw.trace_storage import Layout, as_decoded, decode, encode, ground_truth
 
 if TYPE_CHECKING:
     from oacfw.distance import DistanceQuery, SelfDistance
@@ -184,15 +185,9 @@ class TraceRecorder:
             self_distance: the self-collision test on the same capsules; ``None`` leaves
                 the ``self_*`` columns out.
         """
-        qs = self._block("q")
-        self._truth = ground_truth(robot, query, qs, self._block("obs_pos"), radius)
+        self._truth = ground_truth(robot, query, self._block("q"), self._block("obs_pos"),
+                                   radius, self_distance)
         if self_distance is not None:
-            closest = self_distance.closest
-            found = [closest(qs[k]) for k in range(self.n)]
-            self._truth["self_clearance"] = np.array([c.distance for c in found], float)
-            self._truth["self_pair"] = np.array([c.pair for c in found], np.int64)
-            self._truth["self_clearance_capsule"] = np.array(
-                [c.capsule_distance for c in found], float)
             self._self_pair_names = list(self_distance.pair_names)
 
     def _block(self, key: str) -> np.ndarray:
@@ -237,20 +232,23 @@ class TraceRecorder:
              plant_columns: dict[str, np.ndarray] | None = None,
              layout: Layout = "compact") -> Trace:
         """Write ``trace.npz`` in ``layout`` (see :mod:`oacfw.trace_storage`) and return the
-        trace as stored: what re-scoring the file gives (the ground truth columns, which the
-        file recomputes from ``q``, are taken from memory when ``q`` is stored exactly).
-        Written atomically (:func:`oacfw.files.atomic_path`)."""
+        trace as stored: what re-scoring the file gives.  Where that follows from the
+        recorded columns (:func:`~oacfw.trace_storage.as_decoded`: ``compact``, whose
+        lossy columns are only rounded to float32) it is built from them, else the written
+        arrays are decoded.  Written atomically (:func:`oacfw.files.atomic_path`)."""
         arrays = self.arrays(obs_radius, meta, plant_columns)
         if layout == "full":
             with atomic_path(path) as tmp:
-                np.savez_compressed(tmp, **arrays)
+                save_npz(tmp, arrays)
             return Trace(arrays)
         stored = _encode_file(arrays, layout)
         with atomic_path(path) as tmp:
-            np.savez_compressed(tmp, **stored)
-        trace = Trace.from_stored(stored, str(path))
-        if layout == "compact":
-            trace.prefill(arrays)
+            save_npz(tmp, stored)
+        same = as_decoded({k: v for k, v in arrays.items() if k != "meta"}, layout)
+        if same is None:
+            return Trace.from_stored(stored, str(path))
+        trace = Trace({**same[0], "meta": stored["meta"]})
+        trace._dropped, trace._source = same[1], str(path)
         return trace
 
     @staticmethod
@@ -258,7 +256,22 @@ class TraceRecorder:
         """Memory [bytes] the buffers of a run of ``n_steps`` take: the recorded rows, the
         ground-truth pass and the flags (before any copy made for writing)."""
         width = sum(int(np.prod(shape)) for _, shape, _ in _columns(n_obstacles, n_points))
-        return n_steps * (8 * (width + 12 + 5 * n_obstacles) + 2)
+        return n_steps * (8 * (width + 15 + 5 * n_obstacles) + 2)
+
+
+#: zlib level of ``trace.npz``: on a 10 s DRDO Flacco compact trace, level 1 wrote in
+#: 38 ms what ``np.savez_compressed`` (level 6) wrote in 77 ms, 1.01 MB instead of 0.95
+#: (AMD EPYC, medians of 7)
+ZLIB_LEVEL = 1
+
+
+def save_npz(path: str | Path, arrays: dict[str, np.ndarray], level: int = ZLIB_LEVEL) -> None:
+    """``np.savez_compressed(path, **arrays)`` at zlib ``level`` (no pickles): the same
+    NPZ format, which :func:`numpy.load` reads whatever the level."""
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED, compresslevel=level) as zf:
+        for key, a in arrays.items():
+            with zf.open(f"{key}.npy", "w", force_zip64=True) as f:
+                np.lib.format.write_array(f, np.asanyarray(a), allow_pickle=False)
 
 
 def _encode_file(arrays: dict[str, np.ndarray], layout: Layout) -> dict[str, np.ndarray]:
@@ -321,16 +334,7 @@ class Trace:
         """Write this trace to ``path`` in ``layout`` (e.g. to make old runs lighter)."""
         arrays = self.columns()
         with atomic_path(path) as tmp:
-            np.savez_compressed(tmp, **(arrays if layout == "full" else
-                                        _encode_file(arrays, layout)))
-
-    def prefill(self, columns: dict[str, np.ndarray]) -> None:
-        """Take the derived columns still to compute from ``columns`` where it has them all
-        (values known to equal the recomputation: they are then not recomputed)."""
-        for name, group in list(self._pending.items()):
-            if all(k in columns for k in group.keys):
-                self._a.update({k: columns[k] for k in group.keys})
-                del self._pending[name]
+            save_npz(tmp, arrays if layout == "full" else _encode_file(arrays, layout))
 
     def _derive(self, key: str) -> bool:
         for name, group in self._pending.items():
