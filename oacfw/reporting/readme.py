@@ -16,6 +16,12 @@ sweep (it raises :class:`OtherSweep`: the suite's blocks, ``python -m oacfw.repo
 suite-v1/<run> README.md``) is kept as it is.  Numbers in README.md and docs/ come from
 here, never from typing them in (``tests/test_readme_blocks.py`` holds that in place).
 
+``--digest FILE`` also writes the sweep's results (every ``result.json``, one JSON line each,
+gzip-compressed) to ``FILE``; ``SWEEP`` may be such a digest.  The suite's blocks are
+committed with their digest (``docs/data/suite-v1.jsonl.gz``): a suite run takes minutes,
+so the tests regenerate the blocks from the digest and re-run a sample of its runs
+(``tests/test_suite_digest.py``) instead of the whole suite.
+
 Adding a block: decorate a function ``(Sweep) -> str`` with ``@block("my-name")`` in a
 module listed in :data:`BLOCK_MODULES` (imported on first use).
 """
@@ -25,6 +31,7 @@ from __future__ import annotations
 import argparse
 import difflib
 import functools
+import gzip
 import importlib
 import re
 import sys
@@ -34,6 +41,7 @@ from pathlib import Path
 
 from oacfw.errors import OacfwError
 from oacfw.reporting.leaderboard import Leaderboard, build
+from oacfw.results import RunResult
 from oacfw.reporting.runs import Run, load_runs, variant_keys
 from oacfw.trace import RunData
 
@@ -84,10 +92,39 @@ class Sweep:
 
     @classmethod
     def load(cls, root: str | Path) -> Sweep:
+        """The runs below directory ``root``, or of the digest file ``root``."""
+        if Path(root).is_file():
+            return cls.from_digest(root)
         runs, bad = load_runs([root])
         if not runs:
             raise OacfwError(f"no run (result.json) below {root}")
         return cls(Path(root), runs, build(runs, bad))
+
+    @classmethod
+    def from_digest(cls, path: str | Path) -> Sweep:
+        """The runs of a digest written by :meth:`write_digest` (no traces: blocks that
+        read a trace need the sweep directory)."""
+        path = Path(path)
+        try:
+            lines = gzip.decompress(path.read_bytes()).decode().splitlines()
+            runs = [Run(path / str(i), RunResult.model_validate_json(line))
+                    for i, line in enumerate(lines) if line.strip()]
+        except (OSError, ValueError) as exc:
+            raise OacfwError(f"{path}: not a readable digest ({type(exc).__name__}: {exc})")
+        if not runs:
+            raise OacfwError(f"{path}: an empty digest")
+        return cls(path, runs, build(runs, []))
+
+    def write_digest(self, path: str | Path) -> None:
+        """Write every run's result as one JSON line, gzip-compressed, ordered by
+        controller, scenario, seed and run id (the same sweep gives the same file)."""
+        from oacfw.files import atomic_path
+
+        key = (lambda r: (r.result.controller.name, r.result.scenario_id or "",
+                          r.result.scenario.name, r.result.seed, r.result.run_id or ""))
+        text = "".join(r.result.model_dump_json() + "\n" for r in sorted(self.runs, key=key))
+        with atomic_path(Path(path)) as tmp:
+            Path(tmp).write_bytes(gzip.compress(text.encode(), mtime=0))
 
     @functools.cached_property
     def _keys(self) -> dict[int, tuple[str, str, str]]:
@@ -145,9 +182,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("files", nargs="+", help="Markdown files (README.md, docs/*.md)")
     ap.add_argument("--check", action="store_true",
                     help="write nothing; exit 1 with a diff if a block is out of date")
+    ap.add_argument("--digest", metavar="FILE",
+                    help="also write the sweep's results to FILE (JSON lines, gzip)")
     args = ap.parse_args(argv)
     try:
         sweep = Sweep.load(args.sweep)
+        if args.digest:
+            sweep.write_digest(args.digest)
+            print(f"digest of {len(sweep.runs)} runs -> {args.digest}")
         stale = 0
         for f in map(Path, args.files):
             old = f.read_text()

@@ -53,9 +53,11 @@ def suite_ranking(sweep: Sweep) -> str:
     stamps = sorted(dt.datetime.fromisoformat(r.result.created_at) for r in runs)
     span = (stamps[-1] - stamps[0]).total_seconds() if stamps else 0.0
     seeds = sorted({s for v in st.seeds.values() for s in v})
+    cpus = sorted({r.result.host.cpu for r in runs if r.result.host is not None})
+    on = f" on {', '.join(cpus)}" if cpus else ""
     lines += ["", f"{len(runs)} runs ({', '.join(f'{n} {k}' for k, n in sorted(status.items()))}"
               f"), seeds {seeds[0]}–{seeds[-1]} per family, first to last run start "
-              f"{span:.0f} s; ranked on `{st.rank_metric}` (position: 95 % bootstrap "
+              f"{span:.0f} s{on}; ranked on `{st.rank_metric}` (position: 95 % bootstrap "
               f"interval, {st.n_boot} resamples of the seeds); success = completed without "
               "a collision or self-collision step."]
     return "\n".join(lines)
