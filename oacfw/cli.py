@@ -228,10 +228,6 @@ def main(argv: Sequence[str] | None = None) -> int:
             return 0
         check_override_syntax(argv)
         check_overrides(argv, registry)
-        if not {"--cfg", "-c", "--info", "-i"} & set(argv):
-            from oacfw import warm
-
-            warm.start(argv)  # a sweep's joblib workers start while this process does
         register_configs(registry)
     except OacfwError as exc:
         print(f"oacfw: error: {exc}", file=sys.stderr)

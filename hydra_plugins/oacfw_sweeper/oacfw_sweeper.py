@@ -1,7 +1,6 @@
 """``hydra/sweeper=oacfw``: Hydra's basic sweeper (same sweep syntax, batches and jobs) that
 composes at sweep scale (:mod:`oacfw.compose`): config files are loaded once per process,
-and the early check composes one job per distinct override shape instead of every job; and
-it lets the workers :mod:`oacfw.warm` started finish warming up before the first launch.
+and the early check composes one job per distinct override shape instead of every job.
 
 It is oacfw's default sweeper (``conf/config.yaml``); ``hydra/sweeper=basic`` restores
 Hydra's own.  Kept in Hydra's ``hydra_plugins`` namespace, where Hydra looks for plugins.
@@ -35,12 +34,10 @@ class OacfwSweeper(BasicSweeper):
     """Hydra's basic sweeper composing through :func:`oacfw.compose.share_composition`."""
 
     def setup(self, *, hydra_context: Any, task_function: Any, config: Any) -> None:  # noqa: D102
-        from oacfw import warm
         from oacfw.compose import share_composition
 
         # before the launcher is made: it carries this config loader to its workers
         share_composition(hydra_context.config_loader)
-        warm.wait()  # the workers oacfw.warm started are the launcher's
         super().setup(hydra_context=hydra_context, task_function=task_function,
                       config=config)
 
