@@ -54,11 +54,35 @@ def run_window(out: Path) -> float:
     return max(ends) - min(starts)
 
 
+_BURN = "s = 0\nfor i in range(12_000_000):\n    s += i\n"
+
+
+def machine_parallel_speedup(repeats: int = 3) -> float:
+    """The floor of a 2-vs-1-worker ratio: what this machine gives perfectly parallel
+    CPU-bound work (two processes running a Python loop, one after the other vs at once;
+    median of ``repeats``).  2.0 on two free cores; less on a VM whose two vCPUs share a
+    core or a busy host (measured here: 1.2-1.4)."""
+    def procs(n: int, together: bool) -> float:
+        t0 = time.perf_counter()
+        if together:
+            ps = [subprocess.Popen([sys.executable, "-c", _BURN]) for _ in range(n)]
+            for p in ps:
+                p.wait()
+        else:
+            for _ in range(n):
+                subprocess.run([sys.executable, "-c", _BURN], check=True)
+        return time.perf_counter() - t0
+
+    ratios = sorted(procs(2, False) / procs(2, True) for _ in range(repeats))
+    return ratios[len(ratios) // 2]
+
+
 def test_40_short_runs_on_2_workers_vs_1(benchmark, tmp_path):
     """Throughput of 40 short runs (baseline, SRDO, 0.5 s simulated) on 1 and 2 joblib
     workers: end to end (``oacfw -m`` from process start to its exit: start-up, worker
     start, the leaderboard at the end) and in the sweep's run window (first run start to
-    last run end: what more workers speed up)."""
+    last run end: what more workers speed up); both also as a fraction of what the machine
+    gives perfectly parallel work (:func:`machine_parallel_speedup`)."""
     args = ("+controller=baseline", "+scenario=srdo", "seed=range(0,40)",
             "scenario.duration=0.5")
     one = sweep(tmp_path / "one", *args, "hydra.launcher.n_jobs=1")
@@ -67,10 +91,12 @@ def test_40_short_runs_on_2_workers_vs_1(benchmark, tmp_path):
     assert len(results(tmp_path / "two")) == 40
     w1, w2 = run_window(tmp_path / "one"), run_window(tmp_path / "two")
     runs = sum(r["wall_time_s"] for r in results(tmp_path / "one")) / 40
+    floor = machine_parallel_speedup()
     report(benchmark, wall_1_worker_s=one, wall_2_workers_s=two, speedup_end_to_end=one / two,
            window_1_worker_s=w1, window_2_workers_s=w2, speedup_run_window=w1 / w2,
            fixed_1_worker_s=one - w1, fixed_2_workers_s=two - w2, mean_run_wall_s=runs,
-           target=1.8)
+           machine_parallel_speedup=floor, window_vs_machine=(w1 / w2) / floor,
+           end_to_end_vs_machine=(one / two) / floor, target=1.8)
 
 
 def overhead(out: Path, wall: float, workers: int = 1) -> dict[str, float]:
