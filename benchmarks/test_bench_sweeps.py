@@ -126,7 +126,9 @@ def test_per_run_overhead_outside_the_episode_of_10s_drdo(benchmark, tmp_path):
     o = {name: overhead(tmp_path / name, wall, workers) for name, wall, workers in
          (("lone", lone, 1), ("four", four, 1), ("twelve", twelve, 1), ("two", two, 2))}
     ep = o["twelve"]["episode_s"]
-    marginal = (twelve - four) / 8 - ep
+    # the extra overhead of 8 more runs (episodes subtracted per sweep: the machine's speed
+    # drifts between sweeps)
+    marginal = (12 * o["twelve"]["overhead_s"] - 4 * o["four"]["overhead_s"]) / 8
     info = {f"{name}_{k}": v for name, d in o.items() for k, v in d.items()}
     report(benchmark, **info, marginal_overhead_s=marginal, marginal_ratio=marginal / ep,
            target=0.15)
@@ -155,6 +157,7 @@ def ten_thousand_runs(tmp_path_factory):
     for i in range(10_000):
         r = json.loads(json.dumps(base[i % len(base)]))
         r["seed"] = i // len(base)
+        r["run_id"] = f"{i:032x}"  # each its own run, as in a real sweep
         r["metrics"] = {k: v * (1 + 0.01 * rng.random()) if isinstance(v, float) else v
                         for k, v in r["metrics"].items()}
         d = root / f"{i}_{r['controller']['name']}_{r['scenario']['name']}_s{r['seed']}"

@@ -129,10 +129,11 @@ class RunIndex:
         infos = {d: {k: MetricInfo.model_construct(**v) for k, v in i.items()}
                  for d, i in self.infos.items()}
         runs = []
+        root = self.root.resolve()  # once: per run it was 10^4 syscall chains
         for rel, entry in fresh.items():
             result = RunResult.model_validate(entry["result"])
             result.metric_info = infos[entry["info_ref"]]
-            runs.append(((self.root / rel).resolve(), result))
+            runs.append((root / rel, result))
         return runs, bad
 
     def _save(self) -> None:

@@ -97,6 +97,7 @@ class Group:
 
     runs: list[Run] = field(default_factory=list)
     expected: bool = False
+    _usable: tuple[int, list[Run]] = field(default=(-1, []), repr=False, compare=False)
 
     @property
     def statuses(self) -> Counter:
@@ -104,7 +105,13 @@ class Group:
 
     @property
     def usable(self) -> list[Run]:
-        return [r for r in self.runs if r.result.status in USABLE]
+        """The completed and terminated runs (recomputed only when runs were added: every
+        metric's cell asks, 10^4 runs x 20 metrics)."""
+        n, runs = self._usable
+        if n != len(self.runs):
+            runs = [r for r in self.runs if r.result.status in USABLE]
+            self._usable = (len(self.runs), runs)
+        return runs
 
     def status_text(self) -> str:
         if not self.runs:
@@ -152,9 +159,10 @@ def fmt(x: float | None) -> str:
 
 def aggregate(group: Group, key: str, info: MetricInfo) -> Cell:
     """Aggregate one metric over a group's usable runs (see the module docstring)."""
-    if not group.usable:
+    usable = group.usable
+    if not usable:
         return Cell(text=group.status_text() if group.runs or group.expected else "—")
-    vals = [v for r in group.usable if (v := r.values.get(key)) is not None
+    vals = [v for r in usable if (v := r.values.get(key)) is not None
             and math.isfinite(v)]
     if not vals:
         return Cell(n=0, text="n/a")

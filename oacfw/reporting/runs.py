@@ -7,6 +7,7 @@ callback) reads runs through :func:`load_runs`; nothing in the core imports this
 from __future__ import annotations
 
 import json
+import os
 import re
 from collections.abc import Iterable, Sequence
 import functools
@@ -72,9 +73,19 @@ def find_partial(paths: Iterable[str | Path]) -> list[Path]:
     for p in map(Path, paths):
         if not p.is_dir():
             continue
-        for marker in (CLAIM, ".hydra"):
-            found.update(m.parent.resolve() for m in p.rglob(marker)
-                         if not (m.parent / "result.json").exists())
+        stack = [str(p)]
+        while stack:  # one scandir per directory (10^4 runs: rglob took 1.5 s per marker)
+            d = stack.pop()
+            try:
+                with os.scandir(d) as it:
+                    entries = list(it)
+            except OSError:
+                continue
+            names = {e.name for e in entries}
+            if (CLAIM in names or ".hydra" in names) and "result.json" not in names:
+                found.add(Path(d).resolve())
+            stack += [e.path for e in entries
+                      if e.name != ".hydra" and e.is_dir(follow_symlinks=False)]
     return sorted(found)
 
 
@@ -110,14 +121,22 @@ def load_runs(paths: Iterable[str | Path], use_index: bool = True
         else:
             raise FileNotFoundError(f"no run directory or result.json at {p}")
     runs_out: list[Run] = []
-    seen: set[tuple[str, str]] = set()
+    # run id -> the first result kept under it, and the JSON of every one kept (made only
+    # once a run id repeats: serialising each of 10^4 results took ~1 s)
+    first: dict[str, RunResult] = {}
+    dumps: dict[str, set[str]] = {}
     for f in sorted(found):
         result = found[f]
-        if result.run_id is not None:  # a copy edited into another run is another run
-            key = (result.run_id, result.model_dump_json())
-            if key in seen:
-                continue
-            seen.add(key)
+        rid = result.run_id
+        if rid is not None:  # a copy edited into another run is another run
+            if rid not in first:
+                first[rid] = result
+            else:
+                seen = dumps.setdefault(rid, {first[rid].model_dump_json()})
+                dump = result.model_dump_json()
+                if dump in seen:
+                    continue
+                seen.add(dump)
         runs_out.append(Run(f.parent, result))
     for d in find_partial(paths):
         holder = read_claim(d)
