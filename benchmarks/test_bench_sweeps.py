@@ -89,6 +89,11 @@ def test_40_short_runs_on_2_workers_vs_1(benchmark, tmp_path):
     two = benchmark.pedantic(sweep, args=(tmp_path / "two", *args, "hydra.launcher.n_jobs=2"),
                              rounds=1, iterations=1)
     assert len(results(tmp_path / "two")) == 40
+    # joblib pickles the launcher's payload (~130 kB: Hydra's config store) per task;
+    # batches of 4 share one copy
+    batched = sweep(tmp_path / "batched", *args, "hydra.launcher.n_jobs=2",
+                    "hydra.launcher.batch_size=4")
+    wb = run_window(tmp_path / "batched")
     w1, w2 = run_window(tmp_path / "one"), run_window(tmp_path / "two")
     runs = sum(r["wall_time_s"] for r in results(tmp_path / "one")) / 40
     floor = machine_parallel_speedup()
@@ -96,7 +101,8 @@ def test_40_short_runs_on_2_workers_vs_1(benchmark, tmp_path):
            window_1_worker_s=w1, window_2_workers_s=w2, speedup_run_window=w1 / w2,
            fixed_1_worker_s=one - w1, fixed_2_workers_s=two - w2, mean_run_wall_s=runs,
            machine_parallel_speedup=floor, window_vs_machine=(w1 / w2) / floor,
-           end_to_end_vs_machine=(one / two) / floor, target=1.8)
+           end_to_end_vs_machine=(one / two) / floor, batch4_speedup_end_to_end=one / batched,
+           batch4_speedup_run_window=w1 / wb, target=1.8)
 
 
 def overhead(out: Path, wall: float, workers: int = 1) -> dict[str, float]:
