@@ -285,4 +285,7 @@ def test_a_100_hz_controller_is_interpolated_continuously_at_1_khz(sim, tmp_path
     np.testing.assert_allclose(sent[k, 9], cmd[k], atol=1e-12)
     np.testing.assert_allclose(sent[k, 4], cmd[k - 1] + 0.5 * (cmd[k] - cmd[k - 1]), atol=1e-12)
     assert np.abs(cmd[k] - cmd[k - 1]).max() > 1e-4  # the command did change between steps
-    np.testing.assert_allclose(np.diff(tr.t), 0.01, atol=2e-3)  # the robot's clock
+    # the robot's clock: ten 1 ms cycles per step; a simulator on a loaded machine now and
+    # then takes longer for a cycle, and libfranka reports the time that passed (seen: 13 ms)
+    dt = np.diff(tr.t)
+    assert np.all(dt >= 0.01 - 1e-9) and abs(np.median(dt) - 0.01) < 1e-9, dt
