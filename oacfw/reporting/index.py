@@ -28,30 +28,38 @@ from typing import Any
 
 import oacfw
 from oacfw.results import SCHEMA_VERSION, MetricInfo, RunResult
+from oacfw.rundir import CLAIM
 
 log = logging.getLogger(__name__)
 INDEX_NAME = ".oacfw-index.jsonl"
 INDEX_FORMAT = 1
 
 
-def _walk(root: Path) -> list[Path]:
-    """Every ``result.json`` below ``root`` (hidden directories skipped), sorted."""
-    found = []
+#: what a run directory holds from its start: its claim or Hydra's .hydra/ (oacfw.rundir)
+_STARTED = (CLAIM, ".hydra")
+
+
+def _walk(root: Path) -> tuple[list[Path], list[Path]]:
+    """Every ``result.json`` below ``root``, and every *partial* run directory (started,
+    see :data:`_STARTED`, but without a ``result.json``: killed or still running); hidden
+    directories are skipped.  Both sorted; one ``scandir`` per directory."""
+    found, partial = [], []
     stack = [str(root)]
     while stack:
         d = stack.pop()
         try:
             with os.scandir(d) as it:
-                for e in it:
-                    if e.name.startswith("."):
-                        continue
-                    if e.is_dir(follow_symlinks=False):
-                        stack.append(e.path)
-                    elif e.name == "result.json":
-                        found.append(Path(e.path))
+                entries = list(it)
         except OSError:
             continue
-    return sorted(found)
+        names = {e.name for e in entries}
+        if "result.json" in names:
+            found.append(Path(d) / "result.json")
+        elif any(m in names for m in _STARTED):
+            partial.append(Path(d))
+        stack += [e.path for e in entries
+                  if not e.name.startswith(".") and e.is_dir(follow_symlinks=False)]
+    return sorted(found), sorted(partial)
 
 
 def _stamp(st: os.stat_result) -> list[int]:
@@ -73,6 +81,7 @@ class RunIndex:
         self.entries: dict[str, dict[str, Any]] = {}  # relative path -> entry
         self.infos: dict[str, dict[str, Any]] = {}  # digest -> metric_info (raw)
         self.read_files = 0  # result.json files read (not served by the index)
+        self.partial: list[Path] = []  # run directories without a result (last refresh)
 
     def _load(self) -> None:
         try:
@@ -107,7 +116,7 @@ class RunIndex:
         ``use=False`` ignores a stored index (every file is read)."""
         if use:
             self._load()
-        files = _walk(self.root)
+        files, partial = _walk(self.root)
         fresh: dict[str, dict[str, Any]] = {}
         bad: list[tuple[Path, str]] = []
         changed = False
@@ -130,6 +139,7 @@ class RunIndex:
                  for d, i in self.infos.items()}
         runs = []
         root = self.root.resolve()  # once: per run it was 10^4 syscall chains
+        self.partial = [root / p.relative_to(self.root) for p in partial]
         for rel, entry in fresh.items():
             result = RunResult.model_validate(entry["result"])
             result.metric_info = infos[entry["info_ref"]]

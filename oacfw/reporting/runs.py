@@ -7,7 +7,6 @@ callback) reads runs through :func:`load_runs`; nothing in the core imports this
 from __future__ import annotations
 
 import json
-import os
 import re
 from collections.abc import Iterable, Sequence
 import functools
@@ -15,7 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from oacfw.results import RunResult
-from oacfw.rundir import CLAIM, read_claim
+from oacfw.rundir import read_claim
 
 BASELINE = "baseline"
 #: The paper's controllers in the paper's order (rows and colours follow it).
@@ -66,29 +65,6 @@ def find_results(paths: Iterable[str | Path]) -> list[Path]:
     return sorted(found)
 
 
-def find_partial(paths: Iterable[str | Path]) -> list[Path]:
-    """Run directories under ``paths`` without a ``result.json``: a run that was killed
-    (or is still running) leaves its claim (``.oacfw-run``) or ``.hydra/`` and no result."""
-    found: set[Path] = set()
-    for p in map(Path, paths):
-        if not p.is_dir():
-            continue
-        stack = [str(p)]
-        while stack:  # one scandir per directory (10^4 runs: rglob took 1.5 s per marker)
-            d = stack.pop()
-            try:
-                with os.scandir(d) as it:
-                    entries = list(it)
-            except OSError:
-                continue
-            names = {e.name for e in entries}
-            if (CLAIM in names or ".hydra" in names) and "result.json" not in names:
-                found.add(Path(d).resolve())
-            stack += [e.path for e in entries
-                      if e.name != ".hydra" and e.is_dir(follow_symlinks=False)]
-    return sorted(found)
-
-
 def load_runs(paths: Iterable[str | Path], use_index: bool = True
               ) -> tuple[list[Run], list[tuple[Path, str]]]:
     """Load every run under ``paths``, each run id once (the same run directory given
@@ -108,6 +84,7 @@ def load_runs(paths: Iterable[str | Path], use_index: bool = True
     paths = list(paths)
     found: dict[Path, RunResult] = {}
     bad: list[tuple[Path, str]] = []
+    partial: set[Path] = set()
     for p in map(Path, paths):
         if p.is_file() and p.name == "result.json":
             try:
@@ -115,9 +92,11 @@ def load_runs(paths: Iterable[str | Path], use_index: bool = True
             except Exception as exc:  # a corrupt file must not hide the others
                 bad.append((p.resolve(), f"{type(exc).__name__}: {exc}"))
         elif p.is_dir():
-            runs, unreadable = RunIndex(p, write=use_index).refresh(use_index)
+            index = RunIndex(p, write=use_index)
+            runs, unreadable = index.refresh(use_index)
             found.update(runs)
             bad.extend(unreadable)
+            partial.update(index.partial)
         else:
             raise FileNotFoundError(f"no run directory or result.json at {p}")
     runs_out: list[Run] = []
@@ -138,7 +117,7 @@ def load_runs(paths: Iterable[str | Path], use_index: bool = True
                     continue
                 seen.add(dump)
         runs_out.append(Run(f.parent, result))
-    for d in find_partial(paths):
+    for d in sorted(partial):  # started, no result.json (oacfw.reporting.index._walk)
         holder = read_claim(d)
         why = ("still running" if holder is not None and holder.alive()
                else "killed or interrupted before its result was written")
