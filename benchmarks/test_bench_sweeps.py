@@ -60,8 +60,8 @@ _BURN = "s = 0\nfor i in range(12_000_000):\n    s += i\n"
 def machine_parallel_speedup(repeats: int = 3) -> float:
     """The floor of a 2-vs-1-worker ratio: what this machine gives perfectly parallel
     CPU-bound work (two processes running a Python loop, one after the other vs at once;
-    median of ``repeats``).  2.0 on two free cores; less on a VM whose two vCPUs share a
-    core or a busy host (measured here: 1.2-1.4)."""
+    median of ``repeats``).  2.0 on two free cores; less on a VM whose vCPUs share their
+    host with other loads."""
     def procs(n: int, together: bool) -> float:
         t0 = time.perf_counter()
         if together:
