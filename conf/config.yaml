@@ -5,10 +5,11 @@
 # `oacfw-plugins` lists them.  Plugins validate their parameters with their pydantic model.
 defaults:
   - plant: kinematic
-  # -m runs on every core (Hydra's joblib launcher, n_jobs=-1); hydra.launcher.n_jobs=N to
+  # -m runs on every core (Hydra's joblib launcher, n_jobs=-1, with a lean per-job payload:
+  # oacfw/launch.py; hydra/launcher=joblib for Hydra's own); hydra.launcher.n_jobs=N to
   # limit it, hydra/launcher=basic for one process, ray or submitit_slurm to scale out
   # (docs/sweeps.md)
-  - override hydra/launcher: joblib
+  - override hydra/launcher: oacfw_joblib
   # Hydra's basic sweeper, composing at sweep scale (oacfw/compose.py); hydra/sweeper=basic
   # for Hydra's own
   - override hydra/sweeper: oacfw

@@ -31,9 +31,9 @@ def register_configs(registry: Registry) -> None:
     """Store one Hydra config-group entry per registered controller, scenario and plant."""
     from hydra.core.config_store import ConfigStore
 
-    from oacfw.compose import register_sweeper
+    from oacfw.compose import register_plugins
 
-    register_sweeper()  # hydra/sweeper=oacfw, the default (conf/config.yaml)
+    register_plugins()  # hydra/sweeper=oacfw, hydra/launcher=oacfw_joblib: the defaults
     cs = ConfigStore.instance()
     for kind in GROUPS:
         for name in registry.names(kind):

@@ -102,17 +102,20 @@ def representatives(batch: Sequence[Sequence[str]],
     return out
 
 
-def register_sweeper() -> None:
-    """Make ``hydra/sweeper=oacfw`` known to Hydra in this process.
+def register_plugins() -> None:
+    """Make ``hydra/sweeper=oacfw`` and ``hydra/launcher=oacfw_joblib`` known to Hydra in
+    this process.
 
     Hydra finds plugins by walking the ``hydra_plugins`` namespace package, which an
     editable install (``pip install -e .``, a path hook) hides from it; importing the module
-    stores its config and :meth:`Plugins.register` adds the class, so the sweeper works
+    stores its config and :meth:`Plugins.register` adds the class, so the plugins work
     however oacfw was installed.
     """
     from hydra.core.plugins import Plugins
 
     plugins = Plugins.instance()  # first: its scan re-executes the modules it finds
+    from hydra_plugins.oacfw_launcher.oacfw_launcher import OacfwJoblibLauncher
     from hydra_plugins.oacfw_sweeper.oacfw_sweeper import OacfwSweeper
 
     plugins.register(OacfwSweeper)
+    plugins.register(OacfwJoblibLauncher)

@@ -97,7 +97,7 @@ def oacfw(*args, cwd):
 
 def test_sweeps_use_the_oacfw_sweeper_from_any_working_directory(tmp_path):
     # outside the repository the hydra_plugins namespace holds only what is installed: an
-    # editable install's portion is reachable through oacfw.compose.register_sweeper only
+    # editable install's portion is reachable through oacfw.compose.register_plugins only
     sweep = tmp_path / "sweep"
     proc = oacfw("-m", "+controller=baseline", "+scenario=srdo", "seed=0,1",
                  "scenario.duration=0.2", "hydra.launcher.n_jobs=1",

@@ -1,6 +1,7 @@
-"""Sweeps on Hydra's launchers: joblib (the default for -m), a real local Ray cluster and
-submitit's local executor run the same sweep to the same metrics; progress, exit codes and
-the leaderboard work whichever process ran the jobs.  Ray stays on loopback."""
+"""Sweeps on Hydra's launchers: joblib (the default for -m, ``oacfw_joblib``: Hydra's with a
+lean per-job payload; and Hydra's own), a real local Ray cluster and submitit's local
+executor run the same sweep to the same metrics; progress, exit codes and the leaderboard
+work whichever process ran the jobs.  Ray stays on loopback."""
 
 from __future__ import annotations
 
@@ -150,3 +151,32 @@ def test_submitit_local_runs_the_sweep_to_the_same_metrics(joblib_sweep, tmp_pat
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert metrics_by_run(sweep) == metrics_by_run(joblib_sweep[0])
     assert (sweep / ".submitit").is_dir() and (sweep / "leaderboard.md").is_file()
+
+
+def test_hydras_own_joblib_launcher_runs_the_sweep_to_the_same_configs_and_metrics(
+        joblib_sweep, tmp_path):
+    # the default (hydra/launcher=oacfw_joblib) changes how a job's context travels, never
+    # what runs: the same job directories, composed configs and metrics
+    sweep = tmp_path / "sweep"
+    proc = oacfw("-m", *SWEEP, "hydra/launcher=joblib", "hydra.launcher.n_jobs=2",
+                 f"hydra.sweep.dir={sweep}")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert metrics_by_run(sweep) == metrics_by_run(joblib_sweep[0])
+    ours = sorted(p.parent.name for p in joblib_sweep[0].glob("*/result.json"))
+    assert sorted(p.parent.name for p in sweep.glob("*/result.json")) == ours
+    for name in ours:
+        for f in ("config.yaml", "overrides.yaml"):
+            assert ((sweep / name / ".hydra" / f).read_text()
+                    == (joblib_sweep[0] / name / ".hydra" / f).read_text()), (name, f)
+
+
+def test_a_worker_unpickles_a_launch_context_once_and_a_new_launch_replaces_it():
+    import pickle
+
+    from oacfw.launch import context_of
+
+    blob = pickle.dumps(({"sweep": 1}, [1, 2]))
+    first = context_of(blob)
+    assert first == ({"sweep": 1}, [1, 2]) and context_of(bytes(blob)) is first
+    other = context_of(pickle.dumps(({"sweep": 2},)))
+    assert other == ({"sweep": 2},) and context_of(blob) is not first

@@ -31,10 +31,10 @@ from hydra.experimental.callback import Callback
 from omegaconf import DictConfig
 
 import oacfw.resolvers  # noqa: F401  (registers ${oacfw_installed:...})
-from oacfw.reporting.figures import render_figures
-from oacfw.reporting.leaderboard import build, to_markdown
-from oacfw.reporting.publish import write_leaderboard
-from oacfw.reporting.runs import load_runs
+
+# The reporting modules (scipy.stats, ~1 s to import) are imported in write(), at the end of
+# the sweep: a launcher ships this callback to every worker process with each job, and a
+# worker never writes a leaderboard.
 
 log = logging.getLogger(__name__)
 
@@ -96,6 +96,11 @@ class LeaderboardCallback(Callback):
         return done
 
     def write(self, sweep_dir: Path) -> dict[str, Path]:
+        from oacfw.reporting.figures import render_figures
+        from oacfw.reporting.leaderboard import build, to_markdown
+        from oacfw.reporting.publish import write_leaderboard
+        from oacfw.reporting.runs import load_runs
+
         runs, bad = load_runs([sweep_dir])
         figures: list[Path] = []
         if self.figures and runs:
