@@ -15,7 +15,8 @@ from hydra.core.global_hydra import GlobalHydra
 from omegaconf import OmegaConf
 
 from oacfw.cli import register_configs
-from oacfw.compose import SharedConfigRepository, representatives, share_composition
+from oacfw.compose import (SharedConfigRepository, SweepConfigLoader, representatives,
+                           share_composition)
 from oacfw.registry import default_registry
 
 CASES = [
@@ -66,6 +67,76 @@ def test_a_cached_config_cannot_be_changed_through_what_it_handed_out(composer):
         assert repo.load_config("config").config.seed == 0
     finally:
         composer.repository = original
+
+
+# jobs of one sweep, in the order a launcher composes them: each family's later jobs come
+# from the first one's composition (SweepConfigLoader) unless their shape differs
+JOBS = [
+    [["+controller=flacco", "+scenario=drdo", f"seed={s}"] for s in (0, 7, 12)],
+    [["+controller=ding", "+scenario=crossing", f"++scenario.duration={d}", "trace_storage=light",
+      f"overwrite={b}"] for d, b in ((2, "true"), (0.25, "false"), ("1e-1", "null"))],
+    [["+experiment=paper", f"seed={s}", f"+extra={v}"] for s, v in ((1, "a"), (2, "'b c'"),
+                                                                     (3, "${seed}"))],
+    [["+controller=cbf", "+scenario=approach", "~overwrite", f"seed={s}",
+      "hydra.job.chdir=false"] for s in (4, 5)],
+    [["+controller=baseline", "+scenario=srdo", f"++controller.params={v}"]
+     for v in ("{a:1}", "{b:2}")],  # dict values: composed in full
+    [["+controller=escobedo", "+scenario=srdo", f"metrics={v}"] for v in ("[jerk]", "null")],
+]
+
+
+def test_a_sweeps_later_jobs_compose_exactly_what_hydra_composes(composer, monkeypatch):
+    import oacfw.compose as compose_mod
+    from hydra._internal.config_loader_impl import ConfigLoaderImpl
+    from hydra.types import RunMode
+
+    monkeypatch.setattr(compose_mod, "_TEMPLATES", {})
+    monkeypatch.setenv("OACFW_TEST_ENV", "copied")
+    master = composer.load_configuration(
+        "config", ["hydra.sweep.dir=/tmp/oacfw-compose-test", "hydra.job.env_copy=[OACFW_TEST_ENV]"],
+        RunMode.MULTIRUN)
+    original = composer.__class__
+    for family in JOBS:
+        stock = [ConfigLoaderImpl.load_sweep_config(composer, master, job) for job in family]
+        composer.__class__ = SweepConfigLoader
+        try:
+            ours = [composer.load_sweep_config(master, job) for job in family]
+        finally:
+            composer.__class__ = original
+        for job, a, b in zip(family, stock, ours):
+            assert (OmegaConf.to_container(a, resolve=False)
+                    == OmegaConf.to_container(b, resolve=False)), job
+            run_keys = [k for k in a if k != "hydra"]  # hydra.* needs the job's number
+            assert (OmegaConf.to_yaml(OmegaConf.masked_copy(a, run_keys), resolve=True)
+                    == OmegaConf.to_yaml(OmegaConf.masked_copy(b, run_keys), resolve=True)), job
+            assert OmegaConf.is_struct(b) and not OmegaConf.is_readonly(b.hydra), job
+            assert b.hydra.job.env_set.OACFW_TEST_ENV == "copied"
+    # one composition per family of scalar values, one per job with a list or dict value
+    assert len(compose_mod._TEMPLATES) == 4 + 2 + 2
+
+
+def test_a_later_job_with_a_bad_hydra_value_or_an_added_key_composes_as_hydra_does(
+        composer, monkeypatch):
+    import oacfw.compose as compose_mod
+    from hydra.errors import ConfigCompositionException
+    from hydra.types import RunMode
+
+    monkeypatch.setattr(compose_mod, "_TEMPLATES", {})
+    master = composer.load_configuration("config", [], RunMode.MULTIRUN)
+    original = composer.__class__
+    composer.__class__ = SweepConfigLoader
+    try:
+        composer.load_sweep_config(master, ["+controller=flacco", "+scenario=drdo",
+                                            "hydra.job.chdir=false"])
+        with pytest.raises(ConfigCompositionException, match="hydra.job.chdir=maybe"):
+            composer.load_sweep_config(master, ["+controller=flacco", "+scenario=drdo",
+                                                "hydra.job.chdir=maybe"])
+        composer.load_sweep_config(master, ["+controller=flacco", "+scenario=drdo", "+new=1"])
+        again = composer.load_sweep_config(master, ["+controller=flacco", "+scenario=drdo",
+                                                    "+new=2"])
+        assert again.new == 2
+    finally:
+        composer.__class__ = original
 
 
 def is_group(key: str) -> bool:
