@@ -82,27 +82,31 @@ def test_40_short_runs_on_2_workers_vs_1(benchmark, tmp_path):
     workers: end to end (``oacfw -m`` from process start to its exit: start-up, worker
     start, the leaderboard at the end) and in the sweep's run window (first run start to
     last run end: what more workers speed up); both also as a fraction of what the machine
-    gives perfectly parallel work (:func:`machine_parallel_speedup`)."""
+    gives perfectly parallel work (:func:`machine_parallel_speedup`).  Also on 2 workers:
+    Hydra's own joblib launcher (``hydra/launcher=joblib``, which pickles the ~130 kB job
+    context for every job) and the default with batches of 4 jobs per task."""
     args = ("+controller=baseline", "+scenario=srdo", "seed=range(0,40)",
             "scenario.duration=0.5")
     one = sweep(tmp_path / "one", *args, "hydra.launcher.n_jobs=1")
     two = benchmark.pedantic(sweep, args=(tmp_path / "two", *args, "hydra.launcher.n_jobs=2"),
                              rounds=1, iterations=1)
     assert len(results(tmp_path / "two")) == 40
-    # joblib pickles the launcher's payload (~130 kB: Hydra's config store) per task;
-    # batches of 4 share one copy
+    hydras = sweep(tmp_path / "hydras", *args, "hydra/launcher=joblib",
+                   "hydra.launcher.n_jobs=2")
     batched = sweep(tmp_path / "batched", *args, "hydra.launcher.n_jobs=2",
                     "hydra.launcher.batch_size=4")
-    wb = run_window(tmp_path / "batched")
     w1, w2 = run_window(tmp_path / "one"), run_window(tmp_path / "two")
+    wh, wb = run_window(tmp_path / "hydras"), run_window(tmp_path / "batched")
     runs = sum(r["wall_time_s"] for r in results(tmp_path / "one")) / 40
     floor = machine_parallel_speedup()
     report(benchmark, wall_1_worker_s=one, wall_2_workers_s=two, speedup_end_to_end=one / two,
            window_1_worker_s=w1, window_2_workers_s=w2, speedup_run_window=w1 / w2,
            fixed_1_worker_s=one - w1, fixed_2_workers_s=two - w2, mean_run_wall_s=runs,
            machine_parallel_speedup=floor, window_vs_machine=(w1 / w2) / floor,
-           end_to_end_vs_machine=(one / two) / floor, batch4_speedup_end_to_end=one / batched,
-           batch4_speedup_run_window=w1 / wb, target=1.8)
+           end_to_end_vs_machine=(one / two) / floor,
+           hydra_joblib_speedup_end_to_end=one / hydras, hydra_joblib_speedup_run_window=w1 / wh,
+           batch4_speedup_end_to_end=one / batched, batch4_speedup_run_window=w1 / wb,
+           target=1.8)
 
 
 def overhead(out: Path, wall: float, workers: int = 1) -> dict[str, float]:
