@@ -53,6 +53,17 @@ def execute_packed(idx: int, overrides: Sequence[str], blob: bytes) -> Any:
     return execute_job(idx, overrides, *context_of(blob))
 
 
+def release_workers() -> None:
+    """Stop joblib's idle loky workers now, without waiting for them to exit (they would
+    otherwise be stopped at interpreter exit, after the leaderboard, ~0.5 s on 2 cores).
+    A no-op when no loky executor was started (one worker, another launcher)."""
+    from joblib.externals.loky import reusable_executor
+
+    executor = getattr(reusable_executor, "_executor", None)
+    if executor is not None:
+        executor.shutdown(wait=False, kill_workers=True)
+
+
 def launch(launcher: Any, job_overrides: Sequence[Sequence[str]],
            initial_job_idx: int) -> Sequence[Any]:
     """Launch ``job_overrides`` on joblib's loky workers, as Hydra's joblib launcher does,

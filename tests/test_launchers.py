@@ -180,3 +180,19 @@ def test_a_worker_unpickles_a_launch_context_once_and_a_new_launch_replaces_it()
     assert first == ({"sweep": 1}, [1, 2]) and context_of(bytes(blob)) is first
     other = context_of(pickle.dumps(({"sweep": 2},)))
     assert other == ({"sweep": 2},) and context_of(blob) is not first
+
+
+def test_released_workers_exit_and_the_next_parallel_call_starts_new_ones():
+    from joblib import Parallel, delayed
+    from joblib.externals.loky import reusable_executor
+
+    from oacfw.launch import release_workers
+
+    first = set(Parallel(n_jobs=2, backend="loky")(delayed(os.getpid)() for _ in range(4)))
+    executor = reusable_executor._executor
+    release_workers()
+    assert executor._flags.shutdown
+    second = set(Parallel(n_jobs=2, backend="loky")(delayed(os.getpid)() for _ in range(4)))
+    assert second and not second & first
+    release_workers()
+    release_workers()  # nothing left to stop

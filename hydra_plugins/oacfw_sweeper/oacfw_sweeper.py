@@ -10,7 +10,7 @@ Hydra's own.  Kept in Hydra's ``hydra_plugins`` namespace, where Hydra looks for
 # before it is in sys.modules, where a dataclass with string annotations cannot be made
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Dict, Optional
+from typing import Any, Dict, List, Optional
 
 from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
 from hydra.core.config_store import ConfigStore
@@ -40,6 +40,14 @@ class OacfwSweeper(BasicSweeper):
         share_composition(hydra_context.config_loader)
         super().setup(hydra_context=hydra_context, task_function=task_function,
                       config=config)
+
+    def sweep(self, arguments: List[str]) -> Any:  # noqa: D102
+        from oacfw.launch import release_workers
+
+        try:
+            return super().sweep(arguments)
+        finally:  # the leaderboard is written next: let idle workers exit meanwhile
+            release_workers()
 
     def validate_batch_is_legal(self, batch: Sequence[Sequence[str]]) -> None:
         from oacfw.compose import representatives
