@@ -225,7 +225,8 @@ def ranking(values: dict[str, dict[str, np.ndarray]], direction: str, n_boot: in
                         for f in fams], axis=0)
 
     def positions(s: np.ndarray) -> np.ndarray:
-        return sps.rankdata(s, method="min").astype(int)
+        """Competition ranks (1 = best) along the last axis: (..., controllers)."""
+        return sps.rankdata(s, axis=-1, method="min").astype(int)
 
     base = scores(None)
     rng = np.random.default_rng(seed)
@@ -233,7 +234,7 @@ def ranking(values: dict[str, dict[str, np.ndarray]], direction: str, n_boot: in
     for b in range(n_boot):
         idx = {f: rng.integers(0, R[f].shape[1], R[f].shape[1]) for f in fams}
         boot_s[b] = scores(idx)
-    boot_p = np.array([positions(s) for s in boot_s])
+    boot_p = positions(boot_s)  # every replicate in one call
     lo, hi = (1 - LEVEL) / 2 * 100, (1 + LEVEL) / 2 * 100
     pos = positions(base)
     out = []
