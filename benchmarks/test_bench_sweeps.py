@@ -54,6 +54,18 @@ def run_window(out: Path) -> float:
     return max(ends) - min(starts)
 
 
+def steady_rate(out: Path, workers: int) -> float:
+    """Runs per second of sweep ``out`` once every worker is warm: the runs that end after
+    the last of the workers' first runs (each worker's first run imports the run's stack:
+    Pinocchio, the plugins, ``scipy.signal``), over the time from that end to the last run's
+    end.  What a long sweep sustains; the warm-up is in :func:`run_window`."""
+    spans = sorted((f.stat().st_mtime, (f.parent.parent / "result.json").stat().st_mtime)
+                   for f in out.glob("*/.hydra/config.yaml"))  # (start, end), by start
+    warm = max(end for _, end in spans[:workers])
+    last = max(end for _, end in spans)
+    return sum(end > warm for _, end in spans) / (last - warm)
+
+
 _BURN = "s = 0\nfor i in range(12_000_000):\n    s += i\n"
 
 
@@ -82,7 +94,8 @@ def test_40_short_runs_on_2_workers_vs_1(benchmark, tmp_path):
     workers: end to end (``oacfw -m`` from process start to its exit: start-up, worker
     start, the leaderboard at the end) and in the sweep's run window (first run start to
     last run end: what more workers speed up); both also as a fraction of what the machine
-    gives perfectly parallel work (:func:`machine_parallel_speedup`).  Also on 2 workers:
+    gives perfectly parallel work (:func:`machine_parallel_speedup`), and once the workers
+    are warm (:func:`steady_rate`: what a long sweep sustains).  Also on 2 workers:
     Hydra's own joblib launcher (``hydra/launcher=joblib``, which pickles the ~130 kB job
     context for every job) and the default with batches of 4 jobs per task."""
     args = ("+controller=baseline", "+scenario=srdo", "seed=range(0,40)",
@@ -97,11 +110,14 @@ def test_40_short_runs_on_2_workers_vs_1(benchmark, tmp_path):
                     "hydra.launcher.batch_size=4")
     w1, w2 = run_window(tmp_path / "one"), run_window(tmp_path / "two")
     wh, wb = run_window(tmp_path / "hydras"), run_window(tmp_path / "batched")
+    r1, r2 = steady_rate(tmp_path / "one", 1), steady_rate(tmp_path / "two", 2)
     runs = sum(r["wall_time_s"] for r in results(tmp_path / "one")) / 40
     floor = machine_parallel_speedup()
     report(benchmark, wall_1_worker_s=one, wall_2_workers_s=two, speedup_end_to_end=one / two,
            window_1_worker_s=w1, window_2_workers_s=w2, speedup_run_window=w1 / w2,
            fixed_1_worker_s=one - w1, fixed_2_workers_s=two - w2, mean_run_wall_s=runs,
+           steady_runs_per_s_1_worker=r1, steady_runs_per_s_2_workers=r2,
+           speedup_steady=r2 / r1, steady_vs_machine=(r2 / r1) / floor,
            machine_parallel_speedup=floor, window_vs_machine=(w1 / w2) / floor,
            end_to_end_vs_machine=(one / two) / floor,
            hydra_joblib_speedup_end_to_end=one / hydras, hydra_joblib_speedup_run_window=w1 / wh,
