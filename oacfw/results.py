@@ -130,7 +130,8 @@ class PhaseTimes(_Model):
     setup_s: float = Field(0.0, description="plugins built, scenario drawn, plant reset")
     episode_s: float = Field(0.0, description="the control loop")
     ground_truth_s: float = Field(0.0, description="EE pose and clearances of every step")
-    write_s: float = Field(0.0, description="trace.npz encoded and written")
+    write_s: float = Field(0.0, description="trace.npz encoded, and the wait for its file "
+                           "after the metrics (it is written while they are computed)")
     metrics_s: float = Field(0.0, description="every metric computed")
 
 

@@ -8,6 +8,7 @@ import json
 import logging
 import numbers
 import os
+import threading
 import time
 import traceback
 from collections.abc import Mapping
@@ -30,7 +31,7 @@ from oacfw.results import (ErrorInfo, HostInfo, MetricInfo, PhaseTimes, PluginIn
 from oacfw.robot import RobotModel
 from oacfw.scenario import scenario_id
 from oacfw.rundir import claim, new_run_id, release
-from oacfw.trace import RunData, Trace, TraceRecorder
+from oacfw.trace import RunData, Trace, TraceRecorder, write_npz
 from oacfw.types import FALLBACK_STATUSES, NO_EVENTS, Obstacles
 
 log = logging.getLogger("oacfw")
@@ -337,12 +338,12 @@ def run(spec: RunSpec | Mapping[str, Any], out_dir: str | Path | None = None,
         laps.lap("ground_truth_s")
         meta = {"dt": dt, "controller": c_spec.name, "scenario": s_spec.name,
                 "plant": p_spec.name, "seed": spec.seed}
-        trace = None
+        trace, writer = None, None
         if out is not None and spec.save_trace:
             try:  # score the trace as stored: re-scoring the file gives the same numbers
-                trace = recorder.save(out / "trace.npz", obs_radius, meta, plant_columns,
-                                      spec.trace_storage)
-                result_kw["trace_file"] = "trace.npz"
+                trace, stored = recorder.stored(out / "trace.npz", obs_radius, meta,
+                                                plant_columns, spec.trace_storage)
+                writer = _TraceWriter(out / "trace.npz", stored)  # while the metrics run
             except Exception as exc:  # the metrics below still come from memory
                 if error is None:
                     result_kw["status"] = "failed"
@@ -363,9 +364,21 @@ def run(spec: RunSpec | Mapping[str, Any], out_dir: str | Path | None = None,
                 f"controller {c_spec.name} exceeded its {timing.budget_us:.0f} us control period "
                 f"in {timing.over_budget_steps} of {len(trace)} steps (p50 {timing.p50_us:.0f} "
                 f"us): it could not run in real time at {spec.control_rate_hz:g} Hz")
-        values, infos, errors = score(RunData(trace, None, out), res.metrics)
-        result_kw.update(metrics=values, metric_info=infos, metric_errors=errors)
-        laps.lap("metrics_s")
+        try:
+            values, infos, errors = score(RunData(trace, None, out), res.metrics)
+            result_kw.update(metrics=values, metric_info=infos, metric_errors=errors)
+            laps.lap("metrics_s")
+        finally:  # never leave with the file half written
+            if writer is not None:
+                try:
+                    writer.wait()
+                    result_kw["trace_file"] = "trace.npz"
+                except Exception as exc:  # the metrics came from the trace in memory
+                    if error is None:
+                        result_kw["status"] = "failed"
+                        result_kw["error"] = error = _error(
+                            exc, "write", None, f"writing {out / 'trace.npz'}: ")
+                laps.lap("write_s")  # what the file took beyond the metrics
     for note in notes[logged:]:
         log.warning("oacfw: warning: %s", note)
     result = RunResult(**base, wall_time_s=time.perf_counter() - wall0, warnings=notes,
@@ -378,6 +391,30 @@ def run(spec: RunSpec | Mapping[str, Any], out_dir: str | Path | None = None,
                            f"lost on disk (status {result.status})") from exc
         release(out, run_id)
     return result
+
+
+class _TraceWriter(threading.Thread):
+    """Writes ``trace.npz`` (:func:`oacfw.trace.write_npz`) in a thread, started at once:
+    the run's metrics are computed meanwhile (zlib releases the GIL, so on a free core the
+    write costs the run nothing).  :meth:`wait` joins and re-raises the write's error."""
+
+    def __init__(self, path: Path, arrays: dict[str, np.ndarray]) -> None:
+        super().__init__(name="oacfw-trace-writer")
+        self.path, self.arrays = path, arrays
+        self.error: BaseException | None = None
+        self.start()
+
+    def run(self) -> None:  # noqa: D102 (the thread's body)
+        try:
+            write_npz(self.path, self.arrays)
+        except BaseException as exc:  # handed to the run's thread by wait()
+            self.error = exc
+
+    def wait(self) -> None:
+        """Wait for the file; raise what writing it raised."""
+        self.join()
+        if self.error is not None:
+            raise self.error
 
 
 class _Laps:

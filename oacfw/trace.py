@@ -232,24 +232,29 @@ class TraceRecorder:
              plant_columns: dict[str, np.ndarray] | None = None,
              layout: Layout = "compact") -> Trace:
         """Write ``trace.npz`` in ``layout`` (see :mod:`oacfw.trace_storage`) and return the
-        trace as stored: what re-scoring the file gives.  Where that follows from the
-        recorded columns (:func:`~oacfw.trace_storage.as_decoded`: ``compact``, whose
-        lossy columns are only rounded to float32) it is built from them, else the written
-        arrays are decoded.  Written atomically (:func:`oacfw.files.atomic_path`)."""
+        trace as stored (:meth:`stored`).  Written atomically (:func:`write_npz`)."""
+        trace, arrays = self.stored(path, obs_radius, meta, plant_columns, layout)
+        write_npz(path, arrays)
+        return trace
+
+    def stored(self, path: Path, obs_radius: np.ndarray, meta: dict[str, Any],
+               plant_columns: dict[str, np.ndarray] | None = None,
+               layout: Layout = "compact") -> tuple[Trace, dict[str, np.ndarray]]:
+        """The trace as ``trace.npz`` at ``path`` in ``layout`` holds it (what re-scoring
+        the file gives) and the NPZ arrays to write there (:func:`write_npz`), without
+        writing.  Where the stored trace follows from the recorded columns
+        (:func:`~oacfw.trace_storage.as_decoded`: ``compact``, whose lossy columns are only
+        rounded to float32) it is built from them, else the encoded arrays are decoded."""
         arrays = self.arrays(obs_radius, meta, plant_columns)
         if layout == "full":
-            with atomic_path(path) as tmp:
-                save_npz(tmp, arrays)
-            return Trace(arrays)
+            return Trace(arrays), arrays
         stored = _encode_file(arrays, layout)
-        with atomic_path(path) as tmp:
-            save_npz(tmp, stored)
         same = as_decoded({k: v for k, v in arrays.items() if k != "meta"}, layout)
         if same is None:
-            return Trace.from_stored(stored, str(path))
+            return Trace.from_stored(stored, str(path)), stored
         trace = Trace({**same[0], "meta": stored["meta"]})
         trace._dropped, trace._source = same[1], str(path)
-        return trace
+        return trace, stored
 
     @staticmethod
     def bytes_needed(n_steps: int, n_obstacles: int, n_points: int) -> int:
@@ -272,6 +277,13 @@ def save_npz(path: str | Path, arrays: dict[str, np.ndarray], level: int = ZLIB_
         for key, a in arrays.items():
             with zf.open(f"{key}.npy", "w", force_zip64=True) as f:
                 np.lib.format.write_array(f, np.asanyarray(a), allow_pickle=False)
+
+
+def write_npz(path: str | Path, arrays: dict[str, np.ndarray]) -> None:
+    """:func:`save_npz` to ``path`` atomically (:func:`oacfw.files.atomic_path`): a write
+    that fails or is killed never leaves a torn file there."""
+    with atomic_path(path) as tmp:
+        save_npz(tmp, arrays)
 
 
 def _encode_file(arrays: dict[str, np.ndarray], layout: Layout) -> dict[str, np.ndarray]:
@@ -387,7 +399,9 @@ class RunData:
         trace: the run's trace.
         result: the run's :class:`~oacfw.results.RunResult` (``None`` while the runner is
             still scoring a fresh run).
-        run_dir: where the run was written, if anywhere.
+        run_dir: where the run was written, if anywhere.  While the runner scores a fresh
+            run its ``trace.npz`` is still being written there (in a thread, meanwhile):
+            a metric reads the trace from ``trace``, never from the file.
     """
 
     def __init__(self, trace: Trace, result: RunResult | None = None,

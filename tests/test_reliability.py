@@ -197,6 +197,26 @@ def test_top_level_config_errors_name_field_value_and_allowed(top, field, allowe
     assert RunResult.model_validate_json(result.model_dump_json()) == result
 
 
+def test_the_trace_is_written_while_the_metrics_run_and_is_complete_when_run_returns(
+        tmp_path, monkeypatch):
+    import threading
+
+    writes, original = [], oacfw.trace.save_npz
+
+    def slow_write(path, arrays):  # still writing when the metrics are done
+        writes.append(threading.current_thread().name)
+        time.sleep(0.3)
+        original(path, arrays)
+
+    monkeypatch.setattr(oacfw.trace, "save_npz", slow_write)
+    result = run(spec(), tmp_path)
+    assert writes == ["oacfw-trace-writer"] and result.status == "completed"
+    times = result.phase_times  # the 0.3 s of writing overlap the metrics
+    assert result.trace_file == "trace.npz" and times.write_s + times.metrics_s >= 0.3
+    stored = Trace.load(tmp_path / "trace.npz")
+    assert len(stored) == result.n_steps and RunResult.load(tmp_path / "result.json") == result
+
+
 def test_a_trace_that_cannot_be_written_fails_the_run_but_keeps_result_and_metrics(
         tmp_path, monkeypatch):
     def disk_full(path, arrays):
