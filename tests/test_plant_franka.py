@@ -285,7 +285,8 @@ def test_a_100_hz_controller_is_interpolated_continuously_at_1_khz(sim, tmp_path
     np.testing.assert_allclose(sent[k, 9], cmd[k], atol=1e-12)
     np.testing.assert_allclose(sent[k, 4], cmd[k - 1] + 0.5 * (cmd[k] - cmd[k - 1]), atol=1e-12)
     assert np.abs(cmd[k] - cmd[k - 1]).max() > 1e-4  # the command did change between steps
-    # the robot's clock: ten 1 ms cycles per step; a simulator on a loaded machine now and
-    # then takes longer for a cycle, and libfranka reports the time that passed (seen: 13 ms)
+    # the robot's clock: ten 1 ms cycles per step (the ten commands per step above), never
+    # fewer; a simulator on a loaded machine takes longer for some cycles, and libfranka
+    # reports the time that passed (seen: 16 ms, and most steps late on a loaded CI run)
     dt = np.diff(tr.t)
-    assert np.all(dt >= 0.01 - 1e-9) and abs(np.median(dt) - 0.01) < 1e-9, dt
+    assert np.all(dt >= 0.01 - 1e-9) and abs(dt.min() - 0.01) < 1e-9, dt
