@@ -228,15 +228,6 @@ class TraceRecorder:
         out["meta"] = np.array(json.dumps({**meta, "trace_version": 1}))
         return out
 
-    def save(self, path: Path, obs_radius: np.ndarray, meta: dict[str, Any],
-             plant_columns: dict[str, np.ndarray] | None = None,
-             layout: Layout = "compact") -> Trace:
-        """Write ``trace.npz`` in ``layout`` (see :mod:`oacfw.trace_storage`) and return the
-        trace as stored (:meth:`stored`).  Written atomically (:func:`write_npz`)."""
-        trace, arrays = self.stored(path, obs_radius, meta, plant_columns, layout)
-        write_npz(path, arrays)
-        return trace
-
     def stored(self, path: Path, obs_radius: np.ndarray, meta: dict[str, Any],
                plant_columns: dict[str, np.ndarray] | None = None,
                layout: Layout = "compact") -> tuple[Trace, dict[str, np.ndarray]]:
@@ -345,8 +336,7 @@ class Trace:
     def save(self, path: str | Path, layout: Layout = "compact") -> None:
         """Write this trace to ``path`` in ``layout`` (e.g. to make old runs lighter)."""
         arrays = self.columns()
-        with atomic_path(path) as tmp:
-            save_npz(tmp, arrays if layout == "full" else _encode_file(arrays, layout))
+        write_npz(path, arrays if layout == "full" else _encode_file(arrays, layout))
 
     def _derive(self, key: str) -> bool:
         for name, group in self._pending.items():
