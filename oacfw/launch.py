@@ -68,13 +68,16 @@ def launch(launcher: Any, job_overrides: Sequence[Sequence[str]],
            initial_job_idx: int) -> Sequence[Any]:
     """Launch ``job_overrides`` on joblib's loky workers, as Hydra's joblib launcher does,
     with the context pickled once (see the module docstring).  One worker
-    (``hydra.launcher.n_jobs=1``) runs the jobs in this process, as Hydra's does."""
+    (``hydra.launcher.n_jobs=1``) is Hydra's launcher itself: its jobs run in this process,
+    nothing is pickled."""
     import cloudpickle
     from hydra.core.singleton import Singleton
     from hydra.core.utils import JobReturn, configure_log, filter_overrides, setup_globals
-    from hydra_plugins.hydra_joblib_launcher._core import execute_job, process_joblib_cfg
+    from hydra_plugins.hydra_joblib_launcher import _core
     from joblib import Parallel, delayed, effective_n_jobs
 
+    if effective_n_jobs(launcher.joblib.get("n_jobs", -1)) == 1:
+        return _core.launch(launcher, job_overrides, initial_job_idx)
     setup_globals()
     assert launcher.config is not None and launcher.task_function is not None
     assert launcher.hydra_context is not None
@@ -84,22 +87,16 @@ def launch(launcher: Any, job_overrides: Sequence[Sequence[str]],
 
     joblib_cfg = launcher.joblib
     joblib_cfg["backend"] = "loky"  # as Hydra's: its threading backend cannot run Hydra jobs
-    process_joblib_cfg(joblib_cfg)
+    _core.process_joblib_cfg(joblib_cfg)
     log.info("Joblib.Parallel({}) is launching {} jobs".format(
         ",".join(f"{k}={v}" for k, v in joblib_cfg.items()), len(job_overrides)))
     log.info("Launching jobs, sweep output dir : {}".format(sweep_dir))
     for idx, overrides in enumerate(job_overrides):
         log.info("\t#{} : {}".format(idx, " ".join(filter_overrides(overrides))))
 
-    context = (launcher.hydra_context, launcher.config, launcher.task_function,
-               Singleton.get_state())
-    if effective_n_jobs(joblib_cfg.get("n_jobs", -1)) == 1:  # in this process
-        jobs = (delayed(execute_job)(initial_job_idx + i, ov, *context)
-                for i, ov in enumerate(job_overrides))
-    else:
-        blob = cloudpickle.dumps(context)
-        jobs = (delayed(execute_packed)(initial_job_idx + i, ov, blob)
-                for i, ov in enumerate(job_overrides))
-    runs = Parallel(**joblib_cfg)(jobs)
+    blob = cloudpickle.dumps((launcher.hydra_context, launcher.config, launcher.task_function,
+                              Singleton.get_state()))
+    runs = Parallel(**joblib_cfg)(delayed(execute_packed)(initial_job_idx + i, ov, blob)
+                                  for i, ov in enumerate(job_overrides))
     assert isinstance(runs, list) and all(isinstance(r, JobReturn) for r in runs)
     return runs
