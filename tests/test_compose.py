@@ -190,3 +190,24 @@ def test_a_job_that_cannot_be_composed_stops_the_sweep_before_any_run(tmp_path):
     assert proc.returncode != 0
     assert "maybe" in proc.stderr + proc.stdout
     assert not list(sweep.glob("*/result.json"))
+
+
+def test_hydra_files_are_the_text_omegaconf_writes(composer):
+    """``.hydra/*.yaml`` go through libyaml (:func:`oacfw.cli.to_yaml`): the text is
+    OmegaConf's, for Hydra's full configs and for strings that must stay quoted."""
+    from oacfw.cli import to_yaml
+
+    tricky = OmegaConf.create({
+        "num_strings": ["1", "1.5", "1e-3", "-2", "0x1f", ".inf", "nan"],
+        "words": ["true", "False", "yes", "off", "null", "~", "", " padded ", "a: b", "#x"],
+        "text": "line one\nline two\n", "unicode": "Ωmega – ü", "interp": "${seed}",
+        "nested": {"empty_list": [], "empty_dict": {}, "none": None, "f": 1e-300,
+                   "i": -7, "b": True, "deep": [{"k": [1, 2.5, None]}]},
+    })
+    configs = [tricky] + [compose("config", overrides=c, return_hydra_config=True)
+                          for c in CASES]
+    for cfg in configs:
+        assert to_yaml(cfg) == OmegaConf.to_yaml(cfg)
+    hydra_cfg = configs[-1]
+    assert to_yaml(hydra_cfg.hydra.overrides.task) == OmegaConf.to_yaml(
+        hydra_cfg.hydra.overrides.task)
