@@ -16,7 +16,7 @@ comparing composed configs with Hydra's own):
   same way; a group choice (``+controller=flacco``), a ``hydra.*`` key or a different set
   of keys makes a new shape.
 * :class:`SweepConfigLoader`: where the jobs run, the first job of each shape is composed
-  by Hydra in full and later ones are copies of it with their own values applied (~12 ms
+  by Hydra in full and later ones are copies of it with their own values applied (~5 ms
   instead of ~100 ms).
 
 The Hydra sweeper ``hydra/sweeper=oacfw`` (``hydra_plugins/oacfw_sweeper``, the default in
@@ -28,6 +28,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import os
+import pickle
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -83,8 +84,9 @@ def share_composition(config_loader: Any) -> None:
         config_loader.__class__ = SweepConfigLoader
 
 
-#: composed sweep configs of this process, one per shape of overrides (the last few)
-_TEMPLATES: dict[tuple, Any] = {}
+#: composed sweep configs of this process, one per shape of overrides (the last few),
+#: pickled: unpickling a composed config (~230 nodes) takes 2 ms, a deep copy 12 ms
+_TEMPLATES: dict[tuple, bytes] = {}
 _MAX_TEMPLATES = 32
 
 
@@ -99,7 +101,7 @@ class SweepConfigLoader(ConfigLoaderImpl):
     ``_apply_overrides_to_config`` and the fields Hydra derives from the overrides
     (``hydra.overrides.task``, ``hydra.job.override_dirname``) and from the process
     (``hydra.runtime.cwd``, ``hydra.job.env_set``) set as Hydra sets them.  A composition
-    takes ~100 ms on a 2 GHz core, the copy ~12 ms.  Values of plain keys never change the
+    takes ~100 ms on a 2 GHz core, the copy ~5 ms.  Values of plain keys never change the
     defaults list (Hydra's defaults may interpolate only group choices), so the copy equals
     what Hydra composes (tested); any other override (a list or dict value, a deletion, a
     sweep) is composed in full.
@@ -116,9 +118,9 @@ class SweepConfigLoader(ConfigLoaderImpl):
             cfg = super().load_sweep_config(master_config, sweep_overrides)
             if len(_TEMPLATES) >= _MAX_TEMPLATES:
                 _TEMPLATES.pop(next(iter(_TEMPLATES)))
-            _TEMPLATES[key] = copy.deepcopy(cfg)
+            _TEMPLATES[key] = pickle.dumps(cfg, protocol=pickle.HIGHEST_PROTOCOL)
             return cfg
-        cfg = copy.deepcopy(template)
+        cfg = pickle.loads(template)  # a copy: what OmegaConf pickles for other processes
         is_group = self.repository.group_exists
         values = [dataclasses.replace(ov, type=OverrideType.FORCE_ADD) if ov.is_add() else ov
                   for ov in parsed if _is_value(ov, is_group)]
