@@ -70,11 +70,11 @@ def launch(launcher: Any, job_overrides: Sequence[Sequence[str]],
     with the context pickled once (see the module docstring).  One worker
     (``hydra.launcher.n_jobs=1``) is Hydra's launcher itself: its jobs run in this process,
     nothing is pickled."""
-    import cloudpickle
     from hydra.core.singleton import Singleton
     from hydra.core.utils import JobReturn, configure_log, filter_overrides, setup_globals
     from hydra_plugins.hydra_joblib_launcher import _core
     from joblib import Parallel, delayed, effective_n_jobs
+    from joblib.externals import cloudpickle  # joblib's own copy: no extra dependency
 
     if effective_n_jobs(launcher.joblib.get("n_jobs", -1)) == 1:
         return _core.launch(launcher, job_overrides, initial_job_idx)

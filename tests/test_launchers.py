@@ -62,6 +62,35 @@ def test_a_sweep_runs_on_joblib_workers_by_default_with_its_leaderboard(joblib_s
     assert proc.stdout.count("(kinematic): completed ->") == 2 and "it/s" not in proc.stderr
 
 
+_BASE_INSTALL = """
+import sys
+for name in ("cloudpickle", "ray", "submitit", "pandas", "hypothesis"):  # extras only
+    sys.modules[name] = None
+from oacfw.cli import _entry
+sys.argv = ["oacfw", *sys.argv[1:]]
+_entry()
+"""
+
+
+def test_a_parallel_sweep_needs_no_extra_and_its_workers_compose_every_seed(tmp_path):
+    """On a base install (no ray/slurm extra, hence no top-level ``cloudpickle``), a
+    2-worker sweep runs; each worker composes its first job of a shape in full and its
+    later ones from a copy of it, whose classes may be ones Hydra's plugin scan re-made in
+    that worker: every run is there with its own seed."""
+    sweep = tmp_path / "sweep"
+    proc = subprocess.run(
+        [sys.executable, "-c", _BASE_INSTALL, "-m", "+controller=baseline", "+scenario=srdo",
+         "seed=range(0,6)", "scenario.duration=0.05", "hydra.launcher.n_jobs=2",
+         f"hydra.sweep.dir={sweep}"], capture_output=True, text=True, timeout=300,
+        env={**os.environ, "PYTHONWARNINGS": "ignore"})
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    seeds = sorted(json.loads(f.read_text())["seed"] for f in sweep.glob("*/result.json"))
+    assert seeds == list(range(6))
+    for run in sweep.glob("*_s*"):
+        cfg = yaml.safe_load((run / ".hydra" / "config.yaml").read_text())
+        assert run.name.endswith(f"_s{cfg['seed']}")
+
+
 def test_failed_and_invalid_runs_of_a_parallel_sweep_set_the_exit_code(tmp_path):
     sweep = tmp_path / "sweep"
     proc = oacfw("-m", "+controller=baseline", "+scenario=srdo,drdo", "seed=0,-1",
