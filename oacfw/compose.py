@@ -118,7 +118,11 @@ class SweepConfigLoader(ConfigLoaderImpl):
             cfg = super().load_sweep_config(master_config, sweep_overrides)
             if len(_TEMPLATES) >= _MAX_TEMPLATES:
                 _TEMPLATES.pop(next(iter(_TEMPLATES)))
-            _TEMPLATES[key] = pickle.dumps(cfg, protocol=pickle.HIGHEST_PROTOCOL)
+            # cloudpickle: a structured config's class may be one Hydra's plugin scan made
+            # anew (not the module's: plain pickle refuses it), which it pickles by value
+            from joblib.externals import cloudpickle  # (joblib's copy, imported with it)
+
+            _TEMPLATES[key] = cloudpickle.dumps(cfg, protocol=pickle.HIGHEST_PROTOCOL)
             return cfg
         cfg = pickle.loads(template)  # a copy: what OmegaConf pickles for other processes
         is_group = self.repository.group_exists
