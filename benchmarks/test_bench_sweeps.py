@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import os
+import statistics
 import subprocess
 import sys
 import time
@@ -139,6 +140,28 @@ def overhead(out: Path, wall: float, workers: int = 1) -> dict[str, float]:
             "outside_run_s": per_run - in_run, "ratio": per_run / episode}
 
 
+def steady_overhead(out: Path) -> dict[str, float]:
+    """Per-run overhead of a warm one-worker sweep ``out``: for every run but the first
+    (whose worker imports the run's stack), the time from the previous run's
+    ``result.json`` to its own less its episode (``phase_times.episode_s``), i.e. its
+    composition, Hydra's job set-up, ``.hydra/`` files, set-up, ground truth, trace writing
+    and metrics.  Medians over those runs [s], and the median of overhead / episode: what a
+    long sweep pays per run, without the sweep's fixed costs (process start, the first
+    run's imports, the leaderboard), whose run-to-run noise the slope of
+    :func:`test_per_run_overhead_outside_the_episode_of_10s_drdo` also carries."""
+    rs = sorted(((f.stat().st_mtime, json.loads(f.read_text()))
+                 for f in out.glob("*/result.json")), key=lambda x: x[0])  # in run order
+    per, inside, ratio = [], [], []
+    for (t_prev, _), (t, r) in zip(rs, rs[1:]):
+        ep = r["phase_times"]["episode_s"]
+        per.append(t - t_prev - ep)
+        inside.append(r["wall_time_s"] - ep)
+        ratio.append(per[-1] / ep)
+    med = statistics.median
+    return {"overhead_s": med(per), "in_run_s": med(inside),
+            "outside_run_s": med(per) - med(inside), "ratio": med(ratio)}
+
+
 def test_per_run_overhead_outside_the_episode_of_10s_drdo(benchmark, tmp_path):
     """Overhead per run of 10 s DRDO Flacco runs (:func:`overhead`): a lone run, sweeps of 4
     and 12 runs on 1 worker, 12 runs on 2 workers, and the marginal cost of one more run in
@@ -156,8 +179,9 @@ def test_per_run_overhead_outside_the_episode_of_10s_drdo(benchmark, tmp_path):
     # drifts between sweeps)
     marginal = (12 * o["twelve"]["overhead_s"] - 4 * o["four"]["overhead_s"]) / 8
     info = {f"{name}_{k}": v for name, d in o.items() for k, v in d.items()}
+    steady = {f"steady_{k}": v for k, v in steady_overhead(tmp_path / "twelve").items()}
     report(benchmark, **info, marginal_overhead_s=marginal, marginal_ratio=marginal / ep,
-           target=0.15)
+           **steady, target=0.15)
 
 
 def test_paper_experiment_end_to_end_vs_half_the_sum_of_its_episodes(benchmark, tmp_path):
