@@ -10,9 +10,14 @@ is a third of the job, paid on a machine whose cores are busy running the other 
 This launcher pickles that context once per launch and sends each job the same bytes
 (copying bytes costs microseconds); a worker unpickles them once and reuses them for every
 later job of the sweep, exactly as joblib's sequential mode (``n_jobs=1``) reuses the
-launching process's objects for every job.  Each job still runs through Hydra's own
-``execute_job`` (composition, ``run_job``, callbacks); everything else -- the loky backend,
-every ``hydra.launcher.*`` parameter, the log lines -- is Hydra's joblib launcher's.
+launching process's objects for every job.
+
+A job then runs Hydra's ``execute_job`` and ``run_job`` step by step (:func:`execute_job`,
+:func:`run_job`: composition, ``HydraConfig``, output directory, logging, callbacks, the
+``JobReturn``) with one copy of its config where Hydra's makes five (~45 ms per job on a
+2 GHz core).  Everything else -- the loky backend, every ``hydra.launcher.*`` parameter,
+the log lines -- is Hydra's joblib launcher's; the job directories, files, configs,
+callbacks' view and ``JobReturn`` are tested equal to Hydra's launcher's.
 """
 
 from __future__ import annotations
@@ -46,11 +51,111 @@ def context_of(blob: bytes) -> tuple:
 
 
 def execute_packed(idx: int, overrides: Sequence[str], blob: bytes) -> Any:
-    """Run job ``idx`` through Hydra's joblib ``execute_job`` with the launch context
-    pickled in ``blob`` (hydra context, sweep config, task function, singleton state)."""
-    from hydra_plugins.hydra_joblib_launcher._core import execute_job
-
+    """Run job ``idx`` (:func:`execute_job`) with the launch context pickled in ``blob``
+    (hydra context, sweep config, task function, singleton state)."""
     return execute_job(idx, overrides, *context_of(blob))
+
+
+def execute_job(idx: int, overrides: Sequence[str], hydra_context: Any, config: Any,
+                task_function: Any, singleton_state: dict) -> Any:
+    """Hydra's joblib ``execute_job``: compose job ``idx``'s config, give it its id and
+    number, and run it (:func:`run_job`)."""
+    from hydra.core.singleton import Singleton
+    from hydra.core.utils import setup_globals
+    from omegaconf import open_dict
+
+    setup_globals()
+    Singleton.set_state(singleton_state)
+    sweep_config = hydra_context.config_loader.load_sweep_config(config, list(overrides))
+    with open_dict(sweep_config):
+        sweep_config.hydra.job.id = f"{sweep_config.hydra.job.name}_{idx}"
+        sweep_config.hydra.job.num = idx
+    return run_job(task_function, sweep_config, hydra_context)
+
+
+def run_job(task_function: Any, config: Any, hydra_context: Any) -> Any:
+    """Hydra's ``hydra.core.utils.run_job`` for a sweep job, with one copy of the config
+    where Hydra makes five.
+
+    The same steps, results and side effects: ``HydraConfig`` set for the job (and
+    restored after), ``hydra.runtime.output_dir`` from ``hydra.sweep.dir``/``subdir``, the
+    job's directory, ``hydra.job.chdir``, the job's logging, ``.hydra/`` files when
+    ``hydra.output_subdir`` is set, ``hydra.job.env_set``, the callbacks and the
+    ``JobReturn`` (``cfg`` the config without ``hydra``, ``hydra_cfg``, ``overrides``,
+    ``working_dir``, ``status``, ``return_value``, ``task_name``) -- tested equal to
+    Hydra's.  What differs is only how they are made: Hydra sets ``HydraConfig`` three
+    times per job (each a masked copy of the ``hydra`` node, ~9 ms on a 2 GHz core), deep
+    copies the whole config for the task (~13 ms) and the ``HydraConfig`` copy for the
+    return (~9 ms).  Here ``HydraConfig`` is set once, ``hydra.runtime.output_dir`` is
+    written into both the config and that copy, the task's config is a masked copy of the
+    config without ``hydra`` (with the root's flags), and the return's ``hydra_cfg`` is
+    the job's ``HydraConfig`` copy itself (dropped by the singleton when the job ends).
+    """
+    import os
+    from pathlib import Path
+
+    from hydra import version
+    from hydra.core.hydra_config import HydraConfig
+    from hydra.core.utils import (JobReturn, JobRuntime, JobStatus, _flush_loggers,
+                                  _save_config, configure_log, env_override)
+    from omegaconf import OmegaConf, open_dict, read_write
+
+    if config.hydra.job.chdir is None and not version.base_at_least("1.2"):
+        from hydra.core.utils import run_job as hydra_run_job  # its deprecated default
+
+        return hydra_run_job(task_function=task_function, config=config,
+                             job_dir_key="hydra.sweep.dir", job_subdir_key="hydra.sweep.subdir",
+                             hydra_context=hydra_context)
+    callbacks = hydra_context.callbacks
+    old_cwd = os.getcwd()
+    holder = HydraConfig.instance()
+    orig_hydra_cfg = holder.cfg
+    holder.set_config(config)  # for ${hydra:...} in hydra.sweep.dir and subdir
+    output_dir = os.path.join(str(OmegaConf.select(config, "hydra.sweep.dir")),
+                              str(OmegaConf.select(config, "hydra.sweep.subdir")))
+    for cfg in (config, holder.cfg):
+        with read_write(cfg.hydra.runtime), open_dict(cfg.hydra.runtime):
+            cfg.hydra.runtime.output_dir = os.path.abspath(output_dir)
+    _chdir = None
+    try:
+        ret = JobReturn()
+        task_cfg = OmegaConf.masked_copy(config, [k for k in config if k != "hydra"])
+        for flag in ("struct", "readonly"):
+            task_cfg._set_flag(flag, config._get_flag(flag))
+        OmegaConf.copy_cache(from_config=config, to_config=task_cfg)
+        ret.cfg = task_cfg
+        ret.hydra_cfg = hydra_cfg = holder.cfg
+        ret.overrides = OmegaConf.to_container(config.hydra.overrides.task)
+        Path(output_dir).mkdir(parents=True, exist_ok=True)
+        _chdir = bool(hydra_cfg.hydra.job.chdir)  # None: False since version_base 1.2
+        if _chdir:
+            os.chdir(output_dir)
+            ret.working_dir = output_dir
+        else:
+            ret.working_dir = os.getcwd()
+        configure_log(config.hydra.job_logging, config.hydra.verbose)
+        if config.hydra.output_subdir is not None:
+            hydra_output = Path(config.hydra.runtime.output_dir) / Path(
+                config.hydra.output_subdir)
+            _save_config(task_cfg, "config.yaml", hydra_output)
+            _save_config(hydra_cfg, "hydra.yaml", hydra_output)
+            _save_config(config.hydra.overrides.task, "overrides.yaml", hydra_output)
+        with env_override(hydra_cfg.hydra.job.env_set):
+            callbacks.on_job_start(config=config, task_function=task_function)
+            try:
+                ret.return_value = task_function(task_cfg)
+                ret.status = JobStatus.COMPLETED
+            except Exception as e:
+                ret.return_value = e
+                ret.status = JobStatus.FAILED
+        ret.task_name = JobRuntime.instance().get("name")
+        _flush_loggers()
+        callbacks.on_job_end(config=config, job_return=ret)
+        return ret
+    finally:
+        holder.cfg = orig_hydra_cfg
+        if _chdir:
+            os.chdir(old_cwd)
 
 
 def release_workers() -> None:
@@ -67,17 +172,15 @@ def release_workers() -> None:
 def launch(launcher: Any, job_overrides: Sequence[Sequence[str]],
            initial_job_idx: int) -> Sequence[Any]:
     """Launch ``job_overrides`` on joblib's loky workers, as Hydra's joblib launcher does,
-    with the context pickled once (see the module docstring).  One worker
-    (``hydra.launcher.n_jobs=1``) is Hydra's launcher itself: its jobs run in this process,
-    nothing is pickled."""
+    with the context pickled once (see the module docstring).  With one worker
+    (``hydra.launcher.n_jobs=1``) the jobs run in this process, nothing pickled, as
+    joblib runs them then."""
     from hydra.core.singleton import Singleton
     from hydra.core.utils import JobReturn, configure_log, filter_overrides, setup_globals
     from hydra_plugins.hydra_joblib_launcher import _core
     from joblib import Parallel, delayed, effective_n_jobs
     from joblib.externals import cloudpickle  # joblib's own copy: no extra dependency
 
-    if effective_n_jobs(launcher.joblib.get("n_jobs", -1)) == 1:
-        return _core.launch(launcher, job_overrides, initial_job_idx)
     setup_globals()
     assert launcher.config is not None and launcher.task_function is not None
     assert launcher.hydra_context is not None
@@ -94,9 +197,14 @@ def launch(launcher: Any, job_overrides: Sequence[Sequence[str]],
     for idx, overrides in enumerate(job_overrides):
         log.info("\t#{} : {}".format(idx, " ".join(filter_overrides(overrides))))
 
-    blob = cloudpickle.dumps((launcher.hydra_context, launcher.config, launcher.task_function,
-                              Singleton.get_state()))
-    runs = Parallel(**joblib_cfg)(delayed(execute_packed)(initial_job_idx + i, ov, blob)
-                                  for i, ov in enumerate(job_overrides))
+    context = (launcher.hydra_context, launcher.config, launcher.task_function,
+               Singleton.get_state())
+    if effective_n_jobs(joblib_cfg.get("n_jobs", -1)) == 1:  # in this process, as joblib
+        runs = [execute_job(initial_job_idx + i, ov, *context)
+                for i, ov in enumerate(job_overrides)]
+    else:
+        blob = cloudpickle.dumps(context)
+        runs = Parallel(**joblib_cfg)(delayed(execute_packed)(initial_job_idx + i, ov, blob)
+                                      for i, ov in enumerate(job_overrides))
     assert isinstance(runs, list) and all(isinstance(r, JobReturn) for r in runs)
     return runs

@@ -199,6 +199,53 @@ def test_hydras_own_joblib_launcher_runs_the_sweep_to_the_same_configs_and_metri
                     == (joblib_sweep[0] / name / ".hydra" / f).read_text()), (name, f)
 
 
+def _job_returns(sweep: Path) -> dict[str, dict]:
+    """job number -> its JobReturnProbe dump, with the sweep's directory and launcher (the
+    only intended differences) taken out."""
+    out = {}
+    for f in sorted(sweep.glob("*/job_return.json")):
+        d = json.loads(f.read_text().replace(str(sweep), "<sweep>"))
+        h = d["hydra_cfg"]["hydra"]
+        for key in ("launcher", "overrides.hydra", "runtime.choices.hydra/launcher"):
+            *path, last = key.split(".")
+            node = h
+            for p in path:
+                node = node[p]
+            del node[last]
+        out[f.parent.name] = d
+    return out
+
+
+def test_the_lean_job_path_returns_what_hydras_run_job_returns(tmp_path):
+    """oacfw_joblib runs a job with one copy of its config where Hydra's ``run_job`` makes
+    five (:func:`oacfw.launch.run_job`): on one worker and on two, every job's
+    ``JobReturn`` (task config and its flags, Hydra config, overrides, working directory
+    with ``hydra.job.chdir=true``, status, task name), what a callback sees of
+    ``HydraConfig`` and ``hydra.job.env_set``, and the files are those of Hydra's own
+    joblib launcher."""
+    args = ("+controller=baseline", "+scenario=srdo", "seed=0,1", "scenario.duration=0.05",
+            "hydra.job.chdir=true", "+hydra.job.env_set.OACFW_PROBE=yes",
+            "+hydra.callbacks.probe._target_=job_return_probe.JobReturnProbe")
+    env = {"PYTHONPATH": os.pathsep.join([str(Path(__file__).parent),
+                                          os.environ.get("PYTHONPATH", "")])}
+    dumps = {}
+    for name, launcher in (("hydra", ["hydra/launcher=joblib", "hydra.launcher.n_jobs=1"]),
+                           ("one", ["hydra.launcher.n_jobs=1"]),
+                           ("two", ["hydra.launcher.n_jobs=2"])):
+        sweep = tmp_path / name
+        proc = oacfw("-m", *args, *launcher, f"hydra.sweep.dir={sweep}", env=env)
+        assert proc.returncode == 0, proc.stderr[-3000:]
+        dumps[name] = _job_returns(sweep)
+        assert len(dumps[name]) == 2
+        for job in dumps[name].values():
+            assert job["status"] == "COMPLETED" and job["env"] == ["yes", None]
+            assert job["cwd"] == job["working_dir"] == job["singleton_output_dir"]
+        hydra_files = sorted(p.name for p in sweep.glob("*/.hydra/*"))
+        assert hydra_files == sorted(["config.yaml", "hydra.yaml", "overrides.yaml"] * 2)
+    assert dumps["one"] == dumps["hydra"]
+    assert dumps["two"] == dumps["hydra"]
+
+
 def test_a_worker_unpickles_a_launch_context_once_and_a_new_launch_replaces_it():
     import pickle
 
