@@ -120,9 +120,9 @@ class SweepConfigLoader(ConfigLoaderImpl):
                 _TEMPLATES.pop(next(iter(_TEMPLATES)))
             # cloudpickle: a structured config's class may be one Hydra's plugin scan made
             # anew (not the module's: plain pickle refuses it), which it pickles by value
-            from joblib.externals import cloudpickle  # (joblib's copy, imported with it)
+            from oacfw.launch import cloudpickle
 
-            _TEMPLATES[key] = cloudpickle.dumps(cfg, protocol=pickle.HIGHEST_PROTOCOL)
+            _TEMPLATES[key] = cloudpickle().dumps(cfg, protocol=pickle.HIGHEST_PROTOCOL)
             return cfg
         cfg = pickle.loads(template)  # a copy: what OmegaConf pickles for other processes
         is_group = self.repository.group_exists

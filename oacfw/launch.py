@@ -35,6 +35,17 @@ log = logging.getLogger(__name__)
 _CONTEXTS: dict[bytes, tuple] = {}
 
 
+def cloudpickle() -> Any:
+    """The ``cloudpickle`` module joblib uses: a dependency of joblib >= 1.6, a copy inside
+    joblib before (``joblib.externals.cloudpickle``; top-level ``cloudpickle`` then comes
+    only with the ray and slurm extras)."""
+    try:
+        import cloudpickle as module
+    except ImportError:
+        from joblib.externals import cloudpickle as module
+    return module
+
+
 def _digest(blob: bytes) -> bytes:
     return hashlib.blake2b(blob, digest_size=16).digest()
 
@@ -179,7 +190,6 @@ def launch(launcher: Any, job_overrides: Sequence[Sequence[str]],
     from hydra.core.utils import JobReturn, configure_log, filter_overrides, setup_globals
     from hydra_plugins.hydra_joblib_launcher import _core
     from joblib import Parallel, delayed, effective_n_jobs
-    from joblib.externals import cloudpickle  # joblib's own copy: no extra dependency
 
     setup_globals()
     assert launcher.config is not None and launcher.task_function is not None
@@ -203,7 +213,7 @@ def launch(launcher: Any, job_overrides: Sequence[Sequence[str]],
         runs = [execute_job(initial_job_idx + i, ov, *context)
                 for i, ov in enumerate(job_overrides)]
     else:
-        blob = cloudpickle.dumps(context)
+        blob = cloudpickle().dumps(context)
         runs = Parallel(**joblib_cfg)(delayed(execute_packed)(initial_job_idx + i, ov, blob)
                                       for i, ov in enumerate(job_overrides))
     assert isinstance(runs, list) and all(isinstance(r, JobReturn) for r in runs)
