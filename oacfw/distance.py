@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import coal
@@ -220,12 +221,7 @@ class DistanceQuery:
     def clearance_lists(self, q: np.ndarray, position: np.ndarray,
                         radius: list[float]) -> tuple[list[float], list[int], list[float]]:
         """Forward kinematics at ``q``, then :meth:`compute`'s distances, links and points
-        as plain lists (no normals): what a 1 kHz trace records of the ground truth.
-
-        The first obstacle rides on the same Pinocchio call as the forward kinematics and
-        the capsule placements (its sphere is placed in the model, which the placement
-        update copies), so one obstacle costs one call.  Updates the robot's joint
-        placements (``data.oMi``), not its frames or Jacobians.
+        as plain lists (no normals): one step of :meth:`clearance_steps`.
 
         Args:
             q: joint positions, shape (7,) [rad].
@@ -233,37 +229,67 @@ class DistanceQuery:
             radius: obstacle radii [m], N floats.
 
         Returns:
-            ``(distance, link, point)``: signed surface distances [m] (N), joint indices of
-            the closest bodies (N), closest robot points [m] flattened (3N).  An obstacle
-            with a non-finite position (any of x, y, z) or radius gets ``inf``, -1 and its
-            last point (as :meth:`compute`).
+            ``(distance, link, point)`` as :meth:`clearance_steps` yields them.
         """
-        rob, gm, gd, results, parent = self.robot, self._gm, self._gd, self._results, self._parent
-        model, data = rob.model, rob.data
-        dist, link, point, last = [], [], [], self._last_point
-        fk_done = False
-        for i in range(len(last)):
-            p = position[i]
-            if not math.isfinite(p[0] + p[1] + p[2] + radius[i]):
-                dist.append(math.inf)
-                link.append(-1)
-                point += last[i]
-                continue
-            if fk_done:
-                self._pose.translation = p
-                c = pin.computeDistances(gm, gd)
-            else:  # FK + capsule and sphere placements + distances in one call
-                self._placement.translation = p
-                c = pin.computeDistances(model, data, gm, gd, q)
-                fk_done = True
-            res = results[c]
-            dist.append(res.min_distance + _POINT + self._thin - radius[i])
-            link.append(parent[c])
-            last[i] = nearest = res.getNearestPoint1().tolist()
-            point += nearest
-        if not fk_done:
-            pin.forwardKinematics(model, data, q)
-        return dist, link, point
+        return next(self.clearance_steps(np.asarray(q)[None], np.asarray(position)[None],
+                                         radius))
+
+    def clearance_steps(self, q: np.ndarray, position: np.ndarray, radius: list[float],
+                        ) -> Iterator[tuple[list[float], list[int], list[float]]]:
+        """For each step of a trace: forward kinematics at ``q[k]``, then :meth:`compute`'s
+        distances, links and points as plain lists (no normals): what a 1 kHz trace
+        records of the ground truth (the runner's after-loop pass).
+
+        The first obstacle rides on the same Pinocchio call as the forward kinematics and
+        the capsule placements (its sphere is placed in the model, which the placement
+        update copies), so one obstacle costs one call.  Each step updates the robot's
+        joint placements (``data.oMi``, read by the caller between steps), not its frames
+        or Jacobians.
+
+        Args:
+            q: joint positions, shape (T, 7) [rad].
+            position: obstacle centres (T, N, 3) [m].
+            radius: obstacle radii [m], N floats.
+
+        Yields:
+            ``(distance, link, point)`` per step: signed surface distances [m] (N), joint
+            indices of the closest bodies (N), closest robot points [m] flattened (3N).
+            An obstacle with a non-finite position (any of x, y, z) or radius gets
+            ``inf``, -1 and its last point (as :meth:`compute`).
+        """
+        model, data = self.robot.model, self.robot.data
+        gm, gd, results, parent = self._gm, self._gd, self._results, self._parent
+        sphere, placement, last = self._pose, self._placement, self._last_point
+        distances, fk = pin.computeDistances, pin.forwardKinematics
+        thin, n_obs = self._thin, len(last)
+        with np.errstate(invalid="ignore"):  # the check of every step at once
+            finite = (np.isfinite(position).all(axis=-1)
+                      & np.isfinite(np.asarray(radius, float))).tolist()
+        for k in range(q.shape[0]):
+            qk, pk, ok = q[k], position[k], finite[k]
+            dist, link, point = [], [], []
+            fk_done = False
+            for i in range(n_obs):
+                if not ok[i]:
+                    dist.append(math.inf)
+                    link.append(-1)
+                    point += last[i]
+                    continue
+                if fk_done:
+                    sphere.translation = pk[i]
+                    c = distances(gm, gd)
+                else:  # FK + capsule and sphere placements + distances in one call
+                    placement.translation = pk[i]
+                    c = distances(model, data, gm, gd, qk)
+                    fk_done = True
+                res = results[c]
+                dist.append(res.min_distance + _POINT + thin - radius[i])
+                link.append(parent[c])
+                last[i] = nearest = res.getNearestPoint1().tolist()
+                point += nearest
+            if not fk_done:
+                fk(model, data, qk)
+            yield dist, link, point
 
 
 @dataclass(slots=True)

@@ -186,8 +186,8 @@ def ground_truth(robot, query, q: np.ndarray, obs_pos: np.ndarray, radius: list[
     """EE pose, clearance and self-clearance columns of every step (the runner's
     after-loop pass).
 
-    One forward kinematics per step (:meth:`DistanceQuery.clearance_lists
-    <oacfw.distance.DistanceQuery.clearance_lists>`) feeds the EE frame, the clearance and
+    One forward kinematics per step (:meth:`DistanceQuery.clearance_steps
+    <oacfw.distance.DistanceQuery.clearance_steps>`) feeds the EE frame, the clearance and
     the self-distance (:meth:`~oacfw.distance.SelfDistance.closest_at`); the EE pose is
     read through live views of ``robot.data.oMf`` (no SE3 conversion per step).
 
@@ -215,12 +215,12 @@ def ground_truth(robot, query, q: np.ndarray, obs_pos: np.ndarray, radius: list[
     rows = np.zeros((n, width))
     pack, stride = struct.Struct(f"={width}d").pack_into, 8 * width
     model, data, frame = robot.model, robot.data, robot.ee_frame
-    clearance, place = query.clearance_lists, pin.updateFramePlacement
+    place = pin.updateFramePlacement
     pose = data.oMf[frame]
     rot, pos = pose.rotation, pose.translation  # views of data's memory, live across calls
     self_at = self_distance.closest_at if self_distance is not None else None
-    for k in range(n):
-        dist, link, point = clearance(q[k], obs_pos[k], radius)
+    steps = query.clearance_steps(q, obs_pos, radius)
+    for k, (dist, link, point) in enumerate(steps):  # each after the FK of step k
         place(model, data, frame)
         r0, r1, r2 = rot.tolist()
         extra = self_at(data) if self_at is not None else ()

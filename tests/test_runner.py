@@ -131,7 +131,7 @@ def test_a_failing_ground_truth_pass_fails_the_run_but_keeps_the_trace(tmp_path,
     def broken(self, q, position, radius):
         raise RuntimeError("coal exploded")
 
-    monkeypatch.setattr(DistanceQuery, "clearance_lists", broken)
+    monkeypatch.setattr(DistanceQuery, "clearance_steps", broken)
     result = run(_spec(), tmp_path)
     assert result.status == "failed" and result.error.phase == "ground_truth"
     assert "coal exploded" in result.error.message
