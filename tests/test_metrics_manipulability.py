@@ -143,6 +143,25 @@ def test_trace_kinematics_are_the_per_step_pinocchio_values_and_numpy_formula_bi
     assert kin.point_jacobians(link, pos).tobytes() == expect.tobytes()
 
 
+def test_control_point_gram_is_jp_jp_transpose_summed_joint_by_joint(robot, rng):
+    """The Gram matrices, summed joint by joint along the steps, are ``J_p J_p^T`` of the
+    point Jacobians (to rounding: another order of the 7 products), exactly symmetric,
+    and zero for unused slots and base points."""
+    n, K = 40, 5
+    qs = random_qs(robot, rng, n)
+    link = rng.integers(-1, 8, (n, K))
+    pos = rng.uniform(-0.5, 0.5, (n, K, 3))
+    kin = trace_kinematics(run_of(make_trace(n, q=qs, K=K, cp_link=link, cp_pos=pos)))
+    gram = kin.control_point_gram(link, pos)
+    jp = kin.point_jacobians(link, pos)
+    assert gram.shape == (n, K, 3, 3)
+    np.testing.assert_allclose(gram, jp @ jp.swapaxes(-1, -2), rtol=1e-13, atol=1e-16)
+    assert np.array_equal(gram, gram.swapaxes(-1, -2))
+    assert not gram[link <= 0].any() and gram[link > 0].any()
+    expect = sum(np.einsum("tka,tkb->tkab", jp[..., i], jp[..., i]) for i in range(7))
+    assert gram.tobytes() == np.ascontiguousarray(expect).tobytes()
+
+
 def test_jumps_at_control_point_switches(robot):
     # one slot: on link 7 for 50 steps, then on link 4 (a switch with a large jump), then
     # unused for 10 steps, then link 4 again (re-activation is not a switch).

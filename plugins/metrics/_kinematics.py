@@ -40,16 +40,27 @@ class TraceKinematics:
     _cp_gram: np.ndarray | None = None
 
     def control_point_gram(self, link: np.ndarray, pos: np.ndarray) -> np.ndarray:
-        """``J_p J_p^T`` (T, K, 3, 3) of the trace's control points (computed once)."""
+        """``J_p J_p^T`` (T, K, 3, 3) of the trace's control points (computed once).
+
+        Entry (a, b) is ``sum_i J_p[a, i] J_p[b, i]`` over the 7 joints, summed joint by
+        joint on the columns as :meth:`_point_columns` lays them out (a 3x7 matmul per
+        point and step, 60,000 of them for a 10 s Flacco trace, took 3x as long).
+        """
         if self._cp_gram is None or self._cp_gram.shape[:2] != link.shape:
-            jp = self.point_jacobians(link, pos)
-            self._cp_gram = jp @ jp.swapaxes(-1, -2)
+            cols = self._point_columns(link, pos)  # (3, 7, K, T)
+            gram = np.empty((3, 3, *cols.shape[2:]))
+            for a in range(3):
+                for b in range(a, 3):
+                    gram[a, b] = gram[b, a] = (cols[a] * cols[b]).sum(axis=0)
+            self._cp_gram = gram.transpose(3, 2, 0, 1)
         return self._cp_gram
 
     def ee_jacobian(self) -> np.ndarray:
         """EE Jacobian (T, 6, 7) in LOCAL_WORLD_ALIGNED (linear rows at the EE point)."""
         jac = self.J.copy()
-        jac[:, :3] += _cross_cols(self.J[:, 3:], self.ee_pos)
+        w = np.ascontiguousarray(self.J[:, 3:].transpose(1, 2, 0))  # (3, 7, T)
+        jac[:, :3] += _cross_rows(w, np.ascontiguousarray(self.ee_pos.T)[:, None]
+                                  ).transpose(2, 0, 1)
         return jac
 
     def point_jacobians(self, link: np.ndarray, pos: np.ndarray) -> np.ndarray:
@@ -60,30 +71,39 @@ class TraceKinematics:
             pos: world positions, shape (T, K, 3) [m].
 
         Returns:
-            (T, K, 3, 7): ``d pos / dt = J qd``.
+            (T, K, 3, 7): ``d pos / dt = J qd`` (a view of :meth:`_point_columns`).
         """
-        jac = _cross_cols(self.J[:, None, 3:, :], pos)
-        jac += self.J[:, None, :3, :]  # v_i + w_i x p (the same sums in either order)
+        return self._point_columns(link, pos).transpose(3, 2, 0, 1)
+
+    def _point_columns(self, link: np.ndarray, pos: np.ndarray) -> np.ndarray:
+        """:meth:`point_jacobians` laid out (3, 7, K, T): row, joint, point, step.
+
+        Column i is ``(v_i + w_i x p) * mask_i`` (mask_i: joint i moves the point's body).
+        Laid out so, every numpy loop runs along the T steps; laid out (T, K, 3, 7) they
+        run 7 elements at a time, 6x slower for the same products.
+        """
+        jt = np.ascontiguousarray(self.J.transpose(1, 2, 0))[:, :, None]  # (6, 7, 1, T)
+        cols = _cross_rows(jt[3:], np.ascontiguousarray(pos.transpose(2, 1, 0))[:, None])
+        cols += jt[:3]  # v_i + w_i x p (the same sums in either order)
         mask = self.support[np.clip(link, 0, self.support.shape[0] - 1)]
         mask &= (link >= 0)[..., None]
-        jac *= mask[..., None, :]
-        return jac
+        cols *= mask.transpose(2, 1, 0)
+        return cols
 
 
-def _cross_cols(w: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """``w_i x p`` for every column i: w (..., 3, n), p (..., 3) -> (..., 3, n), leading
+def _cross_rows(w: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """``w x p`` along the first axis: w (3, ...), p (3, ...) -> (3, ...), the other
     dimensions broadcast.  Written row by row into one new array (no temporaries per
-    product, no stacking copy); each element is the same ``a * b - c * d``."""
-    lead = np.broadcast_shapes(w.shape[:-2], p.shape[:-1])
-    out = np.empty((*lead, 3, w.shape[-1]))
-    tmp = np.empty((*lead, w.shape[-1]))
-    wx, wy, wz = w[..., 0, :], w[..., 1, :], w[..., 2, :]
-    px, py, pz = p[..., 0, None], p[..., 1, None], p[..., 2, None]
+    product, no stacking copy); each element is ``a * b - c * d``."""
+    shape = np.broadcast_shapes(w.shape[1:], p.shape[1:])
+    out = np.empty((3, *shape))
+    tmp = np.empty(shape)
+    wx, wy, wz = w
+    px, py, pz = p
     for row, (a, b, c, d) in enumerate(((wy, pz, wz, py), (wz, px, wx, pz), (wx, py, wy, px))):
-        o = out[..., row, :]
-        np.multiply(a, b, out=o)
+        np.multiply(a, b, out=out[row])
         np.multiply(c, d, out=tmp)
-        np.subtract(o, tmp, out=o)
+        np.subtract(out[row], tmp, out=out[row])
     return out
 
 
