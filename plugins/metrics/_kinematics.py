@@ -164,27 +164,30 @@ def smallest_eigenvectors(M: np.ndarray, gap: float = 1e-6) -> tuple[np.ndarray,
         (v_min (n, 3), flagged (n,) bool; v_min is NaN where flagged).
     """
     n = M.shape[0]
-    a00, a11, a22 = M[:, 0, 0], M[:, 1, 1], M[:, 2, 2]
-    a01, a02, a12 = M[:, 0, 1], M[:, 0, 2], M[:, 1, 2]
+    # laid out (3, 3, n): every numpy loop runs along the n matrices, not 3 elements at a time
+    Mt = np.ascontiguousarray(M.transpose(1, 2, 0))
+    a00, a11, a22 = Mt[0, 0], Mt[1, 1], Mt[2, 2]
+    a01, a02, a12 = Mt[0, 1], Mt[0, 2], Mt[1, 2]
     q = (a00 + a11 + a22) / 3.0
     p1 = a01**2 + a02**2 + a12**2
     p2 = (a00 - q) ** 2 + (a11 - q) ** 2 + (a22 - q) ** 2 + 2.0 * p1
     p = np.sqrt(p2 / 6.0)
+    eye = np.eye(3)[:, :, None]
     with np.errstate(invalid="ignore", divide="ignore"):
-        B = (M - q[:, None, None] * np.eye(3)) / p[:, None, None]
-        r = np.clip(det3(B) / 2.0, -1.0, 1.0)
+        B = (Mt - q * eye) / p
+        r = np.clip(det3(B.transpose(2, 0, 1)) / 2.0, -1.0, 1.0)
     phi = np.arccos(np.nan_to_num(r, nan=1.0)) / 3.0
     l_max = q + 2.0 * p * np.cos(phi)
     l_min = q + 2.0 * p * np.cos(phi + 2.0 * np.pi / 3.0)
     l_mid = 3.0 * q - l_max - l_min
-    A = M - l_min[:, None, None] * np.eye(3)
-    c = np.stack([np.cross(A[:, 0], A[:, 1]), np.cross(A[:, 0], A[:, 2]),
-                  np.cross(A[:, 1], A[:, 2])], axis=1)  # (n, 3 candidates, 3)
-    norms = np.linalg.norm(c, axis=2)
+    A = Mt - l_min * eye  # A[i]: row i of M - lambda_min I, (3, n)
+    c = np.stack([_cross_rows(A[0], A[1]), _cross_rows(A[0], A[2]),
+                  _cross_rows(A[1], A[2])])  # (3 candidates, 3, n)
+    norms = np.sqrt(c[:, 0] ** 2 + c[:, 1] ** 2 + c[:, 2] ** 2)  # (3 candidates, n)
     rows = np.arange(n)
-    best = np.argmax(norms, axis=1)
+    best = np.argmax(norms, axis=0)
     with np.errstate(invalid="ignore", divide="ignore"):
-        v = c[rows, best] / norms[rows, best][:, None]
+        v = c[best, :, rows] / norms[best, rows][:, None]
     flagged = ~((l_mid - l_min) > gap * np.maximum(l_max, 0.0) + 1e-300)
     flagged |= ~np.isfinite(v).all(axis=1)
     v[flagged] = np.nan
