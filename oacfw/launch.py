@@ -99,8 +99,9 @@ def run_job(task_function: Any, config: Any, hydra_context: Any) -> Any:
     copies the whole config for the task (~13 ms) and the ``HydraConfig`` copy for the
     return (~9 ms).  Here ``HydraConfig`` is set once, ``hydra.runtime.output_dir`` is
     written into both the config and that copy, the task's config is a masked copy of the
-    config without ``hydra`` (with the root's flags), and the return's ``hydra_cfg`` is
-    the job's ``HydraConfig`` copy itself (dropped by the singleton when the job ends).
+    config without ``hydra`` (with the root's flags and resolver cache), and the return's
+    ``hydra_cfg`` is the job's ``HydraConfig`` copy itself (dropped by the singleton when
+    the job ends).
     """
     import os
     from pathlib import Path
@@ -131,8 +132,8 @@ def run_job(task_function: Any, config: Any, hydra_context: Any) -> Any:
     try:
         ret = JobReturn()
         task_cfg = OmegaConf.masked_copy(config, [k for k in config if k != "hydra"])
-        for flag in ("struct", "readonly"):
-            task_cfg._set_flag(flag, config._get_flag(flag))
+        for flag, value in config._metadata.flags.items():  # struct, as Hydra composes
+            task_cfg._set_flag(flag, value)
         OmegaConf.copy_cache(from_config=config, to_config=task_cfg)
         ret.cfg = task_cfg
         ret.hydra_cfg = hydra_cfg = holder.cfg

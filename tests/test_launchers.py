@@ -74,9 +74,10 @@ _entry()
 
 def test_a_parallel_sweep_needs_no_extra_and_its_workers_compose_every_seed(tmp_path):
     """On a base install (no ray/slurm extra; with joblib < 1.6, as here, no top-level
-    ``cloudpickle`` then: joblib carries its own), a 2-worker sweep runs; each worker composes its first job of a shape in full and its
-    later ones from a copy of it, whose classes may be ones Hydra's plugin scan re-made in
-    that worker: every run is there with its own seed."""
+    ``cloudpickle`` then: joblib carries its own), a 2-worker sweep runs.  Each worker
+    composes its first job of a shape in full and its later ones from a copy of it, whose
+    classes may be ones Hydra's plugin scan re-made in that worker: every run is there
+    with its own seed."""
     sweep = tmp_path / "sweep"
     proc = subprocess.run(
         [sys.executable, "-c", _BASE_INSTALL, "-m", "+controller=baseline", "+scenario=srdo",
