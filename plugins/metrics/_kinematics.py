@@ -10,7 +10,9 @@ and copy ``data.J`` (6x7, every joint's motion axis in the WORLD frame: column i
 when joint i moves at 1 rad/s), plus one ``updateFramePlacement`` for the EE.  Everything
 else is batched numpy: the linear Jacobian of a point ``p`` fixed on the body of joint
 ``j`` is, column by column, ``v_i + w_i x p`` for the joints i that support j and 0 for the
-others.  A 10,000-step trace costs about 25 ms of Pinocchio calls (AMD EPYC).
+others.  A 10,000-step trace costs about 25 ms of Pinocchio calls (AMD EPYC).  The batched
+arrays are laid out with the steps innermost ((3, 7, K, T), (3, 3, n)), so every numpy loop
+runs along the trace; laid out (T, K, 3, 7) the same products ran 7 elements at a time.
 """
 
 from __future__ import annotations
