@@ -163,6 +163,9 @@ def run_job(task_function: Any, config: Any, hydra_context: Any) -> Any:
         ret.task_name = JobRuntime.instance().get("name")
         _flush_loggers()
         callbacks.on_job_end(config=config, job_return=ret)
+        # from here self-contained, as Hydra's copy is: what a worker pickles back is the
+        # Hydra config alone, not also the job's config it interpolated into (33 -> 18 kB)
+        hydra_cfg.hydra._set_parent(hydra_cfg)
         return ret
     finally:
         holder.cfg = orig_hydra_cfg
