@@ -90,40 +90,59 @@ def machine_parallel_speedup(repeats: int = 3) -> float:
     return ratios[len(ratios) // 2]
 
 
+#: 1-worker / 2-worker sweep pairs of :func:`test_40_short_runs_on_2_workers_vs_1`
+PAIRS = 3
+
+
 def test_40_short_runs_on_2_workers_vs_1(benchmark, tmp_path):
     """Throughput of 40 short runs (baseline, SRDO, 0.5 s simulated) on 1 and 2 joblib
     workers: end to end (``oacfw -m`` from process start to its exit: start-up, worker
     start, the leaderboard at the end) and in the sweep's run window (first run start to
     last run end: what more workers speed up); both also as a fraction of what the machine
     gives perfectly parallel work (:func:`machine_parallel_speedup`), and once the workers
-    are warm (:func:`steady_rate`: what a long sweep sustains).  Also on 2 workers:
-    Hydra's own joblib launcher (``hydra/launcher=joblib``, which pickles the ~130 kB job
-    context for every job) and the default with batches of 4 jobs per task."""
+    are warm (:func:`steady_rate`: what a long sweep sustains).
+
+    A VM's speed drifts by a third within minutes here, so the two sweeps are run as
+    :data:`PAIRS` back-to-back pairs (in alternating order) and each ratio is the median
+    of the pairs' ratios.  Also on 2 workers: Hydra's own joblib launcher
+    (``hydra/launcher=joblib``, which pickles the ~130 kB job context for every job) and
+    the default with batches of 4 jobs per task, against the pairs' median 1-worker."""
     args = ("+controller=baseline", "+scenario=srdo", "seed=range(0,40)",
             "scenario.duration=0.5")
-    one = sweep(tmp_path / "one", *args, "hydra.launcher.n_jobs=1")
-    two = benchmark.pedantic(sweep, args=(tmp_path / "two", *args, "hydra.launcher.n_jobs=2"),
-                             rounds=1, iterations=1)
-    assert len(results(tmp_path / "two")) == 40
+    med = statistics.median
+    pairs = []
+    for i in range(PAIRS):
+        d1, d2 = tmp_path / f"one{i}", tmp_path / f"two{i}"
+        order = [(d1, 1), (d2, 2)] if i % 2 == 0 else [(d2, 2), (d1, 1)]
+        walls = {n: (benchmark.pedantic(sweep, args=(d, *args, f"hydra.launcher.n_jobs={n}"),
+                                        rounds=1, iterations=1) if (i, n) == (0, 2) else
+                     sweep(d, *args, f"hydra.launcher.n_jobs={n}")) for d, n in order}
+        assert len(results(d2)) == 40
+        pairs.append({"end_to_end": walls[1] / walls[2],
+                      "run_window": run_window(d1) / run_window(d2),
+                      "steady": steady_rate(d2, 2) / steady_rate(d1, 1),
+                      "wall_1_worker_s": walls[1], "wall_2_workers_s": walls[2],
+                      "window_1_worker_s": run_window(d1), "window_2_workers_s": run_window(d2),
+                      "steady_runs_per_s_1_worker": steady_rate(d1, 1),
+                      "steady_runs_per_s_2_workers": steady_rate(d2, 2)})
     hydras = sweep(tmp_path / "hydras", *args, "hydra/launcher=joblib",
                    "hydra.launcher.n_jobs=2")
     batched = sweep(tmp_path / "batched", *args, "hydra.launcher.n_jobs=2",
                     "hydra.launcher.batch_size=4")
-    w1, w2 = run_window(tmp_path / "one"), run_window(tmp_path / "two")
-    wh, wb = run_window(tmp_path / "hydras"), run_window(tmp_path / "batched")
-    r1, r2 = steady_rate(tmp_path / "one", 1), steady_rate(tmp_path / "two", 2)
-    runs = sum(r["wall_time_s"] for r in results(tmp_path / "one")) / 40
     floor = machine_parallel_speedup()
-    report(benchmark, wall_1_worker_s=one, wall_2_workers_s=two, speedup_end_to_end=one / two,
-           window_1_worker_s=w1, window_2_workers_s=w2, speedup_run_window=w1 / w2,
-           fixed_1_worker_s=one - w1, fixed_2_workers_s=two - w2, mean_run_wall_s=runs,
-           steady_runs_per_s_1_worker=r1, steady_runs_per_s_2_workers=r2,
-           speedup_steady=r2 / r1, steady_vs_machine=(r2 / r1) / floor,
-           machine_parallel_speedup=floor, window_vs_machine=(w1 / w2) / floor,
-           end_to_end_vs_machine=(one / two) / floor,
-           hydra_joblib_speedup_end_to_end=one / hydras, hydra_joblib_speedup_run_window=w1 / wh,
-           batch4_speedup_end_to_end=one / batched, batch4_speedup_run_window=w1 / wb,
-           target=1.8)
+    m = {k: med(p[k] for p in pairs) for k in pairs[0]}
+    w1 = m["window_1_worker_s"]
+    runs = med(r["wall_time_s"] for r in results(tmp_path / "one0"))
+    report(benchmark, **{f"{k}_median": v for k, v in m.items()},
+           speedup_steady_pairs=" ".join(f"{p['steady']:.2f}" for p in pairs),
+           speedup_run_window_pairs=" ".join(f"{p['run_window']:.2f}" for p in pairs),
+           median_run_wall_s=runs, machine_parallel_speedup=floor,
+           steady_vs_machine=m["steady"] / floor, window_vs_machine=m["run_window"] / floor,
+           end_to_end_vs_machine=m["end_to_end"] / floor,
+           hydra_joblib_speedup_end_to_end=m["wall_1_worker_s"] / hydras,
+           hydra_joblib_speedup_run_window=w1 / run_window(tmp_path / "hydras"),
+           batch4_speedup_end_to_end=m["wall_1_worker_s"] / batched,
+           batch4_speedup_run_window=w1 / run_window(tmp_path / "batched"), target=1.8)
 
 
 def overhead(out: Path, wall: float, workers: int = 1) -> dict[str, float]:
