@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import json
 import logging
+import os
 import sys
 import threading
 import time
@@ -78,6 +79,8 @@ class SweepProgress(Callback):
         self._thread: threading.Thread | None = None
         self._seen: dict[Path, str] = {}
         self._before: set[Path] = set()
+        self._nested = False
+        self._done_names: set[str] = set()  # top-level run directories read or there before
         self._lock = threading.Lock()
         self._tqdm: Any = None
 
@@ -89,17 +92,34 @@ class SweepProgress(Callback):
         self.__init__(**state)
 
     # -- scanning ---------------------------------------------------------------------
-    def _scan(self) -> None:
+    def _candidates(self, full: bool) -> list[Path]:
+        """The ``result.json`` files a scan reads: none it has read, none there before the
+        sweep.  Periodically, one listing of the sweep directory: the result of each run
+        directory not finished yet (where Hydra puts them, unless ``hydra.sweep.subdir``
+        has a ``/``); a recursive walk with ``full`` (the last scan, so the counts and the
+        exit code hold whatever the layout) or nested subdirectories.  With 10^4 finished
+        runs: ~10 ms for the listing, 1.1 s for the walk (AMD EPYC), every ``interval_s``."""
+        if full or self._nested:
+            found = self.sweep_dir.glob("**/result.json")
+            return [f for f in found if f not in self._seen and f not in self._before]
+        try:
+            with os.scandir(self.sweep_dir) as entries:  # names only: no Path per run
+                return [Path(e.path) / "result.json" for e in entries
+                        if e.name not in self._done_names and e.is_dir()]
+        except FileNotFoundError:  # no run has started yet
+            return []
+
+    def _scan(self, full: bool = False) -> None:
         """Read the status of every ``result.json`` new since the sweep started."""
-        for f in self.sweep_dir.glob("**/result.json"):
-            if f in self._seen or f in self._before:
-                continue
+        for f in self._candidates(full):
             try:
                 status = json.loads(f.read_text())["status"]
-            except (OSError, ValueError, KeyError):  # being written: next scan
+            except (OSError, ValueError, KeyError):  # not there or being written: next scan
                 continue
             with self._lock:
                 self._seen[f] = status
+                if f.parent.parent == self.sweep_dir:
+                    self._done_names.add(f.parent.name)
                 if self._tqdm is not None:
                     self._tqdm.set_postfix_str(self._counts_str(), refresh=False)
                     self._tqdm.update(1)
@@ -125,9 +145,13 @@ class SweepProgress(Callback):
     # -- Hydra callback ---------------------------------------------------------------
     def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
         self.sweep_dir = Path(str(config.hydra.sweep.dir))
+        subdir = OmegaConf.to_container(config.hydra.sweep, resolve=False).get("subdir")
+        self._nested = "/" in str(subdir)
         self.total = count_jobs(config)
         self._before = set(self.sweep_dir.glob("**/result.json")) if self.sweep_dir.is_dir() \
             else set()
+        self._done_names = {f.parent.name for f in self._before
+                            if f.parent.parent == self.sweep_dir}
         self._seen.clear()
         self._t0 = time.perf_counter()
         _last.clear()
@@ -147,7 +171,7 @@ class SweepProgress(Callback):
         self._stop.set()
         if self._thread is not None:
             self._thread.join()
-        self._scan()
+        self._scan(full=True)
         if self._tqdm is not None:
             self._tqdm.close()
             self._tqdm = None
