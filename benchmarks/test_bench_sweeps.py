@@ -110,21 +110,29 @@ def test_40_short_runs_on_2_workers_vs_1(benchmark, tmp_path):
     args = ("+controller=baseline", "+scenario=srdo", "seed=range(0,40)",
             "scenario.duration=0.5")
     med = statistics.median
-    pairs = []
-    for i in range(PAIRS):
-        d1, d2 = tmp_path / f"one{i}", tmp_path / f"two{i}"
-        order = [(d1, 1), (d2, 2)] if i % 2 == 0 else [(d2, 2), (d1, 1)]
-        walls = {n: (benchmark.pedantic(sweep, args=(d, *args, f"hydra.launcher.n_jobs={n}"),
-                                        rounds=1, iterations=1) if (i, n) == (0, 2) else
-                     sweep(d, *args, f"hydra.launcher.n_jobs={n}")) for d, n in order}
-        assert len(results(d2)) == 40
-        pairs.append({"end_to_end": walls[1] / walls[2],
-                      "run_window": run_window(d1) / run_window(d2),
-                      "steady": steady_rate(d2, 2) / steady_rate(d1, 1),
-                      "wall_1_worker_s": walls[1], "wall_2_workers_s": walls[2],
-                      "window_1_worker_s": run_window(d1), "window_2_workers_s": run_window(d2),
-                      "steady_runs_per_s_1_worker": steady_rate(d1, 1),
-                      "steady_runs_per_s_2_workers": steady_rate(d2, 2)})
+
+    def measured(out: Path, workers: int) -> tuple[float, float, float]:
+        """(wall, run window, steady rate) of one sweep on ``workers``."""
+        wall = sweep(out, *args, f"hydra.launcher.n_jobs={workers}")
+        assert len(results(out)) == 40
+        return wall, run_window(out), steady_rate(out, workers)
+
+    def run_pairs() -> list[dict[str, float]]:
+        pairs = []
+        for i in range(PAIRS):
+            if i % 2 == 0:
+                one, two = measured(tmp_path / f"one{i}", 1), measured(tmp_path / f"two{i}", 2)
+            else:
+                two, one = measured(tmp_path / f"two{i}", 2), measured(tmp_path / f"one{i}", 1)
+            pairs.append({"end_to_end": one[0] / two[0], "run_window": one[1] / two[1],
+                          "steady": two[2] / one[2],
+                          "wall_1_worker_s": one[0], "wall_2_workers_s": two[0],
+                          "window_1_worker_s": one[1], "window_2_workers_s": two[1],
+                          "steady_runs_per_s_1_worker": one[2],
+                          "steady_runs_per_s_2_workers": two[2]})
+        return pairs
+
+    pairs = benchmark.pedantic(run_pairs, rounds=1, iterations=1)  # the time of all pairs
     hydras = sweep(tmp_path / "hydras", *args, "hydra/launcher=joblib",
                    "hydra.launcher.n_jobs=2")
     batched = sweep(tmp_path / "batched", *args, "hydra.launcher.n_jobs=2",
