@@ -57,14 +57,17 @@ def run_window(out: Path) -> float:
 
 def steady_rate(out: Path, workers: int) -> float:
     """Runs per second of sweep ``out`` once every worker is warm: the runs that end after
-    the last of the workers' first runs (each worker's first run imports the run's stack:
-    Pinocchio, the plugins, ``scipy.signal``), over the time from that end to the last run's
-    end.  What a long sweep sustains; the warm-up is in :func:`run_window`."""
-    spans = sorted((f.stat().st_mtime, (f.parent.parent / "result.json").stat().st_mtime)
-                   for f in out.glob("*/.hydra/config.yaml"))  # (start, end), by start
-    warm = max(end for _, end in spans[:workers])
-    last = max(end for _, end in spans)
-    return sum(end > warm for _, end in spans) / (last - warm)
+    the last of the workers' first runs, over the time from that end to the last run's
+    end.  A worker's first run imports the run's stack (Pinocchio, the plugins,
+    ``scipy.signal``: ~1.6 s against ~0.1 s for a warm short run), so the first runs are
+    the ``workers`` longest (by ``wall_time_s``); the first runs to start need not be, as
+    one worker may start and finish a run before another has started.  What a long sweep
+    sustains; the warm-up is in :func:`run_window`."""
+    runs = [(json.loads(f.read_text())["wall_time_s"], f.stat().st_mtime)
+            for f in out.glob("*/result.json")]  # (wall time, end)
+    warm = max(end for _, end in sorted(runs)[-workers:])
+    last = max(end for _, end in runs)
+    return sum(end > warm for _, end in runs) / (last - warm)
 
 
 _BURN = "s = 0\nfor i in range(12_000_000):\n    s += i\n"
@@ -105,8 +108,9 @@ def test_40_short_runs_on_2_workers_vs_1(benchmark, tmp_path):
     A VM's speed drifts by a third within minutes here, so the two sweeps are run as
     :data:`PAIRS` back-to-back pairs (in alternating order) and each ratio is the median
     of the pairs' ratios.  Also on 2 workers: Hydra's own joblib launcher
-    (``hydra/launcher=joblib``, which pickles the ~130 kB job context for every job) and
-    the default with batches of 4 jobs per task, against the pairs' median 1-worker."""
+    (``hydra/launcher=joblib``, which pickles the ~130 kB job context for every job), one
+    job per task (``chunk_s=0``, no chunks) and joblib's fixed batches of 4 jobs per task,
+    against the pairs' median 1-worker."""
     args = ("+controller=baseline", "+scenario=srdo", "seed=range(0,40)",
             "scenario.duration=0.5")
     med = statistics.median
@@ -137,6 +141,8 @@ def test_40_short_runs_on_2_workers_vs_1(benchmark, tmp_path):
                    "hydra.launcher.n_jobs=2")
     batched = sweep(tmp_path / "batched", *args, "hydra.launcher.n_jobs=2",
                     "hydra.launcher.batch_size=4")
+    single = sweep(tmp_path / "single", *args, "hydra.launcher.n_jobs=2",
+                   "hydra.launcher.chunk_s=0")
     floor = machine_parallel_speedup()
     m = {k: med(p[k] for p in pairs) for k in pairs[0]}
     w1 = m["window_1_worker_s"]
@@ -150,7 +156,13 @@ def test_40_short_runs_on_2_workers_vs_1(benchmark, tmp_path):
            hydra_joblib_speedup_end_to_end=m["wall_1_worker_s"] / hydras,
            hydra_joblib_speedup_run_window=w1 / run_window(tmp_path / "hydras"),
            batch4_speedup_end_to_end=m["wall_1_worker_s"] / batched,
-           batch4_speedup_run_window=w1 / run_window(tmp_path / "batched"), target=1.8)
+           batch4_speedup_run_window=w1 / run_window(tmp_path / "batched"),
+           batch4_speedup_steady=steady_rate(tmp_path / "batched", 2) / m[
+               "steady_runs_per_s_1_worker"],
+           unchunked_speedup_end_to_end=m["wall_1_worker_s"] / single,
+           unchunked_speedup_run_window=w1 / run_window(tmp_path / "single"),
+           unchunked_speedup_steady=steady_rate(tmp_path / "single", 2) / m[
+               "steady_runs_per_s_1_worker"], target=1.8)
 
 
 def overhead(out: Path, wall: float, workers: int = 1) -> dict[str, float]:
