@@ -108,9 +108,8 @@ def test_40_short_runs_on_2_workers_vs_1(benchmark, tmp_path):
     A VM's speed drifts by a third within minutes here, so the two sweeps are run as
     :data:`PAIRS` back-to-back pairs (in alternating order) and each ratio is the median
     of the pairs' ratios.  Also on 2 workers: Hydra's own joblib launcher
-    (``hydra/launcher=joblib``, which pickles the ~130 kB job context for every job), one
-    job per task (``chunk_s=0``, no chunks) and joblib's fixed batches of 4 jobs per task,
-    against the pairs' median 1-worker."""
+    (``hydra/launcher=joblib``, which pickles the ~130 kB job context for every job) and
+    joblib's fixed batches of 4 jobs per task, against the pairs' median 1-worker."""
     args = ("+controller=baseline", "+scenario=srdo", "seed=range(0,40)",
             "scenario.duration=0.5")
     med = statistics.median
@@ -141,8 +140,6 @@ def test_40_short_runs_on_2_workers_vs_1(benchmark, tmp_path):
                    "hydra.launcher.n_jobs=2")
     batched = sweep(tmp_path / "batched", *args, "hydra.launcher.n_jobs=2",
                     "hydra.launcher.batch_size=4")
-    single = sweep(tmp_path / "single", *args, "hydra.launcher.n_jobs=2",
-                   "hydra.launcher.chunk_s=0")
     floor = machine_parallel_speedup()
     m = {k: med(p[k] for p in pairs) for k in pairs[0]}
     w1 = m["window_1_worker_s"]
@@ -158,10 +155,6 @@ def test_40_short_runs_on_2_workers_vs_1(benchmark, tmp_path):
            batch4_speedup_end_to_end=m["wall_1_worker_s"] / batched,
            batch4_speedup_run_window=w1 / run_window(tmp_path / "batched"),
            batch4_speedup_steady=steady_rate(tmp_path / "batched", 2) / m[
-               "steady_runs_per_s_1_worker"],
-           unchunked_speedup_end_to_end=m["wall_1_worker_s"] / single,
-           unchunked_speedup_run_window=w1 / run_window(tmp_path / "single"),
-           unchunked_speedup_steady=steady_rate(tmp_path / "single", 2) / m[
                "steady_runs_per_s_1_worker"], target=1.8)
 
 

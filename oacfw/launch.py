@@ -25,20 +25,14 @@ from __future__ import annotations
 import hashlib
 import logging
 import pickle
-import time
 from collections.abc import Sequence
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
-
-from oacfw.chunking import ChunkPlanner, check_chunk_s
 
 log = logging.getLogger(__name__)
 
 #: this process's unpickled launch contexts: blake2b digest of the pickle -> its objects
 _CONTEXTS: dict[bytes, tuple] = {}
-#: whether this process has run a job (its first one also imports the run's stack)
-_RAN_A_JOB = False
 
 
 def cloudpickle() -> Any:
@@ -71,29 +65,6 @@ def execute_packed(idx: int, overrides: Sequence[str], blob: bytes) -> Any:
     """Run job ``idx`` (:func:`execute_job`) with the launch context pickled in ``blob``
     (hydra context, sweep config, task function, singleton state)."""
     return execute_job(idx, overrides, *context_of(blob))
-
-
-@dataclass
-class ChunkJob:
-    """One job of a chunk, as a worker returns it."""
-
-    idx: int  #: the job's number in the sweep (``hydra.job.num``)
-    job_return: Any  #: its ``JobReturn``
-    duration_s: float  #: its time in the worker [s], composition to ``JobReturn``
-    cold: bool  #: the worker's first job (which also imported the run's stack)
-
-
-def execute_chunk(jobs: Sequence[tuple[int, Sequence[str]]], blob: bytes) -> list[ChunkJob]:
-    """Run the jobs ``(idx, overrides)`` one after the other (:func:`execute_packed`),
-    each timed for :class:`oacfw.chunking.ChunkPlanner`."""
-    global _RAN_A_JOB
-    done = []
-    for idx, overrides in jobs:
-        cold, t0 = not _RAN_A_JOB, time.perf_counter()
-        job_return = execute_packed(idx, overrides, blob)
-        _RAN_A_JOB = True
-        done.append(ChunkJob(idx, job_return, time.perf_counter() - t0, cold))
-    return done
 
 
 def execute_job(idx: int, overrides: Sequence[str], hydra_context: Any, config: Any,
@@ -218,12 +189,7 @@ def launch(launcher: Any, job_overrides: Sequence[Sequence[str]],
     """Launch ``job_overrides`` on joblib's loky workers, as Hydra's joblib launcher does,
     with the context pickled once (see the module docstring).  With one worker
     (``hydra.launcher.n_jobs=1``) the jobs run in this process, nothing pickled, as
-    joblib runs them then.
-
-    With ``hydra.launcher.batch_size=auto`` (the default) and no ``timeout``, a task is a
-    chunk of jobs sized as it is sent (:mod:`oacfw.chunking`, ``hydra.launcher.chunk_s``
-    [s] per chunk; 0 for one job per task); a ``batch_size`` of N is joblib's fixed
-    batches, and with a ``timeout`` (joblib's, per task) a task is one job."""
+    joblib runs them then."""
     from hydra.core.singleton import Singleton
     from hydra.core.utils import JobReturn, configure_log, filter_overrides, setup_globals
     from hydra_plugins.hydra_joblib_launcher import _core
@@ -236,60 +202,23 @@ def launch(launcher: Any, job_overrides: Sequence[Sequence[str]],
     sweep_dir = Path(str(launcher.config.hydra.sweep.dir))
     sweep_dir.mkdir(parents=True, exist_ok=True)
 
-    joblib_cfg = dict(launcher.joblib)
-    chunk_s = check_chunk_s(joblib_cfg.pop("chunk_s", 0.0))
+    joblib_cfg = launcher.joblib
     joblib_cfg["backend"] = "loky"  # as Hydra's: its threading backend cannot run Hydra jobs
     _core.process_joblib_cfg(joblib_cfg)
     log.info("Joblib.Parallel({}) is launching {} jobs".format(
-        ",".join(f"{k}={v}" for k, v in {**joblib_cfg, "chunk_s": chunk_s}.items()),
-        len(job_overrides)))
+        ",".join(f"{k}={v}" for k, v in joblib_cfg.items()), len(job_overrides)))
     log.info("Launching jobs, sweep output dir : {}".format(sweep_dir))
     for idx, overrides in enumerate(job_overrides):
         log.info("\t#{} : {}".format(idx, " ".join(filter_overrides(overrides))))
 
     context = (launcher.hydra_context, launcher.config, launcher.task_function,
                Singleton.get_state())
-    workers = effective_n_jobs(joblib_cfg.get("n_jobs", -1))
-    if workers == 1:  # in this process, as joblib
+    if effective_n_jobs(joblib_cfg.get("n_jobs", -1)) == 1:  # in this process, as joblib
         runs = [execute_job(initial_job_idx + i, ov, *context)
                 for i, ov in enumerate(job_overrides)]
-    elif chunk_s > 0 and joblib_cfg.get("batch_size") == "auto" and (
-            joblib_cfg.get("timeout") is None):
-        runs = _launch_chunks(joblib_cfg, job_overrides, initial_job_idx,
-                              cloudpickle().dumps(context), workers, chunk_s)
     else:
         blob = cloudpickle().dumps(context)
         runs = Parallel(**joblib_cfg)(delayed(execute_packed)(initial_job_idx + i, ov, blob)
                                       for i, ov in enumerate(job_overrides))
     assert isinstance(runs, list) and all(isinstance(r, JobReturn) for r in runs)
-    return runs
-
-
-def _launch_chunks(joblib_cfg: dict, job_overrides: Sequence[Sequence[str]],
-                   initial_job_idx: int, blob: bytes, workers: int,
-                   chunk_s: float) -> list[Any]:
-    """Run the jobs as chunks (:class:`oacfw.chunking.ChunkPlanner`), one chunk per joblib
-    task; their ``JobReturn`` in job order."""
-    from joblib import Parallel, delayed
-
-    planner = ChunkPlanner(len(job_overrides), workers, chunk_s)
-    sizes: list[int] = []
-
-    def tasks() -> Any:  # consumed by joblib as the workers free up
-        for chunk in planner.chunks():
-            sizes.append(len(chunk))
-            yield delayed(execute_chunk)(
-                [(initial_job_idx + i, job_overrides[i]) for i in chunk], blob)
-
-    runs: list[Any] = [None] * len(job_overrides)
-    parallel = Parallel(**{**joblib_cfg, "batch_size": 1},
-                        return_as="generator_unordered")
-    for chunk in parallel(tasks()):
-        for job in chunk:
-            runs[job.idx - initial_job_idx] = job.job_return
-            planner.record(job.duration_s, job.cold)
-    job_s = planner.job_s()
-    log.info("Ran {} jobs as {} tasks of {}-{} jobs (chunk_s={}, median warm job {})".format(
-        len(runs), len(sizes), min(sizes, default=0), max(sizes, default=0), chunk_s,
-        "n/a" if job_s is None else f"{job_s:.3g} s"))
     return runs

@@ -18,13 +18,9 @@ from hydra_plugins.hydra_joblib_launcher.joblib_launcher import JoblibLauncher
 
 @dataclass
 class OacfwJoblibLauncherConf(JobLibLauncherConf):
-    """Hydra's joblib launcher's parameters (``n_jobs``, ``batch_size``, ...) and
-    ``chunk_s``: with ``batch_size=auto`` and no ``timeout``, the time [s] one task's chunk
-    of jobs should take, its size set from the jobs' measured times and shrunk as the sweep
-    ends (:mod:`oacfw.chunking`); 0: one job per task."""
+    """Hydra's joblib launcher's parameters (``n_jobs``, ``batch_size``, ...)."""
 
     _target_: str = "hydra_plugins.oacfw_launcher.oacfw_launcher.OacfwJoblibLauncher"
-    chunk_s: float = 0.5
 
 
 ConfigStore.instance().store(group="hydra/launcher", name="oacfw_joblib",
