@@ -25,9 +25,13 @@ from __future__ import annotations
 import hashlib
 import logging
 import pickle
+import time
 from collections.abc import Sequence
+from dataclasses import fields
 from pathlib import Path
 from typing import Any
+
+from hydra.core.utils import JobReturn
 
 log = logging.getLogger(__name__)
 
@@ -63,8 +67,66 @@ def context_of(blob: bytes) -> tuple:
 
 def execute_packed(idx: int, overrides: Sequence[str], blob: bytes) -> Any:
     """Run job ``idx`` (:func:`execute_job`) with the launch context pickled in ``blob``
-    (hydra context, sweep config, task function, singleton state)."""
-    return execute_job(idx, overrides, *context_of(blob))
+    (hydra context, sweep config, task function, singleton state); its ``JobReturn`` goes
+    back as a :class:`PackedJobReturn`."""
+    return PackedJobReturn.of(execute_job(idx, overrides, *context_of(blob)))
+
+
+def _packed_config(name: str) -> property:
+    """``JobReturn.<name>``, unpickled from ``_packed_<name>`` when first read."""
+    def get(self: Any) -> Any:
+        state = self.__dict__
+        if name not in state:
+            state[name] = pickle.loads(state.pop(f"_packed_{name}"))
+        return state[name]
+
+    def set_(self: Any, value: Any) -> None:
+        self.__dict__.pop(f"_packed_{name}", None)
+        self.__dict__[name] = value
+
+    return property(get, set_, doc=f"the job's ``{name}`` (unpickled when first read)")
+
+
+class PackedJobReturn(JobReturn):
+    """A worker's ``JobReturn`` whose two configs (``cfg``, ``hydra_cfg``) travel as
+    pickles made in the worker and are unpickled in the launching process only when read.
+
+    Unpickling them is most of what the launching process does per job (~5 ms of ~8 on a
+    2 GHz core: every OmegaConf node is rebuilt), on the cores the workers share, while
+    Hydra's sweeper reads only ``return_value``.  The object is a ``JobReturn`` and
+    compares equal to the plain one, field by field (Hydra's launcher test suites run on
+    it).
+    """
+
+    cfg = _packed_config("cfg")
+    hydra_cfg = _packed_config("hydra_cfg")
+
+    @classmethod
+    def of(cls, ret: Any) -> PackedJobReturn:
+        """``ret`` (a ``JobReturn``) as a :class:`PackedJobReturn`."""
+        packed = cls.__new__(cls)
+        packed.__dict__.update(ret.__dict__)
+        return packed
+
+    def __eq__(self, other: object) -> bool:  # as a JobReturn's: field by field
+        if not isinstance(other, JobReturn):
+            return NotImplemented
+        return all(getattr(self, f.name) == getattr(other, f.name) for f in fields(JobReturn))
+
+    __hash__ = None  # type: ignore[assignment]  # as a JobReturn's (mutable, eq)
+
+    def __reduce__(self) -> tuple:
+        state = dict(self.__dict__)
+        for name in ("cfg", "hydra_cfg"):
+            if name in state:  # structured configs' classes may be remade in a worker
+                state[f"_packed_{name}"] = cloudpickle().dumps(state.pop(name))
+        return _unpack_job_return, (state,)
+
+
+def _unpack_job_return(state: dict) -> PackedJobReturn:
+    packed = PackedJobReturn.__new__(PackedJobReturn)
+    packed.__dict__.update(state)
+    return packed
 
 
 def execute_job(idx: int, overrides: Sequence[str], hydra_context: Any, config: Any,
@@ -217,8 +279,12 @@ def launch(launcher: Any, job_overrides: Sequence[Sequence[str]],
         runs = [execute_job(initial_job_idx + i, ov, *context)
                 for i, ov in enumerate(job_overrides)]
     else:
+        cpu0, wall0 = time.process_time(), time.perf_counter()
         blob = cloudpickle().dumps(context)
         runs = Parallel(**joblib_cfg)(delayed(execute_packed)(initial_job_idx + i, ov, blob)
                                       for i, ov in enumerate(job_overrides))
+        cpu, wall = time.process_time() - cpu0, time.perf_counter() - wall0
+        log.info("Ran {} jobs in {:.2f} s; this process used {:.3f} s of CPU meanwhile "
+                 "({:.1f} ms per job)".format(len(runs), wall, cpu, 1e3 * cpu / len(runs)))
     assert isinstance(runs, list) and all(isinstance(r, JobReturn) for r in runs)
     return runs

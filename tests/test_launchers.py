@@ -273,3 +273,30 @@ def test_released_workers_exit_and_the_next_parallel_call_starts_new_ones():
     assert second and not second & first
     release_workers()
     release_workers()  # nothing left to stop
+
+
+def test_a_workers_job_return_unpickles_its_configs_only_when_they_are_read():
+    import pickle
+
+    from hydra.core.utils import JobReturn, JobStatus
+    from omegaconf import OmegaConf
+
+    from oacfw.launch import PackedJobReturn
+
+    plain = JobReturn(overrides=["seed=3"], cfg=OmegaConf.create({"seed": 3}),
+                      hydra_cfg=OmegaConf.create({"hydra": {"job": {"num": 3}}}),
+                      working_dir="/w", task_name="oacfw", status=JobStatus.COMPLETED,
+                      _return_value={"status": "completed"})
+    back = pickle.loads(pickle.dumps(PackedJobReturn.of(plain)))
+    assert isinstance(back, JobReturn)
+    assert back.return_value == {"status": "completed"} and back.overrides == ["seed=3"]
+    assert "cfg" not in back.__dict__ and "hydra_cfg" not in back.__dict__  # still bytes
+    assert back.hydra_cfg.hydra.job.num == 3 and "hydra_cfg" in back.__dict__
+    assert back == plain and plain == back  # field by field, either way round
+    again = pickle.loads(pickle.dumps(back))
+    again.cfg = OmegaConf.create({"seed": 4})
+    assert again.cfg.seed == 4 and again != plain
+
+    failed = JobReturn(overrides=[], status=JobStatus.FAILED, _return_value=ValueError("x"))
+    with pytest.raises(ValueError, match="x"):
+        _ = pickle.loads(pickle.dumps(PackedJobReturn.of(failed))).return_value
