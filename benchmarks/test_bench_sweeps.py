@@ -24,8 +24,12 @@ CPU = next((ln.split(":", 1)[1].strip() for ln in subprocess.run(
     if ln.startswith("Model name")), "unknown")
 
 
+#: sweep directory -> the output (stdout and stderr) of the ``oacfw -m`` that ran it
+OUTPUT: dict[Path, str] = {}
+
+
 def sweep(out: Path, *args: str) -> float:
-    """Run ``oacfw -m ARGS`` into ``out``; its wall time [s]."""
+    """Run ``oacfw -m ARGS`` into ``out``; its wall time [s] (its output: :data:`OUTPUT`)."""
     env = {**os.environ, "PYTHONWARNINGS": "ignore"}
     t0 = time.perf_counter()
     proc = subprocess.run([sys.executable, "-m", "oacfw", "-m", *args,
@@ -33,7 +37,17 @@ def sweep(out: Path, *args: str) -> float:
                           timeout=1800)
     wall = time.perf_counter() - t0
     assert proc.returncode == 0, proc.stderr[-3000:]
+    OUTPUT[out] = proc.stdout + proc.stderr
     return wall
+
+
+def launching_cpu_ms_per_job(out: Path) -> float:
+    """CPU time [ms per job] the launching process of the joblib sweep ``out`` used while
+    its workers ran the jobs (all its threads: dispatch, results, progress), from the
+    launcher's ``Ran N jobs ... (X ms per job)`` log line: what it takes from the cores
+    the workers share."""
+    line = next(ln for ln in OUTPUT[out].splitlines() if "ms per job)" in ln)
+    return float(line.rsplit("(", 1)[1].split()[0])
 
 
 def results(out: Path) -> list[dict]:
@@ -144,10 +158,12 @@ def test_40_short_runs_on_2_workers_vs_1(benchmark, tmp_path):
     m = {k: med(p[k] for p in pairs) for k in pairs[0]}
     w1 = m["window_1_worker_s"]
     runs = med(r["wall_time_s"] for r in results(tmp_path / "one0"))
+    cpu_ms = med(launching_cpu_ms_per_job(tmp_path / f"two{i}") for i in range(PAIRS))
     report(benchmark, **{f"{k}_median": v for k, v in m.items()},
            speedup_steady_pairs=" ".join(f"{p['steady']:.2f}" for p in pairs),
            speedup_run_window_pairs=" ".join(f"{p['run_window']:.2f}" for p in pairs),
            median_run_wall_s=runs, machine_parallel_speedup=floor,
+           launching_cpu_ms_per_job=cpu_ms, launching_cpu_vs_run=cpu_ms / 1e3 / runs,
            steady_vs_machine=m["steady"] / floor, window_vs_machine=m["run_window"] / floor,
            end_to_end_vs_machine=m["end_to_end"] / floor,
            hydra_joblib_speedup_end_to_end=m["wall_1_worker_s"] / hydras,
