@@ -108,7 +108,7 @@ def machine_parallel_speedup(repeats: int = 3) -> float:
 
 
 #: 1-worker / 2-worker sweep pairs of :func:`test_40_short_runs_on_2_workers_vs_1`
-PAIRS = 3
+PAIRS = 5
 
 
 def test_40_short_runs_on_2_workers_vs_1(benchmark, tmp_path):
