@@ -107,71 +107,96 @@ def machine_parallel_speedup(repeats: int = 3) -> float:
     return ratios[len(ratios) // 2]
 
 
-#: 1-worker / 2-worker sweep pairs of :func:`test_40_short_runs_on_2_workers_vs_1`
+#: 1-worker / 2-worker sweep pairs of the 40-run throughput benchmarks
 PAIRS = 5
 
 
-def test_40_short_runs_on_2_workers_vs_1(benchmark, tmp_path):
-    """Throughput of 40 short runs (baseline, SRDO, 0.5 s simulated) on 1 and 2 joblib
-    workers: end to end (``oacfw -m`` from process start to its exit: start-up, worker
-    start, the leaderboard at the end) and in the sweep's run window (first run start to
-    last run end: what more workers speed up); both also as a fraction of what the machine
-    gives perfectly parallel work (:func:`machine_parallel_speedup`), and once the workers
-    are warm (:func:`steady_rate`: what a long sweep sustains).
-
-    A VM's speed drifts by a third within minutes here, so the two sweeps are run as
-    :data:`PAIRS` back-to-back pairs (in alternating order) and each ratio is the median
-    of the pairs' ratios.  Also on 2 workers: Hydra's own joblib launcher
-    (``hydra/launcher=joblib``, which pickles the ~130 kB job context for every job) and
-    joblib's fixed batches of 4 jobs per task, against the pairs' median 1-worker."""
-    args = ("+controller=baseline", "+scenario=srdo", "seed=range(0,40)",
-            "scenario.duration=0.5")
-    med = statistics.median
-
+def paired_sweeps(tmp_path: Path, args: tuple[str, ...]) -> list[dict[str, float]]:
+    """:data:`PAIRS` back-to-back pairs of the 40-run sweep ``args`` on 1 and 2 workers
+    (in alternating order), into ``tmp_path/one<i>`` and ``two<i>``: per pair the wall
+    times, run windows and steady rates, and their ratios (2 workers over 1)."""
     def measured(out: Path, workers: int) -> tuple[float, float, float]:
         """(wall, run window, steady rate) of one sweep on ``workers``."""
         wall = sweep(out, *args, f"hydra.launcher.n_jobs={workers}")
         assert len(results(out)) == 40
         return wall, run_window(out), steady_rate(out, workers)
 
-    def run_pairs() -> list[dict[str, float]]:
-        pairs = []
-        for i in range(PAIRS):
-            if i % 2 == 0:
-                one, two = measured(tmp_path / f"one{i}", 1), measured(tmp_path / f"two{i}", 2)
-            else:
-                two, one = measured(tmp_path / f"two{i}", 2), measured(tmp_path / f"one{i}", 1)
-            pairs.append({"end_to_end": one[0] / two[0], "run_window": one[1] / two[1],
-                          "steady": two[2] / one[2],
-                          "wall_1_worker_s": one[0], "wall_2_workers_s": two[0],
-                          "window_1_worker_s": one[1], "window_2_workers_s": two[1],
-                          "steady_runs_per_s_1_worker": one[2],
-                          "steady_runs_per_s_2_workers": two[2]})
-        return pairs
+    pairs = []
+    for i in range(PAIRS):
+        if i % 2 == 0:
+            one, two = measured(tmp_path / f"one{i}", 1), measured(tmp_path / f"two{i}", 2)
+        else:
+            two, one = measured(tmp_path / f"two{i}", 2), measured(tmp_path / f"one{i}", 1)
+        pairs.append({"end_to_end": one[0] / two[0], "run_window": one[1] / two[1],
+                      "steady": two[2] / one[2],
+                      "wall_1_worker_s": one[0], "wall_2_workers_s": two[0],
+                      "window_1_worker_s": one[1], "window_2_workers_s": two[1],
+                      "steady_runs_per_s_1_worker": one[2],
+                      "steady_runs_per_s_2_workers": two[2]})
+    return pairs
 
-    pairs = benchmark.pedantic(run_pairs, rounds=1, iterations=1)  # the time of all pairs
+
+def pairs_report(tmp_path: Path, pairs: list[dict[str, float]],
+                 floor: float) -> dict[str, object]:
+    """The pairs' medians, each pair's ratios, the median run, the launching process's
+    CPU per job and the ratios against the machine's ``floor``."""
+    med = statistics.median
+    m = {k: med(p[k] for p in pairs) for k in pairs[0]}
+    runs = med(r["wall_time_s"] for r in results(tmp_path / "one0"))
+    cpu_ms = med(launching_cpu_ms_per_job(tmp_path / f"two{i}") for i in range(PAIRS))
+    return {**{f"{k}_median": v for k, v in m.items()},
+            "speedup_steady_pairs": " ".join(f"{p['steady']:.2f}" for p in pairs),
+            "speedup_run_window_pairs": " ".join(f"{p['run_window']:.2f}" for p in pairs),
+            "speedup_end_to_end_pairs": " ".join(f"{p['end_to_end']:.2f}" for p in pairs),
+            "median_run_wall_s": runs, "machine_parallel_speedup": floor,
+            "launching_cpu_ms_per_job": cpu_ms, "launching_cpu_vs_run": cpu_ms / 1e3 / runs,
+            "steady_vs_machine": m["steady"] / floor,
+            "window_vs_machine": m["run_window"] / floor,
+            "end_to_end_vs_machine": m["end_to_end"] / floor}
+
+
+def test_40_short_runs_on_2_workers_vs_1(benchmark, tmp_path):
+    """Throughput of 40 very short runs (baseline, SRDO, 0.5 s simulated: ~0.1 s each) on
+    1 and 2 joblib workers: end to end (``oacfw -m`` from process start to its exit:
+    start-up, worker start, the leaderboard at the end) and in the sweep's run window
+    (first run start to last run end: what more workers speed up); both also as a
+    fraction of what the machine gives perfectly parallel work
+    (:func:`machine_parallel_speedup`), and once the workers are warm
+    (:func:`steady_rate`: what a long sweep sustains).
+
+    A VM's speed drifts by a third within minutes here, so the two sweeps are run as
+    :data:`PAIRS` back-to-back pairs (:func:`paired_sweeps`) and each ratio is the median
+    of the pairs' ratios.  Also on 2 workers: Hydra's own joblib launcher
+    (``hydra/launcher=joblib``, which pickles the ~130 kB job context for every job) and
+    joblib's fixed batches of 4 jobs per task, against the pairs' median 1-worker."""
+    args = ("+controller=baseline", "+scenario=srdo", "seed=range(0,40)",
+            "scenario.duration=0.5")
+    pairs = benchmark.pedantic(paired_sweeps, args=(tmp_path, args), rounds=1, iterations=1)
     hydras = sweep(tmp_path / "hydras", *args, "hydra/launcher=joblib",
                    "hydra.launcher.n_jobs=2")
     batched = sweep(tmp_path / "batched", *args, "hydra.launcher.n_jobs=2",
                     "hydra.launcher.batch_size=4")
-    floor = machine_parallel_speedup()
-    m = {k: med(p[k] for p in pairs) for k in pairs[0]}
-    w1 = m["window_1_worker_s"]
-    runs = med(r["wall_time_s"] for r in results(tmp_path / "one0"))
-    cpu_ms = med(launching_cpu_ms_per_job(tmp_path / f"two{i}") for i in range(PAIRS))
-    report(benchmark, **{f"{k}_median": v for k, v in m.items()},
-           speedup_steady_pairs=" ".join(f"{p['steady']:.2f}" for p in pairs),
-           speedup_run_window_pairs=" ".join(f"{p['run_window']:.2f}" for p in pairs),
-           median_run_wall_s=runs, machine_parallel_speedup=floor,
-           launching_cpu_ms_per_job=cpu_ms, launching_cpu_vs_run=cpu_ms / 1e3 / runs,
-           steady_vs_machine=m["steady"] / floor, window_vs_machine=m["run_window"] / floor,
-           end_to_end_vs_machine=m["end_to_end"] / floor,
-           hydra_joblib_speedup_end_to_end=m["wall_1_worker_s"] / hydras,
+    info = pairs_report(tmp_path, pairs, machine_parallel_speedup())
+    w1, one = info["window_1_worker_s_median"], info["wall_1_worker_s_median"]
+    report(benchmark, **info,
+           hydra_joblib_speedup_end_to_end=one / hydras,
            hydra_joblib_speedup_run_window=w1 / run_window(tmp_path / "hydras"),
-           batch4_speedup_end_to_end=m["wall_1_worker_s"] / batched,
+           batch4_speedup_end_to_end=one / batched,
            batch4_speedup_run_window=w1 / run_window(tmp_path / "batched"),
-           batch4_speedup_steady=steady_rate(tmp_path / "batched", 2) / m[
-               "steady_runs_per_s_1_worker"], target=1.8)
+           batch4_speedup_steady=steady_rate(tmp_path / "batched", 2) / info[
+               "steady_runs_per_s_1_worker_median"], target=1.8)
+
+
+def test_40_short_paper_scenario_runs_on_2_workers_vs_1(benchmark, tmp_path):
+    """The same for 40 short runs of a paper scenario (Flacco on DRDO, its first 2 s:
+    ~0.7 s each): where a sweep's fixed costs (the ``oacfw`` process's start-up, the
+    workers' imports, the leaderboard) weigh less than in
+    :func:`test_40_short_runs_on_2_workers_vs_1`."""
+    args = ("+controller=flacco", "+scenario=drdo", "seed=range(0,40)",
+            "scenario.duration=2.0")
+    pairs = benchmark.pedantic(paired_sweeps, args=(tmp_path, args), rounds=1, iterations=1)
+    report(benchmark, **pairs_report(tmp_path, pairs, machine_parallel_speedup()),
+           target=1.8)
 
 
 def overhead(out: Path, wall: float, workers: int = 1) -> dict[str, float]:
