@@ -13,6 +13,16 @@ from hydra.test_utils.launcher_common_tests import (BatchedSweeperTestSuite,
                                                     IntegrationTestSuite, LauncherTestSuite)
 from hydra.test_utils.test_utils import TSweepRunner
 
+@pytest.fixture(autouse=True)
+def _version_base_of_a_fresh_process(hydra_restore_singletons):
+    """The suites' apps give no ``version_base``, for which a fresh process takes Hydra's
+    compatibility base (1.1); an earlier test in this process (an oacfw app, 1.3) may have
+    set another, which the launch would carry to the workers.  Restored after the test."""
+    from hydra.version import VersionBase, __compat_version__
+
+    VersionBase.instance().setbase(__compat_version__)
+
+
 #: Hydra's ``run_job`` for the suites' apps, which have no ``version_base`` (with which
 #: Hydra keeps its deprecated default ``chdir``: oacfw hands such jobs to it), and oacfw's
 #: lean ``run_job``, which a set ``hydra.job.chdir`` takes
