@@ -104,9 +104,7 @@ class PackedJobReturn(JobReturn):
     @classmethod
     def of(cls, ret: Any) -> PackedJobReturn:
         """``ret`` (a ``JobReturn``) as a :class:`PackedJobReturn`."""
-        packed = cls.__new__(cls)
-        packed.__dict__.update(ret.__dict__)
-        return packed
+        return _unpack_job_return(dict(ret.__dict__))
 
     def __eq__(self, other: object) -> bool:  # as a JobReturn's: field by field
         if not isinstance(other, JobReturn):
@@ -124,6 +122,7 @@ class PackedJobReturn(JobReturn):
 
 
 def _unpack_job_return(state: dict) -> PackedJobReturn:
+    """A :class:`PackedJobReturn` with the attributes ``state``."""
     packed = PackedJobReturn.__new__(PackedJobReturn)
     packed.__dict__.update(state)
     return packed
@@ -285,6 +284,6 @@ def launch(launcher: Any, job_overrides: Sequence[Sequence[str]],
                                       for i, ov in enumerate(job_overrides))
         cpu, wall = time.process_time() - cpu0, time.perf_counter() - wall0
         log.info("Ran {} jobs in {:.2f} s; this process used {:.3f} s of CPU meanwhile "
-                 "({:.1f} ms per job)".format(len(runs), wall, cpu, 1e3 * cpu / len(runs)))
+                 "({:.1f} ms per job)".format(len(runs), wall, cpu, 1e3 * cpu / max(1, len(runs))))
     assert isinstance(runs, list) and all(isinstance(r, JobReturn) for r in runs)
     return runs
