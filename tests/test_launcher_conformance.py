@@ -13,6 +13,7 @@ from hydra.test_utils.launcher_common_tests import (BatchedSweeperTestSuite,
                                                     IntegrationTestSuite, LauncherTestSuite)
 from hydra.test_utils.test_utils import TSweepRunner
 
+
 @pytest.fixture(autouse=True)
 def _version_base_of_a_fresh_process(hydra_restore_singletons):
     """The suites' apps give no ``version_base``, for which a fresh process takes Hydra's
@@ -23,9 +24,9 @@ def _version_base_of_a_fresh_process(hydra_restore_singletons):
     VersionBase.instance().setbase(__compat_version__)
 
 
-#: Hydra's ``run_job`` for the suites' apps, which have no ``version_base`` (with which
-#: Hydra keeps its deprecated default ``chdir``: oacfw hands such jobs to it), and oacfw's
-#: lean ``run_job``, which a set ``hydra.job.chdir`` takes
+#: the two ways a job runs: the suites' apps have no ``version_base``, so with
+#: ``hydra.job.chdir`` unset oacfw hands the job to Hydra's own ``run_job`` (which keeps its
+#: deprecated default), and with it set the job takes oacfw's lean ``run_job``
 MODES = [("oacfw_joblib", ["hydra.launcher.n_jobs=2", *extra])
          for extra in ([], ["hydra.job.chdir=true"])]
 
