@@ -1,5 +1,5 @@
 """``python -m oacfw`` is the ``oacfw`` command."""
 
-from oacfw.cli import _entry
+from oacfw.cli.app import _entry
 
 _entry()

@@ -19,8 +19,8 @@ import pinocchio as pin
 from pydantic import Field
 
 from oacfw.params import PluginParams, check_constructor
-from oacfw.qp import QP, QPSolution
-from oacfw.robot import RobotModel, manipulability
+from oacfw.model.qp import QP, QPSolution
+from oacfw.model.robot import RobotModel, manipulability
 from oacfw.types import (ControlOutput, ControlPoints, Diagnostics, Obstacles, RobotState,
                          SolveStatus, TaskReference)
 

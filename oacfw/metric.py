@@ -11,7 +11,7 @@ import numpy as np
 from oacfw.params import PluginParams
 
 if TYPE_CHECKING:
-    from oacfw.trace import RunData
+    from oacfw.run.trace import RunData
 
 Direction = Literal["lower", "higher"]
 Aggregation = Literal["mean", "max", "min", "sum"]

@@ -8,7 +8,7 @@ from typing import ClassVar
 import numpy as np
 
 from oacfw.params import PluginParams, check_constructor
-from oacfw.robot import RobotModel
+from oacfw.model.robot import RobotModel
 from oacfw.types import NO_EVENTS, Obstacles, PlantEvents, RobotState
 
 
@@ -53,6 +53,6 @@ class Plant(ABC):
         """Extra trace columns of this plant, called after :meth:`close`.
 
         Per-step columns have ``n`` rows (the recorded steps, in order); other arrays are
-        stored as they are.  Keys must not collide with :mod:`oacfw.trace`'s columns.
+        stored as they are.  Keys must not collide with :mod:`oacfw.run.trace`'s columns.
         """
         return {}

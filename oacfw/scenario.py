@@ -9,7 +9,7 @@ import numpy as np
 from pydantic import Field
 
 from oacfw.params import PluginParams, check_constructor
-from oacfw.robot import RobotModel
+from oacfw.model.robot import RobotModel
 from oacfw.types import Obstacles, TaskReference, TaskSpace
 
 

@@ -10,7 +10,7 @@ Ownership rule: a receiver may read an object during the call it was passed to, 
 copy what it wants to keep.  Producers may reuse their buffers on the next step.
 
 Non-finite values (NaN, +-inf): the contract, applied at every step in one place,
-:class:`oacfw.guard.InputGuard`, by the runner:
+:class:`oacfw.run.guard.InputGuard`, by the runner:
 
 - **Obstacles** (from the scenario): a row whose ``position`` (any of x, y, z) or ``radius``
   is not finite is *not visible at that step*: the controller sees it as a hidden obstacle

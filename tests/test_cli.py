@@ -67,7 +67,7 @@ def test_bad_parameters_name_field_value_and_allowed(tmp_path, override, expecte
 
 
 def test_plugins_command_lists_every_plugin_with_origin_and_parameters(capsys):
-    from oacfw.cli import plugins_main
+    from oacfw.cli.app import plugins_main
 
     assert plugins_main([]) == 0
     out = capsys.readouterr().out

@@ -1,4 +1,4 @@
-"""Composition at sweep scale (oacfw/compose.py, hydra/sweeper=oacfw): the same configs as
+"""Composition at sweep scale (oacfw/sweep/compose.py, hydra/sweeper=oacfw): the same configs as
 Hydra's own composition, one early check per override shape, and the sweeper found however
 oacfw is installed."""
 
@@ -14,8 +14,8 @@ from hydra import compose, initialize_config_module
 from hydra.core.global_hydra import GlobalHydra
 from omegaconf import OmegaConf
 
-from oacfw.cli import register_configs
-from oacfw.compose import (SharedConfigRepository, SweepConfigLoader, representatives,
+from oacfw.cli.app import register_configs
+from oacfw.sweep.compose import (SharedConfigRepository, SweepConfigLoader, representatives,
                            share_composition)
 from oacfw.registry import default_registry
 
@@ -86,7 +86,7 @@ JOBS = [
 
 
 def test_a_sweeps_later_jobs_compose_exactly_what_hydra_composes(composer, monkeypatch):
-    import oacfw.compose as compose_mod
+    import oacfw.sweep.compose as compose_mod
     from hydra._internal.config_loader_impl import ConfigLoaderImpl
     from hydra.types import RunMode
 
@@ -117,7 +117,7 @@ def test_a_sweeps_later_jobs_compose_exactly_what_hydra_composes(composer, monke
 
 def test_a_later_job_with_a_bad_hydra_value_or_an_added_key_composes_as_hydra_does(
         composer, monkeypatch):
-    import oacfw.compose as compose_mod
+    import oacfw.sweep.compose as compose_mod
     from hydra.errors import ConfigCompositionException
     from hydra.types import RunMode
 
@@ -168,7 +168,7 @@ def oacfw(*args, cwd):
 
 def test_sweeps_use_the_oacfw_sweeper_from_any_working_directory(tmp_path):
     # outside the repository the hydra_plugins namespace holds only what is installed: an
-    # editable install's portion is reachable through oacfw.compose.register_plugins only
+    # editable install's portion is reachable through oacfw.cli.app.register_plugins only
     sweep = tmp_path / "sweep"
     proc = oacfw("-m", "+controller=baseline", "+scenario=srdo", "seed=0,1",
                  "scenario.duration=0.2", "hydra.launcher.n_jobs=1",
@@ -193,9 +193,9 @@ def test_a_job_that_cannot_be_composed_stops_the_sweep_before_any_run(tmp_path):
 
 
 def test_hydra_files_are_the_text_omegaconf_writes(composer):
-    """``.hydra/*.yaml`` go through libyaml (:func:`oacfw.cli.to_yaml`): the text is
+    """``.hydra/*.yaml`` go through libyaml (:func:`oacfw.cli.app.to_yaml`): the text is
     OmegaConf's, for Hydra's full configs and for strings that must stay quoted."""
-    from oacfw.cli import to_yaml
+    from oacfw.cli.app import to_yaml
 
     tricky = OmegaConf.create({
         "num_strings": ["1", "1.5", "1e-3", "-2", "0x1f", ".inf", "nan"],

@@ -179,7 +179,7 @@ def test_suite_v1_is_the_fixed_family_by_seed_matrix(registry):
     from hydra import compose, initialize_config_module
     from hydra.core.global_hydra import GlobalHydra
 
-    from oacfw.cli import register_configs
+    from oacfw.cli.app import register_configs
 
     register_configs(registry)
     GlobalHydra.instance().clear()

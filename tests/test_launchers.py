@@ -66,7 +66,7 @@ _BASE_INSTALL = """
 import sys
 for name in ("cloudpickle", "ray", "submitit", "pandas", "hypothesis"):  # extras only
     sys.modules[name] = None
-from oacfw.cli import _entry
+from oacfw.cli.app import _entry
 sys.argv = ["oacfw", *sys.argv[1:]]
 _entry()
 """
@@ -219,7 +219,7 @@ def _job_returns(sweep: Path) -> dict[str, dict]:
 
 def test_the_lean_job_path_returns_what_hydras_run_job_returns(tmp_path):
     """oacfw_joblib runs a job with one copy of its config where Hydra's ``run_job`` makes
-    five (:func:`oacfw.launch.run_job`): on one worker and on two, every job's
+    five (:func:`oacfw.sweep.launch.run_job`): on one worker and on two, every job's
     ``JobReturn`` (task config and its flags, Hydra config, overrides, working directory
     with ``hydra.job.chdir=true``, status, task name), what a callback sees of
     ``HydraConfig`` and ``hydra.job.env_set``, and the files are those of Hydra's own
@@ -250,7 +250,7 @@ def test_the_lean_job_path_returns_what_hydras_run_job_returns(tmp_path):
 def test_a_worker_unpickles_a_launch_context_once_and_a_new_launch_replaces_it():
     import pickle
 
-    from oacfw.launch import context_of
+    from oacfw.sweep.launch import context_of
 
     blob = pickle.dumps(({"sweep": 1}, [1, 2]))
     first = context_of(blob)
@@ -263,7 +263,7 @@ def test_released_workers_exit_and_the_next_parallel_call_starts_new_ones():
     from joblib import Parallel, delayed
     from joblib.externals.loky import reusable_executor
 
-    from oacfw.launch import release_workers
+    from oacfw.sweep.launch import release_workers
 
     first = set(Parallel(n_jobs=2, backend="loky")(delayed(os.getpid)() for _ in range(4)))
     executor = reusable_executor._executor
@@ -281,7 +281,7 @@ def test_a_workers_job_return_unpickles_its_configs_only_when_they_are_read():
     from hydra.core.utils import JobReturn, JobStatus
     from omegaconf import OmegaConf
 
-    from oacfw.launch import PackedJobReturn
+    from oacfw.sweep.launch import PackedJobReturn
 
     plain = JobReturn(overrides=["seed=3"], cfg=OmegaConf.create({"seed": 3}),
                       hydra_cfg=OmegaConf.create({"hydra": {"job": {"num": 3}}}),

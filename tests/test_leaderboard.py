@@ -16,7 +16,7 @@ import pytest
 from oac_fixture_runs import ci95, fixture_runs
 
 from oacfw.reporting.callback import LeaderboardCallback
-from oacfw.resolvers import installed
+from oacfw.cli.resolvers import installed
 from oacfw.reporting.leaderboard import build, to_markdown
 from oacfw.reporting.publish import main, write_leaderboard
 from oacfw.reporting.runs import load_runs

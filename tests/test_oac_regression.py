@@ -9,14 +9,14 @@ built (eq. 2 bounds tightened by eq. 10, rows G qd <= h of eqs. 12-13, xd after 
 guards or of the diagnostics shows up here.
 
 The QP data must agree to 1e-9 (they do to ~3e-16: only the row arithmetic changed).  The
-command also depends on PIQP (``oacfw/qp.py``): it is compared to 1e-7 rad/s where the QP is
+command also depends on PIQP (``oacfw/model/qp.py``): it is compared to 1e-7 rad/s where the QP is
 well conditioned (one obstacle, position task) and to 1e-5 rad/s elsewhere, because with the
 6-D task or several nearly active rows the interior-point tolerance lets a one-ulp change of
 a row move ``qd`` by up to ~1e-5 rad/s in the null space (seen with other solver settings).
 
 The commands were regenerated (``tools/make_oac_regression.py --write``, inputs and QP data
 unchanged) when issue 14 tightened PIQP's duality-gap tolerance: the old ones sat up to
-0.044 rad/s away from the exact minimiser along the task null space (``oacfw/qp.py``).
+0.044 rad/s away from the exact minimiser along the task null space (``oacfw/model/qp.py``).
 """
 
 from __future__ import annotations

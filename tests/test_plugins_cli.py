@@ -10,9 +10,9 @@ import pytest
 
 import oacfw
 import oacfw.registry
-from oacfw.cli import main
+from oacfw.cli.app import main
 from oacfw.controller import QPController
-from oacfw.plugins_cli import main as plugins
+from oacfw.cli.plugins import main as plugins
 from oacfw.testing.probes import ProbeScenario
 
 
@@ -88,7 +88,7 @@ def test_a_hint_names_the_override_that_works(capsys, tmp_path, argv, expected):
 
 def test_a_followed_hint_passes_the_checks():
     """plant=pybullet, what the hint says, gets past the syntax and name checks."""
-    from oacfw.overrides import check_overrides
+    from oacfw.cli.overrides import check_overrides
 
     check_overrides(["+controller=flacco", "+scenario=drdo", "plant=pybullet"],
                     oacfw.registry.default_registry())

@@ -103,7 +103,7 @@ def test_installed_third_party_plugin_is_discovered_and_runs(template_site, tmp_
 
 
 def test_installed_plugin_is_addressable_from_the_cli_without_yaml(template_site, tmp_path):
-    code = ("import sys; from oacfw.cli import main; sys.exit(main(sys.argv[1:]))")
+    code = ("import sys; from oacfw.cli.app import main; sys.exit(main(sys.argv[1:]))")
     env_args = ["+controller=template_damper", "+scenario=srdo", "scenario.duration=0.02",
                 "controller.gain=9.0", f"hydra.run.dir={tmp_path}"]
     env = {**os.environ, "PYTHONPATH": str(template_site)}

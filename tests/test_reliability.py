@@ -18,7 +18,7 @@ import pytest
 import oacfw.trace
 from oacfw.controller import QPController
 from oacfw.errors import NonFiniteError, ParameterError, RunDirectoryInUseError
-from oacfw.files import atomic_path
+from oacfw.run.files import atomic_path
 from oacfw.metric import Metric, MetricOutput, ScalarSpec
 from oacfw.registry import Registry, default_registry
 from oacfw.results import RunResult
@@ -142,7 +142,7 @@ def test_every_run_gets_its_own_id_and_a_stable_config_hash(tmp_path):
 
 
 def test_default_directory_stamps_are_unique_within_a_second():
-    from oacfw.resolvers import stamp
+    from oacfw.cli.resolvers import stamp
 
     stamps = [stamp() for _ in range(2000)]
     assert len(set(stamps)) == len(stamps)
@@ -161,7 +161,7 @@ def test_a_directory_with_another_runs_results_is_refused_unless_overwrite(tmp_p
 
 
 def test_a_directory_of_a_live_run_is_refused_even_with_overwrite(tmp_path):
-    from oacfw.rundir import claim
+    from oacfw.run.rundir import claim
 
     claim(tmp_path, "0" * 32)  # this (alive) process holds it
     with pytest.raises(RunDirectoryInUseError, match="still running"):

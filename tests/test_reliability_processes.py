@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 import yaml
 
-from oacfw.cli import main
+from oacfw.cli.app import main
 from oacfw.results import RunResult
 
 RUN = ["+controller=baseline", "+scenario=srdo", "scenario.duration=0.1"]

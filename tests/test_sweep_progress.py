@@ -1,4 +1,4 @@
-"""The sweep's progress watcher (oacfw/sweep.py): what it counts, that it reads each result
+"""The sweep's progress watcher (oacfw/sweep/progress.py): what it counts, that it reads each result
 once, and that its periodic scans stay cheap as a sweep directory fills."""
 
 from __future__ import annotations
@@ -8,7 +8,7 @@ from pathlib import Path
 
 from omegaconf import OmegaConf
 
-from oacfw.sweep import SweepProgress, last_exit_code
+from oacfw.sweep.progress import SweepProgress, last_exit_code
 
 
 def sweep_config(sweep: Path, subdir: str = "${hydra.job.num}_run"):

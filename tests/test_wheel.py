@@ -62,7 +62,7 @@ def test_the_wheel_builds_without_warnings_and_ships_configs_and_testing(wheel):
     names = set(zipfile.ZipFile(whl).namelist())
     for f in ("oacfw/conf/config.yaml", "oacfw/conf/experiment/paper.yaml",
               "oacfw/testing/__init__.py", "oacfw/testing/controllers.py",
-              "oacfw/plugins_cli.py", "oacfw_plugins/controllers/flacco.py"):
+              "oacfw/cli/plugins.py", "oacfw_plugins/controllers/flacco.py"):
         assert f in names, f
     meta = zipfile.ZipFile(whl).read(next(n for n in names if n.endswith("METADATA"))).decode()
     assert "License-Expression: BSD-3-Clause" in meta

@@ -38,9 +38,9 @@ MUTATIONS: tuple[tuple[str, str, str, str], ...] = (
      "rms = np.mean(np.abs(jerk), axis=0)", "per-joint RMS"),
     ("oacfw_plugins/metrics/jerk.py", "ratio = peak / JERK_MAX", "ratio = peak / JERK_MAX[::-1]",
      "jerk limit per joint"),
-    ("oacfw/robot.py", "QDD_MAX = np.array([15.0, 7.5, 10.0,", "QDD_MAX = np.array([15.0, 7.0, 10.0,",
+    ("oacfw/model/robot.py", "QDD_MAX = np.array([15.0, 7.5, 10.0,", "QDD_MAX = np.array([15.0, 7.0, 10.0,",
      "libfranka acceleration table"),
-    ("oacfw/robot.py", "JERK_MAX = np.array([7500.0, 3750.0,", "JERK_MAX = np.array([7500.0, 3500.0,",
+    ("oacfw/model/robot.py", "JERK_MAX = np.array([7500.0, 3750.0,", "JERK_MAX = np.array([7500.0, 3500.0,",
      "libfranka jerk table"),
     ("oacfw_plugins/metrics/_commanded.py", "acc = np.diff(qd_cmd, axis=0, prepend=0.0) / dt",
      "acc = np.diff(qd_cmd, axis=0, prepend=qd_cmd[:1]) / dt", "start from rest"),
@@ -99,7 +99,7 @@ MUTATIONS: tuple[tuple[str, str, str, str], ...] = (
      "return v_max * _logistic(-alpha * (2.0 * d / d_crit - 1.0)) - v_max",
      "return v_max * _logistic(-alpha * (2.0 * d / d_crit - 0.9)) - v_max",
      "Escobedo's eq. 16 V_a"),
-    ("oacfw/distance.py", "dist.append(res.min_distance + _POINT - radius[i])",
+    ("oacfw/model/distance.py", "dist.append(res.min_distance + _POINT - radius[i])",
      "dist.append(res.min_distance + _POINT)", "obstacle radius in the ground-truth clearance"),
 )
 

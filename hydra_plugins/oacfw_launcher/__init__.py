@@ -1,1 +1,1 @@
-"""oacfw's Hydra launcher (``hydra/launcher=oacfw_joblib``): see :mod:`oacfw.launch`."""
+"""oacfw's Hydra launcher (``hydra/launcher=oacfw_joblib``): see :mod:`oacfw.sweep.launch`."""

@@ -1,5 +1,5 @@
 """``hydra/launcher=oacfw_joblib``: Hydra's joblib launcher (same parameters, loky workers,
-``execute_job``) sending each job a lean payload (:mod:`oacfw.launch`).
+``execute_job``) sending each job a lean payload (:mod:`oacfw.sweep.launch`).
 
 It is oacfw's default launcher for ``-m`` (``conf/config.yaml``); ``hydra/launcher=joblib``
 restores Hydra's own.  Kept in Hydra's ``hydra_plugins`` namespace, where Hydra looks for
@@ -28,10 +28,10 @@ ConfigStore.instance().store(group="hydra/launcher", name="oacfw_joblib",
 
 
 class OacfwJoblibLauncher(JoblibLauncher):
-    """Hydra's joblib launcher launching through :func:`oacfw.launch.launch`."""
+    """Hydra's joblib launcher launching through :func:`oacfw.sweep.launch.launch`."""
 
     def launch(self, job_overrides: Sequence[Sequence[str]],
                initial_job_idx: int) -> Sequence[Any]:  # noqa: D102
-        from oacfw.launch import launch
+        from oacfw.sweep.launch import launch
 
         return launch(self, job_overrides, initial_job_idx)

@@ -1,1 +1,1 @@
-"""oacfw's Hydra sweeper (``hydra/sweeper=oacfw``): see :mod:`oacfw.compose`."""
+"""oacfw's Hydra sweeper (``hydra/sweeper=oacfw``): see :mod:`oacfw.sweep.compose`."""

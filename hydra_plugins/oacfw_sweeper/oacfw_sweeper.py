@@ -1,5 +1,5 @@
 """``hydra/sweeper=oacfw``: Hydra's basic sweeper (same sweep syntax, batches and jobs) that
-composes at sweep scale (:mod:`oacfw.compose`): config files are loaded once per process,
+composes at sweep scale (:mod:`oacfw.sweep.compose`): config files are loaded once per process,
 and the early check composes one job per distinct override shape instead of every job.
 
 It is oacfw's default sweeper (``conf/config.yaml``); ``hydra/sweeper=basic`` restores
@@ -31,10 +31,10 @@ ConfigStore.instance().store(group="hydra/sweeper", name="oacfw", node=OacfwSwee
 
 
 class OacfwSweeper(BasicSweeper):
-    """Hydra's basic sweeper composing through :func:`oacfw.compose.share_composition`."""
+    """Hydra's basic sweeper composing through :func:`oacfw.sweep.compose.share_composition`."""
 
     def setup(self, *, hydra_context: Any, task_function: Any, config: Any) -> None:  # noqa: D102
-        from oacfw.compose import share_composition
+        from oacfw.sweep.compose import share_composition
 
         # before the launcher is made: it carries this config loader to its workers
         share_composition(hydra_context.config_loader)
@@ -42,7 +42,7 @@ class OacfwSweeper(BasicSweeper):
                       config=config)
 
     def sweep(self, arguments: List[str]) -> Any:  # noqa: D102
-        from oacfw.launch import release_workers
+        from oacfw.sweep.launch import release_workers
 
         try:
             return super().sweep(arguments)
@@ -50,7 +50,7 @@ class OacfwSweeper(BasicSweeper):
             release_workers()
 
     def validate_batch_is_legal(self, batch: Sequence[Sequence[str]]) -> None:
-        from oacfw.compose import representatives
+        from oacfw.sweep.compose import representatives
 
         repo = self.hydra_context.config_loader.repository
         super().validate_batch_is_legal(representatives(batch, repo.group_exists))

@@ -18,7 +18,7 @@ raised: the runs of the sweep are already on disk and ``oacfw-leaderboard DIR`` 
 the table.
 
 The OmegaConf resolver ``oacfw_installed`` that the paper experiment uses lives in
-:mod:`oacfw.resolvers` (imported here too, so a launcher's worker process has it).
+:mod:`oacfw.cli.resolvers` (imported here too, so a launcher's worker process has it).
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ from typing import Any
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig
 
-import oacfw.resolvers  # noqa: F401  (registers ${oacfw_installed:...})
+import oacfw.cli.resolvers  # noqa: F401  (registers ${oacfw_installed:...})
 
 # The reporting modules (scipy.stats, ~1 s to import) are imported in write(), at the end of
 # the sweep: a launcher ships this callback to every worker process with each job, and a
@@ -74,9 +74,9 @@ class LeaderboardCallback(Callback):
 
     def run_references(self, config: DictConfig, sweep_dir: Path) -> list[Path]:
         """Run every missing reference run (see the class docstring); returns their dirs."""
-        from oacfw.cli import spec_dict
+        from oacfw.cli.app import spec_dict
         from oacfw.reporting.runs import REFERENCE_DIR
-        from oacfw.runner import run
+        from oacfw.run.runner import run
 
         from omegaconf import OmegaConf
 

@@ -41,7 +41,7 @@ from pathlib import Path
 import numpy as np
 
 from oacfw.reporting.runs import load_runs, scenario_key, variant_keys
-from oacfw.trace import RunData
+from oacfw.run.trace import RunData
 
 log = logging.getLogger(__name__)
 
@@ -315,7 +315,7 @@ def fig9s_jerk_window_sensitivity(runs: Sequence[FigRun], scenarios: Sequence[st
     """How the paper's jerk-limit ratio depends on the filter window (docs/fidelity.md 5)."""
     from oacfw_plugins.metrics._commanded import check_commands
     from oacfw_plugins.metrics.jerk import SENSITIVITY_WINDOWS, window_sensitivity
-    from oacfw.robot import RobotModel
+    from oacfw.model.robot import RobotModel
 
     robot = RobotModel()
     fig, axes = _figure(len(scenarios), width=4.6, height=3.8, sharey=True)

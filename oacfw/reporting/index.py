@@ -8,7 +8,7 @@ so content and stamp belong together); an entry is used only while the file stil
 stamp, else the file is read again.  Files that appeared are read, files that vanished are
 dropped, a file that cannot be read is reported (never cached), and an index that is
 missing, unreadable or written by another oacfw / result schema is rebuilt.  The index is
-replaced atomically (:func:`oacfw.files.write_text_atomic`); a directory that cannot be
+replaced atomically (:func:`oacfw.run.files.write_text_atomic`); a directory that cannot be
 written gets no index and is simply read.
 
 The per-metric declarations (``metric_info``) are the same for nearly every run, so the
@@ -27,15 +27,15 @@ from pathlib import Path
 from typing import Any
 
 import oacfw
-from oacfw.results import SCHEMA_VERSION, MetricInfo, RunResult
-from oacfw.rundir import CLAIM
+from oacfw.run.results import SCHEMA_VERSION, MetricInfo, RunResult
+from oacfw.run.rundir import CLAIM
 
 log = logging.getLogger(__name__)
 INDEX_NAME = ".oacfw-index.jsonl"
 INDEX_FORMAT = 1
 
 
-#: what a run directory holds from its start: its claim or Hydra's .hydra/ (oacfw.rundir)
+#: what a run directory holds from its start: its claim or Hydra's .hydra/ (oacfw.run.rundir)
 _STARTED = (CLAIM, ".hydra")
 
 
@@ -147,7 +147,7 @@ class RunIndex:
         return runs, bad
 
     def _save(self) -> None:
-        from oacfw.files import write_text_atomic
+        from oacfw.run.files import write_text_atomic
 
         used = {e["info_ref"] for e in self.entries.values()}
         self.infos = {d: i for d, i in self.infos.items() if d in used}

@@ -47,7 +47,7 @@ from pathlib import Path
 
 from oacfw.reporting.runs import (Run, base_name, find_results, load_runs, row_order,
                                   scenario_key, scenario_label, unversioned, variant_keys)
-from oacfw.results import MetricInfo
+from oacfw.run.results import MetricInfo
 
 log = logging.getLogger(__name__)
 

@@ -14,7 +14,7 @@ import sys
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 
-from oacfw.files import atomic_path, write_text_atomic
+from oacfw.run.files import atomic_path, write_text_atomic
 from oacfw.reporting.figures import render_figures
 from oacfw.reporting.html import to_html
 from oacfw.reporting.leaderboard import (Leaderboard, build, to_markdown, write_csv,

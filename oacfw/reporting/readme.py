@@ -41,9 +41,9 @@ from pathlib import Path
 
 from oacfw.errors import OacfwError
 from oacfw.reporting.leaderboard import Leaderboard, build
-from oacfw.results import RunResult
+from oacfw.run.results import RunResult
 from oacfw.reporting.runs import Run, load_runs, variant_keys
-from oacfw.trace import RunData
+from oacfw.run.trace import RunData
 
 #: Modules whose ``@block`` generators the command knows (imported on first use).
 BLOCK_MODULES = ("oacfw.reporting.blocks", "oacfw.reporting.blocks_controllers",
@@ -118,7 +118,7 @@ class Sweep:
     def write_digest(self, path: str | Path) -> None:
         """Write every run's result as one JSON line, gzip-compressed, ordered by
         controller, scenario, seed and run id (the same sweep gives the same file)."""
-        from oacfw.files import atomic_path
+        from oacfw.run.files import atomic_path
 
         key = (lambda r: (r.result.controller.name, r.result.scenario_id or "",
                           r.result.scenario.name, r.result.seed, r.result.run_id or ""))

@@ -13,8 +13,8 @@ import functools
 from dataclasses import dataclass
 from pathlib import Path
 
-from oacfw.results import RunResult
-from oacfw.rundir import read_claim
+from oacfw.run.results import RunResult
+from oacfw.run.rundir import read_claim
 
 BASELINE = "baseline"
 #: The paper's controllers in the paper's order (rows and colours follow it).

@@ -6,7 +6,7 @@ and runs the controller on the probe scenes of :mod:`oacfw.testing.scenes` in cl
 * ``shape``: ``step`` returns a :class:`~oacfw.types.ControlOutput` whose ``qd`` is a finite
   (7,) float array and whose diagnostics have the declared K control-point slots.
 * ``eq2_bounds``: ``qd`` lies within eq. (2)'s bounds
-  (:meth:`oacfw.robot.RobotModel.joint_velocity_bounds`), also with joints at a limit.
+  (:meth:`oacfw.model.robot.RobotModel.joint_velocity_bounds`), also with joints at a limit.
 * ``inputs_untouched``: ``step`` does not modify its inputs (the ownership rule).
 * ``diagnostics``: control points are consistent (link and obstacle indices in range,
   unit directions, finite values where active) and record into the trace's columns.
@@ -29,12 +29,12 @@ import numpy as np
 
 from oacfw.controller import Controller, QPController, desired_task_velocity
 from oacfw.params import PluginParams
-from oacfw.qp import QP
-from oacfw.robot import RobotModel, manipulability
+from oacfw.model.qp import QP
+from oacfw.model.robot import RobotModel, manipulability
 from oacfw.testing.params import start
 from oacfw.testing.report import Report
 from oacfw.testing.scenes import N_STEPS, Scene, controller_scenes
-from oacfw.trace import TraceRecorder
+from oacfw.run.trace import TraceRecorder
 from oacfw.types import (FALLBACK_STATUSES, ControlOutput, Diagnostics, RobotState,
                          SolveStatus)
 

@@ -1,7 +1,7 @@
 """Checks shared by every plugin kind: the class contract and its ``Params`` model.
 
 ``Params`` become the plugin's Hydra config group entry (``+controller=<name>`` with
-``controller.<field>=...`` overrides, see :func:`oacfw.cli.register_configs`), so the
+``controller.<field>=...`` overrides, see :func:`oacfw.cli.app.register_configs`), so the
 defaults must survive a JSON/OmegaConf round trip, and ``oacfw-plugins show`` prints
 each field's description, which must state its unit.
 """

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from oacfw.params import PluginParams
-from oacfw.robot import Q_READY, RobotModel
+from oacfw.model.robot import Q_READY, RobotModel
 from oacfw.testing.params import start
 from oacfw.testing.report import Report
 from oacfw.types import Obstacles, PlantEvents, RobotState

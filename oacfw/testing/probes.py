@@ -18,11 +18,11 @@ import numpy as np
 from pydantic import Field
 
 from oacfw.controller import QPContext, QPController
-from oacfw.distance import DistanceQuery
+from oacfw.model.distance import DistanceQuery
 from oacfw.registry import Registry
-from oacfw.robot import Q_READY, RobotModel
+from oacfw.model.robot import Q_READY, RobotModel
 from oacfw.scenario import Scenario, ScenarioParams
-from oacfw.trace import RunData
+from oacfw.run.trace import RunData
 from oacfw.types import Obstacles, TaskReference
 
 REACH = 0.3  # [m] distance within which the observer reports a control point
@@ -99,7 +99,7 @@ class ProbeObserver(QPController):
 def probe_runs() -> tuple[RunData, RunData]:
     """The two probe runs (computed once per process), loaded back from disk."""
     from oacfw.registry import default_registry
-    from oacfw.runner import RunSpec, run
+    from oacfw.run.runner import RunSpec, run
 
     reg = Registry()
     for kind, cls in (("scenario", ProbeScenario), ("controller", ProbeMainTask),

@@ -17,10 +17,10 @@ from typing import Any
 
 import numpy as np
 
-from oacfw.distance import DistanceQuery
+from oacfw.model.distance import DistanceQuery
 from oacfw.errors import OacfwError
 from oacfw.params import PluginParams
-from oacfw.robot import RobotModel
+from oacfw.model.robot import RobotModel
 from oacfw.scenario import Scenario
 from oacfw.testing.params import start
 from oacfw.testing.report import Report
@@ -165,7 +165,7 @@ def check_scenario(cls: type, params: PluginParams | dict[str, Any] | None = Non
             return report
         if np.any(q0 < robot.q_lower - 1e-9) or np.any(q0 > robot.q_upper + 1e-9):
             report.fail("feasibility", f"initial_configuration {np.round(q0, 4).tolist()} is "
-                        "outside the joint limits (oacfw.robot.RobotModel.q_lower/q_upper)")
+                        "outside the joint limits (oacfw.model.robot.RobotModel.q_lower/q_upper)")
         for t in times:
             _check_reference(report, first.reference(t), t)
             _check_obstacles(report, first.obstacles(t), n, t)

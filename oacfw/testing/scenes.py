@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from oacfw.robot import Q_READY, RobotModel
+from oacfw.model.robot import Q_READY, RobotModel
 from oacfw.types import Obstacles, TaskReference
 
 N_STEPS = 25

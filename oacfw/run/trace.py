@@ -1,7 +1,7 @@
 """The per-step trace of a run: recorded in preallocated arrays, saved as one NPZ file.
 
 ``Trace.load("trace.npz")`` reads it (no pickle) in any readable version: how each column
-is stored (exactly, float32, recomputed from ``q``, ...) is :mod:`oacfw.trace_storage`'s
+is stored (exactly, float32, recomputed from ``q``, ...) is :mod:`oacfw.run.trace_storage`'s
 per-column policy; a ``full`` layout file is plain arrays for ``np.load``.  Columns (T
 steps, N obstacles, K control points; each row is the state at the start of a control
 period and what was done in it), as :class:`Trace` gives them:
@@ -23,7 +23,7 @@ closest_link       (T, N)       joint index of the robot body closest to obstacl
 closest_point      (T, N, 3)    that closest point on the robot surface [m]
 self_clearance     (T,)         self-collision ground truth [m]: signed distance of the
                                 closest SRDF-filtered pair of the robot's own bodies (< 0:
-                                self-collision), :class:`oacfw.distance.SelfContact`
+                                self-collision), :class:`oacfw.model.distance.SelfContact`
 self_pair          (T,)         index of that pair in ``self_pair_names`` (P,) (strings
                                 ``"panda_link2-panda_link6"``)
 self_clearance_capsule (T,)     the same on the capsule model alone [m] (conservative)
@@ -76,17 +76,17 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from oacfw.errors import TraceError
-from oacfw.files import atomic_path
-from oacfw.trace_storage import Layout, as_decoded, decode, encode, ground_truth
+from oacfw.run.files import atomic_path
+from oacfw.run.trace_storage import Layout, as_decoded, decode, encode, ground_truth
 
 if TYPE_CHECKING:
-    from oacfw.distance import DistanceQuery, SelfDistance
-    from oacfw.results import RunResult
-    from oacfw.robot import RobotModel
+    from oacfw.model.distance import DistanceQuery, SelfDistance
+    from oacfw.run.results import RunResult
+    from oacfw.model.robot import RobotModel
 
 TRACE_VERSION = 2
 #: Versions :meth:`Trace.load` reads: 1 = every column as recorded (the ``full`` layout),
-#: 2 = per-column storage policies (:mod:`oacfw.trace_storage`).
+#: 2 = per-column storage policies (:mod:`oacfw.run.trace_storage`).
 READABLE_VERSIONS = (1, 2)
 _CONSTANTS = ("contact_step", "contact_link", "contact_other")
 DETERMINISTIC_EXCLUDE = ("compute_us",)
@@ -179,7 +179,7 @@ class TraceRecorder:
 
         Args:
             robot: a model for this pass (its ``Data`` is overwritten).
-            query: a :class:`~oacfw.distance.DistanceQuery` on ``robot`` for N obstacles,
+            query: a :class:`~oacfw.model.distance.DistanceQuery` on ``robot`` for N obstacles,
                 with the base capsule.
             radius: obstacle radii [m], N floats.
             self_distance: the self-collision test on the same capsules; ``None`` leaves
@@ -234,7 +234,7 @@ class TraceRecorder:
         """The trace as ``trace.npz`` at ``path`` in ``layout`` holds it (what re-scoring
         the file gives) and the NPZ arrays to write there (:func:`write_npz`), without
         writing.  Where the stored trace follows from the recorded columns
-        (:func:`~oacfw.trace_storage.as_decoded`: ``compact``, whose lossy columns are only
+        (:func:`~oacfw.run.trace_storage.as_decoded`: ``compact``, whose lossy columns are only
         rounded to float32) it is built from them, else the encoded arrays are decoded."""
         arrays = self.arrays(obs_radius, meta, plant_columns)
         if layout == "full":
@@ -271,7 +271,7 @@ def save_npz(path: str | Path, arrays: dict[str, np.ndarray], level: int = ZLIB_
 
 
 def write_npz(path: str | Path, arrays: dict[str, np.ndarray]) -> None:
-    """:func:`save_npz` to ``path`` atomically (:func:`oacfw.files.atomic_path`): a write
+    """:func:`save_npz` to ``path`` atomically (:func:`oacfw.run.files.atomic_path`): a write
     that fails or is killed never leaves a torn file there."""
     with atomic_path(path) as tmp:
         save_npz(tmp, arrays)
@@ -289,7 +289,7 @@ def _encode_file(arrays: dict[str, np.ndarray], layout: Layout) -> dict[str, np.
 class Trace:
     """Read access to a trace: ``trace.q``, ``trace["q"]``, ``trace.meta`` (dict).
 
-    Columns of a derived group (:data:`oacfw.trace_storage.DERIVED_GROUPS`, e.g. the EE
+    Columns of a derived group (:data:`oacfw.run.trace_storage.DERIVED_GROUPS`, e.g. the EE
     pose and the clearances of a ``compact`` file) are computed on first access.
     """
 
@@ -387,7 +387,7 @@ class RunData:
 
     Attributes:
         trace: the run's trace.
-        result: the run's :class:`~oacfw.results.RunResult` (``None`` while the runner is
+        result: the run's :class:`~oacfw.run.results.RunResult` (``None`` while the runner is
             still scoring a fresh run).
         run_dir: where the run was written, if anywhere.  While the runner scores a fresh
             run its ``trace.npz`` is still being written there (in a thread, meanwhile):
@@ -401,14 +401,14 @@ class RunData:
     @functools.cached_property
     def robot(self) -> RobotModel:
         """A robot model for kinematic post-processing (created on first use)."""
-        from oacfw.robot import RobotModel
+        from oacfw.model.robot import RobotModel
 
         return RobotModel()
 
     @classmethod
     def load(cls, run_dir: str | Path) -> RunData:
         """Load ``result.json`` and ``trace.npz`` of a run directory."""
-        from oacfw.results import RunResult
+        from oacfw.run.results import RunResult
 
         run_dir = Path(run_dir)
         result = RunResult.load(run_dir / "result.json")

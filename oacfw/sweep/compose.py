@@ -20,7 +20,8 @@ comparing composed configs with Hydra's own):
   instead of ~100 ms).
 
 The Hydra sweeper ``hydra/sweeper=oacfw`` (``hydra_plugins/oacfw_sweeper``, the default in
-``conf/config.yaml``) applies all three; it is Hydra's basic sweeper otherwise.
+``conf/config.yaml``) applies all three; it is Hydra's basic sweeper otherwise.  This module
+never imports ``hydra_plugins``: the plugins import it (the CLI registers them with Hydra).
 """
 
 from __future__ import annotations
@@ -120,7 +121,7 @@ class SweepConfigLoader(ConfigLoaderImpl):
                 _TEMPLATES.pop(next(iter(_TEMPLATES)))
             # cloudpickle: a structured config's class may be one Hydra's plugin scan made
             # anew (not the module's: plain pickle refuses it), which it pickles by value
-            from oacfw.launch import cloudpickle
+            from oacfw.sweep.launch import cloudpickle
 
             _TEMPLATES[key] = cloudpickle().dumps(cfg, protocol=pickle.HIGHEST_PROTOCOL)
             return cfg
@@ -187,22 +188,3 @@ def representatives(batch: Sequence[Sequence[str]],
             seen.add(shape)
             out.append(overrides)
     return out
-
-
-def register_plugins() -> None:
-    """Make ``hydra/sweeper=oacfw`` and ``hydra/launcher=oacfw_joblib`` known to Hydra in
-    this process.
-
-    Hydra finds plugins by walking the ``hydra_plugins`` namespace package, which an
-    editable install (``pip install -e .``, a path hook) hides from it; importing the module
-    stores its config and :meth:`Plugins.register` adds the class, so the plugins work
-    however oacfw was installed.
-    """
-    from hydra.core.plugins import Plugins
-
-    plugins = Plugins.instance()  # first: its scan re-executes the modules it finds
-    from hydra_plugins.oacfw_launcher.oacfw_launcher import OacfwJoblibLauncher
-    from hydra_plugins.oacfw_sweeper.oacfw_sweeper import OacfwSweeper
-
-    plugins.register(OacfwSweeper)
-    plugins.register(OacfwJoblibLauncher)

@@ -26,7 +26,7 @@ import coal
 import numpy as np
 import pinocchio as pin
 
-from oacfw.robot import RobotModel
+from oacfw.model.robot import RobotModel
 
 _POINT = 1e-9  # [m] radius of the query sphere standing for a point (coal needs > 0)
 _THIN = 1e-9  # [m] radius of the capsules standing for skeleton segments
@@ -313,7 +313,7 @@ class SelfContact:
 def _srdf_filtered(model: pin.Model, geoms: list[pin.GeometryObject]) -> pin.GeometryModel:
     """A geometry model of ``geoms`` with every pair on different bodies except the pairs
     the Panda's SRDF disables (read by Pinocchio's SRDF parser)."""
-    from oacfw.robot import panda_files
+    from oacfw.model.robot import panda_files
 
     gm = pin.GeometryModel()
     for g in geoms:
@@ -343,7 +343,7 @@ class SelfDistance:
     Panda's SRDF (``panda.srdf``, MoveIt's ``disable_collisions``) excludes, read by
     Pinocchio's SRDF parser (``removeCollisionPairs``).  Two geometries, both through coal:
 
-    * the **capsule model** of :class:`~oacfw.robot.RobotModel` (the one the clearance and
+    * the **capsule model** of :class:`~oacfw.model.robot.RobotModel` (the one the clearance and
       the controllers use; 28 pairs), about 1.5 us per configuration;
     * the **convex hulls of the link meshes** (the geometry PyBullet collides; 44 pairs),
       about 30 us, evaluated only where the capsules overlap: the capsules enclose the

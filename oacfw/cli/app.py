@@ -17,11 +17,11 @@ from pathlib import Path
 from pydantic import BaseModel, ConfigDict, Field
 
 from oacfw.errors import ConfigError, OacfwError
-from oacfw.help import load_registry, main_help, version_text
-from oacfw.overrides import check_overrides
-from oacfw.plugins_cli import main as plugins_main
+from oacfw.cli.help import load_registry, main_help, version_text
+from oacfw.cli.overrides import check_overrides
+from oacfw.cli.plugins import main as plugins_main
 from oacfw.registry import Registry
-import oacfw.resolvers  # noqa: F401  (registers ${oacfw_installed:...} before Hydra composes)
+import oacfw.cli.resolvers  # noqa: F401  (registers ${oacfw_installed:...} before Hydra composes)
 
 log = logging.getLogger("oacfw")
 GROUPS = ("controller", "scenario", "plant")
@@ -31,8 +31,6 @@ _exit_codes: list[int] = []
 def register_configs(registry: Registry) -> None:
     """Store one Hydra config-group entry per registered controller, scenario and plant."""
     from hydra.core.config_store import ConfigStore
-
-    from oacfw.compose import register_plugins
 
     register_plugins()  # hydra/sweeper=oacfw, hydra/launcher=oacfw_joblib: the defaults
     cs = ConfigStore.instance()
@@ -57,7 +55,7 @@ def rewrite_overrides(argv: Sequence[str]) -> list[str]:
 
 
 def spec_dict(cfg) -> dict:
-    """The run-spec dictionary (:class:`oacfw.runner.RunSpec` fields) of a composed config."""
+    """The run-spec dictionary (:class:`oacfw.run.runner.RunSpec` fields) of a composed config."""
     from omegaconf import OmegaConf
 
     raw = OmegaConf.to_container(cfg, resolve=True)
@@ -167,7 +165,7 @@ def _save_hydra_files(cfg, out_dir: Path) -> None:
     """``.hydra/{config,hydra,overrides}.yaml`` as Hydra writes them, atomically."""
     from hydra.core.hydra_config import HydraConfig
 
-    from oacfw.files import write_text_atomic
+    from oacfw.run.files import write_text_atomic
 
     hydra_cfg = HydraConfig.instance().cfg
     sub = out_dir / ".hydra"
@@ -179,8 +177,8 @@ def _save_hydra_files(cfg, out_dir: Path) -> None:
 
 def _already_complete(out_dir: Path, spec_like: dict):
     """The complete result in ``out_dir`` if it has the configuration hash of ``spec_like``."""
-    from oacfw.results import RunResult
-    from oacfw.runner import config_hash
+    from oacfw.run.results import RunResult
+    from oacfw.run.runner import config_hash
 
     if not (out_dir / "result.json").is_file():
         return None
@@ -197,8 +195,8 @@ def _task(cfg) -> None:
     from hydra.core.hydra_config import HydraConfig
 
     from oacfw.errors import RunDirectoryInUseError
-    from oacfw.rundir import claim, new_run_id, release
-    from oacfw.runner import invalid_result, run, validate_spec
+    from oacfw.run.rundir import claim, new_run_id, release
+    from oacfw.run.runner import invalid_result, run, validate_spec
 
     out_dir = Path(HydraConfig.get().runtime.output_dir)
     run_id = new_run_id()
@@ -264,7 +262,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except OacfwError as exc:
         print(f"oacfw: error: {exc}", file=sys.stderr)
         return 2
-    from oacfw import sweep
+    from oacfw.sweep import progress as sweep
 
     hydra_main = hydra.main(version_base="1.3", config_path="pkg://oacfw.conf",
                             config_name="config")(_task)
@@ -273,7 +271,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     saved = sys.argv
     sys.argv = [saved[0] if saved else "oacfw", *rewrite_overrides(argv)]
     # a sweep's runs may run in other processes (joblib, Ray, SLURM): its outcome is read
-    # from their result.json files (oacfw.sweep)
+    # from their result.json files (oacfw.sweep.progress)
     try:
         hydra_main()
     except SystemExit as exc:  # Hydra reports its own errors, then exits 1
@@ -325,3 +323,22 @@ def _entry() -> None:
 
 def _plugins_entry() -> None:
     sys.exit(plugins_main())
+
+
+def register_plugins() -> None:
+    """Make ``hydra/sweeper=oacfw`` and ``hydra/launcher=oacfw_joblib`` known to Hydra in
+    this process.
+
+    Hydra finds plugins by walking the ``hydra_plugins`` namespace package, which an
+    editable install (``pip install -e .``, a path hook) hides from it; importing the module
+    stores its config and :meth:`Plugins.register` adds the class, so the plugins work
+    however oacfw was installed.
+    """
+    from hydra.core.plugins import Plugins
+
+    plugins = Plugins.instance()  # first: its scan re-executes the modules it finds
+    from hydra_plugins.oacfw_launcher.oacfw_launcher import OacfwJoblibLauncher
+    from hydra_plugins.oacfw_sweeper.oacfw_sweeper import OacfwSweeper
+
+    plugins.register(OacfwSweeper)
+    plugins.register(OacfwJoblibLauncher)

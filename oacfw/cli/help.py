@@ -14,7 +14,7 @@ import warnings
 
 import oacfw
 from oacfw.errors import PluginLoadWarning
-from oacfw.overrides import defaulted_groups, experiments, syntax
+from oacfw.cli.overrides import defaulted_groups, experiments, syntax
 from oacfw.registry import Registry, default_registry
 
 _TOP_KEY = re.compile(r"^([a-z_]+):\s*(\S+)\s*(?:#\s*(.*))?$")

@@ -12,9 +12,9 @@ import sys
 from collections.abc import Sequence
 
 from oacfw.errors import OacfwError, UnknownPluginError
-from oacfw.help import load_registry
+from oacfw.cli.help import load_registry
 from oacfw.params import field_bounds
-from oacfw.overrides import syntax
+from oacfw.cli.overrides import syntax
 from oacfw.registry import KINDS, PluginSpec, Registry
 
 PROG = "oacfw-plugins"

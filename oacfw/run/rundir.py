@@ -21,7 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from oacfw.errors import RunDirectoryInUseError
-from oacfw.files import write_text_atomic
+from oacfw.run.files import write_text_atomic
 
 CLAIM = ".oacfw-run"
 

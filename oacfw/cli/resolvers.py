@@ -2,7 +2,7 @@
 
 ``${oacfw_installed:controller,baseline,flacco,...}`` (:func:`installed`) lets a sweep run the
 plugins that exist; ``${oacfw_stamp:}`` (:func:`stamp`) names the default run and sweep
-directories uniquely.  Registered on import (by :mod:`oacfw.cli` and the sweep callback).
+directories uniquely.  Registered on import (by :mod:`oacfw.cli.app` and the sweep callback).
 """
 
 from __future__ import annotations

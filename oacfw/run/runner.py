@@ -20,18 +20,18 @@ import pydantic
 from pydantic import BaseModel, ConfigDict, Field
 
 import oacfw
-from oacfw.distance import DistanceQuery, SelfDistance
+from oacfw.model.distance import DistanceQuery, SelfDistance
 from oacfw.errors import ConfigError, NonFiniteError, ParameterError, RunError
-from oacfw.guard import InputGuard
+from oacfw.run.guard import InputGuard
 from oacfw.metric import MetricOutput
 from oacfw.params import problems_of, validate_params
 from oacfw.registry import PluginSpec, Registry, default_registry
-from oacfw.results import (ErrorInfo, HostInfo, MetricInfo, PhaseTimes, PluginInfo, RunResult,
+from oacfw.run.results import (ErrorInfo, HostInfo, MetricInfo, PhaseTimes, PluginInfo, RunResult,
                            TimingStats)
-from oacfw.robot import RobotModel
+from oacfw.model.robot import RobotModel
 from oacfw.scenario import scenario_id
-from oacfw.rundir import claim, new_run_id, release
-from oacfw.trace import RunData, Trace, TraceRecorder, write_npz
+from oacfw.run.rundir import claim, new_run_id, release
+from oacfw.run.trace import RunData, Trace, TraceRecorder, write_npz
 from oacfw.types import FALLBACK_STATUSES, NO_EVENTS, Obstacles
 
 log = logging.getLogger("oacfw")
@@ -63,7 +63,7 @@ class RunSpec(BaseModel):
     metrics: list[str] | None = Field(None, description="metric names; None = all installed")
     save_trace: bool = Field(True, description="true or false: write trace.npz")
     trace_storage: Literal["compact", "light", "full"] = Field(
-        "compact", description="trace.npz layout (oacfw.trace_storage): compact = exact "
+        "compact", description="trace.npz layout (oacfw.run.trace_storage): compact = exact "
         "where a metric needs it, light = smaller (float32, no constraint diagnostics), "
         "full = every column as recorded (float64)")
 
@@ -205,7 +205,7 @@ def run(spec: RunSpec | Mapping[str, Any], out_dir: str | Path | None = None,
 
     Configuration errors raise :class:`~oacfw.errors.ConfigError` before anything runs
     (nothing is created).  ``out_dir`` is then claimed for this run
-    (:func:`oacfw.rundir.claim`: a directory holding another run's results is refused with
+    (:func:`oacfw.run.rundir.claim`: a directory holding another run's results is refused with
     :class:`~oacfw.errors.RunDirectoryInUseError` unless ``overwrite``).  From there on
     nothing is lost: any failure (setup, a controller or plant exception, a non-finite
     input, the ground-truth pass, writing the trace) ends the episode with a ``failed``
@@ -394,7 +394,7 @@ def run(spec: RunSpec | Mapping[str, Any], out_dir: str | Path | None = None,
 
 
 class _TraceWriter(threading.Thread):
-    """Writes ``trace.npz`` (:func:`oacfw.trace.write_npz`) in a thread, started at once:
+    """Writes ``trace.npz`` (:func:`oacfw.run.trace.write_npz`) in a thread, started at once:
     the run's metrics are computed meanwhile (zlib releases the GIL, so on a free core the
     write costs the run nothing).  :meth:`wait` joins and re-raises the write's error."""
 
@@ -418,7 +418,7 @@ class _TraceWriter(threading.Thread):
 
 
 class _Laps:
-    """Wall time per phase of a run [s] (:class:`oacfw.results.PhaseTimes` fields)."""
+    """Wall time per phase of a run [s] (:class:`oacfw.run.results.PhaseTimes` fields)."""
 
     def __init__(self) -> None:
         self.times: dict[str, float] = {}

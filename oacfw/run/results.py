@@ -11,7 +11,7 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_serializer
 
 from oacfw.errors import TraceError
-from oacfw.files import write_text_atomic
+from oacfw.run.files import write_text_atomic
 
 SCHEMA_VERSION = 1
 RunStatus = Literal["completed", "terminated", "failed", "invalid"]
@@ -123,7 +123,7 @@ def _host() -> HostInfo:
 
 
 class PhaseTimes(_Model):
-    """Wall time of each phase of :func:`oacfw.runner.run` [s]; they sum to ``wall_time_s``
+    """Wall time of each phase of :func:`oacfw.run.runner.run` [s]; they sum to ``wall_time_s``
     up to the bookkeeping between them.  Everything but ``episode_s`` is overhead of the
     benchmark, not of the controller."""
 
@@ -146,7 +146,7 @@ class RunResult(_Model):
         metrics: scalar name -> value (``None`` when undefined, e.g. NaN).
         run_id: unique id of the run (a UUID's 32 hex digits); the leaderboard counts a
             run id once however often its directory is given.
-        config_hash: :func:`oacfw.runner.config_hash` of the validated configuration; a
+        config_hash: :func:`oacfw.run.runner.config_hash` of the validated configuration; a
             resumed sweep skips a run whose complete result has the same hash.
     """
 

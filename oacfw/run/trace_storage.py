@@ -33,7 +33,7 @@ Policies (all but :class:`Float32` and :class:`Derived` are lossless, bit for bi
   so the values are identical to the run's.
 
 Encoded columns are ``uint8`` arrays in the NPZ; read them through
-:meth:`oacfw.trace.Trace.load`, which decodes them (``np.load`` alone gives the bytes).
+:meth:`oacfw.run.trace.Trace.load`, which decodes them (``np.load`` alone gives the bytes).
 """
 
 from __future__ import annotations
@@ -172,8 +172,8 @@ class DerivedGroup:
 
 
 def _ground_truth_group(cols: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
-    from oacfw.distance import DistanceQuery
-    from oacfw.robot import RobotModel
+    from oacfw.model.distance import DistanceQuery
+    from oacfw.model.robot import RobotModel
 
     robot = RobotModel()
     radius = np.atleast_1d(cols["obs_radius"]).astype(float)
@@ -187,17 +187,17 @@ def ground_truth(robot, query, q: np.ndarray, obs_pos: np.ndarray, radius: list[
     after-loop pass).
 
     One forward kinematics per step (:meth:`DistanceQuery.clearance_steps
-    <oacfw.distance.DistanceQuery.clearance_steps>`) feeds the EE frame, the clearance and
-    the self-distance (:meth:`~oacfw.distance.SelfDistance.closest_at`); the EE pose is
+    <oacfw.model.distance.DistanceQuery.clearance_steps>`) feeds the EE frame, the clearance and
+    the self-distance (:meth:`~oacfw.model.distance.SelfDistance.closest_at`); the EE pose is
     read through live views of ``robot.data.oMf`` (no SE3 conversion per step).
 
     Args:
-        robot: a :class:`~oacfw.robot.RobotModel` (its ``Data`` is overwritten).
-        query: a fresh :class:`~oacfw.distance.DistanceQuery` on ``robot`` for N obstacles,
+        robot: a :class:`~oacfw.model.robot.RobotModel` (its ``Data`` is overwritten).
+        query: a fresh :class:`~oacfw.model.distance.DistanceQuery` on ``robot`` for N obstacles,
             with the base capsule (it carries state from one step to the next).
         q: joint positions (T, 7) [rad]; obs_pos: obstacle centres (T, N, 3) [m].
         radius: obstacle radii [m], N floats.
-        self_distance: a :class:`~oacfw.distance.SelfDistance` on ``robot``'s model, or
+        self_distance: a :class:`~oacfw.model.distance.SelfDistance` on ``robot``'s model, or
             ``None`` to leave the ``self_*`` columns out.
 
     Returns:
