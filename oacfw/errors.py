@@ -56,6 +56,24 @@ class DuplicatePluginError(OacfwError):
         )
 
 
+class ValueNameClashError(DuplicatePluginError):
+    """Two metric plugins declare a scalar of the same name (``RunResult.metrics`` holds
+    one value per name, so one of them would silently replace the other).
+
+    Attributes:
+        value: the scalar name both declare.
+        metrics: the two metric plugins' names.
+    """
+
+    def __init__(self, value: str, first: str, second: str, metrics: tuple[str, str]):
+        self.value, self.metrics = value, metrics
+        OacfwError.__init__(
+            self, f"Two metric plugins produce the value {value!r}: {first} and {second}. "
+            f"Value names must be unique across metrics (RunResult.metrics has one value per "
+            f"name); rename the value in one of them, or uninstall one.")
+        self.kind, self.name, self.first, self.second = "metric", value, first, second
+
+
 class PluginDefinitionError(OacfwError):
     """A plugin class does not follow its interface (missing name, bad Params...)."""
 

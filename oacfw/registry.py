@@ -13,9 +13,10 @@ from types import ModuleType
 import pluggy
 
 from oacfw import hookspecs
+from oacfw._discovery import EntryPointInfo, distribution_label, near_miss_groups, why_nothing
 from oacfw.controller import Controller
 from oacfw.errors import (DuplicatePluginError, PluginDefinitionError, PluginLoadWarning,
-                          UnknownPluginError)
+                          UnknownPluginError, ValueNameClashError)
 from oacfw.metric import Metric
 from oacfw.params import PluginParams
 from oacfw.plant import Plant
@@ -58,10 +59,22 @@ class Registry:
         self.pm = pluggy.PluginManager(hookspecs.PROJECT)
         self.pm.add_hookspecs(hookspecs)
         self._plugins: dict[str, dict[str, PluginSpec]] = {k: {} for k in KINDS}
+        #: metric scalar name -> the metric that declares it (blocked metrics included)
+        self._values: dict[str, PluginSpec] = {}
         #: entry point -> error, for entry points that failed to load
         self.broken: dict[str, str] = {}
-        #: name clashes seen by a non-strict :meth:`load_entry_points` (first one kept)
-        self.duplicates: list[DuplicatePluginError] = []
+        #: (kind, name) -> the clash that makes the name unusable (a non-strict load)
+        self.blocked: dict[tuple[str, str], DuplicatePluginError] = {}
+        #: every entry point seen by :meth:`load_entry_points`, near-miss groups included
+        self.entry_points: list[EntryPointInfo] = []
+        self._strict = True
+        self._registered: list[str] = []  # what the module being added registers
+        self._by_module: dict[str, list[str]] = {}  # module name -> what it registered
+
+    @property
+    def duplicates(self) -> list[DuplicatePluginError]:
+        """The clashes of a non-strict :meth:`load_entry_points`, each once."""
+        return list({id(e): e for e in self.blocked.values()}.values())
 
     # --- registration -----------------------------------------------------------------
     def register(self, kind: str, cls: type, distribution: str | None = None,
@@ -91,10 +104,39 @@ class Registry:
             raise PluginDefinitionError(f"{kind} {name}: Params() without arguments fails: {exc}")
         spec = PluginSpec(kind, name, cls, distribution, version)
         known = self._plugins[kind].get(name)
-        if known is not None and known.cls is not cls:
-            raise DuplicatePluginError(kind, name, known.origin, spec.origin)
+        if known is not None and known.cls is cls:
+            return known
+        if known is not None or (kind, name) in self.blocked:
+            first = known.origin if known else self.blocked[kind, name].first
+            self._clash(DuplicatePluginError(kind, name, first, spec.origin), [(kind, name)])
+            return spec
+        if kind == "metric" and not self._values_unique(spec):
+            return spec
         self._plugins[kind][name] = spec
+        if kind == "metric":
+            self._values.update({s.name: spec for s in cls.scalars})
         return spec
+
+    def _values_unique(self, spec: PluginSpec) -> bool:
+        """Whether the metric's scalar names are free; a clash raises or blocks both."""
+        for s in spec.cls.scalars:
+            other = self._values.get(s.name)
+            if other is not None and other.name != spec.name:
+                err = ValueNameClashError(s.name, f"metric {other.name} ({other.origin})",
+                                          f"metric {spec.name} ({spec.origin})",
+                                          (other.name, spec.name))
+                self._clash(err, [("metric", other.name), ("metric", spec.name)])
+                return False
+        return True
+
+    def _clash(self, err: DuplicatePluginError, names: list[tuple[str, str]]) -> None:
+        """Strict: raise ``err``.  Otherwise make ``names`` unusable (a lookup raises
+        ``err``, naming both origins); every other plugin stays usable."""
+        if self._strict:
+            raise err
+        for key in names:
+            self._plugins[key[0]].pop(key[1], None)
+            self.blocked.setdefault(key, err)
 
     def add_module(self, module: ModuleType, distribution: str | None = None,
                    version: str | None = None) -> None:
@@ -109,7 +151,8 @@ class Registry:
         others = [p for p in self.pm.get_plugins() if p is not module]
         for kind, hook in _HOOKS.items():
             def register(cls: type, kind: str = kind) -> None:
-                self.register(kind, cls, distribution, version)
+                spec = self.register(kind, cls, distribution, version)
+                self._registered.append(f"{kind} {spec.name}")
             self.pm.subset_hook_caller(hook, remove_plugins=others)(register=register)
 
     def load_entry_points(self, strict: bool = True) -> None:
@@ -117,36 +160,63 @@ class Registry:
 
         A module that fails to import or to register is recorded in :attr:`broken` and
         reported with a :class:`~oacfw.errors.PluginLoadWarning`: one broken third-party
-        plugin must not make every other plugin unusable.  Duplicate names raise
-        :class:`~oacfw.errors.DuplicatePluginError` (``strict``), or are recorded in
-        :attr:`duplicates` (``strict=False``, for listing what is installed).
+        plugin must not make every other plugin unusable.  A duplicate plugin name, or a
+        metric value name declared twice, raises :class:`~oacfw.errors.DuplicatePluginError`
+        (``strict``), or makes only the clashing names unusable, recorded in
+        :attr:`blocked` (``strict=False``).  Every entry point, what it registered and why
+        one registered nothing (a near-miss group, a hook without ``@oacfw.hookimpl``) is
+        in :attr:`entry_points`.
         """
-        for group in hookspecs.ENTRY_POINT_GROUPS:
-            for ep in importlib.metadata.entry_points(group=group):
-                dist = ep.dist
-                where = (f"{ep.name} = {ep.value} (group {group}, distribution "
-                         f"{f'{dist.name} {dist.version}' if dist else '?'})")
-                try:
-                    module = ep.load()
-                    if not isinstance(module, ModuleType):
-                        raise PluginDefinitionError(
-                            f"the entry point must name a module implementing oacfw hooks, "
-                            f"got {type(module).__name__}")
-                    self.add_module(module, dist.name if dist else None,
-                                    dist.version if dist else None)
-                except DuplicatePluginError as exc:
-                    if strict:
-                        raise
-                    self.duplicates.append(exc)
-                except Exception as exc:
-                    self.broken[where] = f"{type(exc).__name__}: {exc}"
-                    warnings.warn(f"oacfw plugin {where} failed to load and is skipped: "
-                                  f"{self.broken[where]}", PluginLoadWarning, stacklevel=2)
+        self._strict = strict
+        try:
+            for group in hookspecs.ENTRY_POINT_GROUPS:
+                for ep in importlib.metadata.entry_points(group=group):
+                    self._load(ep, group)
+            self.entry_points += near_miss_groups()
+        finally:
+            self._strict = True
+        for info in self.entry_points:
+            if info.problem:
+                warnings.warn(f"oacfw plugin {info.where} registered nothing: {info.problem}",
+                              PluginLoadWarning, stacklevel=2)
+        for err in self.duplicates:
+            warnings.warn(str(err), PluginLoadWarning, stacklevel=2)
+
+    def _load(self, ep: importlib.metadata.EntryPoint, group: str) -> None:
+        dist = ep.dist
+        info = EntryPointInfo(group, ep.name, ep.value, distribution_label(ep))
+        self.entry_points.append(info)
+        self._registered = info.registered
+        try:
+            module = ep.load()
+            if not isinstance(module, ModuleType):
+                raise PluginDefinitionError(
+                    f"the entry point must name a module implementing oacfw hooks, "
+                    f"got {type(module).__name__}")
+            if module.__name__ in self._by_module:  # declared twice: registered the first time
+                info.registered += self._by_module[module.__name__]
+            self.add_module(module, dist.name if dist else None, dist.version if dist else None)
+            self._by_module.setdefault(module.__name__, info.registered)
+        except DuplicatePluginError:
+            raise  # strict
+        except Exception as exc:
+            self.broken[info.where] = f"{type(exc).__name__}: {exc}"
+            warnings.warn(f"oacfw plugin {info.where} failed to load and is skipped: "
+                          f"{self.broken[info.where]}", PluginLoadWarning, stacklevel=3)
+            return
+        finally:
+            self._registered = []
+        if not info.registered:
+            info.problem = why_nothing(module)
 
     def problems(self) -> list[str]:
-        """One line per plugin that failed to load or clashes with another (for CLIs)."""
+        """One line per plugin that failed to load, registered nothing or clashes with
+        another (for CLIs)."""
+        clash = " The clashing name is unusable until then; every other plugin works."
         return ([f"plugin {w} failed to load and is skipped: {e}" for w, e in self.broken.items()]
-                + [str(d) for d in self.duplicates])
+                + [f"plugin {i.where} registered nothing: {i.problem}"
+                   for i in self.entry_points if i.problem]
+                + [str(d) + clash for d in self.duplicates])
 
     # --- lookup -----------------------------------------------------------------------
     def get(self, kind: str, name: str) -> PluginSpec:
@@ -154,13 +224,29 @@ class Registry:
         try:
             return self._plugins[kind][name]
         except KeyError:
+            if (kind, name) in self.blocked:
+                raise self.blocked[kind, name] from None
             err = UnknownPluginError(kind, name, self._plugins.get(kind, {}))
-            if self.broken:
-                err.args = (err.args[0] + " These entry points failed to load: " + "; ".join(
-                    f"{k}: {v}" for k, v in self.broken.items()),)
+            err.args = (err.args[0] + self.hints(kind),)
             raise err from None
 
+    def hints(self, kind: str | None = None) -> str:
+        """Why a plugin of ``kind`` (any kind: ``None``) may be missing: entry points that
+        failed to load, registered nothing, or sit in a near-miss group ("" if none)."""
+        groups = [g for g, k in hookspecs.ENTRY_POINT_GROUPS.items() if kind in (None, k)]
+        empty = [i for i in self.entry_points if i.problem and any(
+            i.group == g or f"{g!r}?" in i.problem for g in groups)]
+        out = ""
+        if self.broken:
+            out += " These entry points failed to load: " + "; ".join(
+                f"{k}: {v}" for k, v in self.broken.items())
+        if empty:
+            out += " These entry points registered nothing: " + "; ".join(
+                f"{i.where}: {i.problem}" for i in empty) + "."
+        return out
+
     def names(self, kind: str) -> list[str]:
+        """The usable names of ``kind`` (a clashing name is in :attr:`blocked` instead)."""
         return sorted(self._plugins[kind])
 
     def __iter__(self) -> Iterator[PluginSpec]:
@@ -176,6 +262,6 @@ def default_registry() -> Registry:
     global _default
     if _default is None:
         reg = Registry()
-        reg.load_entry_points()
+        reg.load_entry_points(strict=False)
         _default = reg
     return _default

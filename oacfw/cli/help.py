@@ -20,22 +20,17 @@ from oacfw.registry import Registry, default_registry
 _TOP_KEY = re.compile(r"^([a-z_]+):\s*(\S+)\s*(?:#\s*(.*))?$")
 
 
-def load_registry(prog: str, strict: bool = True) -> Registry:
-    """The plugin registry, with failed plugins reported once on stderr as
-    ``<prog>: warning: ...`` (never a bare UserWarning or a traceback).
+def load_registry(prog: str) -> Registry:
+    """The plugin registry, with plugins that failed to load, registered nothing or clash
+    reported once on stderr as ``<prog>: warning: ...`` (never a bare UserWarning or a
+    traceback).  A clashing name is unusable (naming both origins); the others work.
 
     Args:
         prog: the command's name, for the message.
-        strict: a duplicate plugin name raises (``oacfw``: a run would be ambiguous);
-            ``False`` records it and reports it with the others (``oacfw-plugins``).
     """
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", PluginLoadWarning)
-        if strict:
-            registry = default_registry()
-        else:
-            registry = Registry()
-            registry.load_entry_points(strict=False)
+        registry = default_registry()
     for line in registry.problems():
         print(f"{prog}: warning: {line}", file=sys.stderr)
     return registry

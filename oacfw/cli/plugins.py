@@ -1,7 +1,7 @@
 """``oacfw-plugins``: list, show and check the installed plugins.
 
 Exit codes: 0 success; 1 ``check`` found a plugin that does not conform; 2 an unknown
-name, or a duplicate plugin name among the installed distributions.
+name, a name two plugins clash on, or (``list``) any clash among the installed plugins.
 """
 
 from __future__ import annotations
@@ -25,11 +25,14 @@ def _parser() -> argparse.ArgumentParser:
         prog=PROG, description="List, show and check the installed oacfw plugins (from "
         "the entry-point groups oacfw.controllers, oacfw.scenarios, oacfw.plants, "
         "oacfw.metrics). Without a command: list.",
-        epilog="exit codes: 0 ok; 1 a checked plugin does not conform; 2 unknown name or a "
-        "duplicate plugin name. Writing a plugin: docs/plugins.md.")
+        epilog="exit codes: 0 ok; 1 a checked plugin does not conform; 2 unknown name, a "
+        "name two plugins clash on, or (list) any clash. Writing a plugin: docs/plugins.md.")
     sub = p.add_subparsers(dest="command")
     ls = sub.add_parser("list", help="every installed plugin, its origin and parameters")
     ls.add_argument("--kind", choices=list(KINDS), help="only plugins of this kind")
+    ls.add_argument("--verbose", "-v", action="store_true",
+                    help="also every entry point found, what it registered and why one "
+                    "registered nothing (a near-miss group, a hook without @oacfw.hookimpl)")
     show = sub.add_parser("show", help="one plugin: docstring, parameters with bounds and "
                           "units, how to choose it")
     show.add_argument("name")
@@ -43,7 +46,7 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-def _listing(registry: Registry, kind: str | None) -> str:
+def _listing(registry: Registry, kind: str | None, verbose: bool = False) -> str:
     lines = []
     for spec in registry:
         if kind and spec.kind != kind:
@@ -51,6 +54,17 @@ def _listing(registry: Registry, kind: str | None) -> str:
         lines.append(f"{spec.kind:10s} {spec.name:12s} {spec.origin}")
         for fname, f in spec.cls.Params.model_fields.items():
             lines.append(f"{'':24s}{fname} = {f.default!r}  {f.description or ''}")
+    for (k, name), err in registry.blocked.items():
+        if not kind or k == kind:
+            lines.append(f"{k:10s} {name:12s} UNUSABLE: {err}")
+    if verbose:
+        lines += ["", "entry points (group: name = module, distribution -> what it registered):"]
+        for info in registry.entry_points:
+            got = ", ".join(info.registered) if info.registered else (
+                f"FAILED: {registry.broken[info.where]}" if info.where in registry.broken
+                else f"NOTHING: {info.problem}")
+            lines.append(f"  {info.group}: {info.name} = {info.value}, {info.distribution}"
+                         f" -> {got}")
     return "\n".join(lines)
 
 
@@ -82,10 +96,13 @@ def _show(spec: PluginSpec) -> str:
 
 
 def _specs(registry: Registry, name: str, kind: str | None, command: str) -> list[PluginSpec]:
-    kinds = [kind] if kind else [k for k in KINDS if name in registry.names(k)]
+    kinds = [kind] if kind else [k for k in KINDS
+                                 if name in registry.names(k) or (k, name) in registry.blocked]
     if not kinds:
         known = sorted({s.name for s in registry})
-        raise UnknownPluginError("plugin", name, known, choose_with=f"{PROG} {command} <name>")
+        err = UnknownPluginError("plugin", name, known, choose_with=f"{PROG} {command} <name>")
+        err.args = (err.args[0] + registry.hints(),)
+        raise err
     return [registry.get(k, name) for k in kinds]
 
 
@@ -104,10 +121,12 @@ def _params(pairs: list[str]) -> dict[str, str] | None:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``oacfw-plugins``; returns the exit code."""
     args = _parser().parse_args(list(sys.argv[1:] if argv is None else argv))
-    registry = load_registry(PROG, strict=False)
+    registry = load_registry(PROG)
     try:
         if args.command in (None, "list"):
-            print(_listing(registry, getattr(args, "kind", None)))
+            print(_listing(registry, getattr(args, "kind", None),
+                           getattr(args, "verbose", False)))
+            return 2 if registry.blocked else 0
         elif args.command == "show":
             specs = _specs(registry, args.name, args.kind, args.command)
             print("\n\n".join(_show(s) for s in specs))
@@ -130,4 +149,4 @@ def main(argv: Sequence[str] | None = None) -> int:
     except OacfwError as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 2
-    return 2 if registry.duplicates else 0
+    return 0
