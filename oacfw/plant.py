@@ -26,6 +26,10 @@ class Plant(ABC):
 
     name: ClassVar[str]
     Params: ClassVar[type[PluginParams]] = PluginParams
+    #: the plant drives hardware that runs one episode at a time (a real robot): a sweep
+    #: of it runs its jobs one after the other whatever the launcher
+    #: (``hydra/sweeper=oacfw``, :mod:`oacfw.sweep.exclusive`)
+    exclusive_hardware: ClassVar[bool] = False
 
     def __init__(self, params: PluginParams, robot: RobotModel, dt: float):
         check_constructor(self, params, dt)
@@ -36,6 +40,9 @@ class Plant(ABC):
         self.wait_ns: int = 0
         #: why :meth:`close` could not release the plant cleanly (it never raises)
         self.close_error: str | None = None
+        #: the run this plant steps (its id and directory), set by the runner before
+        #: :meth:`reset`: what a plant names, e.g. when it holds a robot another run wants
+        self.run_label: str | None = None
 
     @abstractmethod
     def reset(self, q0: np.ndarray, obstacles: Obstacles) -> RobotState:

@@ -290,3 +290,81 @@ def test_a_100_hz_controller_is_interpolated_continuously_at_1_khz(sim, tmp_path
     # reports the time that passed (seen: 16 ms, and most steps late on a loaded CI run)
     dt = np.diff(tr.t)
     assert np.all(dt >= 0.01 - 1e-9) and abs(dt.min() - 0.01) < 1e-9, dt
+
+
+# --- one robot, one episode -------------------------------------------------------------
+def _private_env(tmp_path) -> dict:
+    """The environment of these tests' oacfw processes: their own lock directory."""
+    rt = tmp_path / "runtime"
+    rt.mkdir(mode=0o700, exist_ok=True)
+    return {**os.environ, "PYTHONWARNINGS": "ignore", "XDG_RUNTIME_DIR": str(rt)}
+
+
+@pytest.mark.slow
+def test_a_parallel_sweep_on_one_robot_runs_its_episodes_one_after_the_other(sim, tmp_path):
+    sweep = tmp_path / "sweep"
+    proc = subprocess.run(
+        [sys.executable, "-m", "oacfw", "-m", "+controller=baseline,flacco", "+scenario=drdo",
+         "plant=franka", f"plant.robot_ip={sim.host}", "plant.realtime=ignore",
+         "plant.move_speed_scale=0.5", "plant.step_budget_us=50000", "scenario.duration=0.3",
+         "hydra.launcher.n_jobs=2", f"hydra.sweep.dir={sweep}"],
+        capture_output=True, text=True, env=_private_env(tmp_path), timeout=240)
+    out = proc.stdout + proc.stderr
+    assert proc.returncode == 0, out
+    assert "Plant franka drives exclusive hardware: the 2 jobs of this batch run one at a " \
+           "time" in out
+    assert out.count("on drdo (franka): completed") == 2, out
+    held = sorted(RunData.load(d).trace.robot_held_ns.tolist()
+                  for d in sweep.iterdir() if (d / "result.json").exists())
+    assert len(held) == 2 and all(0 < a < b for a, b in held)
+    assert held[0][1] <= held[1][0], held  # the second took the robot after the first let go
+
+
+@pytest.mark.parametrize("launcher", ["joblib", "basic"])
+def test_every_launcher_is_handed_one_franka_job_at_a_time(tmp_path, launcher):
+    host = free_loopback()  # nothing listens: each job fails at once, after its launch
+    proc = subprocess.run(
+        [sys.executable, "-m", "oacfw", "-m", "+controller=baseline,flacco",
+         "+scenario=drdo", "plant=franka", f"plant.robot_ip={host}", "plant.realtime=ignore",
+         f"hydra/launcher={launcher}", f"hydra.sweep.dir={tmp_path / 'sweep'}"],
+        capture_output=True, text=True, env=_private_env(tmp_path), timeout=240)
+    out = proc.stdout + proc.stderr
+    assert "the 2 jobs of this batch run one at a time" in out, out
+    assert out.count("connecting failed: libfranka: Connection to FCI refused") == 2, out
+    launches = (out.count("is launching 1 jobs") if launcher == "joblib"
+                else out.count("Launching 1 jobs locally"))
+    assert launches == 2 and "launching 2 jobs" not in out.lower(), out
+
+
+def test_a_second_process_on_one_robot_is_refused_naming_the_run_that_holds_it(
+        sim, tmp_path, monkeypatch):
+    env = _private_env(tmp_path)
+    monkeypatch.setenv("XDG_RUNTIME_DIR", env["XDG_RUNTIME_DIR"])
+    from oacfw_plugins.plants._robot_lock import lock_path
+
+    first_dir = tmp_path / "first"
+    first = subprocess.Popen(
+        [sys.executable, "-m", "oacfw", "+controller=baseline", "+scenario=drdo",
+         "plant=franka", f"plant.robot_ip={sim.host}", "plant.realtime=ignore",
+         "plant.move_speed_scale=0.5", "plant.step_budget_us=50000", "scenario.duration=1.5",
+         f"hydra.run.dir={first_dir}"],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
+    try:
+        lock = lock_path(sim.host)
+        deadline = time.monotonic() + 90
+        while not (lock.exists() and lock.read_text()) and first.poll() is None:
+            assert time.monotonic() < deadline, "the first run never took the robot"
+            time.sleep(0.05)
+        second = run(_spec("flacco", sim.host), tmp_path / "second")
+        out, _ = first.communicate(timeout=180)
+    finally:
+        if first.poll() is None:
+            first.kill()
+            first.wait()
+    assert second.status == "failed" and second.error.phase == "setup"
+    assert second.error.type == "RobotInUseError"
+    msg = second.error.message
+    assert f"Franka robot at {sim.host} is in use by run " in msg and str(first_dir) in msg, msg
+    assert f"pid {first.pid}" in msg and "\n" not in msg
+    assert first.returncode == 0 and "baseline on drdo (franka): completed" in out, out
+    assert lock.read_text() == ""  # released at the end of the first episode

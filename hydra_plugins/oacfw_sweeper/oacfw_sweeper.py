@@ -2,18 +2,25 @@
 composes at sweep scale (:mod:`oacfw.sweep.compose`): config files are loaded once per process,
 and the early check composes one job per distinct override shape instead of every job.
 
+A batch whose jobs select a plant that drives exclusive hardware (a real robot: one
+episode at a time) is handed to the launcher one job per launch, whatever the launcher
+(:mod:`oacfw.sweep.exclusive`).
+
 It is oacfw's default sweeper (``conf/config.yaml``); ``hydra/sweeper=basic`` restores
 Hydra's own.  Kept in Hydra's ``hydra_plugins`` namespace, where Hydra looks for plugins.
 """
 
 # no ``from __future__ import annotations``: Hydra's plugin scanner executes this module
 # before it is in sys.modules, where a dataclass with string annotations cannot be made
+import logging
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, Dict, List, Optional
 
 from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
 from hydra.core.config_store import ConfigStore
+
+log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -31,7 +38,13 @@ ConfigStore.instance().store(group="hydra/sweeper", name="oacfw", node=OacfwSwee
 
 
 class OacfwSweeper(BasicSweeper):
-    """Hydra's basic sweeper composing through :func:`oacfw.sweep.compose.share_composition`."""
+    """Hydra's basic sweeper composing through :func:`oacfw.sweep.compose.share_composition`,
+    launching exclusive-hardware jobs one at a time."""
+
+    def __init__(self, max_batch_size: Optional[int], params: Optional[Dict[str, str]] = None):
+        super().__init__(max_batch_size=max_batch_size, params=params)
+        self._queued: List[Sequence[str]] = []  # jobs of a checked batch, launched in turn
+        self._checked = False  # the batch get_job_batch returned was composed there
 
     def setup(self, *, hydra_context: Any, task_function: Any, config: Any) -> None:  # noqa: D102
         from oacfw.sweep.compose import share_composition
@@ -49,8 +62,35 @@ class OacfwSweeper(BasicSweeper):
         finally:  # the leaderboard is written next: let idle workers exit meanwhile
             release_workers()
 
-    def validate_batch_is_legal(self, batch: Sequence[Sequence[str]]) -> None:
+    def _compose(self, batch: Sequence[Sequence[str]]) -> List[Any]:
+        """One composed config per override shape of ``batch`` (Hydra's early check)."""
         from oacfw.sweep.compose import representatives
 
-        repo = self.hydra_context.config_loader.repository
-        super().validate_batch_is_legal(representatives(batch, repo.group_exists))
+        loader = self.hydra_context.config_loader
+        return [loader.load_sweep_config(master_config=self.config,
+                                         sweep_overrides=list(overrides))
+                for overrides in representatives(batch, loader.repository.group_exists)]
+
+    def get_job_batch(self) -> Sequence[Sequence[str]]:  # noqa: D102
+        from oacfw.sweep.exclusive import exclusive_plants
+
+        self._checked = True
+        if self._queued:
+            return [self._queued.pop(0)]
+        batch = super().get_job_batch()
+        plants = exclusive_plants(self._compose(batch))
+        if plants and len(batch) > 1:
+            log.info("Plant %s drives exclusive hardware: the %d jobs of this batch run one "
+                     "at a time", ", ".join(plants), len(batch))
+            self._queued = list(batch[1:])
+            return [batch[0]]
+        return batch
+
+    def is_done(self) -> bool:  # noqa: D102
+        return not self._queued and super().is_done()
+
+    def validate_batch_is_legal(self, batch: Sequence[Sequence[str]]) -> None:  # noqa: D102
+        if self._checked:  # composed in get_job_batch, just before
+            self._checked = False
+            return
+        self._compose(batch)

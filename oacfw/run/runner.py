@@ -249,6 +249,7 @@ def run(spec: RunSpec | Mapping[str, Any], out_dir: str | Path | None = None,
         q0 = np.asarray(scenario.initial_configuration(observer), float)
         controller = c_spec.cls(c_par, RobotModel(), dt)
         plant = p_spec.cls(p_par, RobotModel(), dt)
+        plant.run_label = f"{run_id} in {out}" if out is not None else run_id
         guard = InputGuard(c_spec.name, s_spec.name, p_spec.name, scenario.n_obstacles)
         obs = guard.obstacles(scenario.obstacles(0.0), 0)
         n_obs, obs_radius = obs.count, obs.radius.copy()

@@ -58,6 +58,8 @@ robot_mode             (T,)      ``pylibfranka.RobotMode`` value (1 Idle, 2 Move
 stream_qd              (S, 7)    every velocity written, in order, move to start and
                                  ramp-down included [rad/s] (libfranka checks this stream)
 stream_phase           (S,)      0 move to start, 1 episode, 2 ramp-down
+robot_held_ns          (2,)      when the robot's lock was taken and released [ns since
+                                 the epoch, wall clock] (one robot, one episode)
 =====================  ========  ========================================================
 
 Why a Franka run failed (libfranka's reason, the reflexes in ``last_motion_errors``, the

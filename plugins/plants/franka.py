@@ -10,7 +10,9 @@ hardware guide is ``docs/franka.md``; the command filter is
 from __future__ import annotations
 
 import ipaddress
+import logging
 import math
+import os
 import re
 import time
 from typing import Any, Literal
@@ -24,6 +26,9 @@ from oacfw.params import PluginParams
 from oacfw.plant import Plant
 from oacfw.types import Obstacles, RobotState
 from oacfw_plugins.plants._franka_filter import DT, CommandFilter, JointLimits
+from oacfw_plugins.plants._robot_lock import RobotLock
+
+log = logging.getLogger(__name__)
 
 _HOST = re.compile(r"^(?=.{1,253}$)[A-Za-z0-9]([A-Za-z0-9-]{0,61}[A-Za-z0-9])?"
                    r"(\.[A-Za-z0-9]([A-Za-z0-9-]{0,61}[A-Za-z0-9])?)*$")
@@ -123,13 +128,20 @@ class FrankaPlant(Plant):
       become one :class:`~oacfw.errors.RobotError` naming the robot and libfranka's reason
       (with the robot's mode and last motion errors when it can still be read).  After a
       reflex or a lost connection the robot has stopped itself; nothing more is sent.
+    * One robot, one episode: :meth:`reset` first takes the robot's lock
+      (:mod:`oacfw_plugins.plants._robot_lock`), held until :meth:`close` has ramped down
+      and disconnected; another episode holding it refuses this run
+      (:class:`~oacfw_plugins.plants._robot_lock.RobotInUseError` naming that run).
     * Trace columns added (see :mod:`oacfw.trace`): per step ``qd_sent``, ``tau_j``,
       ``control_success_rate``, ``robot_mode``; per robot cycle ``stream_qd`` and
-      ``stream_phase`` (every command written, move to start and ramp-down included).
+      ``stream_phase`` (every command written, move to start and ramp-down included);
+      ``robot_held_ns`` (2,): when the robot's lock was taken and released [ns since the
+      epoch, wall clock].
     """
 
     name = "franka"
     Params = FrankaParams
+    exclusive_hardware = True  # one robot, one episode: a sweep runs its jobs in turn
 
     def __init__(self, params: FrankaParams, robot, dt: float):
         super().__init__(params, robot, dt)
@@ -165,6 +177,8 @@ class FrankaPlant(Plant):
         self._prev = [0.0] * 7
         self._t_ready = 0
         self._t0: float | None = None
+        self._lock: RobotLock | None = None
+        self._held_ns = [0, 0]  # wall clock [ns since the epoch]: lock taken, released
 
     # --- robot I/O --------------------------------------------------------------------
     def _error(self, what: str, exc: BaseException) -> RobotError:
@@ -234,7 +248,21 @@ class FrankaPlant(Plant):
         self._ctl = None
 
     # --- Plant interface --------------------------------------------------------------
+    def _take_robot(self) -> None:
+        """Take the robot's lock (before anything is sent to it)."""
+        if self._lock is None:
+            self._lock = RobotLock(self.params.robot_ip,
+                                   self.run_label or f"of process {os.getpid()}")
+        if not self._lock.held:
+            self._lock.acquire()
+            self._held_ns[:] = [time.time_ns(), 0]
+        if self._lock.stale is not None:
+            log.warning("Franka robot at %s: the lock of %s was left by a process that "
+                        "ended without releasing it; taken over", self.params.robot_ip,
+                        self._lock.stale.describe())
+
     def reset(self, q0: np.ndarray, obstacles: Obstacles) -> RobotState:
+        self._take_robot()
         if self._robot is None:
             self._connect()
         self._rows.clear()
@@ -342,7 +370,10 @@ class FrankaPlant(Plant):
             except self._franka_errors as exc:
                 self._ctl = None
                 self.close_error = str(self._error("the final ramp-down", exc))
-        self._robot = None
+        self._robot = None  # disconnects
+        if self._lock is not None and self._lock.held:
+            self._lock.release()
+            self._held_ns[1] = time.time_ns()
 
     def trace_columns(self, n: int) -> dict[str, Any]:
         rows = np.full((n, 16), np.nan)
@@ -352,7 +383,8 @@ class FrankaPlant(Plant):
         return {"qd_sent": rows[:, :7], "tau_j": rows[:, 7:14],
                 "control_success_rate": rows[:, 14],
                 "robot_mode": np.nan_to_num(rows[:, 15], nan=-1).astype(np.int64),
-                "stream_qd": stream[:, 1:], "stream_phase": stream[:, 0].astype(np.int64)}
+                "stream_qd": stream[:, 1:], "stream_phase": stream[:, 0].astype(np.int64),
+                "robot_held_ns": np.array(self._held_ns, np.int64)}
 
 
 @oacfw.hookimpl
