@@ -33,8 +33,8 @@ Model:
 * Obstacles are mocap bodies carrying one sphere each: the arm collides with them, they are
   never pushed.
 
-Cost here: a step of the 1 ms arm with one sphere, about ``40 us`` (measured in
-``benchmarks/test_bench_mujoco.py``).
+Speed: ``benchmarks/test_bench_mujoco.py`` (a control step, and 10 s DRDO runs next to
+PyBullet's).
 """
 
 from __future__ import annotations
@@ -177,6 +177,11 @@ def build_panda(radii: tuple[float, ...], timestep: float, kp: tuple[float, ...]
                       size=[float(r), 0.0, 0.0], rgba=[0.9, 0.1, 0.1, 1.0],
                       contype=1, conaffinity=3)
     model = spec.compile()
+    # the plant writes q, qd, ctrl and act by slices: arm joints first, actuators in joint
+    # order (servo, velocity feedback), one activation per servo
+    if not (model.nq == model.nv == 7 and model.nu == 14 and model.na == 7):
+        raise OacfwError(f"the Panda in MuJoCo has nq={model.nq}, nv={model.nv}, "
+                         f"nu={model.nu}, na={model.na}; expected 7, 7, 14, 7")
     ids = lambda kind, names: np.array(  # noqa: E731
         [mujoco.mj_name2id(model, kind, n) for n in names], np.int64)
     jid = ids(mujoco.mjtObj.mjOBJ_JOINT, ARM_JOINTS)
@@ -185,10 +190,17 @@ def build_panda(radii: tuple[float, ...], timestep: float, kp: tuple[float, ...]
     base = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "panda_link0")
     obstacle_geom = ids(mujoco.mjtObj.mjOBJ_GEOM, [f"obstacle_{i}" for i in range(len(radii))])
     obstacle_body = ids(mujoco.mjtObj.mjOBJ_BODY, [f"obstacle_{i}" for i in range(len(radii))])
+    act_pos = ids(mujoco.mjtObj.mjOBJ_ACTUATOR, [f"{n}_servo" for n in ARM_JOINTS])
+    act_vel = ids(mujoco.mjtObj.mjOBJ_ACTUATOR, [f"{n}_velocity" for n in ARM_JOINTS])
+    order = np.arange(7)
+    if not (np.array_equal(model.jnt_qposadr[jid], order)
+            and np.array_equal(model.jnt_dofadr[jid], order)
+            and np.array_equal(act_pos, 2 * order) and np.array_equal(act_vel, 2 * order + 1)
+            and np.array_equal(model.actuator_actadr[act_pos], order)):
+        raise OacfwError("the Panda in MuJoCo: joints or actuators not in joint order")
     return PandaModel(
         model=model, qpos=model.jnt_qposadr[jid].copy(), dof=model.jnt_dofadr[jid].copy(),
-        act_pos=ids(mujoco.mjtObj.mjOBJ_ACTUATOR, [f"{n}_servo" for n in ARM_JOINTS]),
-        act_vel=ids(mujoco.mjtObj.mjOBJ_ACTUATOR, [f"{n}_velocity" for n in ARM_JOINTS]),
+        act_pos=act_pos, act_vel=act_vel,
         obstacle_geom=obstacle_geom,
         obstacle_mocap=model.body_mocapid[obstacle_body].copy(),
         robot_body=bodies,

@@ -156,11 +156,17 @@ class MuJoCoPlant(Plant):
         self._build(obstacles)
         pm, d, mj = self.pm, self.data, self._mj
         q0 = np.asarray(q0, float)
-        d.qpos[pm.qpos] = q0
+        d.qpos[:7] = q0
         d.qvel[:] = 0.0
-        d.act[:] = 0.0
-        d.act[pm.model.actuator_actadr[pm.act_pos]] = q0  # the servo's reference q_ref
+        d.act[:] = q0  # the servos' references q_ref (their activations, in joint order)
         d.ctrl[:] = 0.0
+        mj.mj_kinematics(pm.model, d)
+        # panda_link0 never moves: its geoms' bounding spheres, for the base contact test
+        self._base = [(bg, *d.geom_xpos[bg].tolist(), float(pm.model.geom_rbound[bg]))
+                      for bg in pm.base_geoms]
+        self._radius = pm.model.geom_rbound[pm.obstacle_geom].tolist()
+        self._at: list[tuple[float, float, float] | None] = [None] * len(self._radius)
+        self._near_base: list[tuple[int, int]] = []
         self._move(obstacles)
         mj.mj_forward(pm.model, d)
         self._k = 0
@@ -171,14 +177,25 @@ class MuJoCoPlant(Plant):
         return RobotState(0.0, q0.copy(), np.zeros(7))
 
     def _move(self, obstacles: Obstacles) -> None:
+        """Put the mocap spheres at ``obstacles.position`` (non-finite rows parked), and
+        list the (obstacle, base geom) pairs whose bounding spheres overlap."""
         from oacfw_plugins.plants._mujoco_model import PARK
 
         if not obstacles.count:
             return
-        pos = np.array(obstacles.position, float)
-        bad = ~np.isfinite(pos).all(axis=1)
-        pos[bad] = PARK
-        self.data.mocap_pos[self.pm.obstacle_mocap] = pos
+        mocap, slots, moved = self.data.mocap_pos, self.pm.obstacle_mocap, False
+        for i, (x, y, z) in enumerate(obstacles.position.tolist()):
+            if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
+                x, y, z = PARK
+            if self._at[i] != (x, y, z):  # a resting obstacle costs nothing
+                self._at[i] = (x, y, z)
+                mocap[slots[i]] = (x, y, z)
+                moved = True
+        if moved:
+            self._near_base = [
+                (i, bg) for i, (x, y, z) in enumerate(self._at)
+                for bg, bx, by, bz, br in self._base
+                if (x - bx) ** 2 + (y - by) ** 2 + (z - bz) ** 2 < (br + self._radius[i]) ** 2]
 
     def step(self, qd_command: np.ndarray, obstacles: Obstacles) -> RobotState:
         if self.data is None:
@@ -190,25 +207,31 @@ class MuJoCoPlant(Plant):
         if p.clip_to_bounds:
             cmd = self.robot.clip_velocity(self._q, cmd, self.dt)
         self._move(obstacles)
-        d.ctrl[pm.act_pos] = cmd
-        d.ctrl[pm.act_vel] = cmd
+        ctrl = d.ctrl  # actuators in joint order, servo then velocity feedback
+        ctrl[0::2] = cmd
+        ctrl[1::2] = cmd
         found: dict[tuple[str, str], None] = {}
         for _ in range(p.substeps):
             mj.mj_step(pm.model, d)
-            self._contacts(found)
+            if d.ncon:
+                self._contacts(found)
+            for i, bg in self._near_base:  # the base: welded to the world, as the spheres
+                if mj.mj_geomDistance(pm.model, d, bg, int(pm.obstacle_geom[i]), 0.0,
+                                      self._fromto) < 0.0:
+                    found[("panda_link0", f"obstacle:{i}")] = None
         t_start = self._k * self.dt
         self._k += 1
-        q = d.qpos[pm.qpos].copy()
+        q = d.qpos[:7].copy()
         self._q = q.tolist()
         self.events = self._events(tuple(found), t_start) if found else NO_EVENTS
         if self.viewer is not None:
             self._show()
-        return RobotState(self._k * self.dt, q, d.qvel[pm.dof].copy())
+        return RobotState(self._k * self.dt, q, d.qvel[:7].copy())
 
     def _contacts(self, found: dict[tuple[str, str], None]) -> None:
         """Add the last MuJoCo step's robot contacts to ``found`` (ordered pairs)."""
         d, links, obst = self.data, self._link_of_geom, self._obstacle_of_geom
-        for c in d.contact[:d.ncon] if d.ncon else ():
+        for c in d.contact[:d.ncon]:
             if c.dist > 0.0:
                 continue
             g1, g2 = int(c.geom[0]), int(c.geom[1])
@@ -223,16 +246,6 @@ class MuJoCoPlant(Plant):
                 found[(a, b)] = None
             elif g2 in obst:
                 found[(links[g1], f"obstacle:{obst[g2]}")] = None
-        pm = self.pm
-        xpos, rbound = d.geom_xpos, pm.model.geom_rbound
-        for i, og in enumerate(pm.obstacle_geom):  # the base: welded to the world
-            for bg in pm.base_geoms:
-                gap = np.linalg.norm(xpos[og] - xpos[bg]) - rbound[og] - rbound[bg]
-                if gap > 0.0:  # the bounding spheres apart: no contact possible
-                    continue
-                dist = self._mj.mj_geomDistance(pm.model, d, bg, int(og), 0.0, self._fromto)
-                if dist < 0.0:
-                    found[("panda_link0", f"obstacle:{i}")] = None
 
     def _events(self, pairs: tuple[tuple[str, str], ...], t: float) -> PlantEvents:
         p = self.params
