@@ -172,11 +172,57 @@ def _with(params, name):
     (_with(NoUnit, "no_unit"), "params_documented", "states no unit"),
 ])
 def test_a_broken_controller_fails_with_what_to_fix(cls, check, message):
-    report = check_controller(cls, raise_on_failure=False, timing=False)
+    """Each of these defects shows from the first steps: 50-step episodes find it."""
+    report = check_controller(cls, raise_on_failure=False, timing=False, duration=0.05)
     assert not report.conforms
     assert any(f.check == check and message in f.message for f in report.failures), report
     with pytest.raises(ConformanceError, match=check):
-        check_controller(cls, timing=False)
+        check_controller(cls, timing=False, duration=0.05)
+
+
+class _Late(QPController):
+    """The main task, until step ``after`` of an episode."""
+    after = 0
+
+    def reset(self, state, obstacles):
+        super().reset(state, obstacles)
+        self._k = 0
+
+    def step(self, state, obstacles, reference):
+        self._k += 1
+        out = super().step(state, obstacles, reference)
+        return self.late(out) if self._k > self.after else out
+
+
+def _late(name, after, late):
+    return type(name, (_Late,), {"name": name, "after": after, "late": late})
+
+
+def _raise(self, out):
+    raise ZeroDivisionError("float division by zero")
+
+
+@pytest.mark.parametrize("cls, check, message", [
+    (_late("late_nan", 300, lambda self, out: ControlOutput(out.qd * np.nan, out.diagnostics)),
+     "shape", "ControlOutput.qd is not finite"),
+    (_late("late_shape", 250, lambda self, out: ControlOutput(out.qd[:6], out.diagnostics)),
+     "shape", "of shape (6,); return a float array of shape (7,)"),
+    (_late("late_raise", 400, _raise), "step", "step() raised ZeroDivisionError"),
+])
+def test_a_controller_that_breaks_after_hundreds_of_steps_fails(cls, check, message):
+    """Every probe scene is a whole episode (1 s at 1 kHz) checked on every step."""
+    report = check_controller(cls, raise_on_failure=False, timing=False)
+    (found,) = [f for f in report.failures if f.check == check]
+    assert message in found.message
+    assert f"step {cls.after}, t = {cls.after * 1e-3:.3f} s" in found.message, found.message
+    assert "scene 'free space #1'" in found.message
+
+
+def test_the_episodes_run_at_the_controllers_rate():
+    """At 500 Hz a step is 2 ms: the break at step 450 is 0.9 s into the 1 s episode."""
+    report = check_controller(_late("at_450", 450, _raise), dt=2e-3, timing=False,
+                              raise_on_failure=False)
+    assert "(scene 'free space #1', step 450, t = 0.900 s)" in report.failures[0].message
 
 
 class Slow(QPController):
@@ -188,14 +234,14 @@ class Slow(QPController):
 
 
 def test_a_controller_that_always_falls_back_is_warned_about():
-    report = check_controller(FailingQP, raise_on_failure=False, timing=False)
+    report = check_controller(FailingQP, raise_on_failure=False, timing=False, duration=0.05)
     assert report.conforms  # the safe stop is within eq. (2)
     assert any(f.check == "fallbacks" and "fallback" in f.message for f in report.warnings)
 
 
 def test_a_slow_controller_is_warned_about_not_failed():
     with pytest.warns(ConformanceWarning, match="median step misses the real-time deadline"):
-        report = check_controller(Slow)
+        report = check_controller(Slow, duration=0.05)
     assert report.conforms and report.warnings[0].check == "step_time"
 
 
@@ -309,5 +355,18 @@ def test_a_broken_plant_fails_with_what_to_fix(attrs, check, message):
 
 
 def test_checks_accept_registered_names_and_params(registry):
-    report = check_controller("baseline", {"mu": 0.01}, timing=False)
+    report = check_controller("baseline", {"mu": 0.01}, timing=False, duration=0.05)
     assert report.conforms and report.name == "baseline"
+
+
+def test_the_guide_states_the_checkers_episode_and_comparison_lengths():
+    from pathlib import Path
+
+    from oacfw.testing.controllers import COMPARE_S
+    from oacfw.testing.scenes import EPISODE_S
+
+    guide = (Path(__file__).parent.parent / "docs" / "plugins.md").read_text()
+    flat = " ".join(guide.split())
+    assert f"closed-loop episode of {EPISODE_S:g} s" in flat
+    assert f"duration={EPISODE_S})`: {round(EPISODE_S / 1e-3)} steps" in flat
+    assert f"over each episode's first {COMPARE_S:g} s" in flat

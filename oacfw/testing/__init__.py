@@ -29,6 +29,7 @@ from oacfw.errors import ConformanceError, ConformanceWarning
 from oacfw.registry import KINDS, Registry, default_registry
 from oacfw.testing import controllers, metrics, plants, scenarios
 from oacfw.testing.report import Finding, Report
+from oacfw.testing.scenes import EPISODE_S
 
 _CHECKS = {"controller": controllers.check_controller, "scenario": scenarios.check_scenario,
            "plant": plants.check_plant, "metric": metrics.check_metric}
@@ -51,10 +52,11 @@ def _check(kind: str, plugin, params, raise_on_failure: bool, registry, **kw) ->
 
 def check_controller(plugin: type | str, params: Any = None, *, raise_on_failure: bool = True,
                      registry: Registry | None = None, dt: float = 1e-3,
-                     timing: bool = True) -> Report:
-    """Check a controller (class or registered name); see :mod:`oacfw.testing.controllers`."""
+                     timing: bool = True, duration: float = EPISODE_S) -> Report:
+    """Check a controller (class or registered name) on probe episodes of ``duration``
+    seconds at the rate ``1/dt`` [s]; see :mod:`oacfw.testing.controllers`."""
     return _check("controller", plugin, params, raise_on_failure, registry, dt=dt,
-                  timing=timing)
+                  timing=timing, duration=duration)
 
 
 def check_scenario(plugin: type | str, params: Any = None, *, raise_on_failure: bool = True,

@@ -1,7 +1,9 @@
 """Conformance checks of a :class:`~oacfw.controller.Controller` plugin.
 
 Every check is driven by the contracts of :mod:`oacfw.controller` and :mod:`oacfw.types`
-and runs the controller on the probe scenes of :mod:`oacfw.testing.scenes` in closed loop:
+and runs the controller on each probe scene of :mod:`oacfw.testing.scenes` as a closed-loop
+episode (``duration`` seconds at the rate ``1/dt``, 1 s = 1000 steps by default); the
+per-step checks hold on every step of every episode:
 
 * ``shape``: ``step`` returns a :class:`~oacfw.types.ControlOutput` whose ``qd`` is a finite
   (7,) float array and whose diagnostics have the declared K control-point slots.
@@ -13,15 +15,19 @@ and runs the controller on the probe scenes of :mod:`oacfw.testing.scenes` in cl
 * ``main_task``: with no visible obstacle, the command is the QP main task of eqs. (3),
   (11), (14) in the same state (for a non-QP controller: the same task velocity J qd),
   with no active row or control point.
-* ``determinism``: two fresh instances give bit-identical commands.
-* ``reset``: a used instance, reset, gives the commands of a fresh one.
+* ``determinism``: two fresh instances give bit-identical commands (the first
+  ``COMPARE_S`` = 0.2 s of every episode).
+* ``reset``: a used instance (after all episodes), reset, gives the commands of a fresh one
+  (the first 0.2 s of every episode).
 * ``fallbacks``: a warning when most steps with obstacles needed the fallback.
-* ``step_time``: the step time against the control period (reported; a warning when the
-  median exceeds it, never a failure: timing depends on the machine and its load).
+* ``step_time``: the step time of the checked episodes against the control period
+  (reported; a warning when the median exceeds it, never a failure: timing depends on the
+  machine and its load).
 """
 
 from __future__ import annotations
 
+import functools
 import time
 from typing import Any
 
@@ -33,11 +39,12 @@ from oacfw.model.qp import QP
 from oacfw.model.robot import RobotModel, manipulability
 from oacfw.testing.params import start
 from oacfw.testing.report import Report
-from oacfw.testing.scenes import N_STEPS, Scene, controller_scenes
+from oacfw.testing.scenes import EPISODE_S, Scene, controller_scenes
 from oacfw.run.trace import TraceRecorder
 from oacfw.types import (FALLBACK_STATUSES, ControlOutput, Diagnostics, RobotState,
                          SolveStatus)
 
+COMPARE_S = 0.2  # [s] of each episode that the determinism and reset runs repeat
 BOUND_TOL = 1e-9  # [rad/s] on eq. (2)
 TASK_TOL = 1e-6  # [m/s] task velocity of a QP controller vs the main task
 NULL_TOL = 1e-4  # [rad/s] joint velocity (the solver tolerance shows in the null space)
@@ -50,37 +57,46 @@ class _Stop(Exception):
     """A check failed in a way that makes the following steps meaningless."""
 
 
-def _run_scene(ctrl: Controller, scene: Scene, robot: RobotModel, dt: float,
-               report: Report | None, main_task: bool = False) -> list[np.ndarray]:
-    """Run ``scene`` in closed loop; check each step when ``report`` is given.
+def _run_scene(ctrl: Controller, scene: Scene, robot: RobotModel, dt: float, n_steps: int,
+               report: Report | None, main_task: bool = False,
+               step_ns: list[int] | None = None) -> list[np.ndarray]:
+    """Run ``scene`` as a closed-loop episode of ``n_steps``; check every step when
+    ``report`` is given; append each ``step`` call's time [ns] to ``step_ns``.
 
     Returns:
         The commands, one (7,) copy per step.
     """
     q = scene.q0.copy()
-    obs = scene.obstacles(0)
+    obs = scene.obstacles(0, 0.0)
     state = RobotState(0.0, q.copy(), np.zeros(7))
     ctrl.reset(state, obs)
     K, N = ctrl.max_control_points, obs.count
-    recorder = TraceRecorder(N_STEPS, N, K) if report is not None else None
+    recorder = TraceRecorder(n_steps, N, K) if report is not None else None
     commands = []
-    for k in range(N_STEPS):
-        obs = scene.obstacles(k)
-        before = (state.q.copy(), obs.position.copy(), scene.reference.position.copy())
+    clock = time.perf_counter_ns
+    for k in range(n_steps):
+        t = k * dt
+        obs, ref = scene.obstacles(k, t), scene.reference(t)
+        before = (state.q.copy(), obs.position.copy(), ref.position.copy())
         try:
-            out = ctrl.step(state, obs, scene.reference)
+            t0 = clock()
+            out = ctrl.step(state, obs, ref)
+            if step_ns is not None:
+                step_ns.append(clock() - t0)
         except Exception as exc:
             if report is not None:
                 report.fail("step", f"step() raised {type(exc).__name__}: {exc} (scene "
-                            f"'{scene.name}', step {k}); a controller must answer every "
-                            "state, with a documented fallback where its law has none")
+                            f"'{scene.name}', step {k}, t = {t:.3f} s); a controller must "
+                            "answer every state, with a documented fallback where its law "
+                            "has none")
             raise _Stop from exc
         if report is not None:
-            _check_step(report, ctrl, scene, k, state, obs, out, robot, dt, before, K, N)
+            _check_step(report, ctrl, scene, k, t, state, obs, ref, out, robot, dt, before,
+                        K, N)
             if main_task:
-                _check_main_task(report, ctrl, scene, k, state, out, robot, dt)
+                _check_main_task(report, ctrl, scene, k, t, state, ref, out, robot, dt)
             try:
-                recorder.record(state, obs, scene.reference, out, 0.0)
+                recorder.record(state, obs, ref, out, 0.0)
             except Exception as exc:
                 report.fail("diagnostics", f"the diagnostics do not fit the trace's columns "
                             f"for K={K} control points, N={N} obstacles ({exc}); keep "
@@ -94,8 +110,9 @@ def _run_scene(ctrl: Controller, scene: Scene, robot: RobotModel, dt: float,
     return commands
 
 
-def _check_step(report, ctrl, scene, k, state, obs, out, robot, dt, before, K, N) -> None:
-    where = f"(scene '{scene.name}', step {k})"
+def _check_step(report, ctrl, scene, k, t, state, obs, ref, out, robot, dt, before, K,
+                N) -> None:
+    where = f"(scene '{scene.name}', step {k}, t = {t:.3f} s)"
     if not isinstance(out, ControlOutput):
         report.fail("shape", f"step() returned {type(out).__name__}; return "
                     f"oacfw.types.ControlOutput(qd, diagnostics) {where}")
@@ -118,8 +135,8 @@ def _check_step(report, ctrl, scene, k, state, obs, out, robot, dt, before, K, N
                     f"bounds [{lb[j]:.6g}, {ub[j]:.6g}] at q{j + 1} = {state.q[j]:.6g} {where}; "
                     "clip to robot.joint_velocity_bounds(q, dt) (QPController does)")
     for label, (was, now) in zip(("state.q", "obstacles.position", "reference.position"),
-                                 zip(before, (state.q, obs.position, scene.reference.position))):
-        if not np.array_equal(was, now, equal_nan=True):
+                                 zip(before, (state.q, obs.position, ref.position))):
+        if was.tobytes() != now.tobytes():  # bit for bit, NaNs of unseen obstacles included
             report.fail("inputs_untouched", f"step() modified its input {label} {where}; "
                         "inputs are read-only: copy what you change")
     d = out.diagnostics
@@ -180,15 +197,14 @@ def _check_diagnostics(report, d: Diagnostics, K: int, N: int, robot, where: str
                     f"vectors (norms {np.round(norms, 6).tolist()}) {where}")
 
 
-def _check_main_task(report, ctrl, scene, k, state, out, robot, dt) -> None:
+def _check_main_task(report, ctrl, scene, k, t, state, ref, out, robot, dt) -> None:
     """Compare with the main-task QP of eqs. (3), (11), (14) in the same state."""
-    where = f"(scene '{scene.name}', step {k})"
+    where = f"(scene '{scene.name}', step {k}, t = {t:.3f} s)"
     d = out.diagnostics
     if d.control_points.active.any():
         report.fail("main_task", f"a control point is active with no visible obstacle "
                     f"{where}; react only to visible obstacles (visible[i] is False and "
                     "the row is NaN for an unseen one)")
-    ref = scene.reference
     robot.update(state.q)
     J = robot.ee_jacobian(ref.dim)
     xd = desired_task_velocity(robot, ref)
@@ -207,7 +223,7 @@ def _check_main_task(report, ctrl, scene, k, state, out, robot, dt) -> None:
         mu, kk, reg, qd_mid = _default_damping(manipulability(J)), 0.0, 1e-6, np.zeros(7)
     H = J.T @ J + (mu + kk + reg) * np.eye(7)
     c = -(J.T @ xd + kk * qd_mid)
-    sol = QP(7, 0).solve(H, c, bounds[0], bounds[1], 0)
+    sol = _main_task_qp().solve(H, c, bounds[0], bounds[1], 0)
     if sol.status is not SolveStatus.SOLVED:
         return
     main = np.clip(sol.x, bounds[0], bounds[1])
@@ -230,6 +246,12 @@ def _check_main_task(report, ctrl, scene, k, state, out, robot, dt) -> None:
                         "(3), (11), (14) (xd, mu, k, qd_mid) when no obstacle is seen")
 
 
+@functools.cache
+def _main_task_qp() -> QP:
+    """The checker's own main-task QP (7 variables, no rows; its workspace reused)."""
+    return QP(7, 0)
+
+
 def _default_damping(w: float) -> float:
     from oacfw.controller import QPControllerParams
 
@@ -247,22 +269,18 @@ def _make(cls: type, params: PluginParams, dt: float, report: Report) -> Control
         return None
 
 
-def _timing(report: Report, ctrl: Controller, scenes: list[Scene], robot, dt: float) -> None:
-    scene = next((s for s in scenes if not s.obstacle_free), scenes[0])
-    state = RobotState(0.0, scene.q0.copy(), np.zeros(7))
-    obs = scene.obstacles(0)
-    ctrl.reset(state, obs)
-    us = []
-    clock = time.perf_counter_ns
-    for k in range(300):
-        obs = scene.obstacles(k % N_STEPS)
-        t0 = clock()
-        ctrl.step(state, obs, scene.reference)
-        us.append((clock() - t0) * 1e-3)
-    p50, p99 = np.percentile(us[20:], [50, 99])
+def _timing(report: Report, step_ns: list[list[int]], scenes: list[Scene], dt: float) -> None:
+    """The step times of the checked episodes with obstacles (each episode's first 20
+    steps left out: warm-up)."""
+    us = np.concatenate([np.asarray(ns[20:], float) * 1e-3 for ns, s in zip(step_ns, scenes)
+                         if not s.obstacle_free] or [np.zeros(0)])
+    if us.size == 0:
+        return
+    p50, p99 = np.percentile(us, [50, 99])
     budget = dt * 1e6
     msg = (f"step p50 {p50:.0f} us, p99 {p99:.0f} us against the {budget:.0f} us budget of "
-           f"{1 / dt:.0f} Hz ({p50 / budget:.0%} / {p99 / budget:.0%}; scene '{scene.name}')")
+           f"{1 / dt:.0f} Hz ({p50 / budget:.0%} / {p99 / budget:.0%}; {us.size} steps of the "
+           "episodes with obstacles)")
     if p50 > budget:  # the median: a busy machine's outliers are not the controller's
         report.warn("step_time", msg + "; the median step misses the real-time deadline "
                     "(measured on this machine; profile the step)")
@@ -271,7 +289,8 @@ def _timing(report: Report, ctrl: Controller, scenes: list[Scene], robot, dt: fl
 
 
 def check_controller(cls: type, params: PluginParams | dict[str, Any] | None = None, *,
-                     dt: float = 1e-3, timing: bool = True) -> Report:
+                     dt: float = 1e-3, timing: bool = True,
+                     duration: float = EPISODE_S) -> Report:
     """Run every controller check on ``cls`` and return the report (never raises for a
     non-conforming plugin; see :func:`oacfw.testing.check_controller` for that).
 
@@ -279,7 +298,8 @@ def check_controller(cls: type, params: PluginParams | dict[str, Any] | None = N
         cls: the Controller subclass.
         params: parameters to check with (default: the defaults).
         dt: control period [s].
-        timing: also measure the step time.
+        timing: also report the step time.
+        duration: length of each probe episode [s] (``round(duration / dt)`` steps).
     """
     report, params = start("controller", cls, params)
     if params is None:
@@ -290,8 +310,11 @@ def check_controller(cls: type, params: PluginParams | dict[str, Any] | None = N
     if first is None or second is None:
         return report
     _fallbacks[:] = [0, 0]
+    n = max(1, round(duration / dt))
+    step_ns: list[list[int]] = [[] for _ in scenes]
     try:
-        runs = [_run_scene(first, s, robot, dt, report, s.obstacle_free) for s in scenes]
+        runs = [_run_scene(first, s, robot, dt, n, report, s.obstacle_free, ns)
+                for s, ns in zip(scenes, step_ns)]
     except _Stop:
         return report
     for check in ("step", "shape", "eq2_bounds", "inputs_untouched", "diagnostics", "main_task"):
@@ -301,8 +324,9 @@ def check_controller(cls: type, params: PluginParams | dict[str, Any] | None = N
                     "used the fallback (the optimisation failed); check the rows for "
                     "infeasibility or non-finite values")
     try:
-        again = [_run_scene(second, s, robot, dt, None) for s in scenes]
-        reused = [_run_scene(first, s, robot, dt, None) for s in scenes]
+        m = min(n, max(1, round(COMPARE_S / dt)))
+        again = [_run_scene(second, s, robot, dt, m, None) for s in scenes]
+        reused = [_run_scene(first, s, robot, dt, m, None) for s in scenes]
     except _Stop:
         report.fail("determinism", "a second run of the same scenes raised; see above")
         return report
@@ -315,7 +339,7 @@ def check_controller(cls: type, params: PluginParams | dict[str, Any] | None = N
              "reset() must clear every per-episode state (filters, previous control points, "
              "warm starts)")
     if timing:
-        _timing(report, first, scenes, robot, dt)
+        _timing(report, step_ns, scenes, dt)
     return report
 
 
