@@ -22,6 +22,7 @@ save_trace: true        # write trace.npz next to result.json
 trace_storage: compact  # trace.npz layout: compact, light or full (oacfw/run/trace_storage.py, docs/sweeps.md)
 resume: false           # re-running a sweep into its hydra.sweep.dir: skip complete runs (same config hash)
 overwrite: false        # allow writing into a run directory that holds another run's results
+view: false             # also write each run's web replay, replay.html in its directory (oacfw-view)
 
 hydra:
   run:  # ${oacfw_stamp:} = time to the microsecond + random suffix: unique per run

@@ -14,7 +14,13 @@ import pytest
 from chromium import CHROMIUM, MISSING, Browser
 from oac_fixture_runs import DURATION, fixture_runs
 
+from omegaconf import OmegaConf
+
 from oacfw.errors import OacfwError
+from oacfw.reporting.callback import LeaderboardCallback
+from oacfw.reporting.leaderboard import build
+from oacfw.reporting.publish import write_leaderboard
+from oacfw.reporting.runs import load_runs
 from oacfw.reporting.replay import REPLAY_FILE, main, write_replay
 from oacfw.reporting.replay_data import frame_steps, intervals, load_replay
 from oacfw.reporting.replay_meshes import MAX_TRIANGLES, _visual_model, body_poses, panda_meshes
@@ -24,6 +30,18 @@ from oacfw.results import RunResult
 @pytest.fixture(scope="module")
 def runs_dir(tmp_path_factory) -> Path:
     return fixture_runs(tmp_path_factory)
+
+
+@pytest.fixture(scope="module")
+def board_dir(runs_dir, tmp_path_factory) -> Path:
+    """A copy of the fixture runs where ding's srdo run got its replay as a run with
+    ``view=true`` gets it: from the sweep callback at the end of its job."""
+    board = tmp_path_factory.mktemp("board") / "runs"
+    shutil.copytree(runs_dir, board)
+    cfg = OmegaConf.create({"view": True, "hydra": {"runtime": {
+        "output_dir": str(board / "2_ding_srdo")}}})
+    LeaderboardCallback().on_job_end(cfg, None)
+    return board
 
 
 def test_frames_are_taken_at_the_display_rate_with_both_ends():
@@ -103,12 +121,9 @@ def _png(b64: str) -> np.ndarray:
 
 
 @pytest.mark.skipif(CHROMIUM is None, reason=MISSING)
-def test_replay_page_draws_the_robot_and_follows_the_slider(runs_dir, tmp_path, capsys):
-    run = tmp_path / "run"
-    shutil.copytree(runs_dir / "2_ding_srdo", run)
-    assert main([str(run)]) == 0
+def test_replay_page_draws_the_robot_and_follows_the_slider(board_dir, tmp_path):
+    run = board_dir / "2_ding_srdo"
     page = run / REPLAY_FILE
-    assert str(page) in capsys.readouterr().out
     assert page.stat().st_size < 3e6  # 1.5 s here; the mesh and viewer share is fixed
     result = RunResult.load(run / "result.json")
     b = Browser(tmp_path / "profile")
@@ -167,6 +182,36 @@ def test_replay_page_draws_the_robot_and_follows_the_slider(runs_dir, tmp_path, 
         assert b.eval("oacfwReplay.frame()") >= 3
         b.eval("document.getElementById('play').click()")
         assert not b.eval("oacfwReplay.playing()")
+        assert b.errors() == []
+    finally:
+        b.close()
+
+
+@pytest.mark.skipif(CHROMIUM is None, reason=MISSING)
+def test_the_leaderboard_links_each_run_to_its_replay(board_dir, tmp_path, capsys):
+    other = board_dir / "0_baseline_srdo"
+    assert main([str(other)]) == 0
+    assert f"{other / REPLAY_FILE} (" in capsys.readouterr().out
+    paths = write_leaderboard(build(*load_runs([board_dir])), board_dir)
+    b = Browser(tmp_path / "profile")
+    try:
+        b.open(paths["html"].as_uri())
+        rows = b.eval("Array.from(document.querySelectorAll('#runs tbody tr')).map(r =>"
+                      " [r.cells[0].textContent, r.cells[1].textContent, r.cells[3].textContent,"
+                      " r.cells[4].textContent, r.querySelector('a.replay') ?"
+                      " r.querySelector('a.replay').href : null])")
+        assert len(rows) == 7  # every run, the failed and the invalid one included
+        linked = {(r[0], r[1]): r[4] for r in rows if r[4]}
+        assert linked == {("baseline", "srdo-v1"): (other / REPLAY_FILE).as_uri(),
+                          ("ding", "srdo-v1"): (board_dir / "2_ding_srdo" / REPLAY_FILE).as_uri()}
+        invalid = next(r for r in rows if r[2].startswith("invalid"))
+        assert invalid[3] == "no trace"
+        failed = next(r for r in rows if r[2].startswith("failed"))
+        assert failed[3].startswith("oacfw-view ")  # it has a trace: the command to draw it
+        b.eval("document.querySelector('#runs a.replay').click()")
+        b.wait_event("Page.loadEventFired")
+        assert b.eval("document.body.getAttribute('data-ready')") == "1"
+        assert b.eval("oacfwReplay.nFrames") > 30
         assert b.errors() == []
     finally:
         b.close()

@@ -62,7 +62,11 @@ def test_the_wheel_builds_without_warnings_and_ships_configs_and_testing(wheel):
     names = set(zipfile.ZipFile(whl).namelist())
     for f in ("oacfw/conf/config.yaml", "oacfw/conf/experiment/paper.yaml",
               "oacfw/testing/__init__.py", "oacfw/testing/controllers.py",
-              "oacfw/cli/plugins.py", "oacfw_plugins/controllers/flacco.py"):
+              "oacfw/cli/plugins.py", "oacfw_plugins/controllers/flacco.py",
+              # the web replay's page script and the vendored viewer with its licences
+              "oacfw/reporting/assets/replay.js", "oacfw/reporting/assets/meshcat/main.min.js",
+              "oacfw/reporting/assets/meshcat/LICENSE",
+              "oacfw/reporting/assets/meshcat/main.min.js.THIRD_PARTY_LICENSES.json"):
         assert f in names, f
     meta = zipfile.ZipFile(whl).read(next(n for n in names if n.endswith("METADATA"))).decode()
     assert "License-Expression: BSD-3-Clause" in meta

@@ -114,6 +114,8 @@ class _Options(BaseModel):
                          "the same config hash; redo the others")
     overwrite: bool = Field(False, description="write into a directory holding another "
                             "run's results")
+    view: bool = Field(False, description="also write the run's web replay, replay.html in "
+                       "its directory (oacfw-view)")
 
 
 def _options(cfg) -> _Options:
@@ -122,7 +124,7 @@ def _options(cfg) -> _Options:
     from oacfw.errors import ParameterError
     from oacfw.params import problems_of
 
-    raw = {k: cfg.get(k) for k in ("resume", "overwrite") if cfg.get(k) is not None}
+    raw = {k: cfg.get(k) for k in ("resume", "overwrite", "view") if cfg.get(k) is not None}
     try:
         return _Options.model_validate(raw)
     except pydantic.ValidationError as exc:

@@ -12,7 +12,9 @@ Registered in ``conf/config.yaml`` under ``hydra.callbacks.leaderboard``::
           reference_runs: []          # extra runs a figure needs, e.g. Fig. 9a's baseline
                                       # without obstacle (see LeaderboardCallback)
 
-``on_multirun_end`` writes ``leaderboard.{md,csv,html}``, ``metrics.csv`` and ``runs.csv``
+``on_job_end`` writes the run's web replay (``replay.html``, :mod:`oacfw.reporting.replay`)
+into its directory when the run's configuration says ``view=true``, in the process that ran
+it (a sweep's workers share the work).  ``on_multirun_end`` writes ``leaderboard.{md,csv,html}``, ``metrics.csv`` and ``runs.csv``
 into the sweep directory from every run found below it.  A failure here is logged, never
 raised: the runs of the sweep are already on disk and ``oacfw-leaderboard DIR`` rebuilds
 the table.
@@ -59,6 +61,24 @@ class LeaderboardCallback(Callback):
         self.expected_controllers = [str(c) for c in (expected_controllers or ())]
         self.expected_scenarios = [str(s) for s in (expected_scenarios or ())]
         self.title = title
+
+    def on_job_end(self, config: DictConfig, job_return: Any = None, **kwargs: Any) -> None:
+        from omegaconf import OmegaConf
+
+        if OmegaConf.select(config, "view", default=False) is not True:
+            return
+        run_dir = Path(str(config.hydra.runtime.output_dir))
+        if not (run_dir / "result.json").is_file():
+            return  # refused before it ran (another run's directory): nothing to draw
+        try:
+            from oacfw.reporting.replay import write_replay
+
+            page = write_replay(run_dir)
+        except Exception as exc:  # the run is on disk; `oacfw-view DIR` retries
+            log.warning("oacfw: no replay for %s: %s: %s", run_dir, type(exc).__name__, exc)
+        else:
+            log.info("oacfw: replay -> %s", page)
+            print(f"  replay -> {page}", flush=True)
 
     def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
         sweep_dir = Path(str(config.hydra.sweep.dir))

@@ -1,4 +1,6 @@
-"""The leaderboard's self-contained HTML page: a sortable table and the embedded figures.
+"""The leaderboard's self-contained HTML page: a sortable table, every run with a link to
+its web replay (``replay.html`` in its directory, :mod:`oacfw.reporting.replay`), and the
+embedded figures.
 
 Sorting is inline JavaScript (no network, no dependency): click a column header, or open
 the page with ``?sort=<scenario>/<metric>&dir=asc|desc``.  Figures are embedded as PNG
@@ -14,6 +16,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from oacfw.reporting.leaderboard import ARROW, Leaderboard, _notes
+from oacfw.reporting.replay_data import REPLAY_FILE
 
 
 _CSS = """
@@ -34,6 +37,7 @@ th.scen{text-align:left}
 th.scen span{display:inline-block;position:sticky;left:var(--lead,0px);padding:0 .4em}
 .extra{display:none}
 body.all .extra{display:table-cell}
+#runs td a{font-weight:bold}
 .figs img{max-width:100%;border:1px solid #ddd;margin:.5em 0}
 small{color:#666}
 """
@@ -117,6 +121,32 @@ def _best(lb: Leaderboard, s: str, m: str) -> set[tuple[str, str]]:
     return {r for r, v in vals.items() if v == best}
 
 
+def _runs_table(lb: Leaderboard, base: Path | None) -> str:
+    """Every run: controller, scenario, seed, status and a link to its replay (or the
+    command that writes one)."""
+    e = html.escape
+    rows = []
+    for r in sorted(lb.runs, key=lambda r: (r.result.controller.name,
+                                            r.result.scenario_id or r.result.scenario.name,
+                                            r.result.seed, str(r.path))):
+        res = r.result
+        page = r.path / REPLAY_FILE
+        href = os.path.relpath(page, base) if base is not None else str(page)
+        if page.is_file():
+            link = f'<a class="replay" href="{e(Path(href).as_posix())}">replay</a>'
+        elif (r.path / (res.trace_file or "trace.npz")).is_file():
+            link = f"<small>oacfw-view {e(str(r.path))}</small>"
+        else:
+            link = "<small>no trace</small>"
+        status = res.status + (f" ({res.error.type})" if res.error else "")
+        rows.append(f"<tr><td>{e(lb.row_label((res.controller.name, res.plant.name)))}</td>"
+                    f"<td>{e(res.scenario_id or res.scenario.name)}</td><td>{res.seed}</td>"
+                    f"<td>{e(status)}</td><td>{link}</td></tr>")
+    return ('<h2 id="runs-h">Runs</h2><table id="runs"><thead><tr><th>controller</th>'
+            '<th>scenario</th><th>seed</th><th>status</th><th>3-D replay</th></tr></thead>'
+            f'<tbody>{"".join(rows)}</tbody></table>')
+
+
 def to_html(lb: Leaderboard, figures: Sequence[Path] = (), title: str = "oacfw leaderboard",
             base: Path | None = None, sections: Sequence[str] = ()) -> str:
     """A self-contained page: inline CSS and JS, PNG figures embedded as data URIs.
@@ -125,7 +155,8 @@ def to_html(lb: Leaderboard, figures: Sequence[Path] = (), title: str = "oacfw l
     parameters ``?sort=<scenario>/<metric>&dir=asc|desc`` sort on load (``?all=1`` shows
     every metric, not only the headline ones).  Each embedded figure links to its SVG
     (relative to ``base``, the page's directory).  ``sections`` are HTML fragments shown
-    below the table (the statistics of :mod:`oacfw.reporting.stats`).
+    below the table (the statistics of :mod:`oacfw.reporting.stats`); the runs follow,
+    each linked to its replay page when one was written (``oacfw-view``, ``view=true``).
     """
     e = html.escape
     head = set(lb.headline())
@@ -200,6 +231,7 @@ def to_html(lb: Leaderboard, figures: Sequence[Path] = (), title: str = "oacfw l
 <tbody>{"".join(body)}</tbody></table></div>
 {notes}
 {"".join(sections)}
+{_runs_table(lb, base)}
 <div class="figs">{"".join(figs)}</div>
 <script>{_JS}</script>
 </body></html>

@@ -32,12 +32,10 @@ from pathlib import Path
 import numpy as np
 
 from oacfw.errors import OacfwError
-from oacfw.reporting.replay_data import DISPLAY_FPS, ReplayData, load_replay
+from oacfw.reporting.replay_data import DISPLAY_FPS, REPLAY_FILE, ReplayData, load_replay
 from oacfw.reporting.replay_meshes import body_poses, panda_meshes
 from oacfw.reporting.replay_plots import COLLISION, SELF_COLLISION, plot_series
 
-#: The file name of a run's replay page.
-REPLAY_FILE = "replay.html"
 #: Length of a repulsive vector per speed of its virtual constraint [s]: 1 m/s -> 0.25 m.
 ARROW_S = 0.25
 #: Obstacles smaller than this are drawn with this radius [m] (DRDO's is a point).

@@ -18,6 +18,8 @@ from oacfw.errors import OacfwError
 from oacfw.results import RunResult
 from oacfw.trace import RunData, Trace
 
+#: The file name of a run's replay page, in its run directory.
+REPLAY_FILE = "replay.html"
 #: Frames per second of run time in the 3-D scene.
 DISPLAY_FPS = 30.0
 
