@@ -168,12 +168,17 @@ def test_multirun_sweep_writes_the_leaderboard(tmp_path):
     sweep = tmp_path / "sweep"
     proc = subprocess.run(
         [sys.executable, "-m", "oacfw", "-m", "+controller=baseline", "+scenario=srdo,drdo",
-         "scenario.duration=0.3", f"hydra.sweep.dir={sweep}"],
+         "scenario.duration=0.3", f"hydra.sweep.dir={sweep}", "view=true"],
         capture_output=True, text=True, timeout=300, cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr[-2000:]
     md = (sweep / "leaderboard.md").read_text()
     assert "| baseline | 1 completed |" in md and "### srdo" in md and "### drdo" in md
     assert (sweep / "leaderboard.html").exists() and (sweep / "runs.csv").exists()
+    # view=true: every run got its replay in its own directory, and the page links both
+    pages = sorted(sweep.glob("*/replay.html"))
+    assert [p.parent.name.split("_")[2] for p in pages] == ["srdo", "drdo"]
+    page = (sweep / "leaderboard.html").read_text()
+    assert all(f'href="{p.parent.name}/replay.html"' in page for p in pages)
 
 
 ROWS = "Array.from(document.querySelectorAll('#lb tbody tr')).map(r => r.cells[0].textContent)"
