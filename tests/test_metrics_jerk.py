@@ -165,3 +165,24 @@ def test_paper_pipeline_on_a_unit_velocity_step_peaks_at_the_hand_computed_jerk(
     # a shorter window is a much larger peak: the window is a choice the numbers hinge on
     _, _, short = joint_jerk(qd, DT, 0.021, 3)
     assert np.abs(short).max() > 2 * np.abs(jerk).max()  # 2.8e4 at 21 ms
+
+
+def test_the_metrics_default_filter_is_the_documented_51_ms_cubic():
+    """``Jerk()`` with its defaults (docs/fidelity.md item 5: "51 ms with order 3") on a
+    unit velocity step: the peak of the SG weights' (numpy, from their definition) running
+    sum differenced twice, 1.19e4 rad/s^3, and another window or order is told apart."""
+    T = 400
+    qd = np.zeros((T, 7))
+    qd[200:, 3] = 1.0
+    peak = Jerk().compute(run_of(make_trace(T, DT, qd=qd))).scalars["jerk_peak_q4"]
+
+    def hand_peak(window, order):
+        h, half = _sg_coefficients(window, order), window // 2
+        smooth = np.array([h @ qd[i - half:i + half + 1, 3] for i in range(half, T - half)])
+        acc = (smooth[2:] - smooth[:-2]) / (2 * DT)
+        return np.abs((acc[2:] - acc[:-2]) / (2 * DT)).max()
+
+    assert peak == pytest.approx(hand_peak(51, 3), rel=1e-9)
+    assert peak == pytest.approx(1.19e4, rel=0.01)
+    for window, order in ((49, 3), (53, 3), (51, 5)):
+        assert abs(hand_peak(window, order) - peak) > 0.01 * peak, (window, order)

@@ -222,3 +222,46 @@ def test_a_switch_between_two_points_of_zero_manipulability_is_no_jump(robot):
     assert out.series["cp_switch"][:, 0].sum() == 1
     assert np.nanmax(out.series["cp_manipulability"]) < 1e-9
     assert out.scalars["manip_jumps"] == 0
+
+
+def _switch_trace(robot, pa, pb, T=20, link=4):
+    q = np.tile(robot.q_lower * 0.3 + robot.q_upper * 0.2, (T, 1))
+    pos = np.where(np.arange(T)[:, None] < T // 2, pa, pb)[:, None, :]
+    return make_trace(T, q=q, K=1, cp_link=np.full((T, 1), link), cp_pos=pos)
+
+
+def test_the_default_jump_threshold_is_a_fifth_of_the_larger_manipulability(robot):
+    """``Manipulability()``'s default ``jump_rel`` = 0.2: a switch whose w changes by 17-19 %
+    of the larger value is no jump, one by 21-24 % is (w of each point from its own
+    Jacobian, by hand)."""
+    robot.update(robot.q_lower * 0.3 + robot.q_upper * 0.2)
+    pa = robot.point_on_link(4, np.array([0.33, 0.0, 0.0])).copy()
+    wa = manipulability(robot.point_jacobian(4, pa))
+    found = {}
+    for x in np.arange(0.331, 0.45, 0.0005):
+        pb = robot.point_on_link(4, np.array([x, 0.0, 0.0])).copy()
+        wb = manipulability(robot.point_jacobian(4, pb))
+        rel = abs(wb - wa) / max(wa, wb)
+        for band, (lo, hi) in {"below": (0.17, 0.19), "above": (0.21, 0.24)}.items():
+            if lo < rel < hi:
+                found.setdefault(band, pb)
+    assert set(found) == {"below", "above"}
+    for band, n in (("below", 0), ("above", 1)):
+        robot.update(robot.q_lower * 0.3 + robot.q_upper * 0.2)
+        out = Manipulability().compute(run_of(_switch_trace(robot, pa, found[band])))
+        assert out.scalars["manip_jumps"] == n, band
+
+
+def test_the_default_switch_speed_is_5_m_per_s_in_both_metrics(robot):
+    """A slot's point displaced by 4.5 mm in one 1 ms step (4.5 m/s) stays the same point;
+    by 5.5 mm (5.5 m/s) it jumped: the default ``switch_speed`` of the manipulability and
+    safety metrics, 5 m/s (a point fixed on the Panda moves at most ~2 m/s)."""
+    from oacfw_plugins.metrics.safety import Safety
+
+    robot.update(robot.q_lower * 0.3 + robot.q_upper * 0.2)
+    pa = robot.point_on_link(4, np.zeros(3)).copy()
+    for step, n in ((4.5e-3, 0), (5.5e-3, 1)):
+        tr = _switch_trace(robot, pa, pa + [step, 0.0, 0.0])
+        manip = Manipulability().compute(run_of(tr))
+        assert int(manip.series["cp_switch"].sum()) == n, step
+        assert Safety().compute(run_of(tr)).scalars["cp_switches"] == n, step

@@ -101,12 +101,35 @@ MUTATIONS: tuple[tuple[str, str, str, str], ...] = (
      "Escobedo's eq. 16 V_a"),
     ("oacfw/model/distance.py", "dist.append(res.min_distance + _POINT - radius[i])",
      "dist.append(res.min_distance + _POINT)", "obstacle radius in the ground-truth clearance"),
+    # terms that act only with a moving obstacle or an engaged soft row (issue 22)
+    ("oacfw_plugins/controllers/cbf.py", "b = self._gamma * h + t.along",
+     "b = self._gamma * h - t.along", "CBF's dh/dt sign"),
+    ("oacfw_plugins/controllers/velocity_damper.py", "(self._di - self._ds) + t.along",
+     "(self._di - self._ds) - t.along", "damper's obstacle-velocity sign"),
+    ("oacfw_plugins/controllers/_pairs.py",
+     'along[known] = np.einsum("ij,ij->i", normal[known], v[known])',
+     'along[known] = -np.einsum("ij,ij->i", normal[known], v[known])', "n . v_obs sign"),
+    ("oacfw_plugins/controllers/oacfw_ref.py", "b_hard = p.gamma * (d - p.d_safe) + t.along",
+     "b_hard = p.gamma * (d - p.d_safe) - t.along", "oacfw_ref R2's obstacle velocity"),
+    ("oacfw_plugins/controllers/oacfw_ref.py", "h_soft = t.along - v", "h_soft = t.along + v",
+     "oacfw_ref R3's retreat demand sign"),
+    ("oacfw_plugins/controllers/oacfw_ref.py", "(p.d_hold - d) / (p.d_hold - p.d_full)",
+     "(d - p.d_hold) / (p.d_hold - p.d_full)", "oacfw_ref's retreat below d_hold"),
+    # metric defaults (issue 22)
+    ("oacfw_plugins/metrics/jerk.py", "sg_window_s: float = Field(0.051,",
+     "sg_window_s: float = Field(0.061,", "default SG window"),
+    ("oacfw_plugins/metrics/jerk.py", "sg_polyorder: int = Field(3,",
+     "sg_polyorder: int = Field(4,", "default SG order"),
+    ("oacfw_plugins/metrics/manipulability.py", "        0.2, gt=0.0, description=\"a switch is",
+     "        0.25, gt=0.0, description=\"a switch is", "default jump threshold"),
+    ("oacfw_plugins/metrics/safety.py", "        5.0, gt=0.0, description=\"a control point",
+     "        4.0, gt=0.0, description=\"a control point", "default switch speed"),
 )
 
 #: The tests a metric formula must answer to (globs; missing files are skipped).
 TESTS = ("tests/test_metrics_*.py", "tests/test_metric_references.py",
          "tests/test_self_collision.py", "tests/test_robot.py", "tests/test_ding.py",
-         "tests/test_escobedo.py")
+         "tests/test_escobedo.py", "tests/test_moving_obstacle_terms.py")
 
 
 def _layout(tree: Path, dest: Path) -> None:
