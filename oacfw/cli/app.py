@@ -73,38 +73,6 @@ def spec_dict(cfg) -> dict:
     }
 
 
-_PER_JOINT = re.compile(r"_q[1-7]$")
-
-
-def _format_result(result, out_dir: str) -> str:
-    head = (f"{result.controller.name} on {result.scenario.name} ({result.plant.name}): "
-            f"{result.status}")
-    if result.termination:
-        head += f" ({result.termination})"
-    if result.error:
-        head += f": {result.error.type}: {result.error.message}"
-    lines = [head]
-    if result.compute_time:
-        ct = result.compute_time
-        lines.append(f"  {result.n_steps} steps, wall {result.wall_time_s:.2f} s, controller "
-                     f"step p50 {ct.p50_us:.0f} us / p99 {ct.p99_us:.0f} us, "
-                     f"QP fallbacks {result.qp_fallbacks}")
-    detail = [k for k in result.metrics if _PER_JOINT.search(k)]
-    for key, val in result.metrics.items():
-        if key in detail:
-            continue
-        info = result.metric_info.get(key)
-        arrow = {"lower": "↓", "higher": "↑"}.get(info.direction, "") if info else ""
-        unit = f" [{info.unit}]" if info else ""
-        shown = "n/a" if val is None else f"{val:.6g}"
-        lines.append(f"  {key:28s} {shown:>12s}{unit} {arrow}")
-    if detail:
-        lines.append(f"  (+{len(detail)} per-joint values in result.json)")
-    lines += [f"  warning: {w}" for w in result.warnings]
-    lines.append(f"  -> {out_dir}")
-    return "\n".join(lines)
-
-
 class _Options(BaseModel):
     """The CLI's run options (top-level keys of ``conf/config.yaml``, not part of a run's
     configuration or its hash)."""
@@ -241,10 +209,12 @@ def _task(cfg) -> None:
         return
     from hydra.types import RunMode
 
-    text = _format_result(result, str(out_dir))
-    # in a sweep one line per run (the leaderboard has the numbers); a single run: all
-    print(text.splitlines()[0] + f" -> {out_dir}" if HydraConfig.get().mode == RunMode.MULTIRUN
-          else text, flush=True)
+    from oacfw.cli.summary import headline, title
+
+    # in a sweep one line per run (the leaderboard has the numbers); a single run: the
+    # headline block (every metric: oacfw show RUN)
+    print(title(result) + f" -> {out_dir}" if HydraConfig.get().mode == RunMode.MULTIRUN
+          else headline(result, out_dir), flush=True)
     _exit_codes.append(0 if result.complete else 1)
 
 
@@ -253,6 +223,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     import hydra
 
     argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ["show"]:  # not an override (no "="): oacfw show RUN...
+        from oacfw.cli.summary import show_main
+
+        return show_main(argv[1:])
     try:
         registry = load_registry("oacfw")
         if {"--help", "-h", "--version"} & set(argv):

@@ -91,6 +91,8 @@ more:
   oacfw --version          oacfw, Python and the plugin distributions
   oacfw --hydra-help       Hydra's own help (launchers, sweepers, --cfg, --info)
   oacfw --cfg job ...      print the composed configuration without running
+  oacfw show <run>         every metric of a run, grouped, with units and directions
+  oacfw-view <run> --open  the run's 3-D replay in a browser (view=true: every run's)
   oacfw-plugins --help     list, show and check the installed plugins
   oacfw-leaderboard --help tables and figures from any run or sweep directories
   docs: README.md, docs/plugins.md (writing a plugin)
