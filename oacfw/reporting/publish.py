@@ -49,6 +49,8 @@ def write_leaderboard(lb: Leaderboard, out_dir: str | Path, figures: Sequence[Pa
         with atomic_path(paths["stats_csv"]) as tmp:
             write_stats_csv(st, tmp)
     write_text_atomic(paths["md"], f"# {title}\n\n" + to_markdown(lb) + "\n" + st_md)
+    if len({p for _, p in lb.rows}) > 1:  # the same runs on several plants
+        _write_sensitivity(lb, out / "sensitivity.md", title, paths)
     for key, writer in (("csv", write_csv), ("metrics_csv", write_metrics_csv),
                         ("runs_csv", write_runs_csv)):
         with atomic_path(paths[key]) as tmp:
@@ -56,6 +58,24 @@ def write_leaderboard(lb: Leaderboard, out_dir: str | Path, figures: Sequence[Pa
     pngs = [Path(f) for f in figures if str(f).endswith(".png")]
     write_text_atomic(paths["html"], to_html(lb, pngs, title, base=out, sections=[st_html]))
     return paths
+
+
+def _write_sensitivity(lb: Leaderboard, path: Path, title: str,
+                       paths: dict[str, Path]) -> None:
+    """The plant sensitivity (:mod:`.sensitivity`) of a sweep on several plants."""
+    from oacfw.errors import OacfwError
+    from oacfw.reporting.sensitivity import compute, to_markdown as sensitivity_markdown
+
+    try:  # never at the cost of the table
+        text = sensitivity_markdown(compute(lb))
+    except OacfwError as exc:  # e.g. no ranked metric in the runs
+        log.info("oacfw: no plant sensitivity: %s", exc)
+        return
+    except Exception:
+        log.exception("oacfw: the plant sensitivity failed")
+        return
+    write_text_atomic(path, f"# {title}\n\n" + text)
+    paths["sensitivity_md"] = path
 
 
 def make_leaderboard(paths: Iterable[str | Path], out_dir: str | Path,

@@ -22,6 +22,11 @@ def _suite(sweep: Sweep):
             if s.split("-v", 1)[0] in FAMILIES]
     if not fams:
         raise OtherSweep(f"{sweep.root}: no suite run (families {', '.join(FAMILIES)})")
+    plants = {p for _, p in sweep.leaderboard.rows}
+    if plants != {"kinematic"}:  # suite-v1 is on the kinematic plant; a sweep on several
+        # plants is a plant-sensitivity run, with its own blocks (.sensitivity_blocks)
+        raise OtherSweep(f"{sweep.root}: runs on plants {', '.join(sorted(plants))}, not "
+                         "a suite-v1 run (kinematic plant)")
     return compute(sweep.leaderboard)
 
 
