@@ -211,6 +211,8 @@ def test_the_digest_is_a_complete_plant_sensitivity_v1_run(committed):
     assert len(keys) == len(committed.runs) == 4 * 3 * 3 * 3
     assert {p for _, _, p, _ in keys} == {"kinematic", "pybullet", "mujoco"}
     assert {s for _, s, _, _ in keys} == {"approach-v1", "crossing-v1", "pick_place-v1"}
+    assert {s for _, _, _, s in keys} == {0, 1, 2}
+    assert {c for c, _, _, _ in keys} == {"baseline", "flacco", "ding", "escobedo"}
     assert all(r.result.complete for r in committed.runs)
 
 

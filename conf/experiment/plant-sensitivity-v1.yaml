@@ -7,8 +7,8 @@
 # the paper's four controllers on the three simulated plants: kinematic (exact integration),
 # pybullet and mujoco (two physics engines on the same URDF), seeds 0-2: 3 families x 4
 # controllers x 3 plants x 3 seeds = 108 runs.  Cut from suite-v1's 7 controllers, 4 family
-# instances and 6 seeds so that it runs in minutes on 2 shared cores (about 20 s per run
-# here under load; the MuJoCo runs are the slowest): the bootstrap intervals over 3 seeds are
+# instances and 6 seeds so that it runs in minutes on 2 shared cores (the README block says
+# how long the committed run took): the bootstrap intervals over 3 seeds are
 # correspondingly wide.  The whole suite on three plants is
 #   oacfw -m +experiment=suite-v1 plant=kinematic,pybullet,mujoco
 # Writes into plant-sensitivity-v1/<date>_<time>/ the sweep's leaderboard and statistics; the

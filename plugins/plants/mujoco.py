@@ -99,8 +99,8 @@ class MuJoCoPlant(Plant):
       command with gravity compensated, so the position term removes the drift a velocity
       loop alone leaves (gravity sag, Coriolis), and the torque limits act on the total as
       on the robot.  The default gains track a smooth 0.6 rad/s, 0.5 Hz command within
-      about 8e-3 rad/s and 1.2e-3 rad of the integrated command; a step change of the
-      command is followed within a few ms, as the torque limits allow.
+      1e-2 rad/s and 2e-3 rad of the integrated command (``tests/test_plant_mujoco.py``);
+      a step change of the command is followed as fast as the torque limits allow.
     * **Measured** q and qd (``qpos``, ``qvel``) come back after each step.
     * Obstacles are mocap bodies with a sphere of radius ``max(radius,
       min_obstacle_radius)``, moved to the state passed to :meth:`step` before the step:
@@ -263,9 +263,13 @@ class MuJoCoPlant(Plant):
                                                      or os.environ.get("WAYLAND_DISPLAY")):
             raise OacfwError("MuJoCo's viewer needs a display (DISPLAY is not set); "
                              "headless, run with plant.gui=false")
-        import mujoco.viewer
+        try:
+            import mujoco.viewer
 
-        self.viewer = mujoco.viewer.launch_passive(self.pm.model, self.data)
+            self.viewer = mujoco.viewer.launch_passive(self.pm.model, self.data)
+        except Exception as exc:  # no GLFW, no OpenGL context on this display, ...
+            raise OacfwError(f"MuJoCo's viewer could not open ({type(exc).__name__}: "
+                             f"{exc}); run with plant.gui=false") from exc
         self._wall0 = time.perf_counter()
         self._next_frame = 0.0
 
