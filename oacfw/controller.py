@@ -64,6 +64,16 @@ class Controller(ABC):
         """Number of control-point slots K in the diagnostics (valid after reset)."""
         return 0
 
+    @property
+    def provenance(self) -> dict:
+        """What this instance reports about itself for ``result.json`` (JSON values; valid
+        after reset), e.g. a remote controller's client name and version; default ``{}``."""
+        return {}
+
+    def close(self) -> None:
+        """Release what the controller holds beyond memory (a process, a connection); the
+        runner calls it once at the end of every episode, failed ones included."""
+
     @abstractmethod
     def step(self, state: RobotState, obstacles: Obstacles,
              reference: TaskReference) -> ControlOutput:

@@ -11,7 +11,7 @@ ROOT = Path(oacfw.__file__).parent
 HYDRA_PLUGINS = ROOT.parent / "hydra_plugins"
 
 #: bottom to top; a module may import its own layer and any layer listed before it
-LAYERS = ("base", "model", "contracts", "run", "sweep", "hydra_plugins", "testing", "cli",
+LAYERS = ("base", "model", "contracts", "remote", "run", "sweep", "hydra_plugins", "testing", "cli",
           "reporting")
 CONTRACTS = {"oacfw.controller", "oacfw.scenario", "oacfw.plant", "oacfw.metric",
              "oacfw.registry"}

@@ -3,6 +3,7 @@ the message that says what to fix."""
 
 from __future__ import annotations
 
+import sys
 import time
 
 import numpy as np
@@ -25,6 +26,12 @@ NEEDS_HARDWARE = {("plant", "franka"): "plant.robot_ip is required (a Panda or f
                   "tests/test_plant_franka.py runs the plant against franky-sim"}
 
 
+#: plugins that need a peer to run: checked with one (the remote controller through the
+#: wire, serving the baseline from another process)
+WITH_PEER = {("controller", "remote"): {"command": [
+    sys.executable, "-m", "oacfw.remote", "serve", "--controller", "baseline"]}}
+
+
 @parametrize_installed()
 def test_every_installed_plugin_conforms(kind, name):
     """New plugins are covered as soon as they are installed (a ConformanceWarning, e.g. a
@@ -36,7 +43,7 @@ def test_every_installed_plugin_conforms(kind, name):
         report, _ = start(kind, default_registry().get(kind, name).cls, None)
         assert report.conforms and "params_documented" in report.passed, report
         pytest.skip(NEEDS_HARDWARE[kind, name])
-    (report,) = check_plugin(name, kind)
+    (report,) = check_plugin(name, kind, WITH_PEER.get((kind, name)))
     assert report.conforms and {"params_documented", "determinism"} <= set(report.passed)
 
 

@@ -34,6 +34,9 @@ class PluginInfo(_Model):
     distribution: str | None = None
     version: str | None = None
     params: dict[str, Any] = Field(default_factory=dict, description="validated parameters")
+    provenance: dict[str, Any] = Field(
+        default_factory=dict, description="what the plugin reported about itself during the "
+        "run (Controller.provenance), e.g. a remote controller's client name and version")
 
     @field_serializer("params", when_used="json")
     def _params_json(self, params: dict[str, Any]) -> dict[str, Any]:

@@ -237,7 +237,7 @@ def run(spec: RunSpec | Mapping[str, Any], out_dir: str | Path | None = None,
     )
     wall0 = time.perf_counter()
     status, termination, error = "completed", None, None
-    recorder, plant, scenario, guard = None, None, None, None
+    recorder, plant, scenario, guard, controller = None, None, None, None, None
     notes: list[str] = []
     logged = 0  # notes[:logged] were logged when they arose
     phase, k = "setup", None
@@ -259,6 +259,9 @@ def run(spec: RunSpec | Mapping[str, Any], out_dir: str | Path | None = None,
         guard.state(state, 0)
         sense = scenario.perceive
         controller.reset(state, _perceive(sense(0.0, obs), seen))
+        if controller.provenance:
+            base["controller"] = base["controller"].model_copy(
+                update={"provenance": dict(controller.provenance)})
         n_steps = int(round(scenario.duration / dt))
         query = DistanceQuery(observer, n_obs, include_base=True)
         _check_memory(TraceRecorder.bytes_needed(n_steps, n_obs, controller.max_control_points),
@@ -301,6 +304,12 @@ def run(spec: RunSpec | Mapping[str, Any], out_dir: str | Path | None = None,
         error = _error(exc, phase, exc.step if isinstance(exc, NonFiniteError) else k)
     finally:
         laps.lap("episode_s" if phase == "episode" else "setup_s")
+        if controller is not None:
+            try:
+                controller.close()
+            except Exception as exc:  # the episode's data is intact; say so, keep it
+                notes.append(f"controller {c_spec.name} close() failed: "
+                             f"{type(exc).__name__}: {exc}")
         if plant is not None:
             try:
                 plant.close()

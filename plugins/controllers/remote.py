@@ -1,0 +1,190 @@
+"""A controller in another process, in any language: ``+controller=remote``.
+
+Every control step sends the controller's inputs over the remote protocol
+(:mod:`oacfw.remote.wire`, docs/remote.md) and reads its command and diagnostics back.
+"""
+
+from __future__ import annotations
+
+import math
+import shlex
+from typing import Any, ClassVar
+
+import numpy as np
+from pydantic import Field, field_validator
+
+import oacfw
+from oacfw.controller import Controller
+from oacfw.distance import DistanceQuery
+from oacfw.errors import ParameterError
+from oacfw.params import PluginParams
+from oacfw.remote.errors import EndpointError
+from oacfw.remote.link import RemoteLink
+from oacfw.remote.transport import parse_endpoint
+from oacfw.types import ControlOutput, ControlPoints, Diagnostics, Obstacles, RobotState, \
+    SolveStatus, TaskReference
+
+_STATUSES = frozenset(float(s) for s in SolveStatus)
+
+
+class RemoteParams(PluginParams):
+    """Where the controller runs and how long oacfw waits for it."""
+
+    command: str | list[str] | None = Field(
+        None, description="the client's command line (a string split like a shell, or a "
+        "list); oacfw starts it, {endpoint} in it is replaced by the endpoint (also in "
+        "$OACFW_REMOTE_ENDPOINT), and stops it by its PID at the end; None: connect to "
+        "controller.endpoint")
+    endpoint: str | None = Field(
+        None, description="unix:///path or tcp://127.0.0.1:PORT of a client already "
+        "listening (with command: where the started client must listen; None = a new "
+        "Unix socket)")
+    params: dict[str, Any] = Field(default_factory=dict, description="the client's own "
+                                   "parameters, sent to it in HELLO (JSON)")
+    step_timeout_s: float = Field(1.0, gt=0.0, le=600.0, description="longest wait for "
+                                  "one step's command [s]; longer = the run fails")
+    handshake_timeout_s: float = Field(30.0, gt=0.0, le=600.0, description="longest wait "
+                                       "for the client to listen and answer HELLO and "
+                                       "RESET [s]")
+
+    @field_validator("endpoint")
+    @classmethod
+    def _endpoint(cls, v: str | None) -> str | None:
+        if v is not None:
+            try:
+                parse_endpoint(v, "endpoint")
+            except EndpointError as exc:  # a ValueError for pydantic: a ParameterError
+                raise ValueError(str(exc)) from None
+        return v
+
+
+class Remote(Controller):
+    """A controller served over oacfw's remote protocol (C++, Python, anything).
+
+    Each step sends ``t``, ``dt``, ``q``, ``qd``, the task reference and the obstacles as
+    the controller perceives them (hidden rows NaN), plus, when the client asks for the
+    feature ``"kinematics"`` in its handshake, what oacfw computes at ``q``: the EE pose and
+    6x7 Jacobian, eq. (2)'s bounds, and per obstacle the closest point on the robot's
+    capsules, its normal, link and 3x7 point Jacobian (so a client needs no robot model).
+    The client answers ``qd`` (7) [rad/s] and the diagnostics of :mod:`oacfw.types`
+    (K control points, K announced at reset).
+
+    Faults end the run ``failed`` (the trace so far is kept) with a
+    :class:`~oacfw.remote.errors.RemoteControllerError` naming the client and the step:
+    the client crashed or closed the connection, did not answer within
+    ``step_timeout_s`` (or ``handshake_timeout_s``), spoke another protocol version, sent a
+    message of another type or length, a non-finite ``qd`` or malformed diagnostics, or
+    reported its own error.  A step slower than the control period is counted in
+    ``compute_time.over_budget_steps`` like any controller's (the timed step includes the
+    round trip).  The client's name and version go to ``result.json`` (``controller.
+    provenance``).
+    """
+
+    name = "remote"
+    Params: ClassVar[type[RemoteParams]] = RemoteParams
+
+    def __init__(self, params: RemoteParams, robot, dt: float):
+        super().__init__(params, robot, dt)
+        if params.command is None and params.endpoint is None:
+            raise ParameterError("controller remote", [(
+                "controller.command", None, "set controller.command (oacfw starts the "
+                "client) or controller.endpoint (a client already listening)")])
+        if isinstance(params.command, str) and not shlex.split(params.command):
+            raise ParameterError("controller remote", [(
+                "controller.command", params.command, "a non-empty command line")])
+        self.link = RemoteLink(params.endpoint, params.command, dict(params.params), dt,
+                               params.handshake_timeout_s, params.step_timeout_s)
+        self._k = 0
+
+    @property
+    def provenance(self) -> dict[str, Any]:
+        """The client's name, version, protocol version, features and endpoint."""
+        return self.link.info.provenance()
+
+    @property
+    def max_control_points(self) -> int:
+        return self._k
+
+    def reset(self, state: RobotState, obstacles: Obstacles) -> None:
+        link = self.link
+        self._k = k = link.reset(state.t, state.q, state.qd, obstacles)
+        self._diag = Diagnostics(ControlPoints.allocate(k))
+        self._query = (DistanceQuery(self.robot, obstacles.count, include_base=False)
+                       if link.kinematics else None)
+        self._bounds = np.zeros((2, 7))
+        v = link.step_frame.v
+        v["dt"][...] = self.dt
+        self._v, self._n = v, 0
+
+    def close(self) -> None:
+        """End the session and stop a client oacfw started."""
+        self.link.close()
+
+    def step(self, state: RobotState, obstacles: Obstacles,
+             reference: TaskReference) -> ControlOutput:
+        v = self._v
+        v["t"][...] = state.t
+        v["q"][:], v["qd"][:] = state.q, state.qd
+        v["ref_position"][:], v["ref_rotation"][:] = reference.position, reference.rotation
+        v["ref_linear_velocity"][:] = reference.linear_velocity
+        v["ref_angular_velocity"][:] = reference.angular_velocity
+        v["task_dim"][...] = reference.dim
+        v["position_gain"][...] = reference.position_gain
+        v["orientation_gain"][...] = reference.orientation_gain
+        if obstacles.count:
+            v["obs_position"][:], v["obs_velocity"][:] = obstacles.position, obstacles.velocity
+            v["obs_radius"][:], v["obs_visible"][:] = obstacles.radius, obstacles.visible
+        if self._query is not None:
+            self._kinematics(state, obstacles, v)
+        k = self._n
+        self._n += 1
+        c = self.link.exchange(k)
+        return self._decode(c, k)
+
+    def _kinematics(self, state: RobotState, obstacles: Obstacles, v) -> None:
+        robot = self.robot
+        robot.update(state.q)
+        v["ee_position"][:], v["ee_rotation"][:] = robot.ee_position(), robot.ee_rotation()
+        v["ee_jacobian"][:] = robot.ee_jacobian(6)
+        robot.joint_velocity_bounds(state.q, self.dt, self._bounds)
+        v["qd_lower"][:], v["qd_upper"][:] = self._bounds
+        if not obstacles.count:
+            return
+        cl = self._query.compute(obstacles.position, obstacles.radius, obstacles.visible)
+        v["closest_distance"][:], v["closest_point"][:] = cl.distance, cl.point
+        v["closest_normal"][:], v["closest_link"][:] = cl.normal, cl.link
+        jac = v["closest_jacobian"]
+        for i, link in enumerate(cl.link.tolist()):
+            jac[i] = robot.point_jacobian(link, cl.point[i]) if link >= 0 else 0.0
+
+    def _decode(self, c: dict[str, np.ndarray], k: int) -> ControlOutput:
+        qd = c["qd"]
+        if not math.isfinite(float(qd.sum())):
+            self.link.fail(k, f"its qd is not finite: {qd.tolist()} [rad/s]")
+        d, cp = self._diag, self._diag.control_points
+        status = float(c["status"])
+        if status not in _STATUSES:
+            self.link.fail(k, f"its status {status} is not an oacfw.types.SolveStatus "
+                           f"(0-5)")
+        ints = (float(c["iterations"]), float(c["n_rows"]), float(c["n_rows_active"]))
+        if not all(x == x // 1 and x >= 0 for x in ints) or ints[2] > ints[1]:
+            self.link.fail(k, f"its iterations, n_rows, n_rows_active {list(ints)} must be "
+                           "integers >= 0 with n_rows_active <= n_rows")
+        d.status, d.iterations = SolveStatus(int(status)), int(ints[0])
+        d.n_rows, d.n_rows_active = int(ints[1]), int(ints[2])
+        d.bounds_active = c["bounds_active"] != 0.0
+        if self._k:
+            idx = np.concatenate([c["cp_link"], c["cp_obstacle"]])
+            if not np.array_equal(idx, np.round(idx)):
+                self.link.fail(k, "its cp_link / cp_obstacle are not integers: "
+                               f"{idx.tolist()}")
+            cp.link[:], cp.obstacle[:] = c["cp_link"], c["cp_obstacle"]
+            cp.position[:], cp.direction[:] = c["cp_position"], c["cp_direction"]
+            cp.magnitude[:], cp.distance[:] = c["cp_magnitude"], c["cp_distance"]
+            cp.active[:] = c["cp_active"] != 0.0
+        return ControlOutput(qd.copy(), d)
+
+
+@oacfw.hookimpl
+def oacfw_register_controllers(register):
+    register(Remote)

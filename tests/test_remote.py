@@ -1,0 +1,268 @@
+"""The remote-controller protocol: the wire format, a served controller bit for bit equal
+to the in-process one, and every fault a client can make, each a failed run naming the
+client and the step, with the trace so far kept."""
+
+from __future__ import annotations
+
+import json
+import socket
+import subprocess
+import sys
+import threading
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from oacfw.errors import ParameterError
+from oacfw.remote import EndpointError, serve
+from oacfw.remote.transport import listen, parse_endpoint
+from oacfw.remote.wire import (HEADER_SIZE, PROTOCOL_VERSION, Frame, MsgType, command_fields,
+                               message, parse_header, step_fields)
+from oacfw.runner import run
+from oacfw.trace import RunData
+
+sys.path.insert(0, str(Path(__file__).parent))
+from remote_clients import Hold  # noqa: E402
+
+TESTS = Path(__file__).parent
+SHORT = {"name": "drdo", "params": {"duration": 0.05}}  # 50 steps
+
+
+def served(tmp_path, factory, name="c.sock"):
+    """Serve ``factory`` in a thread (one session); its endpoint."""
+    ep = f"unix://{tmp_path / name}"
+    ready = threading.Event()
+    threading.Thread(target=serve, args=(factory, ep), daemon=True,
+                     kwargs=dict(max_sessions=1, on_ready=lambda _: ready.set())).start()
+    assert ready.wait(10)
+    return ep
+
+
+def raw_server(tmp_path, answer):
+    """A hand-made client at a Unix endpoint: ``answer(mtype, step, body) -> bytes`` (None:
+    say nothing) for each message it gets; its endpoint."""
+    ep = parse_endpoint(f"unix://{tmp_path / 'raw.sock'}")
+    sock = listen(ep)
+
+    def loop():
+        conn, _ = sock.accept()
+        with conn:
+            while True:
+                data = conn.recv(1 << 16)
+                if not data:
+                    return
+                h = parse_header(data)
+                reply = answer(h.mtype, h.step, data[HEADER_SIZE:])
+                if reply is not None:
+                    conn.send(reply)
+
+    threading.Thread(target=loop, daemon=True).start()
+    return ep.text
+
+
+def welcome(version=PROTOCOL_VERSION):
+    return message(MsgType.WELCOME, 0, json.dumps({"name": "raw", "version": "0.1"}).encode(),
+                   version)
+
+
+def remote(endpoint=None, command=None, scenario=SHORT, **params):
+    p = dict(params)
+    if endpoint:
+        p["endpoint"] = endpoint
+    if command:
+        p["command"] = command
+    return {"controller": {"name": "remote", "params": p}, "scenario": scenario,
+            "save_trace": False}
+
+
+# --- the format -----------------------------------------------------------------------------
+def test_a_frame_writes_each_field_at_its_documented_offset_in_little_endian_float64():
+    fields = step_fields(2, kinematics=True)
+    f = Frame(MsgType.STEP, fields)
+    f.v["q"][:] = np.arange(7.0)
+    f.v["closest_jacobian"][1, 2, 6] = -4.5
+    f.set_step(77)
+    h = parse_header(f.buf)
+    assert (h.version, h.mtype, h.step, h.length) == (PROTOCOL_VERSION, MsgType.STEP, 77,
+                                                      len(f.buf) - HEADER_SIZE)
+    body = np.frombuffer(bytes(f.buf[HEADER_SIZE:]), "<f8")
+    assert body[2:9].tolist() == list(range(7))  # t, dt, then q
+    assert body[-1 - 3 * 7 - 0 * 1] == 0.0 and body[-1] == -4.5  # last: jacobian (N-1, 2, 6)
+    assert body.size == 2 + 14 + 21 + 8 * 2 + 3 + 9 + 42 + 14 + 29 * 2
+    assert len(Frame(MsgType.COMMAND, command_fields(3)).buf) == HEADER_SIZE + 8 * (18 + 11 * 3)
+
+
+def test_a_message_without_the_magic_is_refused_by_name():
+    with pytest.raises(ValueError, match="OACF"):
+        parse_header(b"HTTP/1.1 200 OK\r\n\r\n")
+
+
+@pytest.mark.parametrize("text", ["tcp://10.0.0.1:5555", "tcp://localhost:0", "ipc://x",
+                                  "unix://relative.sock", "5555"])
+def test_an_endpoint_off_loopback_or_malformed_is_a_parameter_error_naming_it(text):
+    with pytest.raises(ParameterError, match="controller.endpoint"):
+        run(remote(endpoint=text))
+
+
+def test_neither_command_nor_endpoint_is_a_parameter_error_naming_both():
+    with pytest.raises(ParameterError, match="controller.command.*controller.endpoint"):
+        run(remote())
+
+
+# --- proof: served = in-process, bit for bit ------------------------------------------------
+@pytest.mark.slow
+def test_flacco_served_from_another_process_is_bit_identical_to_in_process_over_drdo(tmp_path):
+    cmd = [sys.executable, "-m", "oacfw.remote", "serve", "--controller", "flacco"]
+    scenario = {"name": "drdo"}
+    here = run({"controller": {"name": "flacco"}, "scenario": scenario}, tmp_path / "here")
+    there = run({"controller": {"name": "remote", "params": {"command": cmd}},
+                 "scenario": scenario}, tmp_path / "there")
+    assert here.status == there.status == "completed"
+    assert there.n_steps == here.n_steps == 10_000
+    assert there.metrics == here.metrics
+    a, b = RunData.load(tmp_path / "here").trace, RunData.load(tmp_path / "there").trace
+    assert sorted(a.keys()) == sorted(b.keys())
+    for col in a.keys():
+        if col != "compute_us":
+            assert np.array_equal(a[col], b[col], equal_nan=True), col
+    prov = there.controller.provenance
+    assert prov["client_name"] == "oacfw:flacco" and prov["protocol_version"] == 1
+    stored = json.loads((tmp_path / "there" / "result.json").read_text())
+    assert stored["controller"]["provenance"]["client_version"] == prov["client_version"]
+
+
+# --- faults -------------------------------------------------------------------------------
+def failed(result, step, *words):
+    assert result.status == "failed", result
+    err = result.error
+    assert err.step == step, err
+    for w in words:
+        assert w in err.message, err.message
+    if step is not None:
+        assert result.n_steps == step  # the steps before the fault are kept
+    return err
+
+
+def test_a_client_that_crashes_mid_episode_fails_the_run_naming_it_step_and_exit_code(
+        monkeypatch):
+    monkeypatch.setenv("PYTHONPATH", str(TESTS))
+    cmd = [sys.executable, "-m", "oacfw.remote", "serve", "--session", "remote_clients:Hold"]
+    res = run(remote(command=cmd, params={"fault": "crash", "at": 7}))
+    err = failed(res, 7, "'hold 1.0'", "at step 7", "closed the connection", "code 3")
+    assert err.type == "RemoteControllerError" and err.phase == "episode"
+    # the next run goes on as if nothing happened (a sweep's next job)
+    assert run(remote(command=cmd)).status == "completed"
+
+
+def test_a_client_that_hangs_past_the_step_timeout_fails_the_run_at_that_step(tmp_path):
+    ep = served(tmp_path, Hold)
+    res = run(remote(endpoint=ep, step_timeout_s=0.2, params={"fault": "hang", "at": 4}))
+    failed(res, 4, "'hold 1.0'", "no COMMAND within controller.step_timeout_s=0.2 s")
+
+
+def test_a_client_that_never_answers_the_handshake_fails_the_setup_naming_the_endpoint(
+        tmp_path):
+    ep = raw_server(tmp_path, lambda *_: None)
+    res = run(remote(endpoint=ep, handshake_timeout_s=0.2))
+    err = failed(res, None, ep, "during the handshake", "no WELCOME within "
+                 "controller.handshake_timeout_s=0.2 s")
+    assert err.phase == "setup"
+
+
+def test_a_client_of_another_protocol_version_is_refused_naming_both_versions(tmp_path):
+    ep = raw_server(tmp_path, lambda *_: welcome(version=2))
+    err = failed(run(remote(endpoint=ep)), None, "protocol version 2", "speaks version 1")
+    assert err.type == "ProtocolError"
+
+
+def _script(step_reply):
+    """Answers HELLO and RESET (K = 0) correctly, STEPs with ``step_reply(step)``."""
+    def answer(mtype, step, body):
+        if mtype == MsgType.HELLO:
+            return welcome()
+        if mtype == MsgType.RESET:
+            return message(MsgType.READY, 0, np.zeros(1).tobytes())
+        if mtype == MsgType.STEP:
+            return step_reply(step)
+        return message(MsgType.BYE)
+    return answer
+
+
+def command(step, n=18, qd=0.0):
+    body = np.zeros(n)
+    body[:7], body[7] = qd, 5
+    return message(MsgType.COMMAND, step, body.astype("<f8").tobytes())
+
+
+@pytest.mark.parametrize("bad, words", [
+    (lambda k: command(k, n=17), ["COMMAND has a body of 136 bytes", "expected 144",
+                                  "qd (7), diagnostics (11)"]),
+    (lambda k: command(k, n=25), ["body of 200 bytes"]),
+    (lambda k: message(MsgType.READY, k, np.zeros(1).tobytes()), ["a READY message where "
+                                                                  "a COMMAND was due"]),
+    (lambda k: message(42, k), ["a type 42 message"]),
+    (lambda k: command(k + 1), ["answers step 4"]),
+    (lambda k: command(k, qd=np.nan), ["qd is not finite"]),
+])
+def test_a_malformed_command_fails_the_run_at_its_step_saying_what_is_wrong(tmp_path, bad,
+                                                                           words):
+    ep = raw_server(tmp_path, _script(lambda k: bad(k) if k == 3 else command(k)))
+    failed(run(remote(endpoint=ep)), 3, "'raw 0.1'", "at step 3", *words)
+
+
+def test_a_nan_from_a_python_session_and_its_exception_are_reported_with_the_step(tmp_path):
+    res = run(remote(endpoint=served(tmp_path, Hold), params={"fault": "nan", "at": 9}))
+    failed(res, 9, "qd is not finite: [0.0, 0.0, nan")
+    res = run(remote(endpoint=served(tmp_path, Hold, "d.sock"),
+                     params={"fault": "raise", "at": 2}))
+    failed(res, 2, "reported an error: step 2 failed: RuntimeError: the law diverged")
+
+
+def test_slow_steps_are_counted_against_the_control_period(tmp_path):
+    slow = [5, 6, 20, 30, 41]
+    res = run(remote(endpoint=served(tmp_path, Hold), params={"fault": "slow", "at": slow}))
+    assert res.status == "completed"
+    assert res.compute_time.over_budget_steps >= len(slow)
+    assert res.compute_time.max_us >= 3000.0
+
+
+def test_an_absent_endpoint_fails_at_once_saying_how_to_start_one(tmp_path):
+    ep = f"unix://{tmp_path / 'nobody.sock'}"
+    err = failed(run(remote(endpoint=ep)), None, f"no controller listens at {ep}",
+                 "python -m oacfw.remote serve")
+    assert err.type == "EndpointError"
+
+
+def test_a_taken_endpoint_is_refused_by_the_server_and_by_oacfw_starting_a_client(tmp_path):
+    ep = parse_endpoint(f"unix://{tmp_path / 'taken.sock'}")
+    holder = listen(ep)
+    try:
+        with pytest.raises(EndpointError, match="is taken"):
+            listen(ep)
+        cmd = [sys.executable, "-m", "oacfw.remote", "serve", "--controller", "baseline"]
+        failed(run(remote(endpoint=ep.text, command=cmd)), None, "is taken")
+    finally:
+        holder.close()
+    port_holder = socket.socket()
+    port_holder.bind(("127.0.0.1", 0))
+    port_holder.listen(1)
+    tcp = f"tcp://127.0.0.1:{port_holder.getsockname()[1]}"
+    try:
+        with pytest.raises(EndpointError, match="taken"):
+            listen(parse_endpoint(tcp))
+    finally:
+        port_holder.close()
+
+
+def test_a_started_client_is_stopped_by_its_pid_at_the_end(monkeypatch, tmp_path):
+    monkeypatch.setenv("PYTHONPATH", str(TESTS))
+    pid_file = tmp_path / "pid"
+    cmd = [sys.executable, "-c", "import os, sys, runpy; open(sys.argv[1], 'w').write("
+           "str(os.getpid())); sys.argv = ['x', 'serve', '--session', 'remote_clients:Hold'];"
+           " runpy.run_module('oacfw.remote', run_name='__main__')", str(pid_file)]
+    assert run(remote(command=cmd)).status == "completed"
+    pid = int(pid_file.read_text())
+    alive = subprocess.run(["ps", "-p", str(pid), "-o", "stat="], capture_output=True,
+                           text=True).stdout.strip()
+    assert alive in ("", "Z"), alive  # gone (or a zombie being reaped)
