@@ -123,9 +123,10 @@ def test_flacco_served_from_another_process_is_bit_identical_to_in_process_over_
     assert there.metrics == here.metrics
     a, b = RunData.load(tmp_path / "here").trace, RunData.load(tmp_path / "there").trace
     assert sorted(a.keys()) == sorted(b.keys())
-    for col in a.keys():
-        if col != "compute_us":
-            assert np.array_equal(a[col], b[col], equal_nan=True), col
+    for col in a.keys():  # meta names the controller; compute_us is the clock's
+        if col not in ("meta", "compute_us"):
+            x, y = a[col], b[col]
+            assert x.dtype == y.dtype and np.array_equal(x, y, equal_nan=x.dtype.kind == "f"), col
     prov = there.controller.provenance
     assert prov["client_name"] == "oacfw:flacco" and prov["protocol_version"] == 1
     stored = json.loads((tmp_path / "there" / "result.json").read_text())
