@@ -267,3 +267,24 @@ def test_a_started_client_is_stopped_by_its_pid_at_the_end(monkeypatch, tmp_path
     alive = subprocess.run(["ps", "-p", str(pid), "-o", "stat="], capture_output=True,
                            text=True).stdout.strip()
     assert alive in ("", "Z"), alive  # gone (or a zombie being reaped)
+
+
+def test_the_schema_table_of_docs_remote_md_is_the_wire_modules_field_tables():
+    from oacfw.remote.wire import schema_markdown
+
+    text = (TESTS.parent / "docs" / "remote.md").read_text()
+    start = "<!-- remote-schema: oacfw.remote.wire.schema_markdown() -->\n"
+    table = text.split(start, 1)[1].split("<!-- /remote-schema -->", 1)[0]
+    assert table == schema_markdown()
+
+
+def test_the_constants_the_docs_state_are_the_protocols():
+    from oacfw.remote.link import STOP_GRACE_S
+    from oacfw.remote.wire import MsgType
+
+    docs = (TESTS.parent / "docs" / "remote.md").read_text()
+    readme = (TESTS.parent / "README.md").read_text()
+    assert f"{HEADER_SIZE}-byte header" in docs and f"{HEADER_SIZE}-byte header" in readme
+    assert f"protocol version (u16, now {PROTOCOL_VERSION})" in docs
+    assert f"SIGKILL after {STOP_GRACE_S:g} s" in docs
+    assert ", ".join(f"{t.name} {int(t)}" for t in MsgType) in docs.replace("\n", " ")

@@ -233,3 +233,22 @@ def type_name(mtype: int) -> str:
         return MsgType(mtype).name
     except ValueError:
         return f"type {mtype}"
+
+
+def schema_markdown() -> str:
+    """The schema table of docs/remote.md, from the field tables above (N obstacles,
+    K control points)."""
+    bodies = [("RESET", "oacfw -> client", reset_fields(-1)),
+              ("READY", "client -> oacfw", ready_fields()),
+              ("STEP", "oacfw -> client", step_fields(-1, kinematics=False)),
+              ("STEP, appended when the client asks for `kinematics`", None,
+               step_fields(-1, kinematics=True)[len(step_fields(-1, False)):]),
+              ("COMMAND", "client -> oacfw", command_fields(-2))]
+    rows = ["| message | field | shape | unit | meaning |", "|---|---|---|---|---|"]
+    for msg, way, fields in bodies:
+        for i, f in enumerate(fields):
+            shape = "scalar" if not f.shape else "(" + ", ".join(
+                {-1: "N", -2: "K"}.get(d, str(d)) for d in f.shape) + ")"
+            head = "" if i else (f"{msg} ({way})" if way else msg)
+            rows.append(f"| {head} | `{f.name}` | {shape} | {f.unit} | {f.what} |")
+    return "\n".join(rows) + "\n"
