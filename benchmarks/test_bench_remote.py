@@ -17,11 +17,13 @@ Run: ``python -m pytest benchmarks/test_bench_remote.py --benchmark-enable -q -s
 
 from __future__ import annotations
 
+import os
 import socket
 import subprocess
 import sys
 import textwrap
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -35,6 +37,12 @@ T = 1.4  # [s] DRDO time of the benchmarked inputs (as benchmarks/test_bench_con
 N_INTERLEAVED = 3000
 
 
+def _cpu_s(pid: int) -> float:
+    """CPU time [s] the process ``pid`` used so far (user + system, every thread)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 def test_remote_round_trip_against_the_floor(benchmark, registry):
     bare, _ = floor_step(registry)
     here, state, obs, ref = make_step(registry, "flacco", t=T)
@@ -45,22 +53,34 @@ def test_remote_round_trip_against_the_floor(benchmark, registry):
         there.reset(state, obs)
         a, b = here.step(state, obs, ref), there.step(state, obs, ref)
         assert np.array_equal(a.qd, b.qd) and a.diagnostics.control_points.active.any()
-        clock = time.perf_counter_ns
-        us = np.empty((3, N_INTERLEAVED))
+        wall, cpu = time.perf_counter_ns, time.thread_time_ns
+        us = np.empty((6, N_INTERLEAVED))  # wall and CPU [ns] of floor, in-process, remote
+        pid = there.link.proc.pid
         for i in range(N_INTERLEAVED):
-            t0 = clock()
+            if i == 200:
+                served0 = _cpu_s(pid)
+            w0, c0 = wall(), cpu()
             bare()
-            t1 = clock()
+            w1, c1 = wall(), cpu()
             here.step(state, obs, ref)
-            t2 = clock()
+            w2, c2 = wall(), cpu()
             there.step(state, obs, ref)
-            us[:, i] = t1 - t0, t2 - t1, clock() - t2
+            us[:, i] = w1 - w0, w2 - w1, wall() - w2, c1 - c0, c2 - c1, cpu() - c2
+        served_us = (_cpu_s(pid) - served0) / (N_INTERLEAVED - 200) * 1e6
         us = us[:, 200:] * 1e-3
-        (f50, l50, r50), (f99, l99, r99) = np.percentile(us, [50, 99], axis=1)
+        (f50, l50, r50), (f99, l99, r99) = np.percentile(us[:3], [50, 99], axis=1)
+        fc, lc, rc = us[3:].mean(axis=1)
         rt50, rt99 = r50 - l50, r99 - l50
+        # CPU the protocol adds per step, both processes: oacfw's remote step + the
+        # server's step - the same step in-process (free of waiting for the scheduler)
+        rt_cpu = rc + served_us - lc
         info = dict(floor_p50_us=f50, inprocess_p50_us=l50, remote_p50_us=r50,
                     remote_p99_us=r99, round_trip_p50_us=rt50, round_trip_p99_us=rt99,
-                    round_trip_over_floor=rt50 / f50, share_of_1ms_period=rt50 / 1000.0)
+                    round_trip_over_floor=rt50 / f50, share_of_1ms_period=rt50 / 1000.0,
+                    floor_cpu_us=fc, inprocess_cpu_us=lc, remote_oacfw_cpu_us=rc,
+                    remote_server_cpu_us=served_us, round_trip_cpu_us=rt_cpu,
+                    round_trip_cpu_over_floor_cpu=rt_cpu / fc,
+                    load_average_1min=os.getloadavg()[0])
         benchmark.extra_info.update({k: round(float(v), 3) for k, v in info.items()})
         print("\n" + ", ".join(f"{k} {v:.3g}" for k, v in info.items()))
         benchmark.group = "remote"

@@ -16,7 +16,7 @@ import pytest
 
 from oacfw.cli.plugins import main as plugins_main
 from oacfw.registry import Registry
-from oacfw.remote.server import Command, _step_input
+from oacfw.remote.server import Command, _step_input, step_views
 from oacfw.remote.wire import HEADER_SIZE, MsgType, message, parse_header
 from oacfw.runner import run
 from oacfw_plugins.controllers.remote import Remote
@@ -55,11 +55,12 @@ class Lockstep(Remote):
         super().reset(state, obstacles)
         self.twin, self.out = DlsDamper(dict(self.params.params), self.dt), Command(1)
         self.twin.reset(state, obstacles)
+        self.sent = step_views(self.link.step_frame.buf, obstacles.count, True)
 
     def step(self, state, obstacles, reference):
         got = super().step(state, obstacles, reference)
         self.out.clear()
-        self.twin.step(_step_input(self.link.step_frame.v, self._n - 1, True), self.out)
+        self.twin.step(_step_input(self.sent, self._n - 1, True), self.out)
         self.diffs.append(float(np.max(np.abs(got.qd - self.out.qd))))
         cp = got.diagnostics.control_points
         assert np.array_equal(cp.active, self.out.cp_active != 0)

@@ -5,6 +5,7 @@ naming the client and the step."""
 from __future__ import annotations
 
 import json
+import struct
 import os
 import shlex
 import shutil
@@ -21,9 +22,9 @@ import oacfw
 from oacfw.remote.errors import (EndpointError, PeerClosedError, ProtocolError,
                                  RemoteControllerError)
 from oacfw.remote.transport import Channel, Endpoint, connect, parse_endpoint, taken
-from oacfw.remote.wire import (HEADER_SIZE, KINEMATICS, PROTOCOL_VERSION, Frame, MsgType,
-                               command_fields, field_views, message, parse_header, ready_fields,
-                               reset_fields, step_fields, type_name)
+from oacfw.remote.wire import (HEADER, HEADER_SIZE, KINEMATICS, MAGIC, PROTOCOL_VERSION,
+                               Frame, MsgType, command_fields, field_views, message,
+                               parse_header, reset_fields, step_fields, type_name)
 
 #: environment variable holding the endpoint a started client must listen on
 ENDPOINT_ENV = "OACFW_REMOTE_ENDPOINT"
@@ -31,6 +32,7 @@ ENDPOINT_ENV = "OACFW_REMOTE_ENDPOINT"
 FEATURES = (KINEMATICS,)
 #: largest control-point count K a client may announce
 MAX_POINTS = 10_000
+_STEP_INDEX = struct.Struct("<I")
 #: seconds a stopped client gets between SIGTERM and SIGKILL
 STOP_GRACE_S = 2.0
 
@@ -246,6 +248,7 @@ class RemoteLink:
         self.command_body = 8 * sum(f.size for f in cmd)
         # COMMANDs land in this buffer; one spare byte tells a longer one apart
         self.rbuf = bytearray(HEADER_SIZE + self.command_body + 1)
+        self._command_size = HEADER_SIZE + self.command_body
         self.command = field_views(self.rbuf, cmd)
         self._what = (f" (8 x {self.command_body // 8} float64: qd (7), diagnostics (11), "
                       f"{self.n_points} control points x 11)")
@@ -254,11 +257,42 @@ class RemoteLink:
     def exchange(self, step: int) -> dict[str, np.ndarray]:
         """Send :attr:`step_frame` (filled by the caller) for ``step``; the COMMAND's
         field views (valid until the next exchange)."""
-        frame = self.step_frame
-        frame.set_step(step)
-        self._send(frame.buf, step)
-        self._recv(MsgType.COMMAND, step, self.step_timeout, self.command_body, self._what)
+        buf = self.step_frame.buf
+        _STEP_INDEX.pack_into(buf, 8, step)
+        ch = self.channel
+        try:
+            ch.sock.sendall(buf)
+        except OSError as exc:
+            self._fail(step, f"sending to it failed ({exc}; did it crash?)")
+        if ch.stream:
+            self._recv(MsgType.COMMAND, step, self.step_timeout, self.command_body,
+                       self._what)
+            return self.command
+        if ch._timeout != self.step_timeout:  # SOCK_SEQPACKET, the common case (1 kHz)
+            ch.sock.settimeout(self.step_timeout)
+            ch._timeout = self.step_timeout
+        try:
+            n = ch.sock.recv_into(self.rbuf)
+        except TimeoutError:
+            n = None
+        except OSError:
+            n = 0
+        if n == self._command_size and HEADER.unpack_from(self.rbuf) == (
+                MAGIC, PROTOCOL_VERSION, MsgType.COMMAND, step, self.command_body):
+            return self.command
+        self._diagnose(step, n)  # raises, saying what is wrong with it
         return self.command
+
+    def _diagnose(self, step: int, n: int | None) -> None:
+        """Raise the fault of a COMMAND of ``n`` bytes already in :attr:`rbuf` (``n`` 0:
+        the connection closed; ``None``: the step timed out)."""
+        held = self.channel
+        self.channel = _Received(self.rbuf, n, held)
+        try:
+            self._recv(MsgType.COMMAND, step, self.step_timeout, self.command_body,
+                       self._what)
+        finally:
+            self.channel = held
 
     def fail(self, step: int | None, reason: str) -> None:
         """Raise the client's fault ``reason`` at ``step`` (closing the session)."""
@@ -268,6 +302,20 @@ class RemoteLink:
         """End the session (BYE) and stop a client oacfw started (SIGTERM by its PID,
         SIGKILL after 2 s).  Idempotent."""
         self._finalizer()
+
+
+class _Received:
+    """A channel that hands back one message already received (for :meth:`_diagnose`)."""
+
+    def __init__(self, buf: bytearray, n: int, channel: Channel):
+        self.buf, self.n, self.stream = buf, n, channel.stream
+
+    def recv(self, buf, timeout):
+        if self.n is None:
+            raise TimeoutError
+        if self.n == 0:
+            raise PeerClosedError("the connection was closed")
+        return self.buf, self.n
 
 
 def _put_obstacles(v: dict[str, np.ndarray], obs) -> None:

@@ -34,9 +34,9 @@ import numpy as np
 
 from oacfw.remote.errors import PeerClosedError
 from oacfw.remote.transport import Channel, Endpoint, listen, parse_endpoint
-from oacfw.remote.wire import (HEADER_SIZE, PROTOCOL_VERSION, MsgType, command_fields,
-                               field_views, message, parse_header, ready_fields,
-                               reset_fields, step_fields, type_name, Frame, body_size)
+from oacfw.remote.wire import (HEADER, HEADER_SIZE, MAGIC, PROTOCOL_VERSION, Frame, MsgType,
+                               body_size, command_fields, field_views, message, ready_fields,
+                               reset_fields, step_fields, type_name)
 from oacfw.types import Obstacles, RobotState, TaskReference
 
 log = logging.getLogger("oacfw.remote")
@@ -100,20 +100,22 @@ class Command:
         self.frame = Frame(MsgType.COMMAND, command_fields(n_points))
         for name, view in self.frame.v.items():
             setattr(self, name, view)
+        self._body = np.frombuffer(self.frame.buf, "<f8", offset=HEADER_SIZE)
+        self._scalars = self._body[7:11]  # status, iterations, n_rows, n_rows_active
+        self.status[...] = 5
+        self.cp_link[:] = self.cp_obstacle[:] = -1
+        self.cp_distance[:] = np.inf
+        self._blank = self._body.copy()
 
     def clear(self) -> None:
-        self.frame.buf[HEADER_SIZE:] = bytes(self.frame.size - HEADER_SIZE)
-        self.status[...] = 5
-        self.cp_link[:] = -1
-        self.cp_obstacle[:] = -1
-        self.cp_distance[:] = np.inf
+        """The defaults: zeros, status NOT_APPLICABLE, every control-point slot unused."""
+        np.copyto(self._body, self._blank)
 
     def put(self, out) -> None:
         """Copy an oacfw :class:`~oacfw.types.ControlOutput` into this COMMAND."""
         d, cp = out.diagnostics, out.diagnostics.control_points
         self.qd[:] = out.qd
-        self.status[...], self.iterations[...] = int(d.status), d.iterations
-        self.n_rows[...], self.n_rows_active[...] = d.n_rows, d.n_rows_active
+        self._scalars[:] = (d.status, d.iterations, d.n_rows, d.n_rows_active)
         self.bounds_active[:] = d.bounds_active
         self.cp_link[:], self.cp_position[:], self.cp_direction[:] = (cp.link, cp.position,
                                                                        cp.direction)
@@ -173,14 +175,18 @@ class _Connection:
 
     def _recv(self) -> tuple[int, int, int]:
         self.buf, n = self.ch.recv(self.buf, None)
-        h = parse_header(memoryview(self.buf)[:n])
-        if h.version != PROTOCOL_VERSION:
+        if n < HEADER_SIZE:
+            raise _Reply(f"a message of {n} bytes is shorter than the header")
+        magic, version, mtype, step, length = HEADER.unpack_from(self.buf)
+        if magic != MAGIC:
+            raise _Reply(f"a message that does not start with {MAGIC!r}")
+        if version != PROTOCOL_VERSION:
             raise _Reply(f"this client speaks protocol version {PROTOCOL_VERSION}; oacfw sent "
-                         f"version {h.version}")
-        if n - HEADER_SIZE != h.length:
-            raise _Reply(f"a {type_name(h.mtype)} of {n - HEADER_SIZE} body bytes announced "
-                         f"{h.length}")
-        return h.mtype, h.step, n
+                         f"version {version}")
+        if n - HEADER_SIZE != length:
+            raise _Reply(f"a {type_name(mtype)} of {n - HEADER_SIZE} body bytes announced "
+                         f"{length}")
+        return mtype, step, n
 
     def run(self) -> None:
         try:
@@ -190,7 +196,7 @@ class _Connection:
                 self.ch.send(message(MsgType.ERROR, 0, str(exc).encode()))
             except OSError:
                 pass
-        except PeerClosedError:
+        except (PeerClosedError, OSError):  # oacfw ended the session (closed, timed out)
             pass
         finally:
             self.ch.close()
@@ -227,11 +233,10 @@ class _Connection:
                     raise _Reply(f"reset failed: {type(exc).__name__}: {exc}") from exc
                 ready = Frame(MsgType.READY, ready_fields())
                 ready.v["n_points"][...] = npoints
-                fields = step_fields(nobs, "kinematics" in s.features)
-                step_body = body_size(fields)
+                self.kin = "kinematics" in s.features
+                step_body = body_size(step_fields(nobs, self.kin))
                 self.buf = bytearray(max(1 << 16, HEADER_SIZE + step_body + 1))
-                step_v, out = field_views(self.buf, fields), Command(npoints)
-                self.kin = ("kinematics" in s.features)
+                step_v, out = step_views(self.buf, nobs, self.kin), Command(npoints)
                 self.ch.send(ready.buf)
             elif mtype == MsgType.STEP and step_v is not None:
                 if n - HEADER_SIZE != step_body:
@@ -250,16 +255,28 @@ class _Connection:
 
 
 def _step_input(v: dict[str, np.ndarray], k: int, kin: bool) -> StepInput:
-    state, obs = _decode_state(v)
+    t, dt = v["_head"].tolist()
+    dim, kp, ko = v["_gains"].tolist()
+    state = RobotState(t, v["q"], v["qd"])
+    obs = Obstacles(v["obs_position"], v["obs_velocity"], v["obs_radius"],
+                    v["obs_visible"] != 0.0)
     ref = TaskReference(v["ref_position"], v["ref_rotation"], v["ref_linear_velocity"],
-                        v["ref_angular_velocity"],
-                        "position" if float(v["task_dim"]) == 3.0 else "pose",
-                        float(v["position_gain"]), float(v["orientation_gain"]))
+                        v["ref_angular_velocity"], "position" if dim == 3.0 else "pose",
+                        kp, ko)
     kinematics = Kinematics(v["ee_position"], v["ee_rotation"], v["ee_jacobian"],
                             v["qd_lower"], v["qd_upper"], v["closest_distance"],
                             v["closest_point"], v["closest_normal"], v["closest_link"],
                             v["closest_jacobian"]) if kin else None
-    return StepInput(k, float(v["dt"]), state, obs, ref, kinematics)
+    return StepInput(k, dt, state, obs, ref, kinematics)
+
+
+def step_views(buf: bytearray, n_obstacles: int, kinematics: bool) -> dict[str, np.ndarray]:
+    """The STEP field views over ``buf`` (:func:`field_views`), plus ``_head`` (t, dt) and
+    ``_gains`` (task_dim, position_gain, orientation_gain), two contiguous runs."""
+    v = field_views(buf, step_fields(n_obstacles, kinematics))
+    body = np.frombuffer(buf, "<f8", 37, HEADER_SIZE)
+    v["_head"], v["_gains"] = body[0:2], body[34:37]
+    return v
 
 
 def serve(factory: Callable[[dict, float], Session], endpoint: str | Endpoint, *,

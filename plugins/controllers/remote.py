@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import shlex
+import struct
 from typing import Any, ClassVar
 
 import numpy as np
@@ -21,10 +22,11 @@ from oacfw.params import PluginParams
 from oacfw.remote.errors import EndpointError
 from oacfw.remote.link import RemoteLink
 from oacfw.remote.transport import parse_endpoint
+from oacfw.remote.wire import HEADER_SIZE
 from oacfw.types import ControlOutput, ControlPoints, Diagnostics, Obstacles, RobotState, \
     SolveStatus, TaskReference
 
-_STATUSES = frozenset(float(s) for s in SolveStatus)
+_STATUSES = {float(s): s for s in SolveStatus}
 
 
 class RemoteParams(PluginParams):
@@ -108,13 +110,18 @@ class Remote(Controller):
     def reset(self, state: RobotState, obstacles: Obstacles) -> None:
         link = self.link
         self._k = k = link.reset(state.t, state.q, state.qd, obstacles)
-        self._diag = Diagnostics(ControlPoints.allocate(k))
+        c = link.command  # views of the receive buffer: the float fields are used as they are
+        self._head = np.frombuffer(link.rbuf, "<f8", 11, HEADER_SIZE)  # qd (7), 4 scalars
+        self._c = c
+        self._diag = Diagnostics(ControlPoints(
+            np.full(k, -1, np.int64), c["cp_position"], c["cp_direction"], c["cp_magnitude"],
+            c["cp_distance"], np.full(k, -1, np.int64), np.zeros(k, bool)))
         self._query = (DistanceQuery(self.robot, obstacles.count, include_base=False)
                        if link.kinematics else None)
         self._bounds = np.zeros((2, 7))
-        v = link.step_frame.v
-        v["dt"][...] = self.dt
-        self._v, self._n = v, 0
+        n = obstacles.count
+        self._pack = struct.Struct("<" + "d" * (37 + 8 * n)).pack_into
+        self._buf, self._v, self._n = link.step_frame.buf, link.step_frame.v, 0
 
     def close(self) -> None:
         """End the session and stop a client oacfw started."""
@@ -122,24 +129,19 @@ class Remote(Controller):
 
     def step(self, state: RobotState, obstacles: Obstacles,
              reference: TaskReference) -> ControlOutput:
-        v = self._v
-        v["t"][...] = state.t
-        v["q"][:], v["qd"][:] = state.q, state.qd
-        v["ref_position"][:], v["ref_rotation"][:] = reference.position, reference.rotation
-        v["ref_linear_velocity"][:] = reference.linear_velocity
-        v["ref_angular_velocity"][:] = reference.angular_velocity
-        v["task_dim"][...] = reference.dim
-        v["position_gain"][...] = reference.position_gain
-        v["orientation_gain"][...] = reference.orientation_gain
-        if obstacles.count:
-            v["obs_position"][:], v["obs_velocity"][:] = obstacles.position, obstacles.velocity
-            v["obs_radius"][:], v["obs_visible"][:] = obstacles.radius, obstacles.visible
+        # 1 kHz: one pack of the STEP's fields (in wire order) into the send buffer
+        ref, obs = reference, obstacles
+        self._pack(self._buf, HEADER_SIZE, state.t, self.dt, *state.q.tolist(),
+                   *state.qd.tolist(), *ref.position.tolist(), *ref.rotation.ravel().tolist(),
+                   *ref.linear_velocity.tolist(), *ref.angular_velocity.tolist(), ref.dim,
+                   ref.position_gain, ref.orientation_gain, *obs.position.ravel().tolist(),
+                   *obs.velocity.ravel().tolist(), *obs.radius.tolist(), *obs.visible.tolist())
         if self._query is not None:
-            self._kinematics(state, obstacles, v)
+            self._kinematics(state, obstacles, self._v)
         k = self._n
         self._n += 1
-        c = self.link.exchange(k)
-        return self._decode(c, k)
+        self.link.exchange(k)
+        return self._decode(k)
 
     def _kinematics(self, state: RobotState, obstacles: Obstacles, v) -> None:
         robot = self.robot
@@ -157,32 +159,31 @@ class Remote(Controller):
         for i, link in enumerate(cl.link.tolist()):
             jac[i] = robot.point_jacobian(link, cl.point[i]) if link >= 0 else 0.0
 
-    def _decode(self, c: dict[str, np.ndarray], k: int) -> ControlOutput:
-        qd = c["qd"]
-        if not math.isfinite(float(qd.sum())):
-            self.link.fail(k, f"its qd is not finite: {qd.tolist()} [rad/s]")
-        d, cp = self._diag, self._diag.control_points
-        status = float(c["status"])
+    def _decode(self, k: int) -> ControlOutput:
+        head = self._head.tolist()
+        qd = head[:7]
+        if not math.isfinite(sum(qd)):
+            self.link.fail(k, f"its qd is not finite: {qd} [rad/s]")
+        status, its, rows, active = head[7:]
         if status not in _STATUSES:
-            self.link.fail(k, f"its status {status} is not an oacfw.types.SolveStatus "
-                           f"(0-5)")
-        ints = (float(c["iterations"]), float(c["n_rows"]), float(c["n_rows_active"]))
-        if not all(x == x // 1 and x >= 0 for x in ints) or ints[2] > ints[1]:
-            self.link.fail(k, f"its iterations, n_rows, n_rows_active {list(ints)} must be "
+            self.link.fail(k, f"its status {status} is not an oacfw.types.SolveStatus (0-5)")
+        if not (its.is_integer() and rows.is_integer() and active.is_integer()
+                and its >= 0 and 0 <= active <= rows):
+            self.link.fail(k, f"its iterations, n_rows, n_rows_active {head[8:]} must be "
                            "integers >= 0 with n_rows_active <= n_rows")
-        d.status, d.iterations = SolveStatus(int(status)), int(ints[0])
-        d.n_rows, d.n_rows_active = int(ints[1]), int(ints[2])
+        c, d = self._c, self._diag
+        d.status, d.iterations = _STATUSES[status], int(its)
+        d.n_rows, d.n_rows_active = int(rows), int(active)
         d.bounds_active = c["bounds_active"] != 0.0
         if self._k:
-            idx = np.concatenate([c["cp_link"], c["cp_obstacle"]])
-            if not np.array_equal(idx, np.round(idx)):
-                self.link.fail(k, "its cp_link / cp_obstacle are not integers: "
-                               f"{idx.tolist()}")
-            cp.link[:], cp.obstacle[:] = c["cp_link"], c["cp_obstacle"]
-            cp.position[:], cp.direction[:] = c["cp_position"], c["cp_direction"]
-            cp.magnitude[:], cp.distance[:] = c["cp_magnitude"], c["cp_distance"]
-            cp.active[:] = c["cp_active"] != 0.0
-        return ControlOutput(qd.copy(), d)
+            cp = d.control_points
+            link, obstacle = c["cp_link"], c["cp_obstacle"]
+            if (link - np.rint(link)).any() or (obstacle - np.rint(obstacle)).any():
+                self.link.fail(k, f"its cp_link {link.tolist()} / cp_obstacle "
+                               f"{obstacle.tolist()} are not integers")
+            cp.link[:], cp.obstacle[:] = link, obstacle
+            np.not_equal(c["cp_active"], 0.0, out=cp.active)
+        return ControlOutput(np.array(qd), d)
 
 
 @oacfw.hookimpl
