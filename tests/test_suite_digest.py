@@ -5,19 +5,26 @@ digest (``docs/data/suite-v1.jsonl.gz``, every ``result.json`` of the run, writt
 ``python -m oacfw.reporting.readme <suite run> README.md docs/controllers.md --digest
 docs/data/suite-v1.jsonl.gz``).
 Here the committed blocks must equal the generator's output on the digest, and a sample of
-the digest's runs, one per controller, re-run now must give its recorded results: exactly
-on the digest's CPU model and numerical stack (``result.host``); elsewhere the same success
-and the ranked metric (``min_clearance``) to 0.1 mm.
+the digest's runs, one per controller, re-run now must give its recorded results within
+oacfw's reproducibility contract (:mod:`oacfw.run.reproduce`, docs/reproducibility.md): on
+any machine of this kind, in this process and in a fresh one on another numerical path
+(numpy's SIMD dispatch lowered, another OpenBLAS kernel), so a machine-dependent assertion
+shows up on the machine that lands it.
 """
 
 from __future__ import annotations
 
+import json
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
 
 from oacfw.reporting import readme
-from oacfw.runner import run
+from oacfw.results import RunResult
+from oacfw.run.reproduce import compare, rerun
 
 ROOT = Path(__file__).resolve().parent.parent
 DIGEST = ROOT / "docs" / "data" / "suite-v1.jsonl.gz"
@@ -58,33 +65,31 @@ def _sample(suite) -> list:
             enumerate(sorted(by_controller.items()))]
 
 
+#: numerical paths of this machine: name -> environment of a fresh process (None: this one)
+PATHS = {
+    "this-process": None,
+    "no-avx2-dispatch+sandybridge-blas": {"NPY_DISABLE_CPU_FEATURES": "X86_V3",
+                                          "OPENBLAS_CORETYPE": "Sandybridge"},
+}
+
+
 @pytest.mark.slow
-def test_runs_of_the_digest_rerun_now_give_exactly_their_recorded_results(suite, tmp_path):
-    for i, recorded in enumerate(r.result for r in _sample(suite)):
-        spec = {kind: {"name": info.name, "params": info.params} for kind, info in
-                (("controller", recorded.controller), ("scenario", recorded.scenario),
-                 ("plant", recorded.plant))}
-        # scored from the trace as stored, as the suite's runs were (compact layout)
-        again = run({**spec, "seed": recorded.seed,
-                     "control_rate_hz": recorded.control_rate_hz}, tmp_path / str(i))
-        what = f"{recorded.controller.name} on {recorded.scenario.name} seed {recorded.seed}"
-        assert (again.status, again.scenario_id, again.n_steps) == (
-            recorded.status, recorded.scenario_id, recorded.n_steps), what
-        assert again.config_hash == recorded.config_hash, what
-        if again.host == recorded.host:  # same CPU model and numerical stack: bit-identical
-            assert again.metrics == recorded.metrics, what
-        else:  # another CPU rounds differently in the last bits (oacfw.results.HostInfo),
-            # which 1 kHz closed loops and third differences (jerk) amplify: what the
-            # headline is made of must hold, its ranked metric to 0.1 mm
-            assert set(again.metrics) == set(recorded.metrics), what
-            assert success(again.metrics) == success(recorded.metrics), what
-            assert again.metrics["min_clearance"] == pytest.approx(
-                recorded.metrics["min_clearance"], abs=1e-4), what
-
-
-def success(metrics: dict) -> bool:
-    """The headline's success: no collision and no self-collision step."""
-    return metrics["collision_steps"] == 0 and metrics["self_collision_steps"] == 0
+@pytest.mark.parametrize("path", PATHS)
+def test_runs_of_the_digest_rerun_now_give_their_recorded_results_within_the_contract(
+        suite, tmp_path, path):
+    recorded = [r.result for r in _sample(suite)]
+    env = PATHS[path]
+    if env is None:
+        again = [rerun(rec, tmp_path / str(i)) for i, rec in enumerate(recorded)]
+    else:
+        records, out = tmp_path / "records.jsonl", tmp_path / "again.jsonl"
+        records.write_text("".join(r.model_dump_json() + "\n" for r in recorded))
+        subprocess.run([sys.executable, "-m", "oacfw.run.reproduce", str(records), str(out)],
+                       env={**os.environ, **env}, check=True, timeout=900)
+        again = [RunResult.model_validate(json.loads(line))
+                 for line in out.read_text().splitlines()]
+    outside = [str(c) for c in map(compare, recorded, again) if not c.ok]
+    assert not outside, "\n".join(outside)
 
 
 def test_a_digest_is_written_deterministically(suite, tmp_path):
