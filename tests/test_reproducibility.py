@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from oacfw.results import MetricInfo, RunResult
-from oacfw.run.reproduce import TOLERANCES, Tolerance, compare, metric_class
+from oacfw.run.reproduce import MAX_MARGIN, TOLERANCES, Tolerance, compare, metric_class
 
 ROOT = Path(__file__).resolve().parent.parent
 SPREAD = ROOT / "docs" / "data" / "numerical-spread.json"
@@ -59,7 +59,8 @@ def _result(**metrics) -> RunResult:
              "min_clearance": "m", "jerk_peak": "rad/s^3"}
     return RunResult(
         run_id="x", config_hash="h", oacfw_version="0", created_at="2026-01-01T00:00:00Z",
-        controller={"name": "c"}, scenario={"name": "s"}, plant={"name": "p"}, seed=0,
+        controller={"kind": "controller", "name": "c"}, scenario={"kind": "scenario", "name": "s"},
+        plant={"kind": "plant", "name": "p"}, seed=0,
         control_rate_hz=1000, status="completed", n_steps=10, scenario_id="s-v1",
         metrics=metrics, metric_info={k: MetricInfo(metric="m", unit=units[k],
                                                     direction="lower", aggregation="mean")
@@ -82,7 +83,7 @@ def test_a_rerun_within_round_off_conforms_and_a_changed_outcome_does_not():
 
 
 def test_the_measured_spread_covers_every_class_and_several_numerical_paths(spread):
-    assert len(spread["paths"]) >= 3
+    assert len(spread["paths"]) == 3  # docs/reproducibility.md says three
     assert {v["class"] for v in spread["metrics"].values()} == set(TOLERANCES)
     assert len(spread["runs"]) >= 7
     assert spread["runs_with_another_outcome"] == 0
@@ -96,14 +97,11 @@ def test_every_measured_value_agrees_with_the_recorded_one_within_its_class_s_to
     assert not outside, outside
 
 
-def test_the_tolerances_are_not_loose_beyond_the_measured_spread(spread):
-    # a contract far wider than the spread would hide a real change: the derivative class
-    # is wide by design (chattering peaks); the others stay within 10^4 of what moved
+def test_no_tolerance_is_far_wider_than_the_measured_spread_needs(spread):
     tool = _tool()
-    for cls in ("length", "kinematic"):
-        rel = max(tool.differences(row)[1] for row in spread["metrics"].values()
-                  if row["class"] == cls)
-        assert TOLERANCES[cls].rel_tol <= max(1e4 * rel, 1e-6), (cls, rel)
+    for cls, tol in TOLERANCES.items():
+        need, who = tool.needed_rel(spread, cls, tol.abs_tol)
+        assert need <= tol.rel_tol <= MAX_MARGIN * max(need, 1e-6), (cls, need, who)
 
 
 def test_the_doc_s_table_is_the_committed_measurement(spread):

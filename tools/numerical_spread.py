@@ -87,6 +87,23 @@ def differences(row: dict) -> tuple[float, float, int]:
     return big, rel, differing
 
 
+def needed_rel(report: dict, cls: str, abs_tol: float) -> tuple[float, str]:
+    """The smallest relative tolerance with which every measured value of class ``cls``
+    agrees with its recorded one, given ``abs_tol``, and the metric that needs it."""
+    need, who = 0.0, ""
+    for name, row in report["metrics"].items():
+        if row["class"] != cls:
+            continue
+        for vals in row["values"]:
+            if any(not isinstance(v, (int, float)) or v != v for v in vals):
+                continue
+            for v in vals[1:]:
+                d, scale = abs(v - vals[0]), max(abs(v), abs(vals[0]))
+                if d > abs_tol and (d - abs_tol) / scale > need:
+                    need, who = (d - abs_tol) / scale, name
+    return need, who
+
+
 BLOCK = "numerical-spread"
 
 
@@ -95,21 +112,23 @@ def render_table(report: dict) -> str:
     from oacfw.run.reproduce import TOLERANCES
 
     rows = ["| class | metrics | runs differing (most of any metric) | largest difference "
-            "(metric) | largest relative difference (metric) | tolerance: abs + rel · "
-            "value, floor |",
-            "|---|---:|---:|---|---|---|"]
+            "(metric) | largest relative difference (metric) | relative tolerance needed at "
+            "the class's abs (metric) | tolerance: abs + rel · value, floor |",
+            "|---|---:|---:|---|---|---|---|"]
     for cls, tol in TOLERANCES.items():
         ms = {k: v for k, v in report["metrics"].items() if v["class"] == cls}
         if not ms:
-            rows.append(f"| {cls} | 0 | | | | {tol.abs_tol:g} + {tol.rel_tol:g}, "
+            rows.append(f"| {cls} | 0 | | | | | {tol.abs_tol:g} + {tol.rel_tol:g}, "
                         f"{tol.floor:g} |")
             continue
         d = {k: differences(v) for k, v in ms.items()}
         a = max(d, key=lambda k: d[k][0])
         r = max(d, key=lambda k: d[k][1])
         differing = max(v[2] for v in d.values())
+        need, who = needed_rel(report, cls, tol.abs_tol)
         rows.append(f"| {cls} | {len(ms)} | {differing} of {len(report['runs'])} | "
                     f"{d[a][0]:.3g} {ms[a]['unit']} (`{a}`) | {d[r][1]:.3g} (`{r}`) | "
+                    f"{need:.3g} (`{who}`) | "
                     f"{tol.abs_tol:g} + {tol.rel_tol:g}, {tol.floor:g} |")
     return "\n".join(rows)
 
@@ -117,10 +136,10 @@ def render_table(report: dict) -> str:
 def write_doc(report: dict, doc: Path) -> None:
     """Rewrite the ``<!-- oacfw:numerical-spread -->`` block of ``doc``."""
     text = doc.read_text()
-    start, end = f"<!-- oacfw:{BLOCK} -->\n", f"\n<!-- /oacfw:{BLOCK} -->"
+    start, end = f"<!-- oacfw:{BLOCK} -->", f"<!-- /oacfw:{BLOCK} -->"
     head, rest = text.split(start, 1)
     _, tail = rest.split(end, 1)
-    doc.write_text(head + start + render_table(report) + end + tail)
+    doc.write_text(f"{head}{start}\n{render_table(report)}\n{end}{tail}")
 
 
 def main(argv: list[str] | None = None) -> int:

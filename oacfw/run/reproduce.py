@@ -56,22 +56,26 @@ class Tolerance:
 #: metric class -> tolerance (docs/reproducibility.md: the measured spread behind each)
 TOLERANCES: dict[str, Tolerance] = {
     "count": Tolerance(
-        abs_tol=2.0, rel_tol=0.01,
+        abs_tol=2.0, rel_tol=0.15,
         why="steps or events over a threshold: a value within round-off of the threshold "
-            "flips a step"),
+            "flips a step, and a chattering controller's count moves with its chatter"),
     "length": Tolerance(
-        abs_tol=1e-6, rel_tol=1e-6,
+        abs_tol=1e-6, rel_tol=1e-3,
         why="distances, path lengths and tracking errors [m]: the closed loop carries "
-            "round-off along the episode"),
+            "round-off along the episode, most where contacts or chatter amplify it"),
     "kinematic": Tolerance(
-        abs_tol=1e-9, rel_tol=1e-5, floor=1e-12,
-        why="manipulabilities, projections, ratios and times: smooth functions of q"),
+        abs_tol=1e-9, rel_tol=5e-3, floor=1e-12,
+        why="manipulabilities, projections, ratios and times: functions of q along the "
+            "episode (fractions of steps over a threshold move by a step)"),
     "derivative": Tolerance(
-        abs_tol=1e-3, rel_tol=0.02, floor=1e-6,
+        abs_tol=1e-3, rel_tol=0.25, floor=1e-6,
         why="jerks, accelerations and rates from finite differences of the trace: a "
             "difference of 1e-15 rad/s in one step is 1e-6 rad/s^3 after three differences "
-            "at 1 ms, and peaks of chattering controllers move with it"),
+            "at 1 ms, and the peaks of chattering controllers move with their chatter"),
 }
+#: the largest ratio of a tolerance to the spread measured for its class: a contract much
+#: wider than what moved would hide a real change (tests/test_reproducibility.py)
+MAX_MARGIN = 5.0
 
 _COUNT_UNITS = {"steps", "events"}
 _DERIVATIVE_UNITS = {"rad/s^3", "m/s^2", "rad/s^2", "m/s^3"}
