@@ -63,6 +63,7 @@ def test_the_wheel_builds_without_warnings_and_ships_configs_and_testing(wheel):
     for f in ("oacfw/conf/config.yaml", "oacfw/conf/experiment/paper.yaml",
               "oacfw/testing/__init__.py", "oacfw/testing/controllers.py",
               "oacfw/cli/plugins.py", "oacfw_plugins/controllers/flacco.py",
+              "oacfw/docs/plugins.md", "oacfw/docs/sweeps.md",
               # the web replay's page script and the vendored viewer with its licences
               "oacfw/reporting/assets/replay.js", "oacfw/reporting/assets/meshcat/main.min.js",
               "oacfw/reporting/assets/meshcat/LICENSE",
@@ -72,8 +73,12 @@ def test_the_wheel_builds_without_warnings_and_ships_configs_and_testing(wheel):
     assert "License-Expression: BSD-3-Clause" in meta
 
 
-def test_a_fresh_venv_runs_the_paper_experiment_and_checks_flacco(wheel, tmp_path):
+@pytest.fixture(scope="module")
+def installed(wheel, tmp_path_factory):
+    """The wheel pip-installed into a fresh venv: ``(venv, site, work, run)``, ``run(*args)``
+    running a command in ``work``, a directory outside the source tree."""
     whl, _ = wheel
+    tmp_path = tmp_path_factory.mktemp("installed")
     venv = tmp_path / "venv"
     subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True)
     py = venv / "bin" / "python"
@@ -94,6 +99,34 @@ def test_a_fresh_venv_runs_the_paper_experiment_and_checks_flacco(wheel, tmp_pat
         return subprocess.run([str(a) for a in args], cwd=work, env=env, capture_output=True,
                               text=True, timeout=600)
 
+    return venv, site, work, run
+
+
+def test_what_the_help_points_to_exists_in_the_installed_wheel(installed):
+    """``oacfw --help`` and ``oacfw-plugins --help`` name the installed guides (each a file
+    in the venv, with the title the help gives) and pydoc pages that work there."""
+    venv, site, _, run = installed
+    out = run(venv / "bin" / "oacfw", "--help")
+    assert out.returncode == 0, out.stderr
+    paths = [ln.split()[0] for ln in out.stdout.split("docs (installed", 1)[1].splitlines()
+             if ln.strip().startswith("/")]
+    assert any(p.endswith("/plugins.md") for p in paths) and len(paths) >= 5
+    for p in paths:
+        assert p.startswith(site) and Path(p).is_file(), p
+    conf = out.stdout.split("top-level keys (", 1)[1].split("):", 1)[0]
+    assert conf.startswith(site) and Path(conf).is_file()
+    plugins = run(venv / "bin" / "oacfw-plugins", "--help")
+    guide = plugins.stdout.split("Writing a plugin (installed with oacfw):", 1)[1].split()[0]
+    assert guide.startswith(site) and Path(guide).is_file(), guide
+    assert "## Testing with oacfw.testing" in Path(guide).read_text()
+    for module, part in (("oacfw.trace", "obs_pos"), ("oacfw.testing", "check_controller")):
+        page = run(venv / "bin" / "python", "-m", "pydoc", module)
+        assert page.returncode == 0 and part in page.stdout, module
+
+
+def test_a_fresh_venv_runs_the_paper_experiment_and_checks_flacco(installed):
+    venv, site, work, run = installed
+    py = venv / "bin" / "python"
     where = run(py, "-c", "import importlib.metadata as md, sys, oacfw, oacfw_plugins\n"
                 "from packaging.requirements import Requirement\n"
                 "print(oacfw.__file__); print(oacfw_plugins.__file__)\n"

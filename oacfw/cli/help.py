@@ -71,7 +71,7 @@ config groups (the installed plugins; `oacfw-plugins show <name>` lists paramete
 {chr(10).join(groups)}
   <group>.<param>=<value>  a plugin parameter, e.g. controller.rho=0.3 scenario.duration=5
 
-top-level keys (conf/config.yaml):
+top-level keys ({importlib.resources.files("oacfw.conf").joinpath("config.yaml")}):
 {chr(10).join(keys)}
   metrics installed: {metrics}
 
@@ -95,8 +95,29 @@ more:
   oacfw-view <run> --open  the run's 3-D replay in a browser (view=true: every run's)
   oacfw-plugins --help     list, show and check the installed plugins
   oacfw-leaderboard --help tables and figures from any run or sweep directories
-  docs: README.md, docs/plugins.md (writing a plugin)
+
+docs (installed with oacfw; in a clone also README.md and docs/):
+{chr(10).join(docs_listing())}
+  python -m pydoc oacfw.trace    a run's trace.npz: every column, its shape and unit
+  python -m pydoc oacfw.testing  the conformance checks (oacfw-plugins check <name>)
 """
+
+
+def guide(name: str) -> str:
+    """The installed path of the guide ``name`` (e.g. ``"plugins.md"``; ``oacfw.docs``)."""
+    return str(importlib.resources.files("oacfw.docs").joinpath(name))
+
+
+def docs_listing() -> list[str]:
+    """One line per installed guide: its path and its title (the first ``# `` line)."""
+    docs = importlib.resources.files("oacfw.docs")
+    lines = []
+    for f in sorted((f for f in docs.iterdir() if f.name.endswith(".md")),
+                    key=lambda f: (f.name != "plugins.md", f.name)):
+        title = next((ln[2:].strip() for ln in f.read_text().splitlines()
+                      if ln.startswith("# ")), "")
+        lines.append(f"  {f}  {title}")
+    return lines
 
 
 def version_text(registry: Registry) -> str:

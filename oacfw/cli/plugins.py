@@ -9,10 +9,11 @@ from __future__ import annotations
 import argparse
 import inspect
 import sys
+import textwrap
 from collections.abc import Sequence
 
 from oacfw.errors import OacfwError, UnknownPluginError
-from oacfw.cli.help import load_registry
+from oacfw.cli.help import guide, load_registry
 from oacfw.params import field_bounds
 from oacfw.cli.overrides import syntax
 from oacfw.registry import KINDS, PluginSpec, Registry
@@ -21,12 +22,15 @@ PROG = "oacfw-plugins"
 
 
 def _parser() -> argparse.ArgumentParser:
+    fill = textwrap.fill
     p = argparse.ArgumentParser(
-        prog=PROG, description="List, show and check the installed oacfw plugins (from "
-        "the entry-point groups oacfw.controllers, oacfw.scenarios, oacfw.plants, "
-        "oacfw.metrics). Without a command: list.",
-        epilog="exit codes: 0 ok; 1 a checked plugin does not conform; 2 unknown name, a "
-        "name two plugins clash on, or (list) any clash. Writing a plugin: docs/plugins.md.")
+        prog=PROG, formatter_class=argparse.RawDescriptionHelpFormatter,
+        description=fill("List, show and check the installed oacfw plugins (from the "
+                         "entry-point groups oacfw.controllers, oacfw.scenarios, oacfw.plants, "
+                         "oacfw.metrics). Without a command: list."),
+        epilog=fill("exit codes: 0 ok; 1 a checked plugin does not conform; 2 unknown name, a "
+                    "name two plugins clash on, or (list) any clash.") + "\n\n"
+        f"Writing a plugin (installed with oacfw):\n  {guide('plugins.md')}")
     sub = p.add_subparsers(dest="command")
     ls = sub.add_parser("list", help="every installed plugin, its origin and parameters")
     ls.add_argument("--kind", choices=list(KINDS), help="only plugins of this kind")
@@ -38,7 +42,7 @@ def _parser() -> argparse.ArgumentParser:
     show.add_argument("name")
     show.add_argument("--kind", choices=list(KINDS), help="when several kinds use the name")
     check = sub.add_parser("check", help="run the oacfw.testing conformance checks on a "
-                           "plugin (see docs/plugins.md)")
+                           f"plugin (see {guide('plugins.md')}, 'Testing with oacfw.testing')")
     check.add_argument("name")
     check.add_argument("--kind", choices=list(KINDS), help="when several kinds use the name")
     check.add_argument("--param", "-p", action="append", default=[], metavar="KEY=VALUE",
