@@ -310,10 +310,9 @@ def conclusions_table(s: Sensitivity, only: Sequence[str] = ("flips", "changes")
     for c in s.conclusions:
         if c.verdict not in only:
             continue
-        what = (f"{c.subject.replace(' / ', ' above ')}" if c.kind == "order"
+        what = (c.subject.replace(" / ", " above ") if c.kind == "order"
                 else f"{c.subject} vs {BASELINE}")
-        cells = [(("above" if v == "above" else "below" if v == "below" else "tied")
-                  if c.kind == "order" else v) for v in (c.per_plant[p] for p in s.plants)]
+        cells = [c.per_plant[p] for p in s.plants]
         lines.append("| " + " | ".join([c.family, what, *cells, c.verdict]) + " |")
     if len(lines) == 2:
         lines.append("| " + " | ".join(["—"] * len(head)) + " |")
