@@ -176,6 +176,36 @@ def test_base_link_contact_is_detected():
         plant.close()
 
 
+def test_an_obstacle_contact_implies_a_negative_capsule_clearance():
+    """The ground truth's clearance is to the capsules, which enclose the link meshes: a
+    MuJoCo contact of a sphere with a mesh hull means the capsule clearance is <= 0 (1 mm
+    for two collision libraries); spheres placed at random around the arm at random
+    configurations touch it often enough to tell."""
+    from oacfw.distance import DistanceQuery
+
+    robot = RobotModel()
+    query = DistanceQuery(robot, 1)
+    plant = _plant(gravity=False, self_collision=False)
+    rng = np.random.default_rng(2)
+    touched = 0
+    try:
+        for _ in range(200):
+            q = rng.uniform(robot.q_lower, robot.q_upper)
+            robot.update(q)
+            link = rng.integers(1, 8)
+            centre = robot.joint_origin(int(link)) + rng.normal(0.0, 0.08, 3)
+            obs = _obstacle(centre, 0.03)
+            plant.reset(q, obs)
+            plant.step(np.zeros(7), obs)
+            if any(o == "obstacle:0" for _, o in plant.events.contacts):
+                touched += 1
+                (d,), _, _ = query.clearance_lists(q, obs.position, [0.03])
+                assert d < 1e-3, (q, centre, d)
+    finally:
+        plant.close()
+    assert touched > 30
+
+
 def test_terminate_on_contact_option():
     plant = _plant(terminate_on_contact=True)
     try:
