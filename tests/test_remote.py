@@ -288,3 +288,18 @@ def test_the_constants_the_docs_state_are_the_protocols():
     assert f"protocol version (u16, now {PROTOCOL_VERSION})" in docs
     assert f"SIGKILL after {STOP_GRACE_S:g} s" in docs
     assert ", ".join(f"{t.name} {int(t)}" for t in MsgType) in docs.replace("\n", " ")
+
+
+class Hold2(Hold):
+    name = "hold2"
+
+
+def test_remote_runs_are_labelled_on_the_board_by_their_client(tmp_path):
+    from oacfw.reporting.runs import Run, variant_keys
+
+    runs = [Run(tmp_path / c.name, run(remote(endpoint=served(tmp_path, c, f"{c.name}.sock"))))
+            for c in (Hold, Hold2)]
+    runs.append(Run(tmp_path / "b", run({"controller": {"name": "baseline"},
+                                         "scenario": SHORT, "save_trace": False})))
+    assert sorted(variant_keys(runs, "controller").values()) == [
+        "baseline", "remote:hold", "remote:hold2"]

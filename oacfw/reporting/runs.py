@@ -166,7 +166,7 @@ def variant_keys(runs: Sequence[Run], kind: str, versioned: bool = True) -> dict
     by_name: dict[str, list[Run]] = {}
     for r in runs:
         name = (scenario_label(r.result) if kind == "scenario" and versioned
-                else getattr(r.result, kind).name)
+                else display_name(getattr(r.result, kind)))
         by_name.setdefault(name, []).append(r)
     out: dict[int, str] = {}
 
@@ -189,6 +189,13 @@ def variant_keys(runs: Sequence[Run], kind: str, versioned: bool = True) -> dict
             var = ", ".join(f"{k}={_fmt_param(p.get(k))}" for k in shown)
             out[id(r)] = f"{name} [{var}]" if var else name
     return out
+
+
+def display_name(info) -> str:
+    """A plugin's name on the board; a remote controller's names its client (the WELCOME
+    name it recorded in ``controller.provenance``): ``remote:dls_damper_cpp``."""
+    client = info.provenance.get("client_name") if info.provenance else None
+    return f"{info.name}:{client}" if client else info.name
 
 
 def base_name(key: str) -> str:
