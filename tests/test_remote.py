@@ -5,6 +5,7 @@ client and the step, with the trace so far kept."""
 from __future__ import annotations
 
 import json
+import os
 import socket
 import subprocess
 import sys
@@ -303,3 +304,31 @@ def test_remote_runs_are_labelled_on_the_board_by_their_client(tmp_path):
                                          "scenario": SHORT, "save_trace": False})))
     assert sorted(variant_keys(runs, "controller").values()) == [
         "baseline", "remote:hold", "remote:hold2"]
+
+
+def test_a_session_over_loopback_tcp_runs_like_one_over_a_unix_socket(tmp_path):
+    with socket.socket() as free:
+        free.bind(("127.0.0.1", 0))
+        port = free.getsockname()[1]
+    ep = f"tcp://127.0.0.1:{port}"
+    ready = threading.Event()
+    threading.Thread(target=serve, args=(Hold, ep), daemon=True,
+                     kwargs=dict(max_sessions=1, on_ready=lambda _: ready.set())).start()
+    assert ready.wait(10)
+    res = run(remote(endpoint=ep))
+    assert res.status == "completed" and res.n_steps == 50
+    assert res.controller.provenance["endpoint"] == ep
+
+
+def test_serve_refuses_a_taken_endpoint_with_exit_code_2(tmp_path):
+    ep = parse_endpoint(f"unix://{tmp_path / 'held.sock'}")
+    holder = listen(ep)
+    try:
+        proc = subprocess.run([sys.executable, "-m", "oacfw.remote", "serve", "--session",
+                               "remote_clients:Hold", "--endpoint", ep.text],
+                              capture_output=True, text=True, timeout=120,
+                              env={**os.environ, "PYTHONPATH": str(TESTS)})
+    finally:
+        holder.close()
+    assert proc.returncode == 2
+    assert f"endpoint {ep.text} is taken" in proc.stderr
