@@ -332,3 +332,9 @@ def test_serve_refuses_a_taken_endpoint_with_exit_code_2(tmp_path):
         holder.close()
     assert proc.returncode == 2
     assert f"endpoint {ep.text} is taken" in proc.stderr
+
+
+def test_a_client_that_exits_before_listening_is_reported_with_its_output():
+    cmd = [sys.executable, "-c", "import sys; print('no licence for the law'); sys.exit(4)"]
+    failed(run(remote(command=cmd)), None, "it exited before listening", "code 4",
+           "no licence for the law")

@@ -114,8 +114,10 @@ class RemoteLink:
             try:
                 sock = connect(ep, handshake_timeout, alive=lambda: self.proc.poll() is None)
             except EndpointError:
-                self._fail(None, f"it did not listen at {ep.text} within "
-                           f"controller.handshake_timeout_s={handshake_timeout:g} s")
+                self._fail(None, f"it exited before listening at {ep.text}"
+                           if self.proc.poll() is not None else f"it did not listen at "
+                           f"{ep.text} within controller.handshake_timeout_s="
+                           f"{handshake_timeout:g} s")
         else:
             self.ep = ep = parse_endpoint(str(endpoint))
             try:
