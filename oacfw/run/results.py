@@ -36,7 +36,9 @@ class PluginInfo(_Model):
     params: dict[str, Any] = Field(default_factory=dict, description="validated parameters")
     provenance: dict[str, Any] = Field(
         default_factory=dict, description="what the plugin reported about itself during the "
-        "run (Controller.provenance), e.g. a remote controller's client name and version")
+        "run (Controller.provenance), e.g. a remote controller's client name and version; "
+        "left out of result.json when empty, so results of plugins that report nothing read "
+        "and write as before it existed", exclude_if=lambda v: not v)
 
     @field_serializer("params", when_used="json")
     def _params_json(self, params: dict[str, Any]) -> dict[str, Any]:
