@@ -1,17 +1,23 @@
-"""Speed of the Franka plant's 1 kHz cycle, against franky-sim on loopback.
+"""Speed of the Franka plant's 1 kHz loop, against franky-sim on loopback.
 
-The number that matters on a robot is the time per cycle spent in oacfw: the controller,
-the runner's bookkeeping, the command filter and the write to the socket, without the wait
-for the robot's next state.  Every run reports it as ``result.cycle_time`` (the runner
-subtracts the plant's ``wait_ns``); here a 2 s DRDO episode per built-in controller runs on
-the simulator and the same episode on the kinematic plant (whose whole step is oacfw's), and
-``extra_info`` holds p50/p99/max of both, their ratio, the p99 share of the 1 ms cycle
-(target: below 30 %), and the CPU.  The filter alone is timed too.
-Run with ``pytest benchmarks/test_bench_franka.py --benchmark-enable``.
+The number that matters on a robot is the time per robot cycle spent in oacfw.  The
+controller is off the 1 kHz path (:mod:`oacfw_plugins.plants._franka_loop`), so that is the
+loop's own time from the state read to the write (the trace's ``loop_busy_us``), whatever
+the controller.  Here ``EPISODES`` DRDO episodes of ``DURATION_S`` per built-in controller
+(``oacfw_ref`` included) run on the simulator, and ``extra_info`` holds, over the episodes'
+cycles: that time's p50/p99/p99.9 and its p99 share of the 1 ms cycle (target: at most
+15 %), the missed robot cycles (``loop_period_ms`` above 1), the late controller steps,
+the end-to-end latency from a state read to the command answering it (p50/p99, wall clock
+and robot cycles), the controller's step, the CPU and the machine's load average.  The
+floor, measured in the same run, is one call of the command filter (the loop's own work
+per cycle besides libfranka's read and write).  ``OACFW_BENCH_FRANKA_EPISODES`` and
+``OACFW_BENCH_FRANKA_DURATION_S`` shorten the runs on a busy machine.
+Run with ``pytest benchmarks/test_bench_franka.py --benchmark-enable -s``.
 """
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 import warnings
@@ -28,11 +34,15 @@ if not HAVE_SIM:
 
 from oacfw.robot import RobotModel  # noqa: E402
 from oacfw.runner import run  # noqa: E402
+from oacfw.trace import RunData  # noqa: E402
 from oacfw_plugins.plants._franka_filter import CommandFilter, JointLimits  # noqa: E402
 
-OACS = ("baseline", "flacco", "ding", "escobedo")
-DURATION_S = 2.0
-TARGET_P99_SHARE = 0.30
+OACS = ("baseline", "flacco", "ding", "escobedo", "velocity_damper", "cbf", "oacfw_ref")
+EPISODES = int(os.environ.get("OACFW_BENCH_FRANKA_EPISODES", "10"))
+DURATION_S = float(os.environ.get("OACFW_BENCH_FRANKA_DURATION_S", "2.0"))
+TARGET_P99_SHARE = 0.15
+#: the floor's p50, set by test_franka_command_filter_cycle (run first, in file order)
+FLOOR: dict[str, float] = {}
 
 
 def cpu_model() -> str:
@@ -78,39 +88,69 @@ def test_franka_command_filter_cycle(benchmark):
 
     out = benchmark.pedantic(f, setup=recentre, rounds=20000, iterations=1)
     assert out == target
+    import time
+
+    laps = np.empty(20000)
+    for i in range(laps.size):
+        f.sync_position(mid)
+        t0 = time.perf_counter_ns()
+        f(target)
+        laps[i] = time.perf_counter_ns() - t0
+    FLOOR["filter_p50_us"] = float(np.median(laps)) * 1e-3
+    benchmark.extra_info["filter_p50_us"] = FLOOR["filter_p50_us"]
 
 
 @pytest.mark.parametrize("controller", [c for c in OACS])
-def test_franka_drdo_cycle_time(benchmark, sim, registry, controller):
+def test_franka_drdo_loop_share_of_the_cycle(benchmark, sim, registry, controller, tmp_path):
     spec = {"controller": {"name": controller},
             "scenario": {"name": "drdo", "params": {"duration": DURATION_S}},
             "plant": {"name": "franka", "params": {
                 "robot_ip": sim.host, "realtime": "ignore", "move_speed_scale": 0.5,
-                "step_budget_us": 50000.0}},
-            "metrics": [], "save_trace": False}
-    result = benchmark.pedantic(run, args=(spec,), kwargs={"registry": registry}, rounds=1,
-                                iterations=1)
-    assert result.status == "completed", result.error
-    kin = run({**spec, "plant": {"name": "kinematic"}}, registry=registry)
-    ft, kt = result.cycle_time, kin.cycle_time
+                "step_budget_us": 200000.0}},
+            "metrics": []}
+
+    def episodes():
+        traces = []
+        for i in range(EPISODES):
+            result = run(spec, tmp_path / f"ep{i}", registry=registry)
+            assert result.status == "completed", result.error
+            traces.append(RunData.load(tmp_path / f"ep{i}").trace)
+        return traces
+
+    traces = benchmark.pedantic(episodes, rounds=1, iterations=1)
+    busy = np.concatenate([t.loop_busy_us[t.stream_phase == 1] for t in traces])
+    missed = int(sum(np.clip(t.loop_period_ms - 1, 0, None).sum() for t in traces))
+    lat = np.concatenate([t.command_latency_us[np.isfinite(t.command_latency_us)]
+                          for t in traces])
+    lat_c = np.concatenate([t.command_latency_cycles[t.command_latency_cycles >= 0]
+                            for t in traces])
+    step = np.concatenate([t.compute_us for t in traces])
+    p50, p99, p999 = np.percentile(busy, [50, 99, 99.9])
     info = dict(
-        cpu=cpu_model(), steps=result.n_steps,
-        franka_cycle_p50_us=ft.p50_us, franka_cycle_p99_us=ft.p99_us,
-        franka_cycle_max_us=ft.max_us, controller_p50_us=result.compute_time.p50_us,
-        kinematic_cycle_p50_us=kt.p50_us, kinematic_cycle_p99_us=kt.p99_us,
-        kinematic_controller_p50_us=kin.compute_time.p50_us,
-        ratio_p50=ft.p50_us / kt.p50_us, ratio_p99=ft.p99_us / kt.p99_us,
-        p99_share_of_cycle=ft.p99_us / ft.budget_us,
-        target_met=bool(ft.p99_us / ft.budget_us < TARGET_P99_SHARE),
-    )
+        cpu=cpu_model(), load_average_1min=os.getloadavg()[0], episodes=EPISODES,
+        duration_s=DURATION_S, cycles=int(busy.size),
+        loop_p50_us=p50, loop_p99_us=p99, loop_p999_us=p999, loop_max_us=float(busy.max()),
+        p99_share_of_cycle=p99 / 1000.0, target_met=bool(p99 / 1000.0 <= TARGET_P99_SHARE),
+        missed_cycles=missed, late_steps=int(sum(t.late.sum() for t in traces)),
+        steps=int(sum(len(t) for t in traces)),
+        latency_p50_us=float(np.percentile(lat, 50)), latency_p99_us=float(np.percentile(lat, 99)),
+        latency_p50_cycles=float(np.percentile(lat_c, 50)),
+        latency_p99_cycles=float(np.percentile(lat_c, 99)),
+        controller_p50_us=float(np.median(step)), controller_p99_us=float(np.percentile(step, 99)),
+        floor_filter_p50_us=FLOOR.get("filter_p50_us"),
+        loop_p50_over_floor=p50 / FLOOR["filter_p50_us"] if FLOOR else None)
     benchmark.extra_info.update(info)
-    print(f"\n{controller}: franka cycle p50 {ft.p50_us:.0f} / p99 {ft.p99_us:.0f} / max "
-          f"{ft.max_us:.0f} us (p99 {info['p99_share_of_cycle']:.0%} of 1 ms); kinematic "
-          f"p50 {kt.p50_us:.0f} / p99 {kt.p99_us:.0f} us; ratio p50 {info['ratio_p50']:.2f}, "
-          f"p99 {info['ratio_p99']:.2f}; controller p50 {result.compute_time.p50_us:.0f} us "
-          f"(kinematic run: {kin.compute_time.p50_us:.0f} us); "
-          f"{info['cpu']}")
-    assert np.isfinite([ft.p50_us, kt.p50_us]).all()
+    print(f"\n{controller}: loop p50 {p50:.0f} / p99 {p99:.0f} / p99.9 {p999:.0f} us per cycle "
+          f"(p99 {info['p99_share_of_cycle']:.1%} of 1 ms) over {busy.size} cycles of "
+          f"{EPISODES} x {DURATION_S:g} s; missed cycles {missed}; late steps "
+          f"{info['late_steps']} of {info['steps']}; latency state -> command p50 "
+          f"{info['latency_p50_us']:.0f} / p99 {info['latency_p99_us']:.0f} us "
+          f"({info['latency_p50_cycles']:.0f} / {info['latency_p99_cycles']:.0f} cycles); "
+          f"controller p50 {info['controller_p50_us']:.0f} / p99 "
+          f"{info['controller_p99_us']:.0f} us; floor (filter call) "
+          f"{info['floor_filter_p50_us'] or float('nan'):.1f} us; {info['cpu']}, load "
+          f"{info['load_average_1min']:.1f}")
+    assert np.isfinite([p50, p99]).all()
 
 
 @pytest.mark.parametrize("controller", [c for c in OACS])

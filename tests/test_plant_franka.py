@@ -25,6 +25,7 @@ from oacfw.robot import RobotModel
 from oacfw.runner import run
 from oacfw.trace import RunData
 from oacfw_plugins.plants._franka_filter import JointLimits
+from franka_faults import start_proxy
 from franka_sim import (HAVE_SIM, SKIP_REASON, assert_stream_within_limits, free_loopback,
                         start_sim)
 
@@ -33,8 +34,8 @@ pytestmark = pytest.mark.skipif(not HAVE_SIM, reason=SKIP_REASON)
 OACS = ("baseline", "flacco", "ding", "escobedo")
 EPISODE_S = 0.8
 #: the tests' plant settings: no real-time kernel here, a quicker move to start, and a
-#: watchdog that tolerates this shared 2-core machine's scheduling hiccups (a few ms)
-SIM_PLANT = {"realtime": "ignore", "move_speed_scale": 0.5, "step_budget_us": 50000.0}
+#: watchdog that tolerates this shared 2-core machine's scheduling hiccups (seen: 50 ms)
+SIM_PLANT = {"realtime": "ignore", "move_speed_scale": 0.5, "step_budget_us": 200000.0}
 
 
 @pytest.fixture(scope="module")
@@ -67,7 +68,7 @@ def test_every_builtin_controller_runs_drdo_on_the_simulator_and_the_leaderboard
     for oac in OACS:
         proc = oacfw(f"+controller={oac}", "+scenario=drdo", "plant=franka",
                      f"plant.robot_ip={sim.host}", "plant.realtime=ignore",
-                     "plant.move_speed_scale=0.5", "plant.step_budget_us=50000",
+                     "plant.move_speed_scale=0.5", "plant.step_budget_us=200000",
                      f"scenario.duration={EPISODE_S}",
                      f"hydra.run.dir={tmp_path / oac}")
         assert proc.returncode == 0, proc.stdout + proc.stderr
@@ -86,8 +87,13 @@ def test_every_builtin_controller_runs_drdo_on_the_simulator_and_the_leaderboard
         m = RobotModel()
         assert np.all(tr.q >= m.q_lower) and np.all(tr.q <= m.q_upper)  # measured
         phases = tr.stream_phase
-        assert set(np.unique(phases)) == {0, 1, 2} and phases[-1] == 2
-        assert np.count_nonzero(phases == 1) == res.n_steps
+        assert {0, 1, 2} <= set(np.unique(phases)) <= {0, 1, 2, 3} and phases[-1] == 2
+        # the loop wrote every robot cycle of the episode, one controller step or more each
+        assert np.count_nonzero(phases == 1) >= res.n_steps
+        assert np.all(tr.loop_period_ms == 1)  # and it never missed a robot cycle
+        on_time = tr.command_latency_cycles[1:]
+        assert np.all((on_time >= 1) | tr.late[1:])  # one period (1 ms) at least, or late
+        assert np.isfinite(tr.command_latency_us[1:][~tr.late[1:]]).all()
     runs, bad = load_runs([tmp_path])
     board = build(runs, bad)
     assert not bad and sorted(r.result.controller.name for r in runs) == sorted(OACS)
@@ -119,7 +125,7 @@ class Sleeping(QPController):
     def step(self, state, obstacles, reference):
         out = super().step(state, obstacles, reference)
         if state.t >= 0.2:
-            time.sleep(0.05)
+            time.sleep(0.4)
         return out
 
 
@@ -142,12 +148,29 @@ class KillsTheSimulator(QPController):
         return super().step(state, obstacles, reference)
 
 
+class CutsTheNetwork(QPController):
+    """Starts the fault proxy's packet loss at its 100th step (counted, not timed)."""
+
+    name = "cuts_the_network"
+    proxy = None
+
+    def reset(self, state, obstacles):
+        self._steps = 0
+        return super().reset(state, obstacles)
+
+    def step(self, state, obstacles, reference):
+        self._steps += 1
+        if self._steps == 100 and self.proxy is not None:
+            self.proxy.signal_loss()
+        return super().step(state, obstacles, reference)
+
+
 @pytest.fixture(scope="module")
 def test_registry():
     reg = Registry()
     for spec in default_registry():
         reg.register(spec.kind, spec.cls, spec.distribution, spec.version)
-    for cls in (Raising, ReturnsNaN, Sleeping, KillsTheSimulator):
+    for cls in (Raising, ReturnsNaN, Sleeping, KillsTheSimulator, CutsTheNetwork):
         reg.register("controller", cls)
     return reg
 
@@ -164,14 +187,17 @@ def _moving(tr) -> bool:
 ])
 def test_a_failing_controller_is_ramped_down_within_the_limits_and_the_trace_kept(
         sim, tmp_path, test_registry, controller, why):
-    spec = _spec(controller, sim.host, duration=1.0, step_budget_us=30000.0)
+    # the watchdog (wall clock) above this loaded machine's scheduling delays, below the
+    # sleeping controller's 0.4 s
+    spec = _spec(controller, sim.host, duration=1.0, step_budget_us=200000.0)
     result = run(spec, tmp_path, registry=test_registry)
     assert result.status == "failed" and result.error.phase == "episode"
     assert why in result.error.message, result.error.message
-    assert 150 < result.error.step < 300
     data = RunData.load(tmp_path)
     tr = data.trace
-    assert data.result.status == "failed" and len(tr) == result.n_steps >= 150
+    # it failed at 0.2 s of the robot's clock (fewer steps when some were late)
+    assert data.result.status == "failed" and len(tr) == result.n_steps >= 50
+    assert 0.15 < tr.t[-1] < 0.3 and result.error.step >= len(tr) - 1
     assert_stream_within_limits(tr.stream_qd, _limits({}))
     ramp = tr.stream_qd[tr.stream_phase == 2]
     assert len(ramp) >= 2 and ramp[-1].tolist() == [0.0] * 7
@@ -195,7 +221,7 @@ def test_killing_the_simulator_mid_run_gives_a_clear_error_and_keeps_the_trace(
     assert "connection is lost" in msg and "\n" not in msg
     assert result.error.phase == "episode" and result.error.step >= 190
     assert RunData.load(tmp_path).trace.t.shape[0] == result.n_steps >= 190
-    assert elapsed < 30
+    assert elapsed < 90  # no long timeout (a loaded 2-core machine runs the sim slowly)
 
 
 def test_no_robot_at_the_address_is_a_clear_error_within_seconds(tmp_path):
@@ -210,7 +236,7 @@ def test_no_robot_at_the_address_is_a_clear_error_within_seconds(tmp_path):
     assert "Connection to FCI refused" in proc.stdout
     result = json.loads((tmp_path / "result.json").read_text())
     assert result["status"] == "failed" and result["error"]["phase"] == "setup"
-    assert elapsed < 15
+    assert elapsed < 45  # no long timeout (a loaded 2-core machine starts oacfw slowly)
 
 
 def test_enforcing_real_time_without_a_real_time_kernel_says_what_to_do(sim, tmp_path):
@@ -268,28 +294,73 @@ def test_the_plant_itself_ramps_down_on_a_nan_command_when_driven_directly(sim):
     assert (cols["stream_phase"] == 2).sum() > 10  # it was moving at 0.1 rad/s
 
 
+def test_a_late_controller_step_never_makes_the_loop_miss_a_cycle(sim):
+    """The controller stalls for six robot cycles at steps 100 and 200: the loop keeps
+    writing every cycle, ramping through the filter towards the last command, the steps
+    are counted late, and the next state is the latest (its clock jumped)."""
+    from oacfw_plugins.plants.franka import FrankaParams, FrankaPlant
+    from oacfw_plugins.scenarios.drdo import DRDO, DRDOParams
+
+    sc = DRDO(DRDOParams())
+    # the watchdog (wall clock) well above six cycles of a simulator on a loaded machine
+    params = FrankaParams(robot_ip=sim.host, **{**SIM_PLANT, "step_budget_us": 1e6})
+    plant = FrankaPlant(params, RobotModel(), 1e-3)
+    cmds, ts = [], []
+    try:
+        plant.reset(sc.initial_configuration(RobotModel()), sc.obstacles(0.0))
+        for k in range(300):
+            if k in (100, 200):  # stall until the loop has run six more cycles
+                tick = plant._ch.state()[0]
+                while plant._ch.state()[0] < tick + 6:
+                    time.sleep(0.0005)
+            cmds.append(np.full(7, 0.05 * np.sin(k / 40)))
+            ts.append(plant.step(cmds[-1], sc.obstacles(0.0)).t)
+    finally:
+        plant.close()
+    assert plant.close_error is None
+    cols = plant.trace_columns(300)
+    late, lat = cols["late"], cols["command_latency_cycles"]
+    assert late[100] and late[200] and lat[100] >= 6 and lat[200] >= 6
+    assert np.all(cols["loop_period_ms"] == 1)  # no robot cycle missed
+    assert_stream_within_limits(cols["stream_qd"], _limits({}))
+    at = np.flatnonzero(cols["stream_phase"] == 1)[0] + cols["command_cycle"]
+    for k in (99, 199):  # through the stall the loop held the last command
+        held = cols["stream_qd"][at[k] + 1:at[k + 1]]
+        assert len(held) >= 6
+        np.testing.assert_allclose(held, np.tile(cmds[k], (len(held), 1)), atol=1e-12)
+    assert ts[100] - ts[99] >= 0.006 - 1e-9 and ts[200] - ts[199] >= 0.006 - 1e-9
+
+
 def test_a_100_hz_controller_is_interpolated_continuously_at_1_khz(sim, tmp_path):
-    """control_rate_hz=100: ten robot cycles per controller step, the target ramped
-    linearly from the previous command to the new one (no staircase), within the limits."""
+    """control_rate_hz=100: the loop ramps the target linearly from where it was to each
+    new command over ten robot cycles (no staircase), within the limits."""
     spec = {**_spec("flacco", sim.host, duration=1.0), "control_rate_hz": 100.0}
     result = run(spec, tmp_path)
     assert result.status == "completed", result.error
     tr = RunData.load(tmp_path).trace
     assert result.n_steps == len(tr) == 100
-    sent = tr.stream_qd[tr.stream_phase == 1].reshape(100, 10, 7)
     assert_stream_within_limits(tr.stream_qd, _limits({}))
-    # after the ramp-in the filter follows the smooth target exactly: the last cycle of
-    # step k sends command k, the 5th cycle the midpoint of commands k-1 and k
+    # each command's first write is where its ramp starts: after the ramp-in, the ramp
+    # reaches the command after ten cycles, passing the midpoint after five
+    first = np.flatnonzero(tr.stream_phase == 1)[0]  # the first command's first write
+    at = first + tr.command_cycle  # the stream index of each command's first write
     cmd = tr.qd_cmd
-    k = np.arange(20, 100)
-    np.testing.assert_allclose(sent[k, 9], cmd[k], atol=1e-12)
-    np.testing.assert_allclose(sent[k, 4], cmd[k - 1] + 0.5 * (cmd[k] - cmd[k - 1]), atol=1e-12)
-    assert np.abs(cmd[k] - cmd[k - 1]).max() > 1e-4  # the command did change between steps
-    # the robot's clock: ten 1 ms cycles per step (the ten commands per step above), never
-    # fewer; a simulator on a loaded machine takes longer for some cycles, and libfranka
-    # reports the time that passed (seen: 16 ms, and most steps late on a loaded CI run)
+    checked = 0
+    for k in range(20, 99):
+        if at[k] - at[k - 1] < 10 or at[k + 1] - at[k] < 10:
+            continue  # a late neighbour cut a ramp short
+        seg = tr.stream_qd[at[k]:at[k] + 10]
+        np.testing.assert_allclose(seg[9], cmd[k], atol=1e-12)
+        np.testing.assert_allclose(seg[4], cmd[k - 1] + 0.5 * (cmd[k] - cmd[k - 1]),
+                                   atol=1e-12)
+        checked += 1
+    assert checked >= 10, checked  # (on a loaded machine many ramps are cut by late steps)
+    assert np.abs(np.diff(cmd[20:], axis=0)).max() > 1e-4  # the command did change
+    # the robot's clock: ten 1 ms cycles per step, never fewer; more when a step was late
     dt = np.diff(tr.t)
     assert np.all(dt >= 0.01 - 1e-9) and abs(dt.min() - 0.01) < 1e-9, dt
+    late = tr.late[1:]
+    assert np.all(tr.command_latency_cycles[1:][~late] <= 10)  # one period at most
 
 
 # --- one robot, one episode -------------------------------------------------------------
@@ -306,7 +377,7 @@ def test_a_parallel_sweep_on_one_robot_runs_its_episodes_one_after_the_other(sim
     proc = subprocess.run(
         [sys.executable, "-m", "oacfw", "-m", "+controller=baseline,flacco", "+scenario=drdo",
          "plant=franka", f"plant.robot_ip={sim.host}", "plant.realtime=ignore",
-         "plant.move_speed_scale=0.5", "plant.step_budget_us=50000", "scenario.duration=0.3",
+         "plant.move_speed_scale=0.5", "plant.step_budget_us=200000", "scenario.duration=0.3",
          "hydra.launcher.n_jobs=2", f"hydra.sweep.dir={sweep}"],
         capture_output=True, text=True, env=_private_env(tmp_path), timeout=240)
     out = proc.stdout + proc.stderr
@@ -346,7 +417,7 @@ def test_a_second_process_on_one_robot_is_refused_naming_the_run_that_holds_it(
     first = subprocess.Popen(
         [sys.executable, "-m", "oacfw", "+controller=baseline", "+scenario=drdo",
          "plant=franka", f"plant.robot_ip={sim.host}", "plant.realtime=ignore",
-         "plant.move_speed_scale=0.5", "plant.step_budget_us=50000", "scenario.duration=1.5",
+         "plant.move_speed_scale=0.5", "plant.step_budget_us=200000", "scenario.duration=1.5",
          f"hydra.run.dir={first_dir}"],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
     try:
@@ -368,3 +439,45 @@ def test_a_second_process_on_one_robot_is_refused_naming_the_run_that_holds_it(
     assert f"pid {first.pid}" in msg and "\n" not in msg
     assert first.returncode == 0 and "baseline on drdo (franka): completed" in out, out
     assert lock.read_text() == ""  # released at the end of the first episode
+
+
+# --- the faults a real network makes (a UDP proxy between the plant and franky-sim) ------
+def test_packet_loss_mid_episode_ends_in_libfrankas_error_and_the_next_run_goes_on(
+        sim, tmp_path, test_registry):
+    proxy = start_proxy(sim.host, free_loopback(), "--drop-on-signal", "-1")
+    try:
+        CutsTheNetwork.proxy = proxy
+        lost = run(_spec("cuts_the_network", proxy.host, duration=1.0), tmp_path / "lost",
+                   registry=test_registry)
+        CutsTheNetwork.proxy = None
+        after = run(_spec("baseline", proxy.host, duration=0.3), tmp_path / "next")
+    finally:
+        CutsTheNetwork.proxy = None
+        counts = proxy.stop()
+    assert lost.status == "failed" and lost.error.type == "RobotError", lost.error
+    msg = lost.error.message
+    assert msg.startswith(f"Franka robot at {proxy.host}: the episode failed: libfranka: "
+                          f"UDP receive: Timeout"), msg
+    assert "connection is lost" in msg and "\n" not in msg
+    assert lost.error.phase == "episode" and lost.error.step >= 99
+    tr = RunData.load(tmp_path / "lost").trace
+    assert len(tr) == lost.n_steps >= 99 and np.isfinite(tr.qd_sent[:99]).all()
+    assert after.status == "completed", after.error  # the sweep's next run goes on
+    assert "dropped=0 " not in counts, counts
+
+
+def test_brief_jitter_and_reordering_are_ridden_through_and_counted(sim, tmp_path):
+    proxy = start_proxy(sim.host, free_loopback(), "--jitter-ms", "3")
+    try:
+        result = run(_spec("baseline", proxy.host, duration=0.5), tmp_path)
+    finally:
+        counts = proxy.stop()
+    assert result.status == "completed", result.error
+    assert "delayed=0 " not in counts, counts
+    tr = RunData.load(tmp_path).trace
+    assert_stream_within_limits(tr.stream_qd, _limits({}))
+    # counted: robot cycles whose state reached the loop late or never (the robot's clock
+    # advanced more than 1 ms between two reads), and the success rate libfranka reports
+    # (franky-sim reports 1: it does not emulate the robot's packet statistics)
+    assert (tr.loop_period_ms > 1).sum() > 0
+    assert np.all((tr.control_success_rate > 0) & (tr.control_success_rate <= 1))

@@ -48,7 +48,7 @@ Plants may add columns of their own (``Plant.trace_columns``); a reader must not
 them from other plants.  The Franka plant (``plant=franka``) adds (S robot cycles of 1 ms):
 
 =====================  ========  ========================================================
-qd_sent                (T, 7)    velocity written to the robot in the step's first cycle,
+qd_sent                (T, 7)    velocity written to the robot in the command's first cycle,
                                  after the command filter [rad/s] (``qd_cmd`` is the
                                  controller's; ``qd`` the measured one); NaN if none
 tau_j                  (T, 7)    measured joint torques ``tau_J`` at the row's state [Nm]
@@ -57,9 +57,22 @@ robot_mode             (T,)      ``pylibfranka.RobotMode`` value (1 Idle, 2 Move
                                  ...; -1 when not read)
 stream_qd              (S, 7)    every velocity written, in order, move to start and
                                  ramp-down included [rad/s] (libfranka checks this stream)
-stream_phase           (S,)      0 move to start, 1 episode, 2 ramp-down
+stream_phase           (S,)      0 move to start, 1 episode, 2 ramp-down, 3 hold at rest
+                                 until the first command
 robot_held_ns          (2,)      when the robot's lock was taken and released [ns since
                                  the epoch, wall clock] (one robot, one episode)
+command_latency_us     (T,)      from the read of the state a command answers to the
+                                 command's first write, in the 1 kHz loop [us] (NaN:
+                                 step 0, which answers the start, or never written)
+command_latency_cycles (T,)      the same in robot cycles (1 at 1 kHz on time; -1 as NaN)
+command_cycle          (T,)      the loop cycle of that first write, counted from the
+                                 first command's (its stream index after the hold)
+late                   (T,)      the command was written more than one controller
+                                 period after its state, or never (replaced first)
+loop_busy_us           (S,)      the 1 kHz loop's time from the state read to the write
+                                 [us]: oacfw's share of each robot cycle
+loop_period_ms         (S,)      the robot clock's advance between two reads [ms] (1: no
+                                 robot cycle missed)
 =====================  ========  ========================================================
 
 Why a Franka run failed (libfranka's reason, the reflexes in ``last_motion_errors``, the

@@ -4,17 +4,24 @@ Select it with ``oacfw +controller=... +scenario=... plant=franka plant.robot_ip
 ``pylibfranka`` is an optional dependency (``pip install 'oacfw[franka]'``), imported only
 when the plant is built.  Nothing moves without an explicit ``plant.robot_ip``.  The
 hardware guide is ``docs/franka.md``; the command filter is
-:mod:`oacfw_plugins.plants._franka_filter`.
+:mod:`oacfw_plugins.plants._franka_filter`, the 1 kHz loop (a process of its own)
+:mod:`oacfw_plugins.plants._franka_loop`, the robot's lock
+:mod:`oacfw_plugins.plants._robot_lock`.
 """
 
 from __future__ import annotations
 
+import importlib.util
 import ipaddress
 import logging
 import math
 import os
 import re
+import select
+import subprocess
+import sys
 import time
+from array import array
 from typing import Any, Literal
 
 import numpy as np
@@ -25,17 +32,19 @@ from oacfw.errors import ConfigError, ParameterError, RobotError, RunError
 from oacfw.params import PluginParams
 from oacfw.plant import Plant
 from oacfw.types import Obstacles, RobotState
+from oacfw_plugins.plants import _franka_loop as L
 from oacfw_plugins.plants._franka_filter import DT, CommandFilter, JointLimits
-from oacfw_plugins.plants._robot_lock import RobotLock
+from oacfw_plugins.plants._robot_lock import RobotLock, runtime_dir
 
 log = logging.getLogger(__name__)
 
 _HOST = re.compile(r"^(?=.{1,253}$)[A-Za-z0-9]([A-Za-z0-9-]{0,61}[A-Za-z0-9])?"
                    r"(\.[A-Za-z0-9]([A-Za-z0-9-]{0,61}[A-Za-z0-9])?)*$")
-#: stream phases recorded in the trace's ``stream_phase`` column
-MOVE_TO_START, EPISODE, RAMP_DOWN = 0, 1, 2
-_MOVE_FLOOR = 0.03  # [rad/s] the move to start's slowest approach speed
-_MAX_RAMP_CYCLES = 5000  # a ramp-down from full speed takes < 0.4 s; this is a safety cap
+#: stream phases recorded in the trace's ``stream_phase`` column (3: the loop holds the
+#: robot at rest between the move to start and the controller's first command)
+MOVE_TO_START, EPISODE, RAMP_DOWN, HOLD = L.MOVE_TO_START, L.EPISODE, L.RAMP_DOWN, L.HOLD
+_LOOP_SILENT_S = 2.0  # no tick from the loop process this long: it is gone or stuck
+_END_TIMEOUT_S = 30.0  # the loop's final ramp-down and report take well under a second
 _INSTALL = ("the Franka plant needs pylibfranka: pip install 'oacfw[franka]' "
             "(and 'oacfw[franka-sim]' for the simulator franky-sim)")
 
@@ -71,8 +80,9 @@ class FrankaParams(PluginParams):
     ramp_in_s: float = Field(0.1, ge=0.0, le=5.0,
                              description="smooth ramp-in of the commands at the start [s]")
     step_budget_us: float = Field(
-        4000.0, gt=0.0, le=1e6, description="watchdog: a control step (controller and "
-        "bookkeeping) longer than this ends the episode with a ramp-down [us]")
+        4000.0, gt=0.0, le=1e6, description="watchdog: when no command answers a state "
+        "this long after the 1 kHz loop read it, the loop ramps down and ends the episode "
+        "[us, wall clock]")
     move_speed_scale: float = Field(0.2, gt=0.0, le=1.0, description="limit scale of the "
                                     "move to the scenario's initial configuration [1]")
     move_gain: float = Field(4.0, gt=0.0, le=20.0,
@@ -105,38 +115,50 @@ class FrankaParams(PluginParams):
 
 
 class FrankaPlant(Plant):
-    """A Franka Panda (or a libfranka-protocol simulator) in joint-velocity control.
+    """A Franka Panda (or a libfranka-protocol simulator) in joint-velocity control, the
+    1 kHz loop in a process of its own (:mod:`oacfw_plugins.plants._franka_loop`).
 
-    * :meth:`reset` connects (``Robot(robot_ip, realtime)``), sets the collision behaviour
-      and the joint impedance, and moves the arm from wherever it is to ``q0`` in one
-      joint-velocity motion (``start_joint_velocity_control(JointImpedance)``) through the
-      command filter at ``move_speed_scale``, the target velocity being
-      ``move_gain (q0 - q_c)`` capped by a braking curve; it returns the measured state once
-      every joint is within ``start_tolerance`` of ``q0`` at rest, else raises.
-    * :meth:`step` writes the controller's command through the command filter for
-      ``dt / 1 ms`` robot cycles (a controller slower than 1 kHz, e.g. ``control_rate_hz=100``:
-      the target is interpolated linearly from the previous command, so continuously), and
-      returns the measured ``q``/``dq`` of the robot state that follows; ``t`` is the
-      robot's clock since the episode started.  The episode's motion starts on the first
-      step.
+    * :meth:`reset` takes the robot's lock, starts the loop process, which connects
+      (``Robot(robot_ip, realtime)``), sets the collision behaviour and the joint
+      impedance, and moves the arm from wherever it is to ``q0`` in one joint-velocity
+      motion through the command filter at ``move_speed_scale`` (target velocity
+      ``move_gain (q0 - q_c)`` capped by a braking curve); once every joint is within
+      ``start_tolerance`` of ``q0`` at rest it starts the episode's motion and holds the
+      robot at rest until the first command; :meth:`reset` returns that state, else raises.
+    * **The controller is off the 1 kHz path.**  Every robot cycle the loop only reads the
+      state, filters the latest command and writes it.  Every ``n = dt / 1 ms`` cycles (a
+      *tick*, one controller period) it publishes the state.  :meth:`step` hands the
+      controller's command to the loop and blocks until the next tick; the loop picks the
+      command up in the next cycle and ramps the filter's target linearly from where it
+      was to the command over ``n`` cycles (at 1 kHz: at once).  This adds one controller
+      period of latency at most when the controller keeps its period: a command answers the
+      state of tick ``k``, read at cycle ``k n``, and is first written by cycle ``(k + 1) n``.
+      A *late* command (the controller took longer than its period) never makes the loop
+      miss a cycle: the loop keeps ramping towards the last command, and :meth:`step`
+      returns the latest state (``t`` then jumps by more than ``dt``).  Late steps are
+      counted (the trace's ``late``, a warning at the end); the latency of every command
+      is in the trace (``command_latency_us``).  ``t`` is the robot's clock since the
+      cycle that picked up the first command.
     * The filter (:mod:`oacfw_plugins.plants._franka_filter`) enforces the Panda's joint
-      position, velocity, acceleration and jerk limits on every command written,
-      ramps in, and ramps down to rest at the end (:meth:`close`), on a controller
-      exception (the runner closes the plant), on a NaN/inf command and when a step
-      exceeds ``step_budget_us``; the last two then raise :class:`~oacfw.errors.RunError`.
+      position, velocity, acceleration and jerk limits on every command written, ramps in,
+      and ramps down to rest at the end (:meth:`close`), on a controller exception (the
+      runner closes the plant), on a NaN/inf command and, in the loop itself, when no
+      command answers a tick within ``step_budget_us`` of its state (the watchdog; also
+      when this process ends); the last two then raise :class:`~oacfw.errors.RunError`.
     * libfranka errors (connection refused, reflex/``ControlException``, lost connection)
       become one :class:`~oacfw.errors.RobotError` naming the robot and libfranka's reason
       (with the robot's mode and last motion errors when it can still be read).  After a
       reflex or a lost connection the robot has stopped itself; nothing more is sent.
     * One robot, one episode: :meth:`reset` first takes the robot's lock
-      (:mod:`oacfw_plugins.plants._robot_lock`), held until :meth:`close` has ramped down
-      and disconnected; another episode holding it refuses this run
-      (:class:`~oacfw_plugins.plants._robot_lock.RobotInUseError` naming that run).
+      (:mod:`oacfw_plugins.plants._robot_lock`), held (by this process and the loop's)
+      until the loop has ramped down and disconnected; another episode holding it refuses
+      this run (:class:`~oacfw_plugins.plants._robot_lock.RobotInUseError` naming that run).
     * Trace columns added (see :mod:`oacfw.trace`): per step ``qd_sent``, ``tau_j``,
-      ``control_success_rate``, ``robot_mode``; per robot cycle ``stream_qd`` and
-      ``stream_phase`` (every command written, move to start and ramp-down included);
-      ``robot_held_ns`` (2,): when the robot's lock was taken and released [ns since the
-      epoch, wall clock].
+      ``control_success_rate``, ``robot_mode``, ``command_latency_us``,
+      ``command_latency_cycles``, ``command_cycle``, ``late``; per
+      robot cycle ``stream_qd``, ``stream_phase``, ``loop_busy_us`` (the loop's time from
+      the state read to the write) and ``loop_period_ms``; ``robot_held_ns`` (2,): when the
+      robot's lock was taken and released [ns since the epoch, wall clock].
     """
 
     name = "franka"
@@ -153,101 +175,23 @@ class FrankaPlant(Plant):
         if abs(cycles - round(cycles)) > 1e-9 or round(cycles) < 1:
             raise ConfigError(f"the Franka plant runs the robot at 1 kHz: control_rate_hz="
                               f"{1 / dt:g} must divide 1000 (e.g. 1000, 500, 100)")
-        try:
-            import pylibfranka
-        except ImportError:
-            raise ConfigError(_INSTALL) from None
-        self._fr = pylibfranka
+        if importlib.util.find_spec("pylibfranka") is None:
+            raise ConfigError(_INSTALL)
         self._cycles = int(round(cycles))
-        self._franka_errors = (pylibfranka.FrankaException, pylibfranka.NetworkException,
-                               pylibfranka.ControlException,
-                               pylibfranka.CommandException, pylibfranka.RealtimeException,
-                               pylibfranka.InvalidOperationException, RuntimeError)
-        q_min, q_max = robot.q_lower.tolist(), robot.q_upper.tolist()
-        self.filter = CommandFilter(JointLimits.panda(q_min, q_max, params.speed_scale),
-                                    params.position_margin, params.ramp_in_s)
-        self._move_filter = CommandFilter(
-            JointLimits.panda(q_min, q_max, params.move_speed_scale), params.position_margin,
-            ramp_in_s=0.0)
-        self._robot = None
-        self._ctl = None
-        self._stream: list[list[float]] = []  # [phase, 7 velocities] per robot cycle
-        self._rows: list[list[float]] = []  # per step: 7 sent, 7 tau_J, rate, mode
-        self._extras: list[float] = [0.0] * 9  # tau_J, rate, mode of the current state
-        self._prev = [0.0] * 7
-        self._t_ready = 0
-        self._t0: float | None = None
+        # the loop process builds the filter from these; a bad margin is refused here
+        CommandFilter(JointLimits.panda(robot.q_lower.tolist(), robot.q_upper.tolist(),
+                                        params.speed_scale), params.position_margin)
+        self._proc: subprocess.Popen | None = None
+        self._ch: L.Channel | None = None
+        self._tick_r: int | None = None
+        self._record: L.Record | None = None
+        self._rows: list[list[float]] = []  # per step: 7 tau_J, rate, mode of its state
+        self._tick = 0  # the tick of the state the controller answers next
+        self._seq = 0.0
         self._lock: RobotLock | None = None
         self._held_ns = [0, 0]  # wall clock [ns since the epoch]: lock taken, released
 
-    # --- robot I/O --------------------------------------------------------------------
-    def _error(self, what: str, exc: BaseException) -> RobotError:
-        """One paragraph: the robot, what was being done, libfranka's reason, its state."""
-        ip = self.params.robot_ip
-        detail = ""
-        if self._robot is not None and not isinstance(exc, self._fr.NetworkException):
-            try:
-                st = self._robot.read_once()
-                errs = str(st.last_motion_errors) if st.last_motion_errors else "none"
-                detail = f" Robot mode {st.robot_mode.name}; last motion errors: {errs}."
-            except Exception:
-                pass
-        if isinstance(exc, self._fr.NetworkException):
-            detail += " The connection is lost; the robot stops by itself when commands stop."
-        if isinstance(exc, self._fr.RealtimeException):
-            detail += (" A real robot needs a PREEMPT_RT kernel (docs/franka.md); for the "
-                       "simulator use plant.realtime=ignore.")
-        reason = str(exc).strip().rstrip(".")
-        return RobotError(f"Franka robot at {ip}: {what} failed: {reason}.{detail}")
-
-    def _connect(self) -> None:
-        fr, p = self._fr, self.params
-        rt = fr.RealtimeConfig.kEnforce if p.realtime == "enforce" else fr.RealtimeConfig.kIgnore
-        try:
-            self._robot = fr.Robot(p.robot_ip, rt)
-            self._robot.set_collision_behavior(
-                p.collision_torque_thresholds, p.collision_torque_thresholds,
-                p.collision_force_thresholds, p.collision_force_thresholds)
-            self._robot.set_joint_impedance(p.joint_impedance)
-        except self._franka_errors as exc:
-            raise self._error("connecting", exc) from None
-
-    def _start_motion(self):
-        try:
-            self._ctl = self._robot.start_joint_velocity_control(
-                self._fr.ControllerMode.JointImpedance)
-            return self._read()
-        except self._franka_errors as exc:
-            self._ctl = None
-            raise self._error("starting joint-velocity control", exc) from None
-
-    def _read(self):
-        t0 = time.perf_counter_ns()
-        state, _ = self._ctl.readOnce()
-        self._t_ready = t = time.perf_counter_ns()
-        self.wait_ns += t - t0
-        return state
-
-    def _write(self, v: list[float], phase: int, finished: bool = False) -> None:
-        cmd = self._fr.JointVelocities(v)
-        if finished:
-            cmd.motion_finished = True
-        self._ctl.writeOnce(cmd)
-        self._stream.append([phase, *v])
-
-    def _ramp_down(self, f: CommandFilter) -> None:
-        """Ramp the active motion down to rest within the limits and finish it."""
-        f.stop()
-        zero = [0.0] * 7
-        for _ in range(_MAX_RAMP_CYCLES):
-            if f.at_rest:
-                break
-            self._write(f(zero), RAMP_DOWN)
-            f.sync_position(self._read().q_d)
-        self._write(zero, RAMP_DOWN, finished=True)
-        self._ctl = None
-
-    # --- Plant interface --------------------------------------------------------------
+    # --- the loop process -------------------------------------------------------------
     def _take_robot(self) -> None:
         """Take the robot's lock (before anything is sent to it)."""
         if self._lock is None:
@@ -261,130 +205,199 @@ class FrankaPlant(Plant):
                         "ended without releasing it; taken over", self.params.robot_ip,
                         self._lock.stale.describe())
 
-    def reset(self, q0: np.ndarray, obstacles: Obstacles) -> RobotState:
-        self._take_robot()
-        if self._robot is None:
-            self._connect()
-        self._rows.clear()
-        self._stream.clear()
-        q0 = [float(x) for x in q0]
-        state = self._move_to(q0)
-        self._stash(state)
-        self._prev = [0.0] * 7
-        self._t0 = None
-        return RobotState(0.0, np.array(state.q), np.array(state.dq))
-
-    def _move_to(self, q0: list[float]):
-        """Move to ``q0`` [rad] (see the class docstring); the measured state there."""
-        p, f = self.params, self._move_filter
-        state = self._start_motion()
-        f.start(state.q_d)
-        k, amax = p.move_gain, [0.25 * a for a in f.limits.a_max]
-        n_max = int(p.move_timeout_s / DT)
+    def _spawn(self, q0: list[float]) -> None:
+        p = self.params
+        self._ch, page_fd = L.Channel.create(str(runtime_dir()))
+        tick_r, tick_w = os.pipe()
+        fds = (page_fd, tick_w, self._lock.fd)  # the loop keeps the robot locked too
         try:
-            near = 0.5 * p.start_tolerance
-            for _ in range(n_max):
-                f.sync_position(state.q_d)  # the loop closes on the robot's q_d
-                err = [g - q for g, q in zip(q0, f.q)]
-                if max(map(abs, err)) < near:
-                    break
-                # P law capped by a braking curve sqrt(2 A |e|) (no overshoot at the goal),
-                # with a floor that overcomes static friction; a joint within half the
-                # tolerance is held
-                u = [0.0 if abs(e) < near else math.copysign(
-                     max(_MOVE_FLOOR, min(k * abs(e), math.sqrt(2.0 * a * abs(e)))), e)
-                     for e, a in zip(err, amax)]
-                self._write(f(u), MOVE_TO_START)
-                state = self._read()
-            self._ramp_down(f)
-            state = self._robot.read_once()
-        except self._franka_errors as exc:
-            self._ctl = None
-            raise self._error("the move to the start configuration", exc) from None
-        worst = max(abs(g - q) for g, q in zip(q0, state.q))
-        if worst > p.start_tolerance:
-            raise RobotError(
-                f"Franka robot at {p.robot_ip}: the move to the start configuration ended "
-                f"{worst:.4g} rad from it (plant.start_tolerance={p.start_tolerance}); the "
-                f"episode was not started")
-        return state
+            self._proc = subprocess.Popen(
+                [sys.executable, "-m", "oacfw_plugins.plants._franka_loop", str(page_fd),
+                 str(tick_w)], stdin=subprocess.PIPE, stdout=subprocess.PIPE, bufsize=0,
+                pass_fds=fds)
+        finally:
+            os.close(page_fd)
+            os.close(tick_w)
+        os.set_blocking(tick_r, False)
+        self._tick_r = tick_r
+        cfg = p.model_dump()
+        cfg.update(q0=q0, q_min=self.robot.q_lower.tolist(), q_max=self.robot.q_upper.tolist(),
+                   cycles=self._cycles)
+        L.send(self._proc.stdin, cfg)
 
-    def _stash(self, state) -> None:
-        """Keep the robot-state fields recorded with the row of ``state``."""
-        self._extras = [*state.tau_J, state.control_command_success_rate,
-                        float(int(state.robot_mode))]
+    def _collect(self, timeout: float = _END_TIMEOUT_S) -> L.Record:
+        """The loop's final frame (its record), the process reaped; killed by its PID if it
+        does not end (the robot then stops by itself, its commands having stopped)."""
+        if self._record is not None:
+            return self._record
+        msg = None
+        while True:
+            msg = L.recv(self._proc.stdout, timeout)
+            if msg is None or msg.get("kind") == "end":
+                break
+        try:
+            self._proc.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            self._proc.kill()
+            self._proc.wait()
+        if msg is None:
+            rec = L.Record(status=L.FAILED, message=(
+                f"Franka robot at {self.params.robot_ip}: the 1 kHz loop process "
+                f"(pid {self._proc.pid}) ended without its report (exit code "
+                f"{self._proc.returncode}); the robot stops by itself when commands stop"))
+        else:
+            rec = L.Record(**msg["record"])
+        self._record = rec
+        if self._tick_r is not None:
+            os.close(self._tick_r)
+            self._tick_r = None
+        return rec
+
+    def _ended(self) -> None:
+        """The loop ended the motion by itself: raise why."""
+        rec = self._collect()
+        if rec.status == L.WATCHDOG or rec.status == L.ABANDONED:
+            raise RunError(f"{rec.message}; the robot was ramped down to rest within its limits")
+        if rec.status == L.FAILED:
+            raise RobotError(rec.message)
+        raise RunError("FrankaPlant.step after the motion ended")
+
+    def _stop(self) -> L.Record:
+        """Ask the loop to ramp down to rest and end; its record."""
+        if self._record is None and self._ch is not None:
+            self._ch.v[L.CMD_STOP] = 1.0
+        return self._collect()
+
+    # --- Plant interface --------------------------------------------------------------
+    def reset(self, q0: np.ndarray, obstacles: Obstacles) -> RobotState:
+        if self._proc is not None:
+            raise RunError("FrankaPlant.reset: one episode per plant")
+        self._take_robot()
+        self._rows.clear()
+        self._spawn([float(x) for x in q0])
+        msg = L.recv(self._proc.stdout, self.params.move_timeout_s + 60.0)
+        if msg is None or msg.get("kind") != "ready":
+            if msg is not None and msg.get("kind") == "end":
+                self._record = L.Record(**msg["record"])
+            rec = self._collect()
+            raise RobotError(rec.message)
+        st = self._ch.state()
+        self._stash(st)
+        self._tick = 0
+        return RobotState(0.0, np.array(st[3:10]), np.array(st[10:17]))
+
+    def _stash(self, st: list[float]) -> None:
+        """Keep the robot-state fields recorded with the row of ``st`` (a state copy)."""
+        self._rows.append(st[L.ST_TAU - L.ST_TICK:L.ST_MODE - L.ST_TICK + 1])
 
     def step(self, qd_command: np.ndarray, obstacles: Obstacles) -> RobotState:
-        entered = time.perf_counter_ns()
-        if self._robot is None:
+        if self._proc is None:
             raise RunError("FrankaPlant.step before reset")
-        if self._ctl is None:
-            if self._t0 is not None:
-                raise RunError("FrankaPlant.step after the motion ended")
-            state = self._start_motion()  # the episode's motion starts with the first step
-            self.filter.start(state.q_d)
-            self._t0 = state.time.to_sec()
-        elif (busy := (entered - self._t_ready) * 1e-3) > self.params.step_budget_us:
-            self._abort(f"watchdog: the control step took {busy:.0f} us, over "
-                        f"plant.step_budget_us={self.params.step_budget_us:g}")
+        if self._record is not None or self._ch.v[L.ST_STATUS] != L.RUNNING:
+            self._ended()
         cmd = qd_command.tolist()
         if not math.isfinite(sum(cmd)):  # NaN or inf anywhere (inf - inf is NaN too)
-            self._abort(f"non-finite joint velocity command {cmd}")
-        f, prev, n = self.filter, self._prev, self._cycles
-        row = None
-        try:
-            for i in range(1, n + 1):
-                target = cmd if i == n else [a + i / n * (b - a) for a, b in zip(prev, cmd)]
-                sent = f(target)
-                self._write(sent, EPISODE)
-                if row is None:
-                    row = [*sent, *self._extras]
-                state = self._read()
-                f.sync_position(state.q_d)
-        except self._franka_errors as exc:
-            self._ctl = None
-            if row is not None:
-                self._rows.append(row)
-            raise self._error("the episode", exc) from None
-        self._rows.append(row)
-        self._prev = cmd
-        self._stash(state)
-        return RobotState(state.time.to_sec() - self._t0, np.array(state.q), np.array(state.dq))
-
-    def _abort(self, reason: str) -> None:
-        """Ramp the episode down to rest now, then end it with ``reason``."""
-        try:
-            self._ramp_down(self.filter)
-        except self._franka_errors as exc:
-            self._ctl = None
-            raise self._error(f"the ramp-down after: {reason}", exc) from None
-        raise RunError(f"{reason}; the robot was ramped down to rest within its limits")
+            self._stop()
+            raise RunError(f"non-finite joint velocity command {cmd}; the robot was ramped "
+                           f"down to rest within its limits")
+        fd, v = self._tick_r, self._ch.v
+        try:  # ticks published while the controller ran: the command answers its own state
+            if b"e" in os.read(fd, 65536):
+                self._ended()
+        except BlockingIOError:
+            pass
+        v[L.CMD_QD:L.CMD_QD + 7] = array("d", cmd)
+        v[L.CMD_TICK], v[L.CMD_STEP] = float(self._tick), float(len(self._rows) - 1)
+        self._seq += 1.0
+        v[L.CMD_SEQ] = self._seq
+        t0 = time.perf_counter_ns()
+        while True:  # the first tick after the command was posted (then picked up)
+            if not select.select([fd], [], [], _LOOP_SILENT_S)[0]:
+                if self._proc.poll() is not None:
+                    self._ended()
+                continue
+            try:
+                got = os.read(fd, 65536)
+            except BlockingIOError:
+                continue
+            if not got or b"e" in got:
+                self.wait_ns += time.perf_counter_ns() - t0
+                self._ended()
+            st = self._ch.state()
+            if st[0] > self._tick:
+                break
+        self.wait_ns += time.perf_counter_ns() - t0
+        self._tick = int(st[0])
+        self._stash(st)
+        return RobotState(st[1], np.array(st[3:10]), np.array(st[10:17]))
 
     def close(self) -> None:
-        """Ramp an active motion down to rest (end of episode, controller exception) and
-        disconnect.  Never raises: a failure here is kept in :attr:`close_error`."""
+        """Ramp an active motion down to rest (end of episode, controller exception),
+        disconnect and release the robot.  Never raises: a failure here is kept in
+        :attr:`close_error`."""
         self.close_error = None
-        if self._ctl is not None:
-            try:
-                self._ramp_down(self.filter)
-            except self._franka_errors as exc:
-                self._ctl = None
-                self.close_error = str(self._error("the final ramp-down", exc))
-        self._robot = None  # disconnects
-        if self._lock is not None and self._lock.held:
-            self._lock.release()
-            self._held_ns[1] = time.time_ns()
+        try:
+            if self._proc is not None:
+                ended_before = self._record is not None
+                rec = self._stop()
+                if not ended_before and rec.status == L.FAILED:
+                    self.close_error = rec.message
+                steps = len(self._rows) - 1
+                late = int(_late_steps(rec.pickups, steps, self._cycles).sum())
+                if late:
+                    log.warning("Franka robot at %s: %d of %d controller steps were late (their "
+                                "command reached the robot more than one control period after "
+                                "the state it answers, or never; the loop kept ramping towards "
+                                "the last command)", self.params.robot_ip, late, steps)
+        except Exception as exc:  # never raises; the robot stops by itself without commands
+            self.close_error = (f"Franka robot at {self.params.robot_ip}: ending the 1 kHz "
+                                f"loop failed: {type(exc).__name__}: {exc}")
+        finally:
+            if self._ch is not None:
+                self._ch.close()
+                self._ch = None
+            if self._lock is not None and self._lock.held:
+                self._lock.release()
+                self._held_ns[1] = time.time_ns()
 
     def trace_columns(self, n: int) -> dict[str, Any]:
-        rows = np.full((n, 16), np.nan)
-        got = np.array(self._rows[:n], float).reshape(-1, 16)
+        rec = self._record or L.Record()
+        rows = np.full((n, 9), np.nan)
+        got = np.array(self._rows[:n], float).reshape(-1, 9)
         rows[:len(got)] = got
-        stream = np.array(self._stream, float).reshape(-1, 8)
-        return {"qd_sent": rows[:, :7], "tau_j": rows[:, 7:14],
-                "control_success_rate": rows[:, 14],
-                "robot_mode": np.nan_to_num(rows[:, 15], nan=-1).astype(np.int64),
+        sent = np.full((n, 7), np.nan)
+        latency, cycles = np.full(n, np.nan), np.full(n, -1, np.int64)
+        at = np.full(n, -1, np.int64)
+        for p in rec.pickups:
+            k = int(p[0])
+            if 0 <= k < n and len(p) == 11:
+                sent[k], at[k] = p[4:], p[2]
+                if p[1] > 0:  # the first command answers the start, not a tick
+                    latency[k] = p[3] * 1e-3
+                    cycles[k] = p[2] - p[1] * self._cycles
+        stream = np.array(rec.stream, float).reshape(-1, 8)
+        return {"qd_sent": sent, "tau_j": rows[:, :7], "control_success_rate": rows[:, 7],
+                "robot_mode": np.nan_to_num(rows[:, 8], nan=-1).astype(np.int64),
+                "command_latency_us": latency, "command_latency_cycles": cycles,
+                "command_cycle": at,
+                "late": _late_steps(rec.pickups, n, self._cycles),
                 "stream_qd": stream[:, 1:], "stream_phase": stream[:, 0].astype(np.int64),
+                "loop_busy_us": np.frombuffer(rec.busy_ns, np.int64) * 1e-3,
+                "loop_period_ms": np.frombuffer(rec.period_ms, np.int16).astype(np.int64),
                 "robot_held_ns": np.array(self._held_ns, np.int64)}
+
+
+def _late_steps(pickups: list, n: int, cycles: int) -> np.ndarray:
+    """(n,) bool: step ``k``'s command was not written within one controller period of the
+    state it answers (``pickup = (step, tick, cycle, latency, *sent)``, cycle ``tick *
+    cycles`` being that state's read), or never (a later command replaced it first).  The
+    first command answers the start and is late only when never written."""
+    late = np.ones(n, bool)
+    for p in pickups:
+        k = int(p[0])
+        if 0 <= k < n and len(p) == 11:
+            late[k] = p[1] > 0 and p[2] > (p[1] + 1) * cycles
+    return late
 
 
 @oacfw.hookimpl
