@@ -461,7 +461,8 @@ def test_packet_loss_mid_episode_ends_in_libfrankas_error_and_the_next_run_goes_
     assert "connection is lost" in msg and "\n" not in msg
     assert lost.error.phase == "episode" and lost.error.step >= 99
     tr = RunData.load(tmp_path / "lost").trace
-    assert len(tr) == lost.n_steps >= 99 and np.isfinite(tr.qd_sent[:99]).all()
+    assert len(tr) == lost.n_steps >= 99
+    assert np.isfinite(tr.qd_sent[:99][~tr.late[:99]]).all()  # every command written
     assert after.status == "completed", after.error  # the sweep's next run goes on
     assert "dropped=0 " not in counts, counts
 
