@@ -7,12 +7,12 @@
 # (the families' defaults), kinematic plant at 1 kHz.  Family instances: approach-v1,
 # crossing-v1, pick_place-v1 and crossing-v1 with perception faults (conf/scenario/
 # crossing_faults.yaml).  Controllers that are not installed are skipped (a warning names
-# them) and shown as "missing".  Writes into suite-v1/<date>_<time>/: one run directory per
+# them) and shown as "missing".  Writes into suite-v1/<date>_<time>.<us>_<random>/: one run directory per
 # combination, leaderboard.{md,csv,html} and the paired statistics stats.{md,csv}
 # (docs/suite.md).  Changing anything here that changes scores makes it suite-v2.
 hydra:
   sweep:
-    dir: suite-v1/${now:%Y-%m-%d_%H-%M-%S}
+    dir: suite-v1/${oacfw_stamp:}  # unique per sweep (oacfw/resolvers.py)
   sweeper:
     params:
       +controller: ${oacfw_installed:controller,baseline,flacco,ding,escobedo,velocity_damper,cbf,oacfw_ref}
