@@ -124,6 +124,18 @@ class RunError(OacfwError):
     """An episode could not be run to its end (plant failure, controller exception...)."""
 
 
+class RunDirectoryError(RunError):
+    """A run directory cannot be created or written (read-only, disk full, no permission).
+
+    Attributes:
+        path: the directory.
+    """
+
+    def __init__(self, path, message: str):
+        self.path = path
+        super().__init__(message)
+
+
 class RobotError(RunError):
     """A real robot (or its connection) failed: refused, reflex, lost connection."""
 

@@ -44,3 +44,250 @@ def test_experiment_sweeps_started_in_the_same_instant_get_their_own_directories
         GlobalHydra.instance().clear()
     assert dirs[0] != dirs[1], dirs
     assert all(d.startswith(f"{experiment}/2026-12-20_15-00-00") for d in dirs), dirs
+
+
+# --- the command: helpers -------------------------------------------------------------------
+RUN = ["+controller=baseline", "+scenario=srdo", "scenario.duration=0.1"]
+
+
+def _main(*args):
+    from oacfw.cli.app import main
+
+    return main(list(args))
+
+
+def _only_one_paragraph(err: str) -> None:
+    assert "Traceback" not in err and err.count("oacfw: error:") == 1, err
+
+
+# --- data mixed up --------------------------------------------------------------------------
+def test_a_run_replacing_another_with_overwrite_keeps_nothing_of_the_old_one(tmp_path, capsys):
+    from oacfw.results import RunResult
+
+    run_dir = tmp_path / "run"
+    assert _main(*RUN, "seed=7", f"hydra.run.dir={run_dir}") == 0
+    old = RunResult.load(run_dir / "result.json")
+    assert (run_dir / "trace.npz").is_file()
+    for log in run_dir.glob("*.log"):  # the old run's log
+        log.write_text("OLD RUN'S LOG\n")
+    (run_dir / "figure.png").write_bytes(b"old")  # anything else the old run left
+    assert _main(*RUN, "seed=1", "save_trace=false", "overwrite=true",
+                 f"hydra.run.dir={run_dir}") == 0
+    new = RunResult.load(run_dir / "result.json")
+    assert new.run_id != old.run_id and new.seed == 1 and new.trace_file is None
+    left = sorted(p.name for p in run_dir.iterdir())
+    assert "trace.npz" not in left and "figure.png" not in left, left
+    assert all("OLD RUN" not in p.read_text() for p in run_dir.glob("*.log"))
+    assert yaml_seed(run_dir) == 1
+    with pytest.raises(Exception, match="trace"):  # RunData no longer pairs seed 1 with seed 7's trace
+        __import__("oacfw.trace").trace.RunData.load(run_dir)
+
+
+def yaml_seed(run_dir) -> int:
+    import yaml
+
+    given = yaml.safe_load((run_dir / ".hydra" / "overrides.yaml").read_text())
+    return int(next(o for o in given if o.startswith("seed=")).split("=")[1])
+
+
+def test_a_huge_seed_with_a_config_error_still_writes_an_invalid_result(tmp_path, capsys):
+    from oacfw.results import RunResult
+
+    seed = 2**70
+    assert _main(*RUN, f"seed={seed}", "scenario.duration=-1", f"hydra.run.dir={tmp_path}") == 2
+    err = capsys.readouterr().err
+    assert "scenario.duration=-1 is invalid" in err and "Traceback" not in err, err
+    result = RunResult.load(tmp_path / "result.json")
+    assert result.status == "invalid" and result.seed == seed
+
+
+# --- silent or unclear failures: the command line --------------------------------------------
+@pytest.mark.parametrize("typed, hint", [
+    ("+sed=3", "Did you mean seed=3?"),
+    ("+scenaro=drdo", "Did you mean +scenario=drdo?"),
+    ("++contrl.rho=0.3", "Did you mean controller.rho=0.3?"),
+])
+def test_an_unknown_top_level_key_added_with_plus_is_refused_with_the_closest_key(
+        tmp_path, capsys, typed, hint):
+    assert _main(*RUN, typed, f"hydra.run.dir={tmp_path / 'run'}") == 2
+    err = capsys.readouterr().err
+    assert typed in err and hint in err and "seed" in err, err
+    assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.parametrize("typed", ["hydra.run.dir=", "hydra.run.dir=''", "hydra.sweep.dir="])
+def test_an_empty_run_or_sweep_directory_is_refused(tmp_path, monkeypatch, capsys, typed):
+    monkeypatch.chdir(tmp_path)
+    assert _main(*RUN, typed) == 2
+    err = capsys.readouterr().err
+    assert "is empty, which would write into the current directory" in err, err
+    assert list(tmp_path.iterdir()) == []
+
+
+# --- silent or unclear failures: directories that cannot be written --------------------------
+def _fail_writes(monkeypatch, errno_, where):
+    """Make every write of a file below ``where`` fail with ``errno_`` after writing half
+    of it (a disk that fills up while the claim is written)."""
+    import errno as _errno
+    import os
+    import pathlib
+
+    real = pathlib.Path.write_text
+
+    def write_text(self, data, *a, **kw):
+        if str(self).startswith(str(where)):
+            real(self, data[: len(data) // 2], *a, **kw)
+            raise OSError(errno_, os.strerror(errno_), str(self))
+        return real(self, data, *a, **kw)
+
+    monkeypatch.setattr(pathlib.Path, "write_text", write_text)
+    return _errno
+
+
+@pytest.mark.parametrize("code, said", [(28, "No space left on device (ENOSPC)"),
+                                        (30, "Read-only file system (EROFS)"),
+                                        (13, "Permission denied (EACCES)")])
+def test_a_run_directory_that_cannot_be_written_is_one_paragraph_and_leaves_no_temporary(
+        tmp_path, monkeypatch, capsys, code, said):
+    run_dir = tmp_path / "run"
+    _fail_writes(monkeypatch, code, run_dir)
+    assert _main(*RUN, f"hydra.run.dir={run_dir}") == 1
+    err = capsys.readouterr().err
+    _only_one_paragraph(err)
+    assert f"cannot write the run directory {run_dir}: {said}" in err, err
+    assert [p.name for p in run_dir.iterdir() if ".tmp" in p.name] == []
+
+
+def test_a_sweep_directory_that_cannot_be_written_is_one_paragraph(tmp_path, monkeypatch,
+                                                                    capsys):
+    import errno
+    import os
+    import pathlib
+
+    sweep = tmp_path / "sweep"
+    real = pathlib.Path.mkdir
+
+    def mkdir(self, *a, **kw):
+        if str(self).startswith(str(sweep)):
+            raise OSError(errno.EROFS, os.strerror(errno.EROFS), str(self))
+        return real(self, *a, **kw)
+
+    monkeypatch.setattr(pathlib.Path, "mkdir", mkdir)
+    assert _main("-m", *RUN, "seed=0,1", "hydra/launcher=basic", f"hydra.sweep.dir={sweep}") == 1
+    err = capsys.readouterr().err
+    _only_one_paragraph(err)
+    assert f"cannot write the sweep directory {sweep}: Read-only file system" in err, err
+
+
+def test_a_leaderboard_output_directory_that_cannot_be_written_is_one_paragraph(
+        tmp_path, monkeypatch, capsys):
+    from oacfw.reporting.publish import main as leaderboard
+
+    assert _main(*RUN, f"hydra.run.dir={tmp_path / 'run'}") == 0
+    out = tmp_path / "board"
+    _fail_writes(monkeypatch, 30, out)
+    import pathlib
+
+    real_open = pathlib.Path.open
+
+    def open_(self, *a, **kw):
+        if str(self).startswith(str(out)) and a and "w" in a[0]:
+            raise OSError(30, "Read-only file system", str(self))
+        return real_open(self, *a, **kw)
+
+    monkeypatch.setattr(pathlib.Path, "open", open_)
+    capsys.readouterr()
+    assert leaderboard([str(tmp_path / "run"), "-o", str(out)]) == 1
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and f"cannot write the leaderboard into {out}" in err, err
+    assert "Read-only file system" in err and "-o DIR" in err
+
+
+# --- silent or unclear failures: files and plugins ----------------------------------------------
+@pytest.mark.parametrize("content", [b"garbage, not a trace" * 10, b"", "npy", "zip"])
+def test_a_garbage_trace_file_is_a_trace_error_naming_the_file(tmp_path, content):
+    import zipfile
+
+    import numpy as np
+
+    from oacfw.errors import TraceError
+    from oacfw.trace import Trace
+
+    path = tmp_path / "trace.npz"
+    if content == "npy":
+        np.save(tmp_path / "x.npy", np.ones(3))
+        (tmp_path / "x.npy").rename(path)
+    elif content == "zip":
+        with zipfile.ZipFile(path, "w") as z:
+            z.writestr("q.npy", b"not an array")
+    else:
+        path.write_bytes(content)
+    with pytest.raises(TraceError) as info:
+        Trace.load(path)
+    assert str(path) in str(info.value) and "allow_pickle" not in str(info.value)
+
+
+XSS = "<script>alert(1)</script>|<img src=x onerror=alert(2)>"
+
+
+def test_plugin_strings_are_escaped_in_the_markdown_leaderboard_and_statistics(tmp_path):
+    from oacfw.errors import ConfigError
+    from oacfw.reporting.leaderboard import build, to_markdown
+    from oacfw.reporting.runs import load_runs
+    from oacfw.reporting.stats import Rate, SuiteStats
+    from oacfw.reporting.stats import to_markdown as stats_markdown
+    from oacfw.runner import invalid_result
+
+    spec = {"controller": {"name": "baseline", "params": {"label": XSS}},
+            "scenario": {"name": "srdo"}, "plant": {"name": "kinematic"}}
+    (tmp_path / "bad").mkdir()
+    invalid_result(spec, ConfigError(f"bad {XSS}")).save(tmp_path / "bad" / "result.json")
+    (tmp_path / "torn").mkdir()
+    (tmp_path / "torn" / "result.json").write_text(XSS)
+    md = to_markdown(build(*load_runs([tmp_path])))
+    st = SuiteStats(reference=XSS, rank_metric=None, n_boot=0, families=[XSS], seeds={},
+                    paired=[], rates=[Rate(XSS, "baseline", k, 1, 2, 0.0, 1.0, {XSS: 1})
+                                      for k in ("success", "collision")],
+                    ranking=[], notes=[XSS])
+    for text in (md, stats_markdown(st)):
+        assert "<script" not in text and "<img" not in text, text
+        assert "&lt;script&gt;" in text
+
+
+def test_more_failures_of_a_check_name_what_each_was_about():
+    from oacfw.testing.report import Report
+
+    report = Report("controller", "x")
+    for name in ("gain", "rho", "rho"):
+        report.fail("params_documented", f"field {name!r} has no description; write one")
+    text = report.format()
+    assert "field 'gain' has no description" in text
+    assert "(2 more like it: field 'rho' has no description)" in text, text
+
+
+def test_plugins_check_reads_a_tuple_parameter_as_oacfw_does():
+    from oacfw.cli.plugins import _params
+    from oacfw.params import validate_params
+    from oacfw.registry import default_registry
+
+    cls = default_registry().get("scenario", "approach").cls
+    given = validate_params(cls.Params, _params(["hit_time=[0.3,0.9]", "duration=2",
+                                                 "tasks=[hold,line]"]),
+                            "scenario", "scenario approach")
+    assert given.hit_time == (0.3, 0.9) and given.duration == 2.0
+    assert given.tasks == ("hold", "line")
+
+
+def test_a_family_that_cannot_sample_with_a_short_duration_names_the_duration():
+    import numpy as np
+
+    from oacfw.errors import ScenarioSamplingError
+    from oacfw.registry import default_registry
+
+    cls = default_registry().get("scenario", "approach").cls
+    scenario = cls(cls.Params(duration=1.0, max_attempts=20))
+    with pytest.raises(ScenarioSamplingError) as info:
+        scenario.reset(np.random.default_rng(2))
+    msg = str(info.value)
+    assert "hit time window" in msg and "scenario.duration=1" in msg, msg
+    assert "lengthen scenario.duration (>= " in msg

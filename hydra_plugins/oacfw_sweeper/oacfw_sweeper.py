@@ -54,11 +54,24 @@ class OacfwSweeper(BasicSweeper):
         super().setup(hydra_context=hydra_context, task_function=task_function,
                       config=config)
 
-    def sweep(self, arguments: List[str]) -> Any:  # noqa: D102
+    def sweep(self, arguments: List[str]) -> Any:
+        """Hydra's basic sweep, refused at once (nothing written, exit 2) when the sweep
+        directory holds another sweep's runs (:func:`oacfw.run.rundir.check_sweep_dir`);
+        the jobs' exit codes are recorded for ``oacfw``'s (:mod:`oacfw.sweep.progress`)."""
+        from oacfw.errors import ConfigError, OacfwError
+        from oacfw.run.rundir import check_sweep_dir
+        from oacfw.sweep import progress
         from oacfw.sweep.launch import release_workers
 
         try:
-            return super().sweep(arguments)
+            check_sweep_dir(self.config)
+        except OacfwError as exc:
+            progress.refuse(str(exc), 2 if isinstance(exc, ConfigError) else 1)
+            return []
+        try:
+            returns = super().sweep(arguments)
+            progress.record_jobs(returns)
+            return returns
         finally:  # the leaderboard is written next: let idle workers exit meanwhile
             release_workers()
 

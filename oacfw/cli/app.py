@@ -160,11 +160,20 @@ def _already_complete(out_dir: Path, spec_like: dict):
     return done if done.complete and done.config_hash == want else None
 
 
-def _task(cfg) -> None:
-    """Run one job; never raises (a sweep must reach its leaderboard), records an exit code."""
+def _task(cfg) -> int:
+    """Run one job; never raises (a sweep must reach its leaderboard).  Its exit code is
+    recorded for this process and returned: Hydra hands it back to the sweeper as the job's
+    ``return_value``, whichever process or machine ran the job."""
+    code = _job(cfg)
+    _exit_codes.append(code)
+    return code
+
+
+def _job(cfg) -> int:
+    """One job (:func:`_task`); its exit code (docs/reliability.md)."""
     from hydra.core.hydra_config import HydraConfig
 
-    from oacfw.errors import RunDirectoryInUseError
+    from oacfw.errors import RunDirectoryInUseError, RunError
     from oacfw.run.rundir import claim, new_run_id, release
     from oacfw.run.runner import invalid_result, run, validate_spec
 
@@ -178,16 +187,14 @@ def _task(cfg) -> None:
         if opts.resume and (done := _already_complete(out_dir, spec_like)) is not None:
             print(f"{done.controller.name} on {done.scenario.name}: {done.status} already "
                   f"(run {done.run_id}), skipped (resume=true)\n  -> {out_dir}")
-            _exit_codes.append(0)
-            return
+            return 0
         claim(out_dir, run_id, overwrite=opts.overwrite, takeover=opts.resume)
         claimed = True
         _save_hydra_files(cfg, out_dir)
         result = run(validate_spec(spec_like), out_dir, run_id=run_id)
     except RunDirectoryInUseError as exc:  # someone else's directory: write nothing there
         print(f"oacfw: error: {exc}", file=sys.stderr)
-        _exit_codes.append(2)
-        return
+        return 2
     except ConfigError as exc:
         print(f"oacfw: error: {exc}", file=sys.stderr)
         try:  # an invalid run is listed as such, in a directory of its own only
@@ -195,27 +202,32 @@ def _task(cfg) -> None:
                 claim(out_dir, run_id)
             invalid_result(spec_like, exc, run_id).save(out_dir / "result.json")
             release(out_dir, run_id)
-        except OacfwError:
+        except (OacfwError, OSError):
             pass
-        _exit_codes.append(2)
-        return
+        return 2
+    except RunError as exc:  # the directory cannot be written, result.json lost...
+        print(f"oacfw: error: {exc}", file=sys.stderr)
+        return 1
     except Exception as exc:  # an oacfw bug or a lost disk: say where, keep the sweep going
         import traceback
 
         print(f"oacfw: error: the run in {out_dir} failed outside the episode: "
               f"{type(exc).__name__}: {exc}", file=sys.stderr)
         traceback.print_exc(limit=6, file=sys.stderr)
-        _exit_codes.append(1)
-        return
+        return 1
     from hydra.types import RunMode
 
     from oacfw.cli.summary import headline, title
 
     # in a sweep one line per run (the leaderboard has the numbers); a single run: the
-    # headline block (every metric: oacfw show RUN)
-    print(title(result) + f" -> {out_dir}" if HydraConfig.get().mode == RunMode.MULTIRUN
-          else headline(result, out_dir), flush=True)
-    _exit_codes.append(0 if result.complete else 1)
+    # headline block (every metric: oacfw show RUN); either way each metric that could not
+    # be computed, which fails the run's exit code
+    errors = [f"  error: metric {name} could not be computed: {why}"
+              for name, why in result.metric_errors.items()]
+    shown = (title(result) + f" -> {out_dir}" if HydraConfig.get().mode == RunMode.MULTIRUN
+             else headline(result, out_dir))
+    print("\n".join([shown, *errors]), flush=True)
+    return 0 if result.complete and not result.metric_errors else 1
 
 
 def main(argv: Sequence[str] | None = None) -> int:

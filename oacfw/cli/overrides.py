@@ -70,6 +70,56 @@ def _unknown(kind: str, name: str, registry: Registry) -> UnknownPluginError:
     raise AssertionError("unreachable")
 
 
+@functools.cache
+def top_level_keys() -> tuple[str, ...]:
+    """The top-level keys of ``conf/config.yaml`` (``seed``, ``metrics``, ...), without the
+    defaults list."""
+    from omegaconf import OmegaConf
+
+    text = importlib.resources.files("oacfw.conf").joinpath("config.yaml").read_text()
+    return tuple(k for k in OmegaConf.create(text) if k != "defaults")
+
+
+_ADDED = re.compile(r"^(\+{1,2})([^=~]+?)=(.*)$")
+_DIRS = ("hydra.run.dir", "hydra.sweep.dir", "hydra.sweep.subdir")
+
+
+def _check_added_key(arg: str) -> None:
+    """Refuse ``+key=...`` / ``++key=...`` whose top-level key oacfw does not know (Hydra
+    adds any new key silently: ``+sed=3`` ran seed 0), with the closest known key."""
+    m = _ADDED.match(arg)
+    if not m:
+        return
+    plus, key, value = m.groups()
+    top, _, rest = key.partition(".")
+    top = top.split("@")[0].split("/")[0]
+    groups = (*GROUPS, "experiment")
+    known = (*top_level_keys(), *groups)
+    if top in known or top == "hydra":
+        return
+    near = difflib.get_close_matches(top, known, 1, cutoff=0.5)
+    hint = ""
+    if near:
+        tail = f".{rest}" if rest else ""
+        use = (f"{near[0]}{tail}={value}" if near[0] not in groups or rest
+               else syntax(near[0]).replace("<name>", value))
+        hint = f" Did you mean {use}?"
+    raise ConfigError(
+        f"{arg}: {top!r} is not a key of oacfw's configuration, and '{plus}' would add it "
+        f"unused.{hint} Top-level keys: {', '.join(top_level_keys())}; groups: "
+        f"{', '.join(groups)}; a plugin's parameter is controller.<param>=..., "
+        f"scenario.<param>=..., plant.<param>=... (`oacfw-plugins show <name>` lists them).")
+
+
+def _check_dirs(arg: str) -> None:
+    """Refuse an empty run or sweep directory (it would write into the current one)."""
+    key, sep, value = arg.lstrip("+").partition("=")
+    if sep and key in _DIRS and value.strip() in ("", "''", '""', "null"):
+        raise ConfigError(
+            f"{arg}: {key} is empty, which would write into the current directory. Give a "
+            f"directory ({key}=<path>) or leave the default, which is unique per run.")
+
+
 def check_overrides(argv: Sequence[str], registry: Registry) -> None:
     """Reject unknown plugin names, the wrong ``+``/no-``+`` form and a missing
     controller/scenario before Hydra runs, with the override that would work.
@@ -79,6 +129,9 @@ def check_overrides(argv: Sequence[str], registry: Registry) -> None:
     """
     given = set()
     for arg in argv:
+        if not arg.startswith("-"):
+            _check_dirs(arg)
+            _check_added_key(arg)
         m = _OVERRIDE.match(arg)
         if not m:
             continue

@@ -11,6 +11,7 @@ import inspect
 import sys
 import textwrap
 from collections.abc import Sequence
+from typing import Any
 
 from oacfw.errors import OacfwError, UnknownPluginError
 from oacfw.cli.help import guide, load_registry
@@ -110,15 +111,29 @@ def _specs(registry: Registry, name: str, kind: str | None, command: str) -> lis
     return [registry.get(k, name) for k in kinds]
 
 
-def _params(pairs: list[str]) -> dict[str, str] | None:
+def _params(pairs: list[str]) -> dict[str, Any] | None:
+    """``--param KEY=VALUE`` pairs as values, read as ``oacfw`` reads an override's value
+    (Hydra's grammar: ``hit_time=[0.3,0.6]`` is a list, ``rho=0.3`` a float, ``a=b`` text)."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+    from hydra.errors import HydraException
+
     if not pairs:
         return None
+    parser = OverridesParser.create()
     out = {}
     for pair in pairs:
         key, sep, value = pair.partition("=")
-        if not sep:
+        if not sep or not key.strip():
             raise OacfwError(f"--param {pair!r}: expected KEY=VALUE")
-        out[key.strip()] = value
+        try:
+            parsed = parser.parse_override(f"{key.strip()}={value}")
+        except HydraException as exc:
+            raise OacfwError(f"--param {pair!r}: the value is not one `oacfw` reads "
+                             f"({str(exc).splitlines()[0]}); lists are [a,b], text with "
+                             f"spaces is quoted") from None
+        if parsed.is_sweep_override():
+            raise OacfwError(f"--param {pair!r}: one value, not a sweep; a list is [a,b]")
+        out[key.strip()] = parsed.value()
     return out
 
 

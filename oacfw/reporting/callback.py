@@ -81,6 +81,10 @@ class LeaderboardCallback(Callback):
             print(f"  replay -> {page}", flush=True)
 
     def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
+        from oacfw.sweep import progress
+
+        if progress.refused():  # nothing ran: the directory's board stays the earlier one
+            return
         sweep_dir = Path(str(config.hydra.sweep.dir))
         try:
             self.run_references(config, sweep_dir)

@@ -274,22 +274,34 @@ def build(runs: list[Run], unreadable: list[tuple[Path, str]] | None = None,
 
 
 # --- writers -------------------------------------------------------------------------
+def md_text(text: object) -> str:
+    """Plugin-supplied ``text`` (names, parameter values, termination reasons, error
+    messages, units: anyone can write a result file) made inert in Markdown, as
+    :func:`html.escape` makes it in the HTML page: ``&``, ``<``, ``>`` as entities (a
+    Markdown viewer renders raw HTML), ``|`` as ``\\|`` (it ends a table cell), line breaks
+    as spaces."""
+    import html
+
+    out = html.escape(str(text), quote=False).replace("|", "\\|")
+    return " ".join(out.splitlines()) if ("\n" in out or "\r" in out) else out
+
+
 def to_markdown(lb: Leaderboard, metrics: Sequence[str] | None = None) -> str:
     metrics = list(metrics or lb.headline())
     lines = []
     for s in lb.scenarios:
         head = ["controller", "status", *(f"{m} [{lb.info[m].unit}] {ARROW[lb.info[m].direction]}"
                                           for m in metrics)]
-        lines += [f"### {s}", "", "| " + " | ".join(head) + " |",
+        lines += [f"### {md_text(s)}", "", "| " + " | ".join(map(md_text, head)) + " |",
                   "|" + "|".join(["---"] * 2 + ["---:"] * len(metrics)) + "|"]
         for row in lb.rows:
             cells = [lb.row_label(row), lb.status(row, s),
                      *(lb.cell(row, s, m).text for m in metrics)]
-            lines.append("| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |")
+            lines.append("| " + " | ".join(map(md_text, cells)) + " |")
         lines.append("")
     notes = _notes(lb)
     if notes:
-        lines += ["", *notes]
+        lines += ["", *map(md_text, notes)]
     return "\n".join(lines) + "\n"
 
 

@@ -126,11 +126,18 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"  {path}: {err}", file=sys.stderr)
         return 1
     figures: list[Path] = []
-    if args.figures:
-        figures = render_figures([r.path for r in runs], Path(args.out) / "figures")
     split = lambda s: [x for x in s.split(",") if x]  # noqa: E731
     lb = build(runs, bad, split(args.expect_controllers), split(args.expect_scenarios))
-    paths = write_leaderboard(lb, args.out, figures, args.title)
+    try:
+        if args.figures:
+            figures = render_figures([r.path for r in runs], Path(args.out) / "figures")
+        paths = write_leaderboard(lb, args.out, figures, args.title)
+    except OSError as exc:  # a read-only or full output directory: say so, no traceback
+        where = exc.filename or args.out
+        print(f"oacfw-leaderboard: error: cannot write the leaderboard into {args.out} "
+              f"({where}: {exc.strerror or exc}); the {len(runs)} runs read are untouched. "
+              f"Choose another output directory with -o DIR.", file=sys.stderr)
+        return 1
     if args.metrics == "all":
         shown = lb.metrics
     else:

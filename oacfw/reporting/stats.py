@@ -48,7 +48,7 @@ from pathlib import Path
 import numpy as np
 from scipy import stats as sps
 
-from oacfw.reporting.leaderboard import USABLE, Group, Leaderboard, fmt
+from oacfw.reporting.leaderboard import USABLE, Group, Leaderboard, fmt, md_text
 from oacfw.reporting.runs import BASELINE, Run, base_name
 
 #: metrics compared in pairs (those present in the runs are used)
@@ -434,12 +434,12 @@ def to_markdown(st: SuiteStats, level: int = 2) -> str:
     """:func:`sections` as Markdown under a ``Statistics`` heading of ``level``."""
     h = "#" * level
     out = [f"{h} Statistics", ""]
-    for sec in sections(st):
-        out += [f"{h}# {sec.title}", "", sec.intro, "", "| " + " | ".join(sec.header) + " |",
+    for sec in sections(st):  # intros are oacfw's text (`metric` in code spans)
+        out += [f"{h}# {md_text(sec.title)}", "", sec.intro, "",
+                "| " + " | ".join(map(md_text, sec.header)) + " |",
                 "|" + "|".join("---:" if r else "---" for r in sec.right) + "|",
-                *("| " + " | ".join(c.replace("|", "\\|") for c in row) + " |"
-                  for row in sec.rows), ""]
-    out += [f"_{n}_" for n in st.notes]
+                *("| " + " | ".join(map(md_text, row)) + " |" for row in sec.rows), ""]
+    out += [f"_{md_text(n)}_" for n in st.notes]
     return "\n".join(out) + "\n"
 
 

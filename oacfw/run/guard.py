@@ -33,6 +33,7 @@ class InputGuard:
 
     def __init__(self, controller: str, scenario: str, plant: str, n_obstacles: int):
         self.controller, self.scenario, self.plant = controller, scenario, plant
+        self.n = n_obstacles
         self.hidden_steps = 0
         self.hidden_per_obstacle = np.zeros(n_obstacles, np.int64)
         self.first_hidden_step: int | None = None
@@ -45,6 +46,11 @@ class InputGuard:
         velocity row with any non-finite component becomes all NaN (velocity unknown).
         """
         vel = obs.velocity
+        n = self.n
+        if (getattr(obs.position, "shape", None) != (n, 3) or getattr(vel, "shape", None) != (n, 3)
+                or getattr(obs.radius, "shape", None) != (n,)
+                or getattr(obs.visible, "shape", None) != (n,)):
+            self._bad_shapes(obs, k)
         pos_ok = _isfinite(sum(obs.position.ravel().tolist()) + sum(obs.radius.tolist()))
         if pos_ok and (_isfinite(sum(vel.ravel().tolist())) or np.isnan(vel).all()):
             return obs
@@ -58,6 +64,21 @@ class InputGuard:
             if self.first_hidden_step is None:
                 self.first_hidden_step = k
         return out
+
+    def _bad_shapes(self, obs: Obstacles, k: int) -> None:
+        """Raise :class:`RunError` naming the scenario, each field of the wrong shape and the
+        shape it must have (N = the scenario's ``n_obstacles``)."""
+        n = self.n
+        want = {"position": ((n, 3), "[m]"), "velocity": ((n, 3), "[m/s]"),
+                "radius": ((n,), "[m]"), "visible": ((n,), "bool")}
+        bad = []
+        for name, (shape, unit) in want.items():
+            got = getattr(getattr(obs, name, None), "shape", None)
+            if got != shape:
+                what = got if got is not None else type(getattr(obs, name, None)).__name__
+                bad.append(f"Obstacles.{name} has shape {what}, expected {shape} {unit}")
+        raise RunError(f"scenario {self.scenario} returned obstacles of the wrong shape at step "
+                       f"{k}: {'; '.join(bad)} (N = n_obstacles = {n}, one row per obstacle)")
 
     def reference(self, ref, k: int) -> None:
         """Raise :class:`NonFiniteError` if any field of the task reference is NaN/inf."""

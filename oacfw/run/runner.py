@@ -6,6 +6,7 @@ import datetime as _dt
 import hashlib
 import json
 import logging
+import math
 import numbers
 import os
 import threading
@@ -516,7 +517,9 @@ def _number(value: Any, kind: type) -> Any:
     """``value`` as ``kind`` if it is a finite number of that kind, else -1."""
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         return kind(-1)
-    if not np.isfinite(value) or (kind is int and value != int(value)):
+    if isinstance(value, numbers.Integral):  # any size (np.isfinite fails above 2**64)
+        return kind(value)
+    if not math.isfinite(value) or (kind is int and value != int(value)):
         return kind(-1)
     return kind(value)
 

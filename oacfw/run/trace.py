@@ -334,12 +334,26 @@ class Trace:
         path = Path(path)
         if not path.is_file():
             raise TraceError(f"no trace at {path}")
+        if not zipfile.is_zipfile(path):
+            with path.open("rb") as f:
+                head = f.read(16)
+            raise TraceError(f"cannot read trace {path}: not an .npz archive (first bytes "
+                             f"{head!r}); the file is corrupt or not a trace")
         try:
             with np.load(path, allow_pickle=False) as f:
                 arrays = {k: f[k] for k in f.files}
         except Exception as exc:
-            raise TraceError(f"cannot read trace {path}: {exc}") from exc
-        return cls.from_stored(arrays, str(path))
+            raise TraceError(f"cannot read trace {path}: {type(exc).__name__}: {exc}; the "
+                             f"archive is corrupt or not a trace") from exc
+        if "meta" not in arrays:
+            raise TraceError(f"cannot read trace {path}: it has no 'meta' entry (arrays "
+                             f"{sorted(arrays)}); not an oacfw trace")
+        try:
+            return cls.from_stored(arrays, str(path))
+        except TraceError:
+            raise
+        except Exception as exc:  # a torn or hand-made archive: columns missing, bad meta
+            raise TraceError(f"cannot read trace {path}: {type(exc).__name__}: {exc}") from exc
 
     def columns(self) -> dict[str, np.ndarray]:
         """Every column (derived ones computed) and ``meta`` in the ``full`` layout."""

@@ -60,8 +60,40 @@ def started() -> bool:
 
 
 def last_exit_code() -> int | None:
-    """Exit code of the last sweep this process launched (None if none)."""
-    return _last.get("exit_code")
+    """Exit code of the last sweep this process launched (None if none): the worst of its
+    runs' results, of the codes its jobs returned (a job refused by its run directory
+    writes no result) and of the sweep's own refusal (:func:`refuse`)."""
+    codes = [_last[k] for k in ("exit_code", "job_codes", "refused") if k in _last]
+    return max(codes) if codes else None
+
+
+def record_jobs(returns: Any) -> None:
+    """Record the exit codes the jobs of a sweep returned (``oacfw``'s task returns its
+    code; a job that raised counts 1).  ``returns``: the sweeper's batches of
+    ``JobReturn``."""
+    from hydra.core.utils import JobStatus
+
+    codes = []
+    for batch in returns or []:
+        for ret in batch:
+            if ret.status == JobStatus.FAILED:
+                codes.append(1)
+            else:
+                value = getattr(ret, "_return_value", None)
+                codes.append(value if isinstance(value, int) and not isinstance(value, bool)
+                             else 0)
+    _last["job_codes"] = max(codes, default=0)
+
+
+def refuse(message: str, code: int = 2) -> None:
+    """The sweep was refused before any job started (exit ``code``): say why, once."""
+    print(f"oacfw: error: {message}", file=sys.stderr, flush=True)
+    _last["refused"] = code
+
+
+def refused() -> bool:
+    """Whether the last sweep was refused before any job started."""
+    return "refused" in _last
 
 
 class SweepProgress(Callback):

@@ -44,13 +44,31 @@ class Report:
     findings: list[Finding] = field(default_factory=list)
     passed: list[str] = field(default_factory=list)
     repeats: dict[str, int] = field(default_factory=dict)
+    #: check -> what each further failure was about (its message up to the first ';')
+    repeated: dict[str, list[str]] = field(default_factory=dict)
 
     def fail(self, check: str, message: str) -> None:
-        """Record a failure; only the first of each check is kept (later ones counted)."""
+        """Record a failure; only the first of each check is kept (later ones counted and
+        named by what they were about)."""
         if check in self.failed_checks:
             self.repeats[check] = self.repeats.get(check, 0) + 1
+            about = message.split(";")[0].strip()
+            about = about if len(about) <= 100 else about[:99] + "…"
+            seen = self.repeated.setdefault(check, [])
+            if about not in seen:
+                seen.append(about)
             return
         self.findings.append(Finding(check, "fail", message))
+
+    def _more(self, check: str) -> str:
+        """`` (2 more like it: field 'b' has no description; field 'c' ...)``."""
+        n = self.repeats.get(check)
+        if not n:
+            return ""
+        about = self.repeated.get(check, [])
+        shown = "; ".join(about[:3]) + (f"; and {len(about) - 3} more" if len(about) > 3
+                                        else "")
+        return f" ({n} more like it: {shown})"
 
     def warn(self, check: str, message: str) -> None:
         self.findings.append(Finding(check, "warn", message))
@@ -86,9 +104,8 @@ class Report:
         lines = [f"{self.kind} {self.name}: {verdict}"]
         for f in self.findings:
             tag = {"fail": "FAIL", "warn": "warn", "info": "info"}[f.level]
-            more = self.repeats.get(f.check) if f.level == "fail" else None
             lines.append(f"  {tag} [{f.check}] {f.message}"
-                         + (f" ({more} more like it)" if more else ""))
+                         + (self._more(f.check) if f.level == "fail" else ""))
         if self.passed:
             lines.append(f"  passed: {', '.join(dict.fromkeys(self.passed))}")
         return "\n".join(lines)

@@ -211,8 +211,23 @@ class FamilyScenario(Scenario):
         reasons = ", ".join(f"{k} ({v}x)" for k, v in sorted(why.items(), key=lambda kv: -kv[1]))
         raise ScenarioSamplingError(
             f"scenario {self.name}: no feasible instance in {p.max_attempts} draws; checks "
-            f"that failed: {reasons}. Widen the ranges (e.g. workspace_min/max, hit_time, "
-            f"start_distance) or raise max_attempts.")
+            f"that failed: {reasons}.{self._timing_hint() if 'hit time window' in why else ''}"
+            f" Widen the ranges (e.g. workspace_min/max, hit_time, start_distance) or raise "
+            f"max_attempts.")
+
+    def _timing_hint(self) -> str:
+        """Why the hit time window was empty: the obstacle's travel against the duration."""
+        p = self.params
+        fastest = p.obstacle_delay + p.start_distance[0] / max(p.obstacle_speed[1], 1e-9)
+        slowest = p.obstacle_delay + p.start_distance[1] / max(p.obstacle_speed[0], 1e-9)
+        latest = p.hit_time[1] * p.duration
+        return (f" An obstacle reaches its target obstacle_delay + start_distance / "
+                f"obstacle_speed = {fastest:.3g}-{slowest:.3g} s after the start, but "
+                f"hit_time x scenario.duration allows at most {latest:.3g} s "
+                f"(scenario.duration={p.duration:g}): lengthen scenario.duration (>= "
+                f"{fastest / p.hit_time[1]:.3g} s for some draws to fit, >= "
+                f"{slowest / p.hit_time[1]:.3g} s for all), or shorten obstacle_delay or "
+                f"start_distance, or raise obstacle_speed.")
 
     def _draw_task(self, rng: np.random.Generator) -> tuple[str, object]:
         p = self.params
