@@ -291,3 +291,112 @@ def test_a_family_that_cannot_sample_with_a_short_duration_names_the_duration():
     msg = str(info.value)
     assert "hit time window" in msg and "scenario.duration=1" in msg, msg
     assert "lengthen scenario.duration (>= " in msg
+
+
+def test_a_scenario_returning_a_flat_obstacle_position_fails_the_run_naming_it_and_the_field(
+        tmp_path):
+    import numpy as np
+
+    from oacfw.registry import Registry, default_registry
+    from oacfw.runner import run
+    from oacfw.types import Obstacles
+    from oacfw_plugins.scenarios.drdo import DRDO
+
+    class Flat(DRDO):
+        name = "flat_obstacle"
+
+        def obstacles(self, t):
+            obs = super().obstacles(t)
+            return Obstacles(obs.position[0], obs.velocity, obs.radius, obs.visible)
+
+    reg = Registry()
+    for s in default_registry():
+        reg.register(s.kind, s.cls, s.distribution, s.version)
+    reg.register("scenario", Flat)
+    result = run({"controller": {"name": "baseline"},
+                  "scenario": {"name": "flat_obstacle", "params": {"duration": 0.05}}},
+                 tmp_path / "run", reg)
+    assert result.status == "failed" and result.error.phase == "setup"
+    msg = result.error.message
+    assert "scenario flat_obstacle" in msg and "Obstacles.position has shape (3,)" in msg, msg
+    assert "expected (1, 3)" in msg and "velocity" not in msg
+    assert (tmp_path / "run" / "result.json").is_file()
+
+
+@pytest.fixture()
+def broken_metric(monkeypatch):
+    """The built-in ``safety`` metric raising, and ``jerk`` returning an array."""
+    import numpy as np
+
+    from oacfw.metric import MetricOutput
+    from oacfw.registry import default_registry
+
+    reg = default_registry()
+
+    def boom(self, run):
+        raise RuntimeError("simulated metric bug")
+
+    monkeypatch.setattr(reg.get("metric", "safety").cls, "compute", boom)
+    jerk = reg.get("metric", "jerk").cls
+    key = jerk.scalars[0].name
+    monkeypatch.setattr(jerk, "compute", lambda self, run: MetricOutput({key: np.ones(3)}))
+
+
+def test_a_metric_that_raises_or_returns_an_array_is_printed_and_fails_the_exit_code(
+        tmp_path, capsys, broken_metric):
+    assert _main(*RUN, f"hydra.run.dir={tmp_path}") == 1
+    out = capsys.readouterr().out
+    assert "error: metric safety could not be computed: RuntimeError: simulated metric bug" \
+        in out, out
+    assert "error: metric jerk could not be computed: TypeError" in out
+
+
+def test_a_metric_error_in_a_sweep_is_printed_and_fails_the_exit_code(tmp_path, capsys,
+                                                                       broken_metric):
+    assert _main("-m", *RUN, "seed=0,1", "hydra/launcher=basic",
+                 f"hydra.sweep.dir={tmp_path}") == 1
+    out = capsys.readouterr().out
+    assert out.count("error: metric safety could not be computed") == 2, out
+
+
+# --- a sweep's directory ------------------------------------------------------------------------
+SWEEP = ["-m", *RUN, "seed=0,1", "hydra/launcher=basic"]
+
+
+def test_a_sweep_into_a_finished_sweeps_directory_is_refused_and_leaves_it_as_it_was(
+        tmp_path, capsys):
+    sweep = tmp_path / "sweep"
+    assert _main(*SWEEP, f"hydra.sweep.dir={sweep}") == 0
+    recorded = (sweep / "multirun.yaml").read_text()
+    board = (sweep / "leaderboard.md").stat().st_mtime_ns
+    capsys.readouterr()
+    assert _main(*SWEEP, f"hydra.sweep.dir={sweep}") == 2
+    err = capsys.readouterr().err
+    _only_one_paragraph(err)
+    assert f"sweep directory {sweep} holds the 2 run directories of an earlier sweep" in err
+    assert "resume=true" in err and "overwrite=true" in err
+    assert (sweep / "multirun.yaml").read_text() == recorded
+    assert (sweep / "leaderboard.md").stat().st_mtime_ns == board
+    # resume with a changed override: refused, not suggesting what was given
+    assert _main(*SWEEP, "scenario.duration=0.2", "resume=true",
+                 f"hydra.sweep.dir={sweep}") == 2
+    err = capsys.readouterr().err
+    _only_one_paragraph(err)
+    assert "that sweep was started with other overrides" in err, err
+    assert "new now: scenario.duration=0.2" in err
+    assert "Resume it with resume=true" not in err and "resume an interrupted" not in err
+    assert (sweep / "multirun.yaml").read_text() == recorded
+
+
+def test_a_job_refused_by_its_directory_in_a_worker_fails_the_sweeps_exit_code(tmp_path,
+                                                                               capsys):
+    from oacfw.runner import run
+
+    sweep = tmp_path / "sweep"
+    taken = sweep / "0_baseline_srdo_kinematic_s0"  # job 0's directory: another run's results
+    run({"controller": {"name": "baseline"},
+         "scenario": {"name": "srdo", "params": {"duration": 0.05}}}, taken)
+    assert _main("-m", *RUN, "seed=0,1", "hydra.launcher.n_jobs=2",
+                 f"hydra.sweep.dir={sweep}") == 2
+    assert sorted(p.parent.name for p in sweep.glob("*/result.json")) == [
+        "0_baseline_srdo_kinematic_s0", "1_baseline_srdo_kinematic_s1"]

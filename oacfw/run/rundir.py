@@ -172,8 +172,24 @@ _OPTIONS = ("resume", "overwrite")
 
 
 def _run_overrides(overrides: list[str]) -> list[str]:
-    """A sweep's task overrides without :data:`_OPTIONS`, as a sorted list."""
-    return sorted(o for o in overrides if o.lstrip("+~").split("=")[0] not in _OPTIONS)
+    """A sweep's task overrides without :data:`_OPTIONS`, as a sorted list, each as typed
+    (``oacfw`` forces a plugin parameter with ``++``: ``scenario.duration=5``)."""
+    out = []
+    for o in overrides:
+        if o.lstrip("+~").split("=")[0] in _OPTIONS:
+            continue
+        if o.startswith("++") and o[2:].startswith(("controller.", "scenario.", "plant.")):
+            o = o[2:]
+        out.append(o)
+    return sorted(out)
+
+
+def _sweeper_params(config: Any) -> dict:
+    """``hydra.sweeper.params`` of a sweep's config, unresolved (``{}`` if none)."""
+    from omegaconf import DictConfig, OmegaConf
+
+    node = OmegaConf.select(config, "hydra.sweeper.params")
+    return OmegaConf.to_container(node, resolve=False) if isinstance(node, DictConfig) else {}
 
 
 def check_sweep_dir(config: Any) -> None:
@@ -221,16 +237,14 @@ def check_sweep_dir(config: Any) -> None:
     try:
         old = OmegaConf.load(recorded)
         before = [str(o) for o in OmegaConf.to_container(old.hydra.overrides.task)]
-        params_before = OmegaConf.to_container(old.hydra.sweeper.get("params") or {},
-                                               resolve=False)
+        params_before = _sweeper_params(old)
     except Exception as exc:  # a hand-edited or torn file: cannot tell what ran there
         raise RunDirectoryInUseError(
             sweep_dir, None, f"resume=true into {sweep_dir}: its multirun.yaml cannot be "
             f"read ({type(exc).__name__}: {exc}), so the sweep that ran there is unknown; "
             f"replace it with overwrite=true or choose another directory.") from None
     now = [str(o) for o in OmegaConf.to_container(config.hydra.overrides.task)]
-    params_now = OmegaConf.to_container(config.hydra.sweeper.get("params") or {},
-                                        resolve=False)
+    params_now = _sweeper_params(config)
     a, b = _run_overrides(before), _run_overrides(now)
     if a == b and params_before == params_now:
         return
