@@ -367,7 +367,8 @@ def test_reliability_matrix_names_only_existing_tests():
             tree = ast.parse((ROOT / path).read_text())
             defined[path] = {n.name for n in ast.walk(tree) if isinstance(n, ast.FunctionDef)}
         assert test in defined[path], f"docs/reliability.md names {path}::{test}, which is gone"
-    for path in ("tests/test_reliability.py", "tests/test_reliability_processes.py"):
+    for path in ("tests/test_reliability.py", "tests/test_reliability_processes.py",
+                 "tests/test_reliability_inputs.py"):
         tree = ast.parse((ROOT / path).read_text())
         here = {n.name for n in tree.body if isinstance(n, ast.FunctionDef)
                 and n.name.startswith("test_")}

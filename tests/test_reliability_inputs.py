@@ -400,3 +400,54 @@ def test_a_job_refused_by_its_directory_in_a_worker_fails_the_sweeps_exit_code(t
                  f"hydra.sweep.dir={sweep}") == 2
     assert sorted(p.parent.name for p in sweep.glob("*/result.json")) == [
         "0_baseline_srdo_kinematic_s0", "1_baseline_srdo_kinematic_s1"]
+
+
+def test_the_panda_reach_bounds_every_sampled_pose_and_the_chain_length():
+    import numpy as np
+    import pinocchio as pin
+
+    from oacfw.model.robot import RobotModel, reach
+
+    r = reach()
+    robot = RobotModel()
+    far = []
+    for q in np.random.default_rng(12345).uniform(robot.q_lower, robot.q_upper, (500, 7)):
+        robot.update(q)
+        far.append(np.linalg.norm(robot.ee_position() - r.centre))
+    assert max(far) <= r.radius + 1e-9 and max(far) > r.radius - 0.05
+    # triangle inequality along the chain: joint 2 .. joint 7, then the tool frame
+    links = [np.linalg.norm(robot.model.jointPlacements[j].translation) for j in range(3, 8)]
+    tcp = robot.model.frames[robot.ee_frame].placement.translation
+    assert r.radius <= sum(links) + np.linalg.norm(tcp) + 1e-9
+
+
+def test_a_reference_out_of_reach_is_warned_and_one_within_reach_is_not(tmp_path):
+    import numpy as np
+
+    from oacfw.registry import Registry, default_registry
+    from oacfw.runner import run
+    from oacfw_plugins.scenarios.srdo import SRDO
+
+    class FarGoal(SRDO):
+        name = "far_goal"
+
+        def reference(self, t):
+            ref = super().reference(t)
+            if t > 0.02:
+                ref.position[:] = (1.3, 0.0, 0.45)
+            return ref
+
+    reg = Registry()
+    for s in default_registry():
+        reg.register(s.kind, s.cls, s.distribution, s.version)
+    reg.register("scenario", FarGoal)
+    short = {"duration": 0.05}
+    far = run({"controller": {"name": "baseline"},
+               "scenario": {"name": "far_goal", "params": short}}, None, reg)
+    note = " ".join(far.warnings)
+    assert "scenario far_goal's reference is out of the robot's reach" in note, far.warnings
+    # |(1.3, 0, 0.45) - (0, 0, 0.333)| = sqrt(1.3**2 + 0.117**2) = 1.305 m
+    assert "1.305 m from the shoulder" in note and "reaches at most 0.94" in note
+    near = run({"controller": {"name": "baseline"},
+                "scenario": {"name": "srdo", "params": short}}, None, reg)
+    assert not any("reach" in w for w in near.warnings), near.warnings

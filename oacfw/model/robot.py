@@ -138,6 +138,60 @@ def skew_cross_jacobian(jac6: np.ndarray, r: np.ndarray) -> np.ndarray:
     return jac6[:3] + np.cross(jw.T, r).T
 
 
+@dataclass(frozen=True)
+class Reach:
+    """The sphere the end-effector cannot leave: every EE position within the joint limits
+    is at most ``radius`` from ``centre`` (joint 2's origin, the shoulder, which joint 1
+    does not move).
+
+    Attributes:
+        centre: the shoulder, shape (3,) [m], world frame.
+        radius: the largest EE distance from it [m].
+    """
+
+    centre: np.ndarray
+    radius: float
+
+
+@functools.cache
+def sampled_reach() -> tuple[Reach, np.ndarray]:
+    """A lower bound of the Panda's :class:`Reach` (the best of 256 seeded random
+    configurations within the limits, ~5 ms) and that configuration [rad]: a position
+    nearer the shoulder than this radius is surely reachable by distance."""
+    robot = RobotModel()
+    robot.update(Q_READY)
+    centre = robot.joint_origin(2).copy()
+    starts = np.random.default_rng(0).uniform(robot.q_lower, robot.q_upper, (256, 7))
+    far = []
+    for q in starts:
+        robot.update(q)
+        far.append(float(np.linalg.norm(robot.ee_position() - centre)))
+    k = int(np.argmax(far))
+    return Reach(centre, far[k]), starts[k]
+
+
+@functools.cache
+def reach() -> Reach:
+    """The Panda's :class:`Reach`: the largest shoulder-to-EE distance within the joint
+    limits, maximised with SciPy's L-BFGS-B (bounds = the limits, gradient 2 J^T (p - c))
+    from :func:`sampled_reach`'s configuration (~0.3 s once per process: ask
+    :func:`sampled_reach` first)."""
+    from scipy.optimize import minimize
+
+    robot = RobotModel()
+    low, q0 = sampled_reach()
+    centre = low.centre
+
+    def cost(q: np.ndarray) -> tuple[float, np.ndarray]:
+        robot.update(q)
+        d = robot.ee_position() - centre
+        return -float(d @ d), -2.0 * robot.ee_jacobian(3).T @ d
+
+    out = minimize(cost, q0, jac=True, method="L-BFGS-B",
+                   bounds=list(zip(robot.q_lower, robot.q_upper)))
+    return Reach(centre, max(low.radius, math.sqrt(-float(out.fun))))
+
+
 class RobotModel:
     """Kinematics of the 7-DoF Panda with its own Pinocchio ``Data``.
 

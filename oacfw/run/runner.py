@@ -375,6 +375,9 @@ def run(spec: RunSpec | Mapping[str, Any], out_dir: str | Path | None = None,
                 f"controller {c_spec.name} exceeded its {timing.budget_us:.0f} us control period "
                 f"in {timing.over_budget_steps} of {len(trace)} steps (p50 {timing.p50_us:.0f} "
                 f"us): it could not run in real time at {spec.control_rate_hz:g} Hz")
+        far = _unreachable(s_spec.name, trace, dt)
+        if far:
+            notes.append(far)
         try:
             values, infos, errors = score(RunData(trace, None, out), res.metrics)
             result_kw.update(metrics=values, metric_info=infos, metric_errors=errors)
@@ -439,6 +442,34 @@ class _Laps:
         now = time.perf_counter()
         self.times[name] = self.times.get(name, 0.0) + now - self._t
         self._t = now
+
+
+def _unreachable(scenario: str, trace: Trace, dt: float) -> str | None:
+    """A warning if the task reference leaves the robot's reach (:func:`oacfw.model.robot.
+    reach`, 1 mm tolerance): the run then "completes" with a tracking error no controller
+    can remove.  ``None`` if it stays within reach (or the trace has no reference)."""
+    from oacfw.model.robot import reach, sampled_reach
+
+    try:
+        ref = np.asarray(trace.ee_pos_des, float)
+    except Exception:  # a trace without the column: nothing to check
+        return None
+    if ref.ndim != 2 or not len(ref):
+        return None
+    low, _ = sampled_reach()
+    dist = np.linalg.norm(ref - low.centre, axis=1)
+    k = int(np.argmax(dist))
+    if not dist[k] > low.radius:  # surely within reach (NaN: not a position)
+        return None
+    limit = reach().radius + 1e-3
+    if dist[k] <= limit:
+        return None
+    beyond = int(np.count_nonzero(dist > limit))
+    return (f"scenario {scenario}'s reference is out of the robot's reach: at t = "
+            f"{k * dt:.3g} s it is {np.round(ref[k], 3).tolist()} m, {dist[k]:.3f} m from the "
+            f"shoulder (joint 2), and the end-effector reaches at most {limit - 1e-3:.3f} m "
+            f"from it ({beyond} of {len(ref)} steps beyond): the tracking error cannot "
+            f"vanish there; check the scenario's positions")
 
 
 def _error(exc: BaseException, phase: str, step: int | None, prefix: str = "") -> ErrorInfo:
