@@ -165,3 +165,53 @@ def test_a_killed_sweep_resumes_every_run_once_and_keeps_the_completed_ones(tmp_
     assert "| baseline | 6 completed |" in (sweep / "leaderboard.md").read_text()
     runs, bad = load_runs([sweep])
     assert len(runs) == 6 and bad == []
+
+
+def _children(pid: int) -> set[int]:
+    """Process ids whose parent is ``pid`` (from /proc)."""
+    out = set()
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            out.add(int(stat.parent.name))
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+def test_a_killed_sweeps_workers_stop_at_once_and_write_nothing_more(tmp_path):
+    sweep = tmp_path / "sweep"
+    proc = oacfw("-m", "+controller=baseline", "+scenario=srdo", "scenario.duration=0.4",
+                 "seed=0,1,2,3,4,5,6,7", "hydra.launcher.n_jobs=2",
+                 f"hydra.sweep.dir={sweep}", wait=False)
+    deadline = time.monotonic() + 240
+    while not list(sweep.glob("*/result.json")):
+        assert proc.poll() is None, "the sweep ended before the test could kill it"
+        assert time.monotonic() < deadline
+        time.sleep(0.02)
+    workers = _children(proc.pid)
+    assert workers, "no worker processes"
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait(timeout=60)  # not communicate(): orphaned workers would hold its pipes open
+    try:
+        time.sleep(1.0)  # a worker notices within 0.1 s
+        assert not [w for w in workers if _alive(w)], "workers outlived the killed sweep"
+        written = sorted(sweep.glob("*/result.json"))
+        time.sleep(2.0)
+        assert sorted(sweep.glob("*/result.json")) == written
+        assert len(written) < 8
+    finally:
+        for w in workers:  # only the processes this test started
+            if _alive(w):
+                os.kill(w, signal.SIGKILL)
+        proc.stdout.close()
+        proc.stderr.close()

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import hashlib
 import logging
+import os
 import pickle
 import time
 from collections.abc import Sequence
@@ -65,11 +66,46 @@ def context_of(blob: bytes) -> tuple:
     return ctx
 
 
-def execute_packed(idx: int, overrides: Sequence[str], blob: bytes) -> Any:
+def execute_packed(idx: int, overrides: Sequence[str], blob: bytes,
+                   parent: int | None = None) -> Any:
     """Run job ``idx`` (:func:`execute_job`) with the launch context pickled in ``blob``
     (hydra context, sweep config, task function, singleton state); its ``JobReturn`` goes
-    back as a :class:`PackedJobReturn`."""
+    back as a :class:`PackedJobReturn`.  ``parent``: the launching process's id; the
+    worker stops the moment that process is gone (:func:`watch_parent`)."""
+    if parent is not None:
+        watch_parent(parent)
     return PackedJobReturn.of(execute_job(idx, overrides, *context_of(blob)))
+
+
+#: the launching process a worker watches (:func:`watch_parent`), once per worker
+_WATCHED: dict[str, int] = {}
+
+
+def watch_parent(parent: int, interval_s: float = 0.1) -> None:
+    """End this worker process as soon as ``parent`` (the process that launched the sweep)
+    is gone: a SIGKILLed sweep's loky workers would otherwise run their queued jobs for
+    seconds, writing into the sweep while a resume redoes the same runs.  A daemon thread
+    polls ``os.getppid()`` every ``interval_s`` [s] (a worker is the launcher's child; an
+    orphan is re-parented); an unfinished run's claim then names a dead process, which a
+    resume takes over.  Checked at once too: a job dequeued after the parent died never
+    starts."""
+    import threading
+
+    def gone() -> bool:
+        return os.getppid() != parent
+
+    if gone():
+        os._exit(1)
+    if _WATCHED.get("parent") == parent:
+        return
+    _WATCHED["parent"] = parent
+
+    def watch() -> None:
+        while not gone():
+            time.sleep(interval_s)
+        os._exit(1)  # nothing half-written is read: files are written atomically
+
+    threading.Thread(target=watch, name="oacfw-watch-parent", daemon=True).start()
 
 
 def _packed_config(name: str) -> property:
@@ -280,7 +316,9 @@ def launch(launcher: Any, job_overrides: Sequence[Sequence[str]],
     else:
         cpu0, wall0 = time.process_time(), time.perf_counter()
         blob = cloudpickle().dumps(context)
-        runs = Parallel(**joblib_cfg)(delayed(execute_packed)(initial_job_idx + i, ov, blob)
+        parent = os.getpid()  # the workers stop when this process is gone
+        runs = Parallel(**joblib_cfg)(delayed(execute_packed)(initial_job_idx + i, ov, blob,
+                                                              parent)
                                       for i, ov in enumerate(job_overrides))
         cpu, wall = time.process_time() - cpu0, time.perf_counter() - wall0
         log.info("Ran {} jobs in {:.2f} s; this process used {:.3f} s of CPU meanwhile "
