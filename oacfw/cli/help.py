@@ -84,8 +84,10 @@ examples:
 
 exit codes:
   0  every run completed (or was ended by the plant, e.g. a self-collision)
-  1  a run failed (its result.json says where; the others are still written)
-  2  the configuration was invalid (nothing ran; the message names the field)
+  1  a run failed (its result.json says where; the others are still written), one of
+     its metrics could not be computed (printed), or its directory cannot be written
+  2  the configuration was invalid (nothing ran; the message names the field), or the
+     run or sweep directory holds another run or sweep
 
 more:
   oacfw --version          oacfw, Python and the plugin distributions

@@ -34,6 +34,7 @@ class InputGuard:
     def __init__(self, controller: str, scenario: str, plant: str, n_obstacles: int):
         self.controller, self.scenario, self.plant = controller, scenario, plant
         self.n = n_obstacles
+        self._n3, self._n1 = (n_obstacles, 3), (n_obstacles,)
         self.hidden_steps = 0
         self.hidden_per_obstacle = np.zeros(n_obstacles, np.int64)
         self.first_hidden_step: int | None = None
@@ -46,10 +47,12 @@ class InputGuard:
         velocity row with any non-finite component becomes all NaN (velocity unknown).
         """
         vel = obs.velocity
-        n = self.n
-        if (getattr(obs.position, "shape", None) != (n, 3) or getattr(vel, "shape", None) != (n, 3)
-                or getattr(obs.radius, "shape", None) != (n,)
-                or getattr(obs.visible, "shape", None) != (n,)):
+        try:
+            shaped = (obs.position.shape == vel.shape == self._n3
+                      and obs.radius.shape == obs.visible.shape == self._n1)
+        except AttributeError:  # not arrays
+            shaped = False
+        if not shaped:
             self._bad_shapes(obs, k)
         pos_ok = _isfinite(sum(obs.position.ravel().tolist()) + sum(obs.radius.tolist()))
         if pos_ok and (_isfinite(sum(vel.ravel().tolist())) or np.isnan(vel).all()):
