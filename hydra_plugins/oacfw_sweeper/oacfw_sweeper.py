@@ -66,7 +66,8 @@ class OacfwSweeper(BasicSweeper):
         try:
             check_sweep_dir(self.config)
         except OacfwError as exc:
-            progress.refuse(str(exc), 2 if isinstance(exc, ConfigError) else 1)
+            progress.refuse(self.config.hydra.sweep.dir, str(exc),
+                            2 if isinstance(exc, ConfigError) else 1)
             return []
         try:
             returns = super().sweep(arguments)

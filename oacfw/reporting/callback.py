@@ -83,9 +83,9 @@ class LeaderboardCallback(Callback):
     def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
         from oacfw.sweep import progress
 
-        if progress.refused():  # nothing ran: the directory's board stays the earlier one
-            return
         sweep_dir = Path(str(config.hydra.sweep.dir))
+        if progress.refused(sweep_dir):  # nothing ran: the directory keeps its board
+            return
         try:
             self.run_references(config, sweep_dir)
         except Exception:  # the sweep's own runs are on disk either way

@@ -85,15 +85,17 @@ def record_jobs(returns: Any) -> None:
     _last["job_codes"] = max(codes, default=0)
 
 
-def refuse(message: str, code: int = 2) -> None:
-    """The sweep was refused before any job started (exit ``code``): say why, once."""
+def refuse(sweep_dir: str | Path, message: str, code: int = 2) -> None:
+    """The sweep into ``sweep_dir`` was refused before any job started (exit ``code``):
+    say why, once."""
     print(f"oacfw: error: {message}", file=sys.stderr, flush=True)
     _last["refused"] = code
+    _last["refused_dir"] = str(Path(sweep_dir))
 
 
-def refused() -> bool:
-    """Whether the last sweep was refused before any job started."""
-    return "refused" in _last
+def refused(sweep_dir: str | Path) -> bool:
+    """Whether the last sweep, into ``sweep_dir``, was refused before any job started."""
+    return _last.get("refused_dir") == str(Path(sweep_dir))
 
 
 class SweepProgress(Callback):
