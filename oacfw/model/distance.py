@@ -17,6 +17,7 @@ distance by about the capsule radius (0.045-0.09 m).
 
 from __future__ import annotations
 
+import ctypes
 import functools
 import math
 from collections.abc import Iterator
@@ -405,6 +406,54 @@ class SelfDistance:
         return self._hulls_res[h].min_distance, self._hulls_pair[h], d_caps
 
 
+#: columns of a :func:`result_block` row: coal's ``min_distance``, ``normal`` (3) and
+#: ``nearest_points`` (2 x 3), which sit in this order in its ``DistanceResult``
+RESULT_COLUMNS = ("distance", "nx", "ny", "nz", "p1x", "p1y", "p1z", "p2x", "p2y", "p2z")
+
+
+def result_block(gd: pin.GeometryData) -> np.ndarray | None:
+    """A live read-only (P, 10) view of every pair's distance result in ``gd``: row k holds
+    pair k's ``min_distance`` [m], ``normal`` (3), and the nearest points on its first and
+    second object (2 x 3) [m], world frame (:data:`RESULT_COLUMNS`).
+
+    coal keeps the results in one ``std::vector<DistanceResult>`` that Pinocchio never
+    reallocates after ``GeometryData``'s construction, and each result's ``normal`` is a
+    view into it (as :func:`joint_placements` for ``data.oMi``).  One strided view over it
+    reads every pair in one numpy copy instead of three Python calls per pair (~1 us each).
+    The layout is checked against coal's accessors on a computed set of results; ``None``
+    if it is not the expected one (the caller then reads the results one by one).  The
+    view is valid while ``gd`` lives: keep both in the same object.
+    """
+    res = gd.distanceResults
+    n = len(res)
+    if n == 0:
+        return None
+    addr = [res[k].normal.__array_interface__["data"][0] for k in range(n)]
+    stride = addr[1] - addr[0] if n > 1 else 160
+    if stride < 80 or any(a != addr[0] + k * stride for k, a in enumerate(addr)):
+        return None
+    size = (n - 1) * stride + 80  # from min_distance (8 bytes before normal) to the points
+    raw = (ctypes.c_char * size).from_address(addr[0] - 8)
+    blk = np.ndarray((n, 10), float, buffer=raw, strides=(stride, 8))
+    blk.flags.writeable = False
+    return blk
+
+
+def _block_agrees(blk: np.ndarray, gd: pin.GeometryData) -> bool:
+    """Whether ``blk`` reads what coal's accessors return for every result of ``gd``."""
+    ref = np.array([[r.min_distance, *r.normal, *r.getNearestPoint1(), *r.getNearestPoint2()]
+                    for r in gd.distanceResults])
+    return np.array_equal(blk, ref, equal_nan=True)
+
+
+def _checked_block(gm: pin.GeometryModel, gd: pin.GeometryData) -> np.ndarray | None:
+    """:func:`result_block` of ``gd``, checked on a computed set of results (the objects
+    at their placements as they are): ``None`` when the layout is not the expected one."""
+    pin.computeDistances(gm, gd)
+    blk = result_block(gd)
+    return blk if blk is not None and _block_agrees(blk, gd) else None
+
+
 @dataclass(slots=True)
 class PairPoints:
     """Closest points of every (obstacle, capsule) pair, for controllers that constrain
@@ -454,6 +503,87 @@ def pair_points(query: DistanceQuery, position: np.ndarray, radius: list[float],
     return PairPoints(dist, pts, nrm, np.array(query._parent, np.int64))
 
 
+class PairQuery:
+    """:func:`pair_points` for a fixed number of obstacles in one coal call per step.
+
+    One coal ``GeometryModel`` holds the robot's capsules (the base's left out: no joint
+    moves it) and one query sphere per obstacle slot, with every (obstacle, capsule) pair;
+    one ``computeDistances`` fills all of them and one copy of :func:`result_block`'s view
+    reads them.  The distances, points and normals are those of :func:`pair_points` to
+    the bit (the same coal call per pair and the same arithmetic; ``tests/test_distance_blocks.py``).
+
+    Args:
+        robot: the model whose current kinematics (:meth:`RobotModel.update`) are used.
+        n_obstacles: number of obstacle slots N.
+    """
+
+    def __init__(self, robot: RobotModel, n_obstacles: int):
+        self.robot = robot
+        caps = [g for g in robot.capsules.geometryObjects if g.parentJoint != 0]
+        C, N = len(caps), n_obstacles
+        gm = pin.GeometryModel()
+        for g in caps:
+            gm.addGeometryObject(g)
+        oids = [gm.addGeometryObject(pin.GeometryObject(f"obstacle_{i}", 0, pin.SE3.Identity(),
+                                                        coal.Sphere(_POINT)))
+                for i in range(N)]
+        for oid in oids:  # pair index = obstacle * C + capsule
+            for c in range(C):
+                gm.addCollisionPair(pin.CollisionPair(c, oid))
+        self._gm, self._gd = gm, pin.GeometryData(gm)
+        self._poses = [self._gd.oMg[oid] for oid in oids]  # references, reset by each update
+        self._results = list(self._gd.distanceResults)
+        blk = _checked_block(gm, self._gd) if N else None
+        self._block = None if blk is None else blk.reshape(N, C, 10)
+        #: Pinocchio joint index of each capsule's body, shape (C,) int
+        self.link = np.array([int(g.parentJoint) for g in caps], np.int64)
+        self.n_capsules, self.n_obstacles = C, N
+
+    def compute(self, position: np.ndarray, radius: list[float], use: list[int]) -> PairPoints:
+        """Every (obstacle ``use[k]``, capsule) pair, as :func:`pair_points`.
+
+        Args:
+            position: obstacle centres (N, 3) [m].
+            radius: obstacle radii [m], N floats.
+            use: indices of the obstacles to query (visible, finite position), M of them;
+                the other slots' spheres stay where the placement update puts them.
+
+        Returns:
+            A new :class:`PairPoints` with M rows, aligned with ``use``.
+        """
+        rob, gm, gd, poses = self.robot, self._gm, self._gd, self._poses
+        pin.updateGeometryPlacements(rob.model, rob.data, gm, gd)
+        for i in use:
+            poses[i].translation = position[i]
+        pin.computeDistances(gm, gd)
+        if self._block is None:  # read one by one
+            C = self.n_capsules
+            b = np.array([[[r.min_distance, *r.normal, *r.getNearestPoint1()]
+                           for r in self._results[i * C:(i + 1) * C]] for i in use])
+        else:
+            b = self._block[use] if len(use) < self.n_obstacles else self._block.copy()
+        off = np.array([_POINT - radius[i] for i in use])
+        return PairPoints(b[:, :, 0] + off[:, None], b[:, :, 4:7], b[:, :, 1:4], self.link)
+
+
+@dataclass(slots=True)
+class SelfPairPoints:
+    """Closest points of the robot's self-collision pairs (:class:`SelfPairs`).
+
+    Attributes:
+        distance: signed capsule distances, shape (S,) [m].
+        point_a, point_b: the closest points on each pair's first and second body,
+            shape (S, 3) each [m], world frame.
+        normal: unit normal from the first body towards the second (coal's convention),
+            shape (S, 3).
+    """
+
+    distance: np.ndarray
+    point_a: np.ndarray
+    point_b: np.ndarray
+    normal: np.ndarray
+
+
 class SelfPairs:
     """Closest points of every self-collision pair of the capsule model (the SRDF-filtered
     pairs of :class:`SelfDistance`), for controllers that keep the links apart.
@@ -467,20 +597,21 @@ class SelfPairs:
         gm = _srdf_filtered(robot.model, list(robot.capsules.geometryObjects))
         self._gm, self._gd = gm, pin.GeometryData(gm)
         self._results = list(self._gd.distanceResults)
+        self._block = _checked_block(gm, self._gd)
         objs = gm.geometryObjects
         #: Pinocchio joint index of each pair's two bodies, shape (S, 2) int
         self.links = np.array([[objs[p.first].parentJoint, objs[p.second].parentJoint]
                                for p in gm.collisionPairs], np.int64)
 
-    def compute(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """``(distance (S,) [m], point_a (S, 3), point_b (S, 3), normal (S, 3))``: signed
-        capsule distances, the closest points on each pair's first and second body [m], and
-        the unit normal from the first towards the second (coal's convention)."""
+    def compute(self) -> SelfPairPoints:
+        """Every pair's distance, closest points and normal at the current kinematics (one
+        coal call, read in one copy of :func:`result_block`'s view)."""
         rob, gm, gd = self.robot, self._gm, self._gd
         pin.updateGeometryPlacements(rob.model, rob.data, gm, gd)
         pin.computeDistances(gm, gd)
-        res = self._results
-        return (np.array([r.min_distance for r in res]),
-                np.array([r.getNearestPoint1() for r in res]),
-                np.array([r.getNearestPoint2() for r in res]),
-                np.array([r.normal for r in res]))
+        if self._block is not None:
+            b = self._block.copy()
+        else:
+            b = np.array([[r.min_distance, *r.normal, *r.getNearestPoint1(),
+                           *r.getNearestPoint2()] for r in self._results])
+        return SelfPairPoints(b[:, 0], b[:, 4:7], b[:, 7:10], b[:, 1:4])

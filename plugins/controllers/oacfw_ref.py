@@ -259,14 +259,14 @@ class OacfwRef(PairController):
         ``d_self``, ``n^T (J_a - J_b) qd <= gamma (d - d_self_safe)`` (``n`` from a to b,
         ``d_dot = n^T (J_b - J_a) qd``): the same barrier as against an obstacle."""
         p, sp = self.params, self._self
-        d, pa, pb, n = sp.compute()
-        near = d < p.d_self
+        sd = sp.compute()
+        near = sd.distance < p.d_self
         if not near.any():
             return
-        jac, links = self._jac, sp.links[near]
-        rows = pair_rows(jac, links[:, 0], pa[near], n[near]) - pair_rows(
-            jac, links[:, 1], pb[near], n[near])
-        b = p.gamma * (d[near] - p.d_self_safe)
+        jac, links, n = self._jac, sp.links[near], sd.normal[near]
+        rows = pair_rows(jac, links[:, 0], sd.point_a[near], n) - pair_rows(
+            jac, links[:, 1], sd.point_b[near], n)
+        b = p.gamma * (sd.distance[near] - p.d_self_safe)
         movable = np.einsum("ij,ij->i", rows, rows) >= G_MIN2  # (same-body pairs: 0)
         ctx.add_rows(rows[movable], b[movable])
 
