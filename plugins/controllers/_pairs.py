@@ -7,7 +7,7 @@ V-A).  The controllers built on this module instead constrain the closest point 
 fixed slot ``obstacle * C + capsule``: a slot's body never changes, and its point --
 the projection of the obstacle onto a convex capsule -- moves continuously.
 
-:class:`PairController` computes the pairs (coal, :func:`oacfw.distance.pair_points`), their
+:class:`PairController` computes the pairs (coal, :class:`oacfw.distance.PairQuery`), their
 rows ``n^T J_p`` and fills the control-point diagnostics; :class:`PairBarrierController` is
 the base of the controllers whose only avoidance term is one hard row per pair,
 ``n^T J_p qd <= b(d, n . v_obs)`` (velocity damper, CBF).
@@ -21,12 +21,11 @@ import numpy as np
 from pydantic import Field
 
 from oacfw.controller import QPContext, QPController, QPControllerParams
-from oacfw.distance import DistanceQuery, pair_points
+from oacfw.distance import PairQuery
 from oacfw_plugins.controllers._relax import RelaxRetreats
 from oacfw_plugins.controllers._shapes import G_MIN2, usable
 
 _COLS = np.arange(7)
-_YZX, _ZXY = [1, 2, 0], [2, 0, 1]  # cyclic index permutations of a cross product
 
 
 @dataclass(slots=True)
@@ -63,6 +62,22 @@ class PairTerms:
         return np.sqrt(np.einsum("ij,ij->i", self.row, self.row))
 
 
+def _row_map() -> np.ndarray:
+    """(12, 6) map from the outer product ``[1 ; p] n^T`` (4 x 3, flattened) to ``[n ; p x n]``:
+    its entries are 0 and +-1 and each output sums one or two products, so the result is
+    the cross product's ``p_y n_z - p_z n_y`` to the bit."""
+    E = np.zeros((4, 3, 6))
+    for k in range(3):
+        E[0, k, k] = 1.0  # n_k
+    for i in range(3):  # (p x n)_i = p_j n_k - p_k n_j, (i, j, k) cyclic
+        j, k = (i + 1) % 3, (i + 2) % 3
+        E[1 + j, k, 3 + i], E[1 + k, j, 3 + i] = 1.0, -1.0
+    return E.reshape(12, 6)
+
+
+_ROW_MAP = _row_map()
+
+
 def pair_rows(jac: np.ndarray, link: np.ndarray, point: np.ndarray,
               normal: np.ndarray) -> np.ndarray:
     """Rows ``n_k^T J_{p_k}`` (P, 7) of points ``p_k`` fixed on bodies ``link[k]``.
@@ -71,10 +86,12 @@ def pair_rows(jac: np.ndarray, link: np.ndarray, point: np.ndarray,
     its body (revolute joints), i.e. ``n^T J_p = [n ; p x n]^T J`` with ``J`` the (6, 7)
     WORLD joint Jacobian (``data.J``: rows ``v = o_i x z_i``, then ``z_i``) and the columns
     beyond the body set to 0 (as :func:`~oacfw_plugins.controllers._shapes.point_rows`).
+    ``[n ; p x n]`` is one matmul of the outer products ``[1 ; p] n^T`` (:func:`_row_map`).
     """
-    W = np.empty((point.shape[0], 6))
-    W[:, :3] = normal
-    W[:, 3:] = point[:, _YZX] * normal[:, _ZXY] - point[:, _ZXY] * normal[:, _YZX]  # p x n
+    P = point.shape[0]
+    ph = np.ones((P, 4))
+    ph[:, 1:] = point
+    W = (ph[:, :, None] * normal[:, None, :]).reshape(P, 12) @ _ROW_MAP  # [n ; p x n]
     rows = W @ jac
     rows[_COLS[None, :] >= link[:, None]] = 0.0
     return rows
@@ -92,7 +109,7 @@ class PairController(QPController):
 
     def reset(self, state, obstacles) -> None:
         super().reset(state, obstacles)
-        self._dq = DistanceQuery(self.robot, obstacles.count, include_base=False)
+        self._pq = PairQuery(self.robot, obstacles.count)
         self._jac = self.robot.data.J  # live WORLD joint Jacobian
         self._layout_key = None
 
@@ -112,7 +129,7 @@ class PairController(QPController):
         use = usable(obs.visible.tolist(), obs.position.tolist())
         if not use:
             return None
-        pp = pair_points(self._dq, obs.position, obs.radius.tolist(), use)
+        pp = self._pq.compute(obs.position, obs.radius.tolist(), use)
         key = tuple(use)
         if key != self._layout_key:  # (obstacle, link, slot) of each pair: per set of obstacles
             M, C = pp.distance.shape
