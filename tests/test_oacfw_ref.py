@@ -10,7 +10,8 @@ from oacfw.robot import JERK_MAX, QDD_MAX, Q_READY, RobotModel
 from oacfw.runner import run
 from oacfw.trace import Trace
 from oacfw.types import Obstacles, RobotState, SolveStatus, TaskReference
-from oacfw_plugins.controllers.oacfw_ref import OacfwRef, OacfwRefParams, smoothstep
+from oacfw_plugins.controllers.oacfw_ref import (OacfwRef, OacfwRefParams, motion_bounds,
+                                                 smoothstep)
 
 DT = 1e-3
 
@@ -106,10 +107,14 @@ def test_a_jump_in_the_reference_is_followed_within_the_acceleration_limit():
     assert np.linalg.norm(robot.ee_jacobian(3) @ u) > 0.3  # it got going: ~0.5 m/s wanted
 
 
-def test_a_point_that_cannot_move_along_its_normal_gets_no_row():
+def test_a_point_that_cannot_move_along_its_normal_gets_no_row(monkeypatch):
     """Obstacle straight above the shoulder, upper arm tilted back: link 2's top cannot
     move vertically (reach 0), nor can link 1's capsule.  Neither gets a row (hard or soft);
-    the pairs that can comply do."""
+    the pairs that can comply do (all of them: the rows that cannot act at rest, inside the
+    narrow acceleration box, are kept in the QP here)."""
+    import oacfw_plugins.controllers.oacfw_ref as ref_mod
+
+    monkeypatch.setattr(ref_mod, "box_redundant", lambda top, h: np.zeros(len(h), bool))
     robot = RobotModel()
     q = Q_READY.copy()
     q[1] = -1.5
@@ -140,3 +145,75 @@ def test_smoothstep_blends_continuously():
     assert np.all(np.diff(s) >= 0) and np.abs(np.diff(s)).max() < 1.5 * (x[1] - x[0]) * 1.001
     slope = np.diff(s) / np.diff(x)
     assert abs(slope[0]) < 1e-12 and abs(slope[-1]) < 1e-12  # C1 at both ends
+
+
+def _motion_box_numpy(u, a, q, dt, A, Jm, V, b, q_lower, q_upper):
+    """R4's formulas on 7-vectors (the class docstring's), as they were written first."""
+    j_lo, j_hi = np.maximum(-A, a - Jm * dt), np.minimum(A, a + Jm * dt)
+    vb_hi = np.sqrt(2.0 * b * np.maximum(q_upper - q - 1e-3, 0.0))
+    vb_lo = np.sqrt(2.0 * b * np.maximum(q - q_lower - 1e-3, 0.0))
+    fall_hi = np.minimum(b * np.maximum(u, 0.0) / np.maximum(vb_hi, 1e-9), A)
+    fall_lo = np.minimum(b * np.maximum(-u, 0.0) / np.maximum(vb_lo, 1e-9), A)
+    c_hi = np.minimum(np.sqrt(2.0 * Jm * np.maximum(V - u, 0.0)),
+                      np.sqrt(2.0 * Jm * np.maximum(vb_hi - u, 0.0)) - fall_hi)
+    c_lo = np.maximum(-np.sqrt(2.0 * Jm * np.maximum(V + u, 0.0)),
+                      -np.sqrt(2.0 * Jm * np.maximum(vb_lo + u, 0.0)) + fall_lo)
+    a_hi = np.clip(c_hi, j_lo, j_hi)
+    a_lo = np.clip(c_lo, j_lo, a_hi)
+    return u + a_lo * dt, u + a_hi * dt
+
+
+def test_motion_bounds_per_joint_equal_the_vector_formulas_to_the_bit(rng):
+    robot = RobotModel()
+    ctrl = OacfwRef(OacfwRefParams(), robot, DT)
+    A, Jm, V, b = ctrl._A, ctrl._Jm, ctrl._V, ctrl._brake
+    for _ in range(300):
+        # near and far from the position limits, at and beyond the velocity ceiling
+        q = rng.uniform(robot.q_lower - 0.01, robot.q_upper + 0.01)
+        u = rng.uniform(-1.1, 1.1, 7) * robot.qd_max
+        a = rng.uniform(-1.2, 1.2, 7) * A
+        want = _motion_box_numpy(u, a, q, DT, A, Jm, V, b, robot.q_lower, robot.q_upper)
+        got = np.array([motion_bounds(*x, DT, *lim) for x, lim in
+                        zip(zip(u.tolist(), a.tolist(), q.tolist()), ctrl._limits)]).T
+        np.testing.assert_array_equal(got, np.array(want))
+
+
+def test_rows_left_out_of_the_qp_change_no_command(registry):
+    """The rows oacfw_ref leaves out (box-redundant) are rows that cannot act: through
+    DRDO's closest approach, a controller that keeps every row in its QP, given the same
+    inputs and previous command at each step, commands the same joint velocities to the
+    solver's tolerance: 1e-4 rad/s, what ``oacfw/model/qp.py`` guarantees of the interior
+    point's answer against the exact minimiser along the task's null space (seen: 1.9e-5
+    rad/s at the worst of the 400 steps)."""
+    import oacfw_plugins.controllers.oacfw_ref as ref_mod
+
+    class KeepsEveryRow(OacfwRef):
+        def avoid(self, ctx):
+            real, ref_mod.box_redundant = ref_mod.box_redundant, (
+                lambda top, h: np.zeros(len(h), bool))
+            try:
+                super().avoid(ctx)
+            finally:
+                ref_mod.box_redundant = real
+
+    sc_cls = registry.get("scenario", "drdo").cls
+    sc = sc_cls(sc_cls.Params())
+    q, qd = sc.initial_configuration(RobotModel()), np.zeros(7)
+    pruned = OacfwRef(OacfwRefParams(), RobotModel(), DT)
+    full = KeepsEveryRow(OacfwRefParams(), RobotModel(), DT)
+    for c in (pruned, full):
+        c.reset(RobotState(1.2, q, qd), sc.obstacles(1.2))
+    rows, rows_full, worst = 0, 0, 0.0
+    for k in range(400):  # t = 1.2-1.6 s: the obstacle passes the hand
+        t = 1.2 + k * DT
+        full._u, full._a = pruned._u.copy(), pruned._a.copy()  # the same previous command
+        state, obs, ref = RobotState(t, q.copy(), qd), sc.obstacles(t), sc.reference(t)
+        a, b = pruned.step(state, obs, ref), full.step(state, obs, ref)
+        assert a.diagnostics.status is b.diagnostics.status is SolveStatus.SOLVED
+        rows += a.diagnostics.n_rows
+        rows_full += b.diagnostics.n_rows
+        worst = max(worst, float(np.abs(a.qd - b.qd).max()))
+        qd = a.qd
+        q = q + qd * DT
+    assert rows < rows_full / 2  # most rows were left out
+    assert worst < 1e-4, worst

@@ -9,7 +9,7 @@ import pytest
 from kkt_reference import exact_qp, seed_from_multipliers
 
 from oacfw.errors import OacfwError
-from oacfw.qp import QP
+from oacfw.qp import QP, REDUNDANT_MARGIN, box_max, box_redundant
 from oacfw.types import SolveStatus
 
 TOL = 1e-6
@@ -208,3 +208,42 @@ def test_exact_reference_agrees_with_the_qp_on_random_well_conditioned_problems(
                          seed_from_multipliers(sol.z_upper, sol.z_lower, sol.z_rows))
         assert sol.status is SolveStatus.SOLVED and exact is not None
         np.testing.assert_allclose(sol.x, exact, atol=1e-7)
+
+
+def test_box_max_is_the_largest_value_of_each_row_over_the_box_corners(rng):
+    lb, ub = rng.uniform(-1, 0, 7), rng.uniform(0, 1, 7)
+    G = rng.normal(size=(5, 7))
+    corners = np.where(rng.integers(0, 2, (4000, 7)).astype(bool), lb, ub)
+    top = box_max(G, lb, ub)
+    assert np.all(corners @ G.T <= top + 1e-12)
+    best = np.where(G > 0, ub, lb)  # the maximising corner of each row
+    np.testing.assert_allclose(np.einsum("ij,ij->i", best, G), top, rtol=0, atol=1e-15)
+
+
+def test_dropping_box_redundant_rows_leaves_the_solution(rng):
+    """Rows every point of the box satisfies (hard or soft) change nothing: the QP solved
+    without them has the same minimiser, which meets them."""
+    checked = 0
+    for _ in range(30):
+        J, xd, H, c = _task(rng)
+        c *= 50  # a fast task: the box and the binding rows act
+        lb, ub = -rng.uniform(0.01, 0.3, 7), rng.uniform(0.01, 0.3, 7)
+        G = rng.normal(size=(8, 7)) * 0.5
+        top = box_max(G, lb, ub)
+        h = np.where(rng.random(8) < 0.5, top + rng.uniform(0, 0.1, 8),  # redundant
+                     top * rng.uniform(-0.5, 0.9, 8))  # may bind
+        drop = box_redundant(top, h)
+        assert np.array_equal(drop, top <= h - REDUNDANT_MARGIN)
+        if not drop.any() or drop.all():
+            continue
+        full = QP(7, 8).solve_rows(H, c, lb, ub, G, h)
+        if full.status is not SolveStatus.SOLVED:
+            continue
+        full_x = full.x.copy()
+        kept = QP(7, 8).solve_rows(H, c, lb, ub, G[~drop], h[~drop])
+        assert kept.status is SolveStatus.SOLVED
+        np.testing.assert_allclose(kept.x, full_x, atol=1e-7)
+        qd = np.clip(kept.x, lb, ub)  # what a controller commands
+        assert np.all(G[drop] @ qd <= h[drop])
+        checked += 1
+    assert checked >= 10

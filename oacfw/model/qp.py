@@ -57,8 +57,32 @@ ACTIVE_TOL = 1e-7
 
 _NO_ROWS = np.zeros(0)
 
+#: [same unit as the rows' bounds, m/s for the controllers] margin below its bound that a
+#: row's largest value over the box must keep for :func:`box_redundant`: the sum of 7
+#: products is exact to ~1e-15 for O(1) entries, so 1e-9 leaves six orders to spare
+REDUNDANT_MARGIN = 1e-9
+
 #: absolute duality-gap tolerance: resolves the 1e-6-curvature null space to ~1e-4 rad/s
 EPS_GAP = 1e-14
+
+
+def box_max(G: np.ndarray, lb, ub) -> np.ndarray:
+    """``max G[i] x`` over the box ``lb <= x <= ub``, shape (r,), for rows ``G`` (r, n):
+    ``sum_j max(G_ij lb_j, G_ij ub_j)``."""
+    return np.maximum(G * lb, G * ub).sum(axis=1)
+
+
+def box_redundant(top: np.ndarray, h: np.ndarray) -> np.ndarray:
+    """Which rows ``G[i] x <= h[i]`` every ``x`` of the box satisfies, bool (r,), from their
+    :func:`box_max` ``top``: ``top <= h - REDUNDANT_MARGIN``.
+
+    Such a row does not change the feasible set, so the QP without it has the same
+    minimiser; a soft row ``G[i] x <= h[i] + s_i`` (``s_i >= 0`` costing ``w_i/2 s_i^2``)
+    has ``s_i = 0`` for every ``x`` of the box, so it changes neither the feasible set nor
+    the cost.  The command, clipped to the box, satisfies it exactly
+    (``tests/test_qp.py``).
+    """
+    return top <= h - REDUNDANT_MARGIN
 
 
 @dataclass(slots=True)

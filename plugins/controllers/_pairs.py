@@ -15,6 +15,7 @@ the base of the controllers whose only avoidance term is one hard row per pair,
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -134,23 +135,31 @@ class PairController(QPController):
         if key != self._layout_key:  # (obstacle, link, slot) of each pair: per set of obstacles
             M, C = pp.distance.shape
             obstacle = np.repeat(np.array(use, np.int64), C)
-            self._layout = (obstacle, np.tile(pp.link, len(use)),
-                            obstacle * C + np.tile(np.arange(C), M))
+            slot = obstacle * C + np.tile(np.arange(C), M)
+            # the slots as a slice when they are the first P ones (every obstacle usable)
+            where = slice(0, M * C) if np.array_equal(slot, np.arange(M * C)) else slot
+            self._layout = (obstacle, np.tile(pp.link, len(use)), slot, where)
             self._layout_key = key
-        obstacle, link, slot = self._layout
+        obstacle, link, slot, where = self._layout
         point, normal = pp.point.reshape(-1, 3), pp.normal.reshape(-1, 3)
-        along = np.zeros(link.shape[0])
-        if self.use_obstacle_velocity and obs.velocity.size and np.isfinite(obs.velocity).any():
-            v = obs.velocity[obstacle]
-            known = np.isfinite(v).all(axis=1)
-            along[known] = np.einsum("ij,ij->i", normal[known], v[known])
         t = PairTerms(slot, obstacle, link,
                       pp.distance.reshape(-1), point, normal,
-                      pair_rows(self._jac, link, point, normal), along)
+                      pair_rows(self._jac, link, point, normal), self._along(obs, obstacle, normal))
         cp = ctx.control_points
-        cp.link[t.slot], cp.position[t.slot] = link, point
-        cp.distance[t.slot], cp.obstacle[t.slot] = t.distance, obstacle
+        cp.link[where], cp.position[where] = link, point
+        cp.distance[where], cp.obstacle[where] = t.distance, obstacle
         return t
+
+    def _along(self, obs, obstacle: np.ndarray, normal: np.ndarray) -> np.ndarray:
+        """``n . v_obs`` of each pair (P,) [m/s]; 0 where the obstacle's velocity is unknown
+        (any component NaN) or not used."""
+        vel = obs.velocity
+        if not (self.use_obstacle_velocity and vel.size):
+            return np.zeros(obstacle.shape[0])
+        v = vel[obstacle]
+        if not math.isfinite(sum(vel.ravel().tolist())):  # some velocity unknown: 0 there
+            v[~np.isfinite(v).all(axis=1)] = 0.0
+        return np.einsum("ij,ij->i", normal, v)
 
     @staticmethod
     def mark(ctx: QPContext, t: PairTerms, sel: np.ndarray, magnitude: np.ndarray) -> None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import ClassVar
 
 import numpy as np
@@ -9,6 +10,7 @@ from pydantic import Field, model_validator
 
 import oacfw
 from oacfw.controller import QPContext, QPControllerParams
+from oacfw.qp import box_max, box_redundant
 from oacfw.types import ControlOutput, Obstacles, RobotState, SolveStatus, TaskReference
 from oacfw.distance import SelfPairs
 from oacfw_plugins.controllers._pairs import PairController, pair_rows
@@ -16,6 +18,9 @@ from oacfw_plugins.controllers._shapes import G_MIN2
 
 
 _USABLE = (SolveStatus.SOLVED, SolveStatus.FALLBACK)
+#: [rad/s] a joint's box narrower than this is a fixed joint (lb = ub); far below what a
+#: command resolves (the solver's tolerance is 1e-9 rad/s)
+FIXED_WIDTH = 1e-9
 
 
 def smoothstep(x: np.ndarray) -> np.ndarray:
@@ -23,6 +28,33 @@ def smoothstep(x: np.ndarray) -> np.ndarray:
     ever switches on or off with a jump."""
     x = np.clip(x, 0.0, 1.0)
     return x * x * (3.0 - 2.0 * x)
+
+
+def motion_bounds(u: float, a: float, q: float, dt: float, A: float, Jm: float, V: float,
+                  b: float, q_lower: float, q_upper: float) -> tuple[float, float]:
+    """R4 for one joint: the bounds ``(u + a_lo dt, u + a_hi dt)`` [rad/s] on its command.
+
+    ``u`` the previous command [rad/s], ``a`` its finite-difference acceleration [rad/s^2],
+    ``q`` the position [rad], ``dt`` [s], ``A``, ``Jm`` the acceleration [rad/s^2] and jerk
+    [rad/s^3] limits used, ``V`` the velocity ceiling [rad/s], ``b`` the braking
+    deceleration [rad/s^2], ``q_lower``, ``q_upper`` the position limits [rad] (formulas:
+    :class:`OacfwRef`, "Motion limits").  Scalar code: seven joints cost less than the
+    twenty numpy calls of the same formulas on 7-vectors (``tests/test_oacfw_ref.py``
+    holds it equal to them to the bit).
+    """
+    j_lo, j_hi = max(-A, a - Jm * dt), min(A, a + Jm * dt)  # |acceleration|, |jerk|
+    # braking ceilings before the position limits, and the rate at which they fall
+    vb_hi = math.sqrt(2.0 * b * max(q_upper - q - 1e-3, 0.0))
+    vb_lo = math.sqrt(2.0 * b * max(q - q_lower - 1e-3, 0.0))
+    fall_hi = min(b * max(u, 0.0) / max(vb_hi, 1e-9), A)
+    fall_lo = min(b * max(-u, 0.0) / max(vb_lo, 1e-9), A)
+    c_hi = min(math.sqrt(2.0 * Jm * max(V - u, 0.0)),
+               math.sqrt(2.0 * Jm * max(vb_hi - u, 0.0)) - fall_hi)
+    c_lo = max(-math.sqrt(2.0 * Jm * max(V + u, 0.0)),
+               -math.sqrt(2.0 * Jm * max(vb_lo + u, 0.0)) + fall_lo)
+    a_hi = min(max(c_hi, j_lo), j_hi)  # the jerk box wins over the ceilings
+    a_lo = min(max(c_lo, j_lo), a_hi)
+    return u + a_lo * dt, u + a_hi * dt
 
 
 class OacfwRefParams(QPControllerParams):
@@ -166,6 +198,13 @@ class OacfwRef(PairController):
     class clips to it), so the commands always stay inside eq. (2).  The previous command is
     this controller's own (``reset``: the measured velocity, acceleration 0).
 
+    **Rows that cannot act.**  A row of R2 or R3 that every command inside this step's
+    box (R4 ∩ eq. 2) satisfies, ``max_box n_k^T J_k qd <= bound - 1e-9``
+    (:func:`oacfw.qp.box_redundant`), changes neither the feasible set nor the cost (its
+    slack is 0 for every such command), so the QP is solved without it: R4's box is only
+    ``2 A dt`` wide (0.027 rad/s per joint at 1 kHz), and most pairs' rows are of that kind.
+    Their diagnostics are those of a row that acts.
+
     **Diagnostics.**  Every pair's slot is filled (link, point, distance, obstacle);
     ``active`` where R2 or R3 acts, direction ``-n_k``, magnitude the retreat speed asked
     (``v_k - n_k . v_o`` for R3, else ``-(gamma h_k + n_k . v_o)``) [m/s].
@@ -182,6 +221,10 @@ class OacfwRef(PairController):
         self._A, self._Jm = f * robot.qdd_max, f * robot.jerk_max
         self._V = robot.qd_max - self._A ** 2 / (2.0 * self._Jm)
         self._brake = float(p.brake_fraction) * self._A
+        #: per joint (A, Jm, V, b, q_lower, q_upper) for :func:`motion_bounds`
+        self._limits = list(zip(self._A.tolist(), self._Jm.tolist(), self._V.tolist(),
+                                self._brake.tolist(), robot.q_lower.tolist(),
+                                robot.q_upper.tolist()))
         self._self = SelfPairs(robot) if p.self_collision else None
         self._n_self = 0 if self._self is None else len(self._self.links)
 
@@ -207,23 +250,20 @@ class OacfwRef(PairController):
         self._u = out.qd.copy()
         return out
 
-    def motion_box(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """R4's acceleration/jerk/braking bounds on this step's command, shape (7,) each."""
-        u, a, A, Jm, V, dt = self._u, self._a, self._A, self._Jm, self._V, self.dt
-        rob, b = self.robot, self._brake
-        j_lo, j_hi = np.maximum(-A, a - Jm * dt), np.minimum(A, a + Jm * dt)  # |a|, |jerk|
-        # braking ceilings before the position limits, and the rate at which they fall
-        vb_hi = np.sqrt(2.0 * b * np.maximum(rob.q_upper - q - 1e-3, 0.0))
-        vb_lo = np.sqrt(2.0 * b * np.maximum(q - rob.q_lower - 1e-3, 0.0))
-        fall_hi = np.minimum(b * np.maximum(u, 0.0) / np.maximum(vb_hi, 1e-9), A)
-        fall_lo = np.minimum(b * np.maximum(-u, 0.0) / np.maximum(vb_lo, 1e-9), A)
-        c_hi = np.minimum(np.sqrt(2.0 * Jm * np.maximum(V - u, 0.0)),
-                          np.sqrt(2.0 * Jm * np.maximum(vb_hi - u, 0.0)) - fall_hi)
-        c_lo = np.maximum(-np.sqrt(2.0 * Jm * np.maximum(V + u, 0.0)),
-                          -np.sqrt(2.0 * Jm * np.maximum(vb_lo + u, 0.0)) + fall_lo)
-        a_hi = np.clip(c_hi, j_lo, j_hi)  # the jerk box wins over the ceilings
-        a_lo = np.clip(c_lo, j_lo, a_hi)
-        return u + a_lo * dt, u + a_hi * dt
+    def motion_box(self, q: np.ndarray, lb: list[float], ub: list[float]
+                   ) -> tuple[list[float], list[float]]:
+        """This step's box R4 ∩ eq. (2) [rad/s], 7 floats each: :func:`motion_bounds` per
+        joint intersected with eq. (2)'s ``lb``, ``ub``.  A joint whose box is narrower than
+        :data:`FIXED_WIDTH` is fixed at its upper bound (PIQP converges on ``lb = ub`` but
+        did not within 100 iterations on a width of 1.4e-11 rad/s, DRDO t = 6.965 s)."""
+        dt, lo, hi = self.dt, [], []
+        for u, a, qi, lim, l2, u2 in zip(self._u.tolist(), self._a.tolist(), q.tolist(),
+                                         self._limits, lb, ub):
+            u_lo, u_hi = motion_bounds(u, a, qi, dt, *lim)
+            u_lo, u_hi = max(l2, u_lo), min(u2, u_hi)
+            lo.append(u_hi if u_hi - u_lo < FIXED_WIDTH else u_lo)
+            hi.append(u_hi)
+        return lo, hi
 
     def avoid(self, ctx: QPContext) -> None:
         p = self.params
@@ -231,9 +271,7 @@ class OacfwRef(PairController):
             ctx.k = p.posture_weight
             np.subtract(self._q0, ctx.state.q, out=ctx.qd_mid)
             ctx.qd_mid *= p.posture_gain
-        lb, ub = self.motion_box(ctx.state.q)  # R4 (eq. 2 is already in ctx.lb/ub)
-        np.maximum(ctx.lb, lb, out=ctx.lb)
-        np.minimum(ctx.ub, ub, out=ctx.ub)
+        ctx.bounds[:] = self.motion_box(ctx.state.q, ctx.lb.tolist(), ctx.ub.tolist())  # R4
         if self._self is not None:
             self.self_rows(ctx)
         self.terms = t = self.pairs(ctx)
@@ -249,10 +287,14 @@ class OacfwRef(PairController):
         hard = (d < p.d_hard) & (r >= p.reach_min)
         b_hard = p.gamma * (d - p.d_safe) + t.along  # R2
         h_soft = t.along - v  # R3
-        ctx.add_rows(t.row[hard], b_hard[hard])
-        ctx.add_soft_rows(t.row[soft], h_soft[soft], w[soft])
         act = soft | hard
         self.mark(ctx, t, act, np.where(soft, -h_soft, -b_hard)[act])
+        # a row every command inside R4 meets cannot act: the QP is solved without it
+        top = box_max(t.row, ctx.lb, ctx.ub)
+        hard &= ~box_redundant(top, b_hard)
+        soft &= ~box_redundant(top, h_soft)
+        ctx.add_rows(t.row[hard], b_hard[hard])
+        ctx.add_soft_rows(t.row[soft], h_soft[soft], w[soft])
 
     def self_rows(self, ctx: QPContext) -> None:
         """R2 between the robot's own capsules: for each SRDF pair (a, b) closer than
@@ -268,6 +310,7 @@ class OacfwRef(PairController):
             jac, links[:, 1], sd.point_b[near], n)
         b = p.gamma * (sd.distance[near] - p.d_self_safe)
         movable = np.einsum("ij,ij->i", rows, rows) >= G_MIN2  # (same-body pairs: 0)
+        movable &= ~box_redundant(box_max(rows, ctx.lb, ctx.ub), b)  # (it cannot act)
         ctx.add_rows(rows[movable], b[movable])
 
     def recover(self, ctx: QPContext, H: np.ndarray, c: np.ndarray):
