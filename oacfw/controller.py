@@ -15,14 +15,16 @@ from abc import ABC, abstractmethod
 from typing import ClassVar
 
 import numpy as np
-import pinocchio as pin
 from pydantic import Field
 
+from oacfw._lazy import lazy_import
 from oacfw.params import PluginParams, check_constructor
 from oacfw.model.qp import QP, QPSolution
 from oacfw.model.robot import RobotModel, manipulability
 from oacfw.types import (ControlOutput, ControlPoints, Diagnostics, Obstacles, RobotState,
                          SolveStatus, TaskReference)
+
+pin = lazy_import("pinocchio")
 
 
 #: duality-gap tolerances (absolute, relative) of the QP with slacks: its objective carries

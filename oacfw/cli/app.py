@@ -21,7 +21,6 @@ from oacfw.cli.help import load_registry, main_help, version_text
 from oacfw.cli.overrides import check_overrides
 from oacfw.cli.plugins import main as plugins_main
 from oacfw.registry import Registry
-import oacfw.cli.resolvers  # noqa: F401  (registers ${oacfw_installed:...} before Hydra composes)
 
 log = logging.getLogger("oacfw")
 GROUPS = ("controller", "scenario", "plant")
@@ -31,6 +30,8 @@ _exit_codes: list[int] = []
 def register_configs(registry: Registry) -> None:
     """Store one Hydra config-group entry per registered controller, scenario and plant."""
     from hydra.core.config_store import ConfigStore
+
+    import oacfw.cli.resolvers  # noqa: F401  (registers ${oacfw_installed:...} before Hydra composes)
 
     register_plugins()  # hydra/sweeper=oacfw, hydra/launcher=oacfw_joblib: the defaults
     cs = ConfigStore.instance()
@@ -232,8 +233,6 @@ def _job(cfg) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``oacfw``; returns the process exit code."""
-    import hydra
-
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv[:1] == ["show"]:  # not an override (no "="): oacfw show RUN...
         from oacfw.cli.summary import show_main
@@ -250,6 +249,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except OacfwError as exc:
         print(f"oacfw: error: {exc}", file=sys.stderr)
         return 2
+    import hydra
+
     from oacfw.sweep import progress as sweep
 
     hydra_main = hydra.main(version_base="1.3", config_path="pkg://oacfw.conf",

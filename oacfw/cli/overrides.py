@@ -26,11 +26,11 @@ _OVERRIDE = re.compile(r"^(\+{0,2})(controller|scenario|plant|experiment)=(.*)$"
 @functools.cache
 def defaulted_groups() -> dict[str, str]:
     """Groups in ``conf/config.yaml``'s defaults list -> their default choice."""
-    from omegaconf import OmegaConf
+    import yaml  # (PyYAML, omegaconf's parser: a third of omegaconf's import time)
 
     text = importlib.resources.files("oacfw.conf").joinpath("config.yaml").read_text()
     out = {}
-    for entry in OmegaConf.create(text).get("defaults", []):
+    for entry in (yaml.safe_load(text) or {}).get("defaults", []):
         if isinstance(entry, str) or entry is None:
             continue
         out.update({str(k): str(v) for k, v in dict(entry).items()})

@@ -23,11 +23,13 @@ import math
 from collections.abc import Iterator
 from dataclasses import dataclass
 
-import coal
 import numpy as np
-import pinocchio as pin
 
+from oacfw._lazy import lazy_import
 from oacfw.model.robot import RobotModel
+
+coal = lazy_import("coal")
+pin = lazy_import("pinocchio")
 
 _POINT = 1e-9  # [m] radius of the query sphere standing for a point (coal needs > 0)
 _THIN = 1e-9  # [m] radius of the capsules standing for skeleton segments

@@ -22,9 +22,11 @@ from operator import lt as _lt
 from pathlib import Path
 
 import numpy as np
-import pinocchio as pin
 
+from oacfw._lazy import lazy_import
 from oacfw.errors import OacfwError
+
+pin = lazy_import("pinocchio")
 
 #: libfranka's joint acceleration limits [rad/s^2].
 QDD_MAX = np.array([15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0])
@@ -34,8 +36,6 @@ JERK_MAX = np.array([7500.0, 3750.0, 5000.0, 6250.0, 7500.0, 10000.0, 10000.0])
 Q_READY = np.array([0.0, -np.pi / 4, 0.0, -3 * np.pi / 4, 0.0, np.pi / 2, np.pi / 4])
 #: Tool frame used as the end-effector: the centre between the fingertips.
 EE_FRAME = "panda_hand_tcp"
-
-_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 
 @dataclass(frozen=True)
@@ -212,6 +212,7 @@ class RobotModel:
 
     def __init__(self) -> None:
         self.model, self.capsules, self.meshes = _load()
+        self._lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
         self.data = self.model.createData()
         self.q_lower = self.model.lowerPositionLimit.copy()
         self.q_upper = self.model.upperPositionLimit.copy()
@@ -250,7 +251,7 @@ class RobotModel:
 
     def ee_jacobian(self, dim: int = 6) -> np.ndarray:
         """EE Jacobian in LOCAL_WORLD_ALIGNED, shape (dim, 7): dim 3 (linear) or 6."""
-        jac = pin.getFrameJacobian(self.model, self.data, self.ee_frame, _LWA)
+        jac = pin.getFrameJacobian(self.model, self.data, self.ee_frame, self._lwa)
         return jac[:dim]
 
     def joint_origin(self, joint: int) -> np.ndarray:
@@ -259,7 +260,7 @@ class RobotModel:
 
     def joint_jacobian(self, joint: int) -> np.ndarray:
         """6x7 Jacobian of ``joint``'s frame in LOCAL_WORLD_ALIGNED."""
-        return pin.getJointJacobian(self.model, self.data, joint, _LWA)
+        return pin.getJointJacobian(self.model, self.data, joint, self._lwa)
 
     def point_jacobian(self, joint: int, point: np.ndarray) -> np.ndarray:
         """Translational Jacobian of a point fixed on ``joint``'s body.

@@ -47,7 +47,8 @@ from oacfw.run.trace import RunData
 
 #: Modules whose ``@block`` generators the command knows (imported on first use).
 BLOCK_MODULES = ("oacfw.reporting.blocks", "oacfw.reporting.blocks_controllers",
-                 "oacfw.reporting.suite_blocks", "oacfw.reporting.sensitivity_blocks")
+                 "oacfw.reporting.suite_blocks", "oacfw.reporting.sensitivity_blocks",
+                 "oacfw.reporting.speed_blocks")
 BLOCKS: dict[str, Callable[[Sweep], str]] = {}
 MARKER = re.compile(r"<!-- oacfw:(?P<name>[a-z0-9][a-z0-9-]*) -->\n(?P<body>.*?)"
                     r"<!-- /oacfw:(?P=name) -->", re.S)

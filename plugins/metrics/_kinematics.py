@@ -21,7 +21,10 @@ import weakref
 from dataclasses import dataclass
 
 import numpy as np
-import pinocchio as pin
+
+from oacfw._lazy import lazy_import
+
+pin = lazy_import("pinocchio")
 
 _CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 

@@ -1,0 +1,79 @@
+"""docs/speed.md's generated block: each controller's in-episode step times on DRDO and the
+suite families, divided by the floor of the same run (oacfw.reporting.speed_blocks)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from oacfw.errors import OacfwError
+from oacfw.reporting import readme
+from oacfw.reporting.speed_blocks import FLOOR_FILE, scene_of
+from oacfw.runner import run
+
+
+@pytest.fixture(scope="module")
+def speed_run(registry, tmp_path_factory):
+    """Short DRDO runs (0.2 s) of two controllers, each also filed as a crossing-with-faults
+    run (its result.json with that scenario: a family needs seconds to be feasible), and a
+    floor."""
+    root = tmp_path_factory.mktemp("speed")
+    results = {}
+    for name in ("baseline", "cbf"):
+        spec = {"controller": {"name": name}, "scenario": {"name": "drdo",
+                                                           "params": {"duration": 0.2}},
+                "metrics": [], "save_trace": False}
+        r = results[name, "drdo"] = run(spec, root / f"{name}_drdo", registry=registry)
+        faults = r.model_copy(deep=True)
+        faults.scenario.name, faults.scenario.params = "crossing", {"perception_faults": True}
+        faults.compute_time.p50_us *= 2.0
+        (root / f"{name}_faults").mkdir()
+        (root / f"{name}_faults" / "result.json").write_text(faults.model_dump_json())
+        results[name, "crossing_faults"] = faults
+    (root / FLOOR_FILE).write_text(json.dumps({"floor_p50_us": 40.0, "cpu": "Test CPU",
+                                               "floor_samples_us": [38.0, 40.0, 45.0]}))
+    return root, results
+
+
+def test_each_cell_is_p50_p99_and_p50_over_the_runs_floor(speed_run):
+    root, results = speed_run
+    text = readme.render("<!-- oacfw:controller-speed -->\n<!-- /oacfw:controller-speed -->",
+                         readme.Sweep.load(root))
+    lines = text.splitlines()
+    assert lines[1].startswith("| controller | DRDO | crossing-v1 + faults |")
+    rows = {ln.split(" | ")[0].lstrip("| "): ln for ln in lines if ln.startswith("| ")}
+    for (name, scene), r in results.items():
+        ct = r.compute_time
+        cell = f"{ct.p50_us:.0f} / {ct.p99_us:.0f} ({ct.p50_us / 40.0:.1f}×)"
+        assert cell in rows[name], (name, scene, rows[name])
+    assert list(rows)[1:] == ["baseline", "cbf"]  # (the header first) the paper's order
+    assert "40.0 µs median of 3 (38.0–45.0); Test CPU" in text
+
+
+def test_a_sweep_without_a_floor_keeps_the_block(speed_run, tmp_path):
+    root, results = speed_run
+    (tmp_path / "one").mkdir()
+    r = results["baseline", "drdo"]
+    (tmp_path / "one" / "result.json").write_text(r.model_dump_json())
+    kept = "<!-- oacfw:controller-speed -->\nold\n<!-- /oacfw:controller-speed -->"
+    assert readme.render(kept, readme.Sweep.load(tmp_path)) == kept
+
+
+def test_scenes_are_told_apart_by_the_fault_flag(speed_run):
+    _, results = speed_run
+    assert {scene_of(r) for r in results.values()} == {"drdo", "crossing_faults"}
+
+
+def test_an_unreadable_floor_file_is_an_error_naming_it(speed_run, tmp_path):
+    root, _ = speed_run
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    for d in root.iterdir():
+        if d.is_dir():
+            (bad / d.name).mkdir()
+            (bad / d.name / "result.json").write_text((d / "result.json").read_text())
+    (bad / FLOOR_FILE).write_text("{not json")
+    with pytest.raises(OacfwError, match=FLOOR_FILE):
+        readme.render("<!-- oacfw:controller-speed -->\n<!-- /oacfw:controller-speed -->",
+                      readme.Sweep.load(bad))
