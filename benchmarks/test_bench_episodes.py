@@ -4,7 +4,7 @@ to the floor measured in the same run (issue 24).
 Each controller runs DRDO (10 s) and one instance of each suite-v1 family (seed 0, 5 s:
 ``approach``, ``crossing``, ``crossing`` with perception faults, ``pick_place``) on the
 kinematic plant; the runner records each step's wall time (``result.json``'s
-``compute_time``: p50, p99).  Between the episodes the floor (:func:`conftest.bare_step`,
+``compute_time``: p50, p99).  Between the episodes the floor (:func:`conftest.floor_step`,
 the body of ``test_floor_bare_eq1_eq3_step``) is timed in the same process; its median
 over the run is the floor the ratios divide by.  The machine is shared: ratios taken in one
 run survive the load better than absolute times, so both are written.
@@ -29,7 +29,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from conftest import bare_step
+from conftest import floor_step
 
 from oacfw.reporting.speed_blocks import FLOOR_FILE, SCENES
 from oacfw.results import HostInfo
@@ -53,7 +53,7 @@ def _floor_us(step, n: int = 2000) -> float:
 def test_in_episode_step_times_beside_the_floor(benchmark, registry, tmp_path):
     out = Path(os.environ.get("OACFW_SPEED_DIR") or tmp_path)
     out.mkdir(parents=True, exist_ok=True)
-    step = bare_step(registry).step
+    step = floor_step(registry)[0]
     floors = [_floor_us(step)]
     results = {}
 
