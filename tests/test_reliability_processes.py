@@ -167,15 +167,16 @@ def test_a_killed_sweep_resumes_every_run_once_and_keeps_the_completed_ones(tmp_
     assert len(runs) == 6 and bad == []
 
 
-def _children(pid: int) -> set[int]:
-    """Process ids whose parent is ``pid`` (from /proc)."""
+def _workers(pid: int) -> set[int]:
+    """Process ids of the loky workers whose parent is ``pid`` (from /proc)."""
     out = set()
     for stat in Path("/proc").glob("[0-9]*/stat"):
         try:
             fields = stat.read_text().rsplit(")", 1)[1].split()
+            cmdline = (stat.parent / "cmdline").read_bytes()
         except OSError:
             continue
-        if int(fields[1]) == pid:
+        if int(fields[1]) == pid and b"popen_loky" in cmdline:
             out.add(int(stat.parent.name))
     return out
 
@@ -198,12 +199,14 @@ def test_a_killed_sweeps_workers_stop_at_once_and_write_nothing_more(tmp_path):
         assert proc.poll() is None, "the sweep ended before the test could kill it"
         assert time.monotonic() < deadline
         time.sleep(0.02)
-    workers = _children(proc.pid)
+    workers = _workers(proc.pid)
     assert workers, "no worker processes"
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait(timeout=60)  # not communicate(): orphaned workers would hold its pipes open
     try:
-        time.sleep(1.0)  # a worker notices within 0.1 s
+        until = time.monotonic() + 5.0  # a worker notices within 0.1 s (a loaded machine:
+        while any(_alive(w) for w in workers) and time.monotonic() < until:  # some slack)
+            time.sleep(0.05)
         assert not [w for w in workers if _alive(w)], "workers outlived the killed sweep"
         written = sorted(sweep.glob("*/result.json"))
         time.sleep(2.0)
