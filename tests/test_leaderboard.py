@@ -33,15 +33,15 @@ def board(runs_dir):
 
 
 def test_rows_scenarios_and_statuses(board):
-    # the rejected configuration is a row of its own, labelled with its parameters
+    # the rejected configuration (ding with d_r=-1) is counted in ding's row, never a row
+    # of its own
     assert board.rows == [("baseline", "kinematic"), ("ding", "kinematic"),
-                          ("ding [d_r=-1]", "kinematic"), ("crashing", "kinematic")]
+                          ("crashing", "kinematic")]
     assert board.scenarios == ["srdo-v1", "drdo-v1"]  # the paper's order
     assert not board.show_plant
     assert board.status(("baseline", "kinematic"), "srdo-v1") == "2 completed"
-    assert board.status(("ding", "kinematic"), "srdo-v1") == "1 completed"
-    assert board.status(("ding [d_r=-1]", "kinematic"), "srdo-v1") == "1 invalid (ValueError)"
-    assert board.status(("ding [d_r=-1]", "kinematic"), "drdo-v1") == "—"
+    assert board.status(("ding", "kinematic"), "srdo-v1") == "1 completed, 1 invalid (ValueError)"
+    assert board.status(("ding", "kinematic"), "drdo-v1") == "1 completed"
     assert board.status(("crashing", "kinematic"), "drdo-v1") == "1 failed (RuntimeError)"
     assert board.status(("crashing", "kinematic"), "srdo-v1") == "—"
     assert len(board.runs) == 7
@@ -54,8 +54,8 @@ def test_failed_run_is_shown_not_dropped(board):
     row = next(line for line in md.splitlines() if line.startswith("| crashing")
                and "failed" in line)
     assert row.count("1 failed (RuntimeError)") >= 2  # status column and value cells
-    c = board.cell(("ding [d_r=-1]", "kinematic"), "srdo-v1", "ee_error_rms")
-    assert c.value is None and c.text == "1 invalid (ValueError)"
+    c = board.cell(("ding", "kinematic"), "srdo-v1", "ee_error_rms")
+    assert c.n == 1 and c.text.endswith("(n=1)")  # the completed run's value, of 2 runs
 
 
 def test_columns_carry_units_and_directions(board):
@@ -107,10 +107,10 @@ def test_csv_files_load_in_pandas(board, tmp_path):
     pd = pytest.importorskip("pandas")
     paths = write_leaderboard(board, tmp_path)
     df = pd.read_csv(paths["csv"])
-    assert list(df["controller"]) == ["baseline", "ding", "ding [d_r=-1]", "crashing"]
+    assert list(df["controller"]) == ["baseline", "ding", "crashing"]
     assert df.loc[0, "srdo-v1/runs"] == 2 and df.loc[0, "srdo-v1/ee_error_rms/n"] == 2
     assert df.loc[0, "srdo-v1/ee_error_rms/ci95"] == pytest.approx(0.0)
-    assert pd.isna(df.loc[3, "drdo-v1/ee_error_rms"]) and df.loc[3, "drdo-v1/status"].startswith(
+    assert pd.isna(df.loc[2, "drdo-v1/ee_error_rms"]) and df.loc[2, "drdo-v1/status"].startswith(
         "1 failed")
     meta = pd.read_csv(paths["metrics_csv"]).set_index("metric")
     assert meta.loc["min_clearance", "direction"] == "higher"
@@ -198,7 +198,7 @@ def test_html_sorts_in_headless_chromium(runs_dir, tmp_path):
     try:
         b.open(html_path.as_uri())
         assert b.eval("document.body.getAttribute('data-ready')") == "1"
-        assert b.eval(ROWS) == ["baseline", "ding", "ding [d_r=-1]", "crashing"]
+        assert b.eval(ROWS) == ["baseline", "ding", "crashing"]
         before = b.eval("document.querySelectorAll('#lb tbody tr').length")
         # ee_error_rms (lower is better): a first click sorts ascending, best first;
         # rows without a drdo value go last
@@ -208,7 +208,7 @@ def test_html_sorts_in_headless_chromium(runs_dir, tmp_path):
         best_first = sorted(vals, key=vals.get)
         assert len(set(vals.values())) == 2  # distinct, so one of the two orders reorders
         b.eval(f"document.querySelector('th[data-id=\"drdo-v1/{key}\"]').click()")
-        empty = ["crashing", "ding [d_r=-1]"]  # no drdo value: last, by name
+        empty = ["crashing"]  # no drdo value: last
         assert b.eval(ROWS) == [*best_first, *empty]
         assert b.eval("document.body.getAttribute('data-sorted')") == f"drdo-v1/{key}:asc"
         b.eval(f"document.querySelector('th[data-id=\"drdo-v1/{key}\"]').click()")
@@ -260,10 +260,12 @@ def test_paper_experiment_writes_leaderboard_and_figures(tmp_path):
     runs = sorted(p.name for p in sweep.iterdir() if (p / "result.json").exists())
     assert len(runs) == 2 * len([c for c in paper if c in have])
     md = (sweep / "leaderboard.md").read_text()
+    assert md.index("## Summary") < md.index("## safety") < md.index("## motion")
+    safety = md.split("## safety", 1)[1].split("\n## ", 1)[0]
     for c in paper:  # every paper controller has a row: run, or "missing"
         expect = f"| {c} | 1 completed |" if c in have else f"| {c} | missing |"
         # the baseline also has Fig. 9(a)'s reference run, a column of its own
-        assert md.count(expect) == 2 + (c == "baseline"), (c, md)
+        assert safety.count(expect) == 2 + (c == "baseline"), (c, md)
     assert (sweep / "reference" / "baseline_drdo_no_obstacle" / "result.json").exists()
     assert re.search(r"### drdo(-v1)? \[obstacle_enabled=False\]", md), md
     figs = {p.name for p in (sweep / "figures").iterdir()}
@@ -290,10 +292,19 @@ def test_one_row_per_controller_and_plant_when_several(runs_dir, tmp_path):
 
 def test_command_line_metric_selection(runs_dir, tmp_path, capsys):
     assert main([str(runs_dir), "-o", str(tmp_path), "--metrics", "jerk_peak,min_clearance"]) == 0
-    head = next(line for line in capsys.readouterr().out.splitlines()
-                if line.startswith("| controller"))
+    out = capsys.readouterr().out
+    assert out.startswith("| controller | srdo-v1 | drdo-v1 |")  # the summary first
+    head = next(line for line in out.splitlines() if line.startswith("| controller | status"))
     assert head == ("| controller | status | jerk_peak [rad/s^3] ↓ | min_clearance [m] ↑ |")
+    # a metric plugin's name, as metrics=[...] takes it: its scalars
+    assert main([str(runs_dir), "-o", str(tmp_path), "--metrics", "virtual_constraints"]) == 0
+    head = next(line for line in capsys.readouterr().out.splitlines()
+                if line.startswith("| controller | status"))
+    assert head == ("| controller | status | vc_magnitude_max [m/s] ↓ | vc_magnitude_rate_max "
+                    "[m/s^2] ↓ | vc_min_distance [m] ↑ |")
     assert main([str(runs_dir), "-o", str(tmp_path), "--metrics", "nope"]) == 2
+    err = capsys.readouterr().err
+    assert "unknown metric(s) nope" in err and "the metric plugins jerk, manipulability" in err
 
 
 def test_callback_failure_is_logged_not_raised(tmp_path, caplog):

@@ -121,7 +121,8 @@ class LeaderboardCallback(Callback):
 
     def write(self, sweep_dir: Path) -> dict[str, Path]:
         from oacfw.reporting.figures import render_figures
-        from oacfw.reporting.leaderboard import build, to_markdown
+        from oacfw.reporting.leaderboard import build
+        from oacfw.reporting.summary import summary_markdown
         from oacfw.reporting.publish import write_leaderboard
         from oacfw.reporting.runs import load_runs
 
@@ -135,7 +136,7 @@ class LeaderboardCallback(Callback):
         lb = build(runs, bad, self.expected_controllers, self.expected_scenarios)
         title = self.title or f"oacfw leaderboard - {sweep_dir.name}"
         paths = write_leaderboard(lb, sweep_dir, figures, title)
-        print(to_markdown(lb), end="")
+        print(summary_markdown(lb), end="")
         print(f"leaderboard -> {paths['html']}" + (f"; figures -> {sweep_dir / 'figures'}"
                                                    if figures else ""))
         return paths

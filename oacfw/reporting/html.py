@@ -1,4 +1,6 @@
-"""The leaderboard's self-contained HTML page: a sortable table, every run with a link to
+"""The leaderboard's self-contained HTML page: the summary first (success rates and scores,
+:mod:`oacfw.reporting.summary`), each metric group as a section that expands, a sortable
+table of every column, every run with a link to
 its web replay (``replay.html`` in its directory, :mod:`oacfw.reporting.replay`), and the
 embedded figures.
 
@@ -17,6 +19,8 @@ from pathlib import Path
 
 from oacfw.reporting.leaderboard import ARROW, Leaderboard, _notes
 from oacfw.reporting.replay_data import REPLAY_FILE
+from oacfw.reporting.summary import groups as metric_groups
+from oacfw.reporting.summary import summary_cell
 
 
 _CSS = """
@@ -38,6 +42,11 @@ th.scen span{display:inline-block;position:sticky;left:var(--lead,0px);padding:0
 .extra{display:none}
 body.all .extra{display:table-cell}
 #runs td a{font-weight:bold}
+#summary td.num{min-width:9em}
+details.group{margin:.3em 0}
+details.group>summary{cursor:pointer;font-weight:bold;font-size:1.1em}
+details.group table{margin:.3em 0 .8em}
+.gwrap{overflow-x:auto;max-width:100%}
 .figs img{max-width:100%;border:1px solid #ddd;margin:.5em 0}
 small{color:#666}
 """
@@ -147,6 +156,50 @@ def _runs_table(lb: Leaderboard, base: Path | None) -> str:
             f'<tbody>{"".join(rows)}</tbody></table>')
 
 
+def _summary(lb: Leaderboard) -> str:
+    """Controllers x scenarios: successes/runs with the Wilson interval, the score."""
+    e = html.escape
+    head = "".join(f"<th>{e(s)}</th>" for s in lb.scenarios)
+    body = []
+    for row in lb.rows:
+        tds = []
+        for s in lb.scenarios:
+            c = summary_cell(lb, row, s)
+            score = "" if c.score is None else f' data-score="{c.score!r}"'
+            tds.append(f'<td class="num" data-runs="{c.runs}" data-successes="{c.successes}"'
+                       f'{score}>{e(c.text)}</td>')
+        body.append(f"<tr><td>{e(lb.row_label(row))}</td>{''.join(tds)}</tr>")
+    return (f'<h2>Summary</h2><table id="summary"><thead><tr><th>controller</th>{head}</tr>'
+            f'</thead><tbody>{"".join(body)}</tbody></table><p><small>successes/runs '
+            "[Wilson 95 % interval]; score: mean ± 95 % t interval when the runs have it; "
+            "success = completed without a collision or self-collision step (or the score "
+            "plugin's success); failed and invalid runs are counted.</small></p>")
+
+
+def _groups(lb: Leaderboard) -> str:
+    """Each metric group as a section that expands: a table per scenario."""
+    e = html.escape
+    out = []
+    for group, keys in metric_groups(lb).items():
+        tables = []
+        for s in lb.scenarios:
+            head = "".join(f'<th title="{e(lb.info[m].description)}">{e(m)}<br><small>'
+                           f'[{e(lb.info[m].unit)}] {ARROW[lb.info[m].direction]}</small></th>'
+                           for m in keys)
+            rows = []
+            for row in lb.rows:
+                st = lb.status(row, s)
+                cells = "".join(f'<td class="num">{e(lb.cell(row, s, m).text)}</td>'
+                                for m in keys)
+                rows.append(f"<tr><td>{e(lb.row_label(row))}</td><td>{e(st)}</td>{cells}</tr>")
+            tables.append(f"<h4>{e(s)}</h4><div class=\"gwrap\"><table><thead><tr>"
+                          f"<th>controller</th><th>status</th>{head}</tr></thead><tbody>"
+                          f"{''.join(rows)}</tbody></table></div>")
+        out.append(f'<details class="group" data-group="{e(group)}"><summary>{e(group)} '
+                   f'<small>({len(keys)} metrics)</small></summary>{"".join(tables)}</details>')
+    return '<h2>Metrics by group</h2>' + "".join(out)
+
+
 def to_html(lb: Leaderboard, figures: Sequence[Path] = (), title: str = "oacfw leaderboard",
             base: Path | None = None, sections: Sequence[str] = ()) -> str:
     """A self-contained page: inline CSS and JS, PNG figures embedded as data URIs.
@@ -225,6 +278,9 @@ def to_html(lb: Leaderboard, figures: Sequence[Path] = (), title: str = "oacfw l
 <style>{_CSS}</style></head>
 <body>
 <h1>{e(title)}</h1>
+{_summary(lb)}
+{_groups(lb)}
+<h2>All columns (sortable)</h2>
 <p><label><input type="checkbox" id="all"> show all metrics</label>
  <small>click a column header to sort (best first)</small></p>
 <div class="wrap"><table id="lb"><thead><tr>{"".join(top)}</tr><tr>{"".join(sub)}</tr></thead>

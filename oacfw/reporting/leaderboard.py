@@ -286,22 +286,25 @@ def md_text(text: object) -> str:
     return " ".join(out.splitlines()) if ("\n" in out or "\r" in out) else out
 
 
-def to_markdown(lb: Leaderboard, metrics: Sequence[str] | None = None) -> str:
+def to_markdown(lb: Leaderboard, metrics: Sequence[str] | None = None, level: int = 3,
+                notes: bool = True) -> str:
+    """One table per scenario (a ``level`` heading each): controller, status, ``metrics``
+    (the headline ones by default); the notes below unless ``notes=False``."""
     metrics = list(metrics or lb.headline())
     lines = []
     for s in lb.scenarios:
         head = ["controller", "status", *(f"{m} [{lb.info[m].unit}] {ARROW[lb.info[m].direction]}"
                                           for m in metrics)]
-        lines += [f"### {md_text(s)}", "", "| " + " | ".join(map(md_text, head)) + " |",
+        lines += [f"{'#' * level} {md_text(s)}", "",
+                  "| " + " | ".join(map(md_text, head)) + " |",
                   "|" + "|".join(["---"] * 2 + ["---:"] * len(metrics)) + "|"]
         for row in lb.rows:
             cells = [lb.row_label(row), lb.status(row, s),
                      *(lb.cell(row, s, m).text for m in metrics)]
             lines.append("| " + " | ".join(map(md_text, cells)) + " |")
         lines.append("")
-    notes = _notes(lb)
-    if notes:
-        lines += ["", *map(md_text, notes)]
+    if notes and (text := _notes(lb)):
+        lines += ["", *map(md_text, text)]
     return "\n".join(lines) + "\n"
 
 

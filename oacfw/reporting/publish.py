@@ -24,6 +24,7 @@ from oacfw.reporting.stats import compute as compute_stats
 from oacfw.reporting.stats import to_html as stats_html
 from oacfw.reporting.stats import to_markdown as stats_markdown
 from oacfw.reporting.stats import write_csv as write_stats_csv
+from oacfw.reporting.summary import board_markdown, expand_metrics, summary_markdown
 
 log = logging.getLogger(__name__)
 
@@ -48,7 +49,7 @@ def write_leaderboard(lb: Leaderboard, out_dir: str | Path, figures: Sequence[Pa
         write_text_atomic(paths["stats_md"], f"# {title}: statistics\n\n" + st_md)
         with atomic_path(paths["stats_csv"]) as tmp:
             write_stats_csv(st, tmp)
-    write_text_atomic(paths["md"], f"# {title}\n\n" + to_markdown(lb) + "\n" + st_md)
+    write_text_atomic(paths["md"], f"# {title}\n\n" + board_markdown(lb) + "\n" + st_md)
     if len({p for _, p in lb.rows}) > 1:  # the same runs on several plants
         _write_sensitivity(lb, out / "sensitivity.md", title, paths)
     for key, writer in (("csv", write_csv), ("metrics_csv", write_metrics_csv),
@@ -105,8 +106,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--expect-scenarios", default="",
                     help="comma-separated scenarios that must appear")
     ap.add_argument("--metrics", default="",
-                    help="comma-separated metrics for the printed Markdown table, or 'all' "
-                    "(default: the headline metrics; the files always carry every metric)")
+                    help="comma-separated metrics for the printed Markdown table, named as "
+                    "metrics=[...] names them (a metric plugin: jerk, safety, ...) or by key "
+                    "(jerk_peak), or 'all' (default: the headline metrics; the files always "
+                    "carry every metric)")
     ap.add_argument("--title", default="oacfw leaderboard")
     args = ap.parse_args(argv)
     try:
@@ -141,12 +144,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.metrics == "all":
         shown = lb.metrics
     else:
-        shown = split(args.metrics)
-        unknown = [m for m in shown if m not in lb.info]
+        shown, unknown = expand_metrics(lb, split(args.metrics))
         if unknown:
+            plugins = sorted({lb.info[m].metric for m in lb.metrics} - {"(runner)"})
             print(f"oacfw-leaderboard: error: unknown metric(s) {', '.join(unknown)}; known: "
-                  f"{', '.join(lb.metrics)}", file=sys.stderr)
+                  f"the metric plugins {', '.join(plugins)} (as in metrics=[...]) or their "
+                  f"keys {', '.join(lb.metrics)}", file=sys.stderr)
             return 2
+    print(summary_markdown(lb))
     print(to_markdown(lb, shown or None), end="")
     print(f"-> {paths['html']}")
     for path, err in bad:

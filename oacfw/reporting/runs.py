@@ -153,7 +153,9 @@ def variant_keys(runs: Sequence[Run], kind: str, versioned: bool = True) -> dict
     Runs of the same plugin with different parameters (a parameter sweep) must not be
     averaged together as if they were seeds: the parameters whose values differ among the
     runs of a plugin are appended, e.g. ``flacco [rho=0.3]``.  An ``invalid`` run carries
-    only the raw parameters it was given; they are all shown.  :attr:`Run.reference` runs
+    only the raw parameters it was given: it is counted in its plugin's row (the only one,
+    or the one whose parameters agree with those it was given), never a row of its own
+    unless its parameters fit no row or several.  :attr:`Run.reference` runs
     do not count when the others' labels are chosen; a reference run is labelled with the
     parameters in which it differs from them, e.g. ``drdo [obstacle_enabled=False]``
     beside plain ``drdo``.  Scenarios are keyed by
@@ -177,17 +179,35 @@ def variant_keys(runs: Sequence[Run], kind: str, versioned: bool = True) -> dict
         return {k for k in {k for p in distinct for k in p}
                 if len({json.dumps(q.get(k), sort_keys=True) for q in distinct}) > 1}
 
+    def label(name: str, p: dict, shown: Sequence[str]) -> str:
+        var = ", ".join(f"{k}={_fmt_param(p.get(k))}" for k in shown)
+        return f"{name} [{var}]" if var else name
+
+    same = lambda a, b: json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)  # noqa: E731
     for name, rs in by_name.items():
         valid = [r for r in rs if r.result.status != "invalid"]
         main = [getattr(r.result, kind).params for r in valid if not r.reference]
         keys = sorted(differing(main))
-        for r in rs:
+        variants: dict[str, dict] = {}  # the rows (columns) of the valid runs
+        for r in valid:
             p = getattr(r.result, kind).params
-            shown = keys if r.result.status != "invalid" else sorted(p)
-            if r.reference and r.result.status != "invalid":
+            shown = keys
+            if r.reference:
                 shown = sorted(set(keys) | (differing([*main, p]) if main else set()))
-            var = ", ".join(f"{k}={_fmt_param(p.get(k))}" for k in shown)
-            out[id(r)] = f"{name} [{var}]" if var else name
+            out[id(r)] = label(name, p, shown)
+            if not r.reference:
+                variants.setdefault(out[id(r)], p)
+        for r in rs:
+            if r.result.status != "invalid":
+                continue
+            # an invalid run joins its plugin's row: the one variant, or the one whose
+            # parameters agree with those it was given; a row of its own only when none
+            # or several do
+            p = getattr(r.result, kind).params
+            fits = [k for k, vp in variants.items()
+                    if all(same(vp.get(x), p[x]) for x in keys if x in p)]
+            out[id(r)] = (name if not variants else fits[0] if len(fits) == 1
+                          else label(name, p, sorted(p)))
     return out
 
 
