@@ -173,15 +173,18 @@ def test_replay_page_draws_the_robot_and_follows_the_slider(board_dir, tmp_path)
         marks = b.eval("document.querySelectorAll('#marks .mark.collision').length")
         assert marks == len(load_replay(run).collisions)
         # play starts over from the end and advances the frames on its own
-        b.eval("oacfwReplay.play()")
+        b.eval("document.getElementById('speed').value = '0.25'; oacfwReplay.play()")
         assert b.eval("oacfwReplay.playing()")
         assert b.eval("oacfwReplay.frame()") < n - 1
         deadline = time.monotonic() + 20
         while b.eval("oacfwReplay.frame()") < 3 and time.monotonic() < deadline:
             time.sleep(0.1)
         assert b.eval("oacfwReplay.frame()") >= 3
-        b.eval("document.getElementById('play').click()")
-        assert not b.eval("oacfwReplay.playing()")
+        # the button toggles (read and clicked in one go: playback may have reached the end)
+        was, now = b.eval("(() => { const was = oacfwReplay.playing();"
+                          " document.getElementById('play').click();"
+                          " return [was, oacfwReplay.playing()]; })()")
+        assert now is not was
         assert b.errors() == []
     finally:
         b.close()
