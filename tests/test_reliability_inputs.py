@@ -238,7 +238,9 @@ def test_plugin_strings_are_escaped_in_the_markdown_leaderboard_and_statistics(t
     from oacfw.reporting.stats import to_markdown as stats_markdown
     from oacfw.runner import invalid_result
 
-    spec = {"controller": {"name": "baseline", "params": {"label": XSS}},
+    # (an invalid run counts in its plugin's row, labelled by the plugin's name: the name
+    # carries the string)
+    spec = {"controller": {"name": f"baseline{XSS}", "params": {"label": XSS}},
             "scenario": {"name": "srdo"}, "plant": {"name": "kinematic"}}
     (tmp_path / "bad").mkdir()
     invalid_result(spec, ConfigError(f"bad {XSS}")).save(tmp_path / "bad" / "result.json")
