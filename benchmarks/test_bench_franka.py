@@ -118,7 +118,9 @@ def test_franka_drdo_loop_share_of_the_cycle(benchmark, sim, registry, controlle
         return traces
 
     traces = benchmark.pedantic(episodes, rounds=1, iterations=1)
-    busy = np.concatenate([t.loop_busy_us[t.stream_phase == 1] for t in traces])
+    # loop_busy_us: per cycle of the episode's motion, stream rows S-E-1 .. S-2
+    busy = np.concatenate([t.loop_busy_us[t.stream_phase[-t.loop_busy_us.size - 1:-1] == 1]
+                           for t in traces])
     missed = int(sum(np.clip(t.loop_period_ms - 1, 0, None).sum() for t in traces))
     lat = np.concatenate([t.command_latency_us[np.isfinite(t.command_latency_us)]
                           for t in traces])

@@ -69,10 +69,12 @@ command_cycle          (T,)      the loop cycle of that first write, counted fro
                                  first command's (its stream index after the hold)
 late                   (T,)      the command was written more than one controller
                                  period after its state, or never (replaced first)
-loop_busy_us           (S,)      the 1 kHz loop's time from the state read to the write
-                                 [us]: oacfw's share of each robot cycle
-loop_period_ms         (S,)      the robot clock's advance between two reads [ms] (1: no
-                                 robot cycle missed)
+loop_busy_us           (E,)      the 1 kHz loop's time from the state read to the write
+                                 [us]: oacfw's share of each robot cycle, per cycle of the
+                                 episode's motion (``stream_qd`` rows S-E-1 .. S-2: the
+                                 hold, the episode and its ramp-down)
+loop_period_ms         (E,)      the robot clock's advance between two reads in those
+                                 cycles [ms] (1: no robot cycle missed)
 =====================  ========  ========================================================
 
 Why a Franka run failed (libfranka's reason, the reflexes in ``last_motion_errors``, the

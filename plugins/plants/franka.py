@@ -156,8 +156,9 @@ class FrankaPlant(Plant):
     * Trace columns added (see :mod:`oacfw.trace`): per step ``qd_sent``, ``tau_j``,
       ``control_success_rate``, ``robot_mode``, ``command_latency_us``,
       ``command_latency_cycles``, ``command_cycle``, ``late``; per
-      robot cycle ``stream_qd``, ``stream_phase``, ``loop_busy_us`` (the loop's time from
-      the state read to the write) and ``loop_period_ms``; ``robot_held_ns`` (2,): when the
+      robot cycle ``stream_qd``, ``stream_phase``; per cycle of the episode's motion
+      ``loop_busy_us`` (the loop's time from the state read to the write) and
+      ``loop_period_ms``; ``robot_held_ns`` (2,): when the
       robot's lock was taken and released [ns since the epoch, wall clock].
     """
 
