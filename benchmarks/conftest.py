@@ -7,6 +7,7 @@ import warnings
 import numpy as np
 import pytest
 
+from oacfw.qp import EPS_GAP
 from oacfw.registry import default_registry
 from oacfw.robot import RobotModel
 from oacfw.types import RobotState
@@ -48,6 +49,9 @@ def floor_step(registry):
     solver = piqp.DenseSolver()
     st = solver.settings
     st.verbose, st.preconditioner_iter, st.eps_abs, st.eps_rel = False, 0, 1e-9, 0.0
+    # oacfw.qp's duality-gap tolerance: PIQP's default leaves qd ~1e-4 rad/s off along the
+    # task null space (oacfw/model/qp.py), and the floor must solve the controller's problem
+    st.eps_duality_gap_abs, st.eps_duality_gap_rel = EPS_GAP, 0.0
     J = pin.computeFrameJacobian(model, data, state.q, ee, lwa)[:3]
     solver.setup(J.T @ J + eye, -(ref.linear_velocity @ J), None, None, None, None, None,
                  lb, ub)
