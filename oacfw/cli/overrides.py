@@ -74,10 +74,10 @@ def _unknown(kind: str, name: str, registry: Registry) -> UnknownPluginError:
 def top_level_keys() -> tuple[str, ...]:
     """The top-level keys of ``conf/config.yaml`` (``seed``, ``metrics``, ...), without the
     defaults list."""
-    from omegaconf import OmegaConf
+    import yaml  # as defaulted_groups: no omegaconf import before a run is composed
 
     text = importlib.resources.files("oacfw.conf").joinpath("config.yaml").read_text()
-    return tuple(k for k in OmegaConf.create(text) if k != "defaults")
+    return tuple(k for k in (yaml.safe_load(text) or {}) if k != "defaults")
 
 
 _ADDED = re.compile(r"^(\+{1,2})([^=~]+?)=(.*)$")
