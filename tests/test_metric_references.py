@@ -21,9 +21,12 @@ from oacfw_plugins.metrics.safety import Safety
 DT = 1e-3
 
 #: Which way is better, from what each scalar measures (not from the code): more clearance,
-#: manipulability and time before an abort are better; everything else counts something bad.
+#: manipulability and time before an abort are better, and so are the headline score, its
+#: success gate and its factors (fractions of the task done well); everything else counts
+#: something bad.
 HIGHER = ("min_clearance", "vc_min_distance", "ee_manip_min", "ee_manip_mean",
-          "cp_manip_min", "cp_manip_mean", "cmd_time_to_abort")
+          "cp_manip_min", "cp_manip_mean", "cmd_time_to_abort", "score", "success",
+          "score_task", "score_tracking", "score_path", "score_motion")
 LOWER = re.compile(
     r"^(jerk_(peak|rms|limit_ratio)(_q[1-7])?|cmd_(acc|jerk|vel)_limit_ratio|"
     r"cmd_(acc|jerk|vel|position)_violations|cmd_would_abort|manip_jumps|manip_jump_max|"

@@ -74,8 +74,9 @@ def test_unpaired_seeds_are_reported_with_their_reason():
     assert (rate["ding", "success"].k, rate["ding", "success"].n) == (3, 5)
     assert rate["ding", "collision"].k == 2
     assert rate["ding", "success"].counts == {"missing": 1, "completed": 3, "failed": 1}
-    # ...and rank last on their seeds
-    ranks = {r.controller: r for r in st.ranking}
+    # ...and rank last on their seeds (the clearance view; these runs carry no score)
+    assert st.ranking == [] and st.secondary_metric == "min_clearance"
+    ranks = {r.controller: r for r in st.secondary}
     assert ranks["ding"].per_family["fam-v1"] == pytest.approx((1 + 1 + 1 + 2 + 2) / 5)
 
 
@@ -92,8 +93,8 @@ def test_a_planted_difference_is_detected_and_a_null_one_is_not():
     st = compute(build(_planted(rng, 0.04)), n_boot=300)
     (p,) = [q for q in st.paired if q.metric == "min_clearance"]
     assert p.verdict == "better" and p.p_value < 0.01 and p.ci_low > 0
-    assert [r.controller for r in st.ranking] == ["other", "baseline"]
-    assert st.ranking[0].p_first > 0.95
+    assert [r.controller for r in st.secondary] == ["other", "baseline"]
+    assert st.secondary[0].p_first > 0.95
     # null: identical distributions; over many seeds the test rejects at about its level
     rejected, trials = 0, 400
     for _ in range(trials):
@@ -126,4 +127,44 @@ def test_the_sweep_outputs_carry_the_statistics(tmp_path):
     import pandas as pd
 
     df = pd.read_csv(paths["stats_csv"])
-    assert set(df.section) == {"ranking", "rate_success", "rate_collision", "paired"}
+    assert set(df.section) == {"ranking_secondary", "rate_success", "rate_collision", "paired"}
+
+
+def test_the_headline_ranks_on_the_mean_score_and_counts_a_run_without_one_as_0():
+    vals = {"f1": {"a": np.array([0.9, 0.8, 0.7]), "b": np.array([0.5, 0.5, np.nan])},
+            "f2": {"a": np.array([0.0, 0.0, 0.3]), "b": np.array([0.6, 0.6, 0.6])}}
+    r = {x.controller: x for x in ranking(vals, "higher", n_boot=200, by="mean")}
+    # a: (0.8 + 0.1) / 2 = 0.45; b: (1/3 + 0.6) / 2 = 0.4667 (its NaN seed counts 0)
+    assert r["a"].score == pytest.approx(0.45) and r["b"].score == pytest.approx(0.7 / 1.5)
+    assert r["b"].position == 1 and r["a"].position == 2
+    assert r["a"].per_family == pytest.approx({"f1": 0.8, "f2": 0.1})
+    lo, hi = r["b"].score_ci
+    assert lo <= r["b"].score <= hi and 0.0 < r["b"].p_first < 1.0
+    with pytest.raises(ValueError, match="by='median'"):
+        ranking(vals, "higher", by="median")
+
+
+def test_a_terminated_run_scores_0_in_the_headline_and_fails_the_success_rate():
+    info = {**INFO,
+            "score": MetricInfo(metric="score", unit="1", direction="higher", aggregation="mean"),
+            "success": MetricInfo(metric="score", unit="1", direction="higher",
+                                  aggregation="mean")}
+    runs = []
+    for s in range(3):
+        for c, status, success in (("baseline", "completed", 1.0), ("ding", "terminated", 1.0),
+                                   ("cbf", "completed", 0.0)):
+            res = RunResult(
+                oacfw_version="test", created_at="2026-12-15T00:00:00+00:00",
+                controller=PluginInfo(kind="controller", name=c),
+                scenario=PluginInfo(kind="scenario", name="fam"), scenario_id="fam-v1",
+                plant=PluginInfo(kind="plant", name="kinematic"), seed=s,
+                control_rate_hz=1000.0, status=status, metric_info=info,
+                metrics={"min_clearance": 0.1, "collision_steps": 0.0, "ee_error_rms": 0.0,
+                         "score": 0.5 * success, "success": success})
+            runs.append(Run(Path(f"/fake/{c}/{s}"), res))
+    st = compute(build(runs), n_boot=100)
+    score = {r.controller: r.score for r in st.ranking}
+    assert score == pytest.approx({"baseline": 0.5, "ding": 0.0, "cbf": 0.0})
+    ok = {r.controller: r.k for r in st.rates if r.kind == "success"}
+    # cbf completed without a collision step, but its score's gate saw a plant contact
+    assert ok == {"baseline": 3, "ding": 0, "cbf": 0}

@@ -20,20 +20,27 @@ metrics.  Nothing of these is dropped silently:
   the metric's declared direction.
 * **Rates** (:func:`rates`), per family and controller, over *all* seeds of the family:
   ``success`` = a ``completed`` run with no robot-obstacle collision step and no
-  self-collision step; ``collision`` = a run with a collision step, **or** a run that
+  self-collision step (and ``success`` = 1 where the ``score`` metric recorded its safety
+  gate, which also counts plant-reported contacts); ``collision`` = a run with a collision step, **or** a run that
   failed, is invalid or missing (counted as a collision: the benchmark cannot vouch for
   it), so the two rates are worst-case.  The counts of failed, invalid, missing and
   terminated runs are given with them.  95 % Wilson score intervals
   (``scipy.stats.binomtest(k, n).proportion_ci(method="wilson")``).
-* **Ranking** (:func:`ranking`): per family and seed, controllers are ranked on one metric
-  (``min_clearance`` by default; average ranks for ties, ``scipy.stats.rankdata``); a run
-  without a value (failed, invalid, missing) ranks last on that seed.  A controller's
-  score is its mean rank over the seeds of a family, averaged over the families (each
-  family weighs the same); the overall position orders those scores (1 = best).
-  Stability: ``n_boot`` bootstrap replicates resample, within each family, the seeds with
-  replacement (the same seeds for every controller, so pairs stay pairs; a seeded
-  ``numpy.random.Generator``); reported are the 95 % percentile interval of the score and
-  of the position, and the fraction of replicates in which the controller ranks first.
+* **Ranking** (:func:`ranking`), the headline: on the mean of the ``score`` metric
+  (``oacfw_plugins.metrics.score``, in [0, 1], higher is better) over the seeds of a
+  family, averaged over the families (each family weighs the same); a run without a score
+  (failed, invalid, missing: nothing to vouch for) counts 0, and so does a run that did not
+  complete (``terminated``).  The overall position orders those means (1 = best).
+* **Secondary ranking** on one metric's ranks (``min_clearance``): per family and seed,
+  controllers are ranked (average ranks for ties, ``scipy.stats.rankdata``); a run without
+  a value ranks last on that seed; a controller's value is its mean rank over the seeds of
+  a family, averaged over the families.  It is a view, not the headline: a controller that
+  abandons its task and flees maximises it (``tests/test_score.py``).
+* Stability of both: ``n_boot`` bootstrap replicates resample, within each family, the
+  seeds with replacement (the same seeds for every controller, so pairs stay pairs; a
+  seeded ``numpy.random.Generator``); reported are the 95 % percentile interval of the
+  value and of the position, and the fraction of replicates in which the controller ranks
+  first.
 """
 
 from __future__ import annotations
@@ -52,9 +59,12 @@ from oacfw.reporting.leaderboard import USABLE, Group, Leaderboard, fmt, md_text
 from oacfw.reporting.runs import BASELINE, Run, base_name
 
 #: metrics compared in pairs (those present in the runs are used)
-PAIRED_METRICS = ("min_clearance", "collision_time", "ee_error_rms", "jerk_peak",
+PAIRED_METRICS = ("score", "min_clearance", "collision_time", "ee_error_rms", "jerk_peak",
                   "time_stopped")
-RANK_METRIC = "min_clearance"
+#: the headline: ranked on its mean per family (a run without it counts 0)
+RANK_METRIC = "score"
+#: the secondary view: ranked on its ranks per family and seed
+SECONDARY_METRIC = "min_clearance"
 LEVEL = 0.95
 
 
@@ -109,7 +119,7 @@ class Rank:
     """One controller's place in the overall ranking."""
 
     controller: str
-    score: float  # mean over families of the mean rank over seeds
+    score: float  # mean over families of the mean (by="mean") or mean rank (by="rank")
     position: int
     score_ci: tuple[float, float]
     position_ci: tuple[int, int]
@@ -130,6 +140,8 @@ class SuiteStats:
     rates: list[Rate]
     ranking: list[Rank]
     notes: list[str]
+    secondary_metric: str | None = None
+    secondary: list[Rank] = field(default_factory=list)
 
 
 # --- the three analyses on plain numbers ---------------------------------------------
@@ -203,7 +215,7 @@ def rank_scores(values: dict[str, dict[str, np.ndarray]], direction: str
 
 
 def ranking(values: dict[str, dict[str, np.ndarray]], direction: str, n_boot: int = 2000,
-            seed: int = 0) -> list[Rank]:
+            seed: int = 0, by: str = "rank") -> list[Rank]:
     """Overall ranking with bootstrap stability (see the module docstring).
 
     Args:
@@ -212,13 +224,23 @@ def ranking(values: dict[str, dict[str, np.ndarray]], direction: str, n_boot: in
         direction: ``"lower"`` or ``"higher"`` is better.
         n_boot: bootstrap replicates.
         seed: seeds the resampling generator.
+        by: ``"rank"``: on the mean rank per family (NaN ranks last; ``Rank.score`` is a
+            mean rank, lower is better); ``"mean"``: on the mean value per family (NaN
+            counts 0; ``Rank.score`` is that mean, better in ``direction``).
     """
-    ranks = rank_scores(values, direction)
-    fams = list(ranks)
+    if by not in ("rank", "mean"):
+        raise ValueError(f"by={by!r}: expected 'rank' or 'mean'")
+    fams = list(values)
+    if by == "rank":
+        ranks = rank_scores(values, direction)
+    else:
+        ranks = {f: {c: np.nan_to_num(np.asarray(v, float), nan=0.0) for c, v in per.items()}
+                 for f, per in values.items()}
     names = list(ranks[fams[0]]) if fams else []
     if not names:
         return []
     R = {f: np.array([ranks[f][c] for c in names]) for f in fams}  # (controllers, seeds)
+    sign = -1.0 if by == "mean" and direction == "higher" else 1.0  # positions: low = best
 
     def scores(idx: dict[str, np.ndarray] | None) -> np.ndarray:
         return np.mean([(R[f] if idx is None else R[f][:, idx[f]]).mean(axis=1)
@@ -226,7 +248,7 @@ def ranking(values: dict[str, dict[str, np.ndarray]], direction: str, n_boot: in
 
     def positions(s: np.ndarray) -> np.ndarray:
         """Competition ranks (1 = best) along the last axis: (..., controllers)."""
-        return sps.rankdata(s, axis=-1, method="min").astype(int)
+        return sps.rankdata(sign * s, axis=-1, method="min").astype(int)
 
     base = scores(None)
     rng = np.random.default_rng(seed)
@@ -272,8 +294,11 @@ def _by_seed(runs: list[Run], key: str | None) -> tuple[dict[int, float | None],
 
 
 def compute(lb: Leaderboard, reference: str = BASELINE, metrics: Sequence[str] | None = None,
-            rank_metric: str = RANK_METRIC, n_boot: int = 2000, seed: int = 0) -> SuiteStats:
-    """Paired differences, rates and the ranking of every family of ``lb``."""
+            rank_metric: str = RANK_METRIC, n_boot: int = 2000, seed: int = 0,
+            secondary_metric: str | None = SECONDARY_METRIC) -> SuiteStats:
+    """Paired differences, rates and the rankings of every family of ``lb``: the headline
+    on the mean of ``rank_metric``, the secondary view on the ranks of
+    ``secondary_metric`` (``None``: none)."""
     metrics = [m for m in (metrics or PAIRED_METRICS) if m in lb.info]
     notes: list[str] = []
 
@@ -307,7 +332,9 @@ def compute(lb: Leaderboard, reference: str = BASELINE, metrics: Sequence[str] |
                 self_hit = (v.get("self_collision_steps") or 0) > 0
                 if st not in USABLE or hit:
                     coll += 1
-                if st == "completed" and not hit and not self_hit:
+                gate = v.get("success")  # the score's safety gate, where recorded
+                gated = gate is not None and gate < 1  # e.g. a plant-reported contact
+                if st == "completed" and not hit and not self_hit and not gated:
                     ok += 1
             n = len(seeds[f])
             label = lb.row_label(row)
@@ -333,21 +360,28 @@ def compute(lb: Leaderboard, reference: str = BASELINE, metrics: Sequence[str] |
                                         controller=lb.row_label(row),
                                         reference=lb.row_label(ref_row), metric=m,
                                         direction=lb.info[m].direction))
-    # ranking
-    ranks: list[Rank] = []
-    if rank_metric in lb.info and fams and rows:
+    # rankings
+    def rank_on(metric: str, by: str) -> list[Rank]:
+        if metric not in lb.info or not fams or not rows:
+            notes.append(f"rank metric {metric!r} not in the runs: no ranking on it")
+            return []
         values = {}
         for f in fams:
             values[f] = {}
             for row in rows:
-                v, _, _ = _by_seed(group(row, f), rank_metric)
+                v, _, first = _by_seed(group(row, f), metric)
+                if by == "mean":  # only a completed run earns its score
+                    v = {s: (x if first[s].result.status == "completed" else None)
+                         for s, x in v.items()}
                 values[f][lb.row_label(row)] = np.array(
                     [np.nan if v.get(s) is None else v[s] for s in seeds[f]], float)
-        ranks = ranking(values, lb.info[rank_metric].direction, n_boot, seed)
-    else:
-        notes.append(f"rank metric {rank_metric!r} not in the runs: no ranking")
+        return ranking(values, lb.info[metric].direction, n_boot, seed, by=by)
+
+    ranks = rank_on(rank_metric, "mean")
+    second = rank_on(secondary_metric, "rank") if secondary_metric else []
     return SuiteStats(reference if refs else None, rank_metric if ranks else None, n_boot,
-                      fams, seeds, pairs, rates, ranks, notes)
+                      fams, seeds, pairs, rates, ranks, notes,
+                      secondary_metric if second else None, second)
 
 
 # --- writers -------------------------------------------------------------------------
@@ -373,23 +407,36 @@ class Section:
 def sections(st: SuiteStats) -> list[Section]:
     """The ranking, the rates and the paired differences as tables."""
     out = []
-    if st.ranking:
+
+    def table(ranks: list[Rank]) -> list[list[str]]:
         rows = []
-        for r in st.ranking:
+        for r in ranks:
             pci = (f"{r.position_ci[0]}" if r.position_ci[0] == r.position_ci[1]
                    else f"{r.position_ci[0]}–{r.position_ci[1]}")
             rows.append([str(r.position), r.controller, f"{r.score:.2f}",
                          f"[{r.score_ci[0]:.2f}, {r.score_ci[1]:.2f}]", pci, _pct(r.p_first),
                          *(f"{r.per_family[f]:.2f}" for f in st.families)])
+        return rows
+
+    right = [True, False, True, True, True, True, *([True] * len(st.families))]
+    boot = (f"95 % intervals and P(first) from {st.n_boot} bootstrap resamples of the seeds "
+            "within each family.")
+    if st.ranking:
         out.append(Section(
             "Ranking",
-            f"Rank on `{st.rank_metric}` per family and seed (1 = best; a failed, invalid or "
-            "missing run ranks last), mean over the seeds, then over the families (each "
-            f"family weighs the same). 95 % intervals and P(first) from {st.n_boot} "
-            "bootstrap resamples of the seeds within each family.",
+            f"Mean `{st.rank_metric}` over the seeds of each family (a failed, invalid, "
+            "missing or terminated run counts 0), then over the families (each family "
+            f"weighs the same); higher is better. {boot}",
+            ["position", "controller", f"mean {st.rank_metric}", "95 % CI", "position 95 % CI",
+             "P(first)", *st.families], right, table(st.ranking)))
+    if st.secondary:
+        out.append(Section(
+            f"Ranking on {st.secondary_metric} (secondary view)",
+            f"Rank on `{st.secondary_metric}` per family and seed (1 = best; a failed, "
+            "invalid or missing run ranks last), mean over the seeds, then over the families. "
+            f"Not the headline: fleeing from the task maximises it. {boot}",
             ["position", "controller", "mean rank", "95 % CI", "position 95 % CI", "P(first)",
-             *st.families], [True, False, True, True, True, True, *([True] * len(st.families))],
-            rows))
+             *st.families], right, table(st.secondary)))
     if st.rates:
         by = {(r.family, r.controller, r.kind): r for r in st.rates}
         rows = []
@@ -404,7 +451,7 @@ def sections(st: SuiteStats) -> list[Section]:
         out.append(Section(
             "Success and collision rates",
             "Over every seed of the family: success = completed without a collision or "
-            "self-collision step; collision = a collision step, or a failed, invalid or "
+            "self-collision step (the score's safety gate); collision = a collision step, or a failed, invalid or "
             "missing run (worst case). 95 % Wilson intervals.",
             ["family", "controller", "success", "95 % CI", "collision", "95 % CI", "runs"],
             [False, False, True, True, True, True, False], rows))
@@ -471,12 +518,14 @@ def write_csv(st: SuiteStats, path: Path) -> None:
     with Path(path).open("w", newline="") as fh:
         w = csv.DictWriter(fh, cols)
         w.writeheader()
-        for r in st.ranking:
-            w.writerow(dict(section="ranking", controller=r.controller, metric=st.rank_metric,
-                            estimate=r.score, ci_low=r.score_ci[0], ci_high=r.score_ci[1],
-                            position=r.position, position_ci_low=r.position_ci[0],
-                            position_ci_high=r.position_ci[1], p_first=r.p_first,
-                            detail="; ".join(f"{f}={v!r}" for f, v in r.per_family.items())))
+        for section, metric, ranks in (("ranking", st.rank_metric, st.ranking),
+                                       ("ranking_secondary", st.secondary_metric, st.secondary)):
+            for r in ranks:
+                w.writerow(dict(section=section, controller=r.controller, metric=metric,
+                                estimate=r.score, ci_low=r.score_ci[0], ci_high=r.score_ci[1],
+                                position=r.position, position_ci_low=r.position_ci[0],
+                                position_ci_high=r.position_ci[1], p_first=r.p_first,
+                                detail="; ".join(f"{f}={v!r}" for f, v in r.per_family.items())))
         for r in st.rates:
             w.writerow(dict(section=f"rate_{r.kind}", family=r.family, controller=r.controller,
                             estimate=r.rate, ci_low=r.ci_low, ci_high=r.ci_high, n=r.n, k=r.k,
@@ -490,6 +539,6 @@ def write_csv(st: SuiteStats, path: Path) -> None:
                                               *([p.note] if p.note else [])])))
 
 
-__all__ = ["PAIRED_METRICS", "Paired", "Rank", "Rate", "Section", "SuiteStats", "compute",
+__all__ = ["PAIRED_METRICS", "RANK_METRIC", "SECONDARY_METRIC", "Paired", "Rank", "Rate", "Section", "SuiteStats", "compute",
            "paired", "ranking", "rank_scores", "sections", "to_html", "to_markdown", "wilson",
            "write_csv"]

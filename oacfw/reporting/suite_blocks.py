@@ -1,8 +1,9 @@
 """The README's suite headline, generated from a suite run (``oacfw -m +experiment=suite-v1``):
 ``python -m oacfw.reporting.readme suite-v1/<run> README.md`` (see :mod:`.readme`).
 
-``suite-ranking``: the overall ranking with its bootstrap stability, and each controller's
-success rate per family (the statistics of :mod:`oacfw.reporting.stats`, computed as the
+``suite-ranking``: the overall ranking on the mean ``score`` with its bootstrap stability,
+each controller's mean score and success rate per family, and its place on the secondary
+``min_clearance`` ranking (the statistics of :mod:`oacfw.reporting.stats`, computed as the
 sweep's ``stats.md``).
 """
 
@@ -32,24 +33,28 @@ def _suite(sweep: Sweep):
 
 @block("suite-ranking")
 def suite_ranking(sweep: Sweep) -> str:
-    """Ranking (mean rank on min_clearance, bootstrap intervals) and success rates."""
+    """Ranking on the mean score (bootstrap intervals), success rates, the clearance rank."""
     st = _suite(sweep)
     short = {f: f.replace(" [perception_faults=True]", " + faults")
              .replace(" [perception_faults=False]", "") for f in st.families}
-    head = ["position", "controller", "mean rank (95 % CI)", "P(first)",
-            *(f"success {short[f]}" for f in st.families)]
+    head = ["position", "controller", f"mean {st.rank_metric} (95 % CI)", "P(first)",
+            *(f"{short[f]}: {st.rank_metric} / success" for f in st.families),
+            f"rank on {st.secondary_metric}"]
     rate = {(r.family, r.controller): r for r in st.rates if r.kind == "success"}
+    second = {r.controller: r for r in st.secondary}
     rows = []
     for r in st.ranking:
         pos = (f"{r.position}" if r.position_ci[0] == r.position_ci[1]
                else f"{r.position} ({r.position_ci[0]}–{r.position_ci[1]})")
+        c = second.get(r.controller)
         rows.append([pos, r.controller,
                      f"{r.score:.2f} [{r.score_ci[0]:.2f}, {r.score_ci[1]:.2f}]",
                      f"{100 * r.p_first:.0f} %",
-                     *(f"{rate[f, r.controller].k}/{rate[f, r.controller].n}"
-                       for f in st.families)])
+                     *(f"{r.per_family[f]:.2f} / {rate[f, r.controller].k}/"
+                       f"{rate[f, r.controller].n}" for f in st.families),
+                     "—" if c is None else f"{c.position} ({c.score:.2f})"])
     lines = ["| " + " | ".join(head) + " |",
-             "|---:|---|---:|---:|" + "---:|" * len(st.families)]
+             "|---:|---|---:|---:|" + "---:|" * len(st.families) + "---:|"]
     lines += ["| " + " | ".join(row) + " |" for row in rows]
     runs = sweep.runs
     status = {}
@@ -62,7 +67,10 @@ def suite_ranking(sweep: Sweep) -> str:
     on = f" on {', '.join(cpus)}" if cpus else ""
     lines += ["", f"{len(runs)} runs ({', '.join(f'{n} {k}' for k, n in sorted(status.items()))}"
               f"), seeds {seeds[0]}–{seeds[-1]} per family, first to last run start "
-              f"{span:.0f} s{on}; ranked on `{st.rank_metric}` (position: 95 % bootstrap "
-              f"interval, {st.n_boot} resamples of the seeds); success = completed without "
-              "a collision or self-collision step."]
+              f"{span:.0f} s{on}; ranked on the mean `{st.rank_metric}` per family, then over "
+              f"the families (position: 95 % bootstrap interval, {st.n_boot} resamples of "
+              "the seeds); success = completed without a collision or self-collision step "
+              f"(the score's safety gate); last column: position (mean rank) on "
+              f"`{st.secondary_metric}`, the secondary view. The score's formula: "
+              "[docs/suite.md](docs/suite.md#the-headline-score)."]
     return "\n".join(lines)
