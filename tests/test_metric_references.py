@@ -32,7 +32,7 @@ LOWER = re.compile(
     r"cmd_(acc|jerk|vel|position)_violations|cmd_would_abort|manip_jumps|manip_jump_max|"
     r"projection_mean|projection_above_0_9|collision_steps|collision_time|max_penetration|"
     r"self_collision_steps(_capsule)?|plant_self_collision_steps|max_self_penetration|"
-    r"path_length(_error)?|time_stopped|joint_limit_hits|qp_fallbacks|cp_switches|"
+    r"path_length(_error)?|time_stopped|joint_limit_hits|qp_fallbacks|cp_switches|cp_chatter|"
     r"ee_error_(rms|max)|vc_magnitude_max|vc_magnitude_rate_max)$")
 
 

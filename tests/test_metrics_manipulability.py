@@ -7,9 +7,10 @@ import pinocchio as pin
 import pytest
 from oac_synthetic import make_trace, run_of
 
-from oacfw.robot import manipulability
+from oacfw.robot import Q_READY, manipulability
 from oacfw_plugins.metrics._kinematics import trace_kinematics
 from oacfw_plugins.metrics.manipulability import Manipulability
+from oacfw_plugins.metrics.safety import Safety
 
 # Franka's published kinematics (modified DH, Craig): a [m], d [m], alpha [rad] per joint,
 # then the flange.  Independent of the URDF that Pinocchio loads.
@@ -193,14 +194,14 @@ def test_jump_threshold_is_relative_to_the_larger_manipulability(robot):
     # by more than 40 % of the smaller): jump_rel decides, relative to the larger
     from oacfw_plugins.metrics.manipulability import ManipulabilityParams
 
-    T = 20
+    T = 80  # each place held 40 ms: longer than jump_hold, so the switch is a genuine jump
     q = np.tile(robot.q_lower * 0.3 + robot.q_upper * 0.2, (T, 1))
     robot.update(q[0])
     pa, pb = (robot.point_on_link(4, np.array([x, 0.0, 0.0])).copy() for x in (0.33, 0.40))
     wa, wb = (manipulability(robot.point_jacobian(4, p)) for p in (pa, pb))
     rel = abs(wb - wa) / max(wa, wb)
     assert 0.25 < rel < 0.35 and abs(wb - wa) / min(wa, wb) > 0.4
-    pos = np.where(np.arange(T)[:, None] < 10, pa, pb)[:, None, :]
+    pos = np.where(np.arange(T)[:, None] < 40, pa, pb)[:, None, :]
     tr = make_trace(T, q=q, K=1, cp_link=np.full((T, 1), 4), cp_pos=pos)
     for jump_rel, n in ((0.2, 1), (rel - 0.01, 1), (rel + 0.01, 0), (0.4, 0)):
         out = Manipulability(ManipulabilityParams(jump_rel=jump_rel)).compute(run_of(tr))
@@ -212,11 +213,11 @@ def test_a_switch_between_two_points_of_zero_manipulability_is_no_jump(robot):
     # two points on link 2: w = 0 exactly in theory (joints 1-3 meet at the shoulder), a few
     # 1e-16 m^3 in floating point; a switch between them changes w by ~100 % of the larger
     # one, which is rounding noise, not a jump (it differed between CPUs)
-    T = 20
+    T = 80  # each place held 40 ms: a genuine jump
     q = np.tile(robot.q_lower * 0.3 + robot.q_upper * 0.2, (T, 1))
     robot.update(q[0])
     pa, pb = (robot.point_on_link(2, np.array([0.0, y, 0.0])).copy() for y in (-0.05, -0.3))
-    pos = np.where(np.arange(T)[:, None] < 10, pa, pb)[:, None, :]
+    pos = np.where(np.arange(T)[:, None] < 40, pa, pb)[:, None, :]
     tr = make_trace(T, q=q, K=1, cp_link=np.full((T, 1), 2), cp_pos=pos)
     out = Manipulability().compute(run_of(tr))
     assert out.series["cp_switch"][:, 0].sum() == 1
@@ -224,7 +225,9 @@ def test_a_switch_between_two_points_of_zero_manipulability_is_no_jump(robot):
     assert out.scalars["manip_jumps"] == 0
 
 
-def _switch_trace(robot, pa, pb, T=20, link=4):
+def _switch_trace(robot, pa, pb, T=80, link=4):
+    # each place held T/2 = 40 ms (longer than jump_hold): a switch there is genuine when
+    # the point moved more than jump_distance
     q = np.tile(robot.q_lower * 0.3 + robot.q_upper * 0.2, (T, 1))
     pos = np.where(np.arange(T)[:, None] < T // 2, pa, pb)[:, None, :]
     return make_trace(T, q=q, K=1, cp_link=np.full((T, 1), link), cp_pos=pos)
@@ -263,5 +266,70 @@ def test_the_default_switch_speed_is_5_m_per_s_in_both_metrics(robot):
     for step, n in ((4.5e-3, 0), (5.5e-3, 1)):
         tr = _switch_trace(robot, pa, pa + [step, 0.0, 0.0])
         manip = Manipulability().compute(run_of(tr))
-        assert int(manip.series["cp_switch"].sum()) == n, step
-        assert Safety().compute(run_of(tr)).scalars["cp_switches"] == n, step
+        # a switch of 5.5 mm is shorter than jump_distance (1 cm): chatter, not a jump
+        switches = manip.series["cp_switch"] | manip.series["cp_chatter"]
+        assert int(switches.sum()) == n and not manip.series["cp_switch"].any(), step
+        s = Safety().compute(run_of(tr)).scalars
+        assert s["cp_switches"] + s["cp_chatter"] == n, step
+
+
+def _elbow(robot, T: int):
+    """A configuration held for T steps and two near-tied elbow points, on links 4 and 5."""
+    q = np.tile(robot.q_lower * 0.3 + robot.q_upper * 0.2, (T, 1))
+    robot.update(q[0])
+    return q, robot.point_on_link(4, np.zeros(3)).copy(), robot.point_on_link(
+        5, np.array([0.0, 0.05, 0.0])).copy()
+
+
+def test_a_planted_limit_cycle_is_chatter_and_no_jump(robot):
+    # Escobedo's SRDO pattern: the nearest part alternates between links 4 and 5 every
+    # step for 1 s, then stays on link 4, where it started: 999 + 1 switches, no jump
+    T = 1500
+    q, p4, p5 = _elbow(robot, T)
+    assert np.linalg.norm(p5 - p4) > 0.02  # far enough apart to be a jump if it held
+    link = np.full((T, 1), 4)
+    link[200:1200:2, 0] = 5  # steps 200, 202, ...: 500 one-step visits to link 5
+    pos = np.where((link == 4)[..., None], p4, p5)
+    tr = make_trace(T, q=q, K=1, cp_link=link, cp_pos=pos)
+    man = Manipulability().compute(run_of(tr))
+    safety = Safety().compute(run_of(tr)).scalars
+    assert man.series["cp_chatter"].sum() == 1000 and man.series["cp_switch"].sum() == 0
+    assert man.scalars["manip_jumps"] == 0 and man.scalars["manip_jump_max"] == 0.0
+    assert safety["cp_switches"] == 0 and safety["cp_chatter"] == 1000
+
+
+def test_a_planted_genuine_jump_counts_once_after_the_chatter_that_precedes_it(robot):
+    # the limit cycle of the previous test, but settling on link 5: one genuine jump,
+    # at the step the point arrived on link 5 for good, measured from link 4's last hold
+    T = 1500
+    q, p4, p5 = _elbow(robot, T)
+    link = np.full((T, 1), 4)
+    link[200:1200:2, 0] = 5
+    link[1198:, 0] = 5  # the last visit to link 5 holds to the end
+    pos = np.where((link == 4)[..., None], p4, p5)
+    tr = make_trace(T, q=q, K=1, cp_link=link, cp_pos=pos)
+    man = Manipulability().compute(run_of(tr))
+    safety = Safety().compute(run_of(tr)).scalars
+    assert np.flatnonzero(man.series["cp_switch"][:, 0]).tolist() == [1198]
+    assert safety["cp_switches"] == 1 and safety["cp_chatter"] == 998
+    w = man.series["cp_manipulability"][:, 0]
+    assert man.scalars["manip_jump_max"] == pytest.approx(abs(w[1198] - w[199]))
+
+
+@pytest.mark.parametrize("hold_steps, distance, genuine", [
+    (25, 0.05, 1),   # held 25 ms > 20 ms, moved 5 cm > 1 cm: genuine
+    (15, 0.05, 0),   # held 15 ms: chatter (switched back too soon)
+    (100, 0.005, 0),  # moved 5 mm: a hop, not a jump
+])
+def test_a_jump_needs_the_stated_distance_and_hold(robot, hold_steps, distance, genuine):
+    T = 400
+    q = np.tile(Q_READY, (T, 1))
+    link = np.full((T, 1), 4)
+    link[100:100 + hold_steps, 0] = 5
+    pos = np.zeros((T, 1, 3))
+    pos[100:100 + hold_steps, 0, 0] = distance
+    s = Safety().compute(run_of(make_trace(T, q=q, K=1, cp_link=link, cp_pos=pos))).scalars
+    # the way back to link 4 at the old place is never a jump (it is < 1 cm from it)...
+    # ...unless the visit to link 5 held: then the return moves by `distance` again
+    assert s["cp_switches"] == genuine * 2
+    assert s["cp_switches"] + s["cp_chatter"] == 2

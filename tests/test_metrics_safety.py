@@ -62,7 +62,9 @@ def test_collision_path_stop_limits_fallbacks_switches():
     assert s["time_stopped"] == pytest.approx(0.499, abs=1.5 * DT)
     assert s["joint_limit_hits"] == 2
     assert s["qp_fallbacks"] == 4
-    assert s["cp_switches"] == 2
+    # the jump of 0.3 m at 600 is genuine (held 200 steps); the change of body at 800 leaves
+    # the point where it was: a hop, counted as chatter
+    assert s["cp_switches"] == 1 and s["cp_chatter"] == 1
 
 
 def test_static_reference_holding_still_is_not_stopped():

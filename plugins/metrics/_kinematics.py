@@ -219,3 +219,63 @@ def control_point_switches(trace, switch_speed: float) -> np.ndarray:
     moved = np.linalg.norm(pos[1:] - pos[:-1], axis=-1) > switch_speed * trace.dt
     out[1:] = both & ((link[1:] != link[:-1]) | moved)
     return out
+
+
+
+@dataclass(frozen=True)
+class Jumps:
+    """The control-point switches of a trace, split into genuine jumps and chatter.
+
+    Attributes:
+        genuine: (T, K) bool; True at the step where a slot's point arrives at a place it
+            then keeps for at least ``min_hold`` [s] (no further switch) and that lies more
+            than ``min_distance`` [m] from where the point last held still.
+        chatter: (T, K) bool; every other switch (reverted, or followed by another one,
+            within ``min_hold``, or a hop of at most ``min_distance``): e.g. the numerical
+            limit cycle of a nearest-part rule between two near-tied body parts.
+        source: (T, K) int; at a genuine jump, the step the point last held still before
+            it (the end of the previous held stretch); -1 elsewhere.
+    """
+
+    genuine: np.ndarray
+    chatter: np.ndarray
+    source: np.ndarray
+
+
+def control_point_jumps(trace, switch_speed: float, min_distance: float,
+                        min_hold: float) -> Jumps:
+    """Split :func:`control_point_switches` into genuine jumps and chatter.
+
+    Per slot, the switches cut the steps where it is used (``cp_link >= 0``) into
+    stretches with no switch; a stretch lasting at least ``min_hold`` [s] is *held*.  A held
+    stretch starts with a genuine jump when its first point is more than ``min_distance``
+    [m] from the last point of the previous held stretch (a change of body part, or of place
+    on one body); every other switch is chatter.  A limit cycle A, B, A, B, ... that settles
+    on B thus counts one genuine jump (A -> B, if B is far enough from A), the rest chatter;
+    one that settles back on A counts none.
+    """
+    sw = control_point_switches(trace, switch_speed)
+    link, pos = trace.cp_link, trace.cp_pos
+    T, K = link.shape
+    genuine, chatter = np.zeros((T, K), bool), np.zeros((T, K), bool)
+    source = np.full((T, K), -1, np.int64)
+    hold = max(1, int(np.ceil(min_hold / trace.dt - 1e-9)))
+    for k in range(K):
+        steps = np.flatnonzero(link[:, k] >= 0)
+        if steps.size < 2:
+            continue
+        cut = np.flatnonzero(sw[steps, k])  # stretches start here (indices into steps)
+        starts = np.r_[0, cut]
+        ends = np.r_[cut, steps.size]  # exclusive
+        last = None  # step where the point last held still
+        for a, b in zip(starts.tolist(), ends.tolist()):
+            held = steps[b - 1] - steps[a] + 1 >= hold
+            t0 = steps[a]
+            if held and last is not None and a > 0 and \
+                    np.linalg.norm(pos[t0, k] - pos[last, k]) > min_distance:
+                genuine[t0, k], source[t0, k] = True, last
+            elif a > 0:
+                chatter[t0, k] = True
+            if held:
+                last = steps[b - 1]
+    return Jumps(genuine, chatter, source)

@@ -8,12 +8,18 @@ from pydantic import Field
 import oacfw
 from oacfw.metric import Metric, MetricOutput, ScalarSpec
 from oacfw.params import PluginParams
-from oacfw_plugins.metrics._kinematics import control_point_switches, det3, trace_kinematics
+from oacfw_plugins.metrics._kinematics import control_point_jumps, det3, trace_kinematics
 
 
 class ManipulabilityParams(PluginParams):
     switch_speed: float = Field(
         5.0, gt=0.0, description="a control point moving faster than this jumped [m/s]")
+    jump_distance: float = Field(
+        0.01, ge=0.0, description="a switch is a genuine jump only if the point lands more "
+        "than this far from where it last held still [m]")
+    jump_hold: float = Field(
+        0.02, gt=0.0, description="... and then holds its new place (no further switch) for "
+        "at least this long [s]; other switches are chatter")
     jump_rel: float = Field(
         0.2, gt=0.0, description="a switch is a manipulability jump when |dw| exceeds this "
         "fraction of the larger of the two values [1]")
@@ -34,9 +40,16 @@ class Manipulability(Metric):
     * **End-effector**: the full 6x7 Jacobian of ``panda_hand_tcp`` (rows v, w; its
       determinant does not depend on the reference point or frame of the linear rows).
     * **Jumps**: a control-point *switch* is a slot whose point jumps to another body or
-      place (see :func:`~oacfw_plugins.metrics._kinematics.control_point_switches`); it is a
-      manipulability *jump* when ``|w(t) - w(t-1)| > jump_rel * max(w(t), w(t-1))`` and
-      that larger value exceeds ``w_zero`` (1e-9 m^3).  Points on links 1-3 have w = 0
+      place (see :func:`~oacfw_plugins.metrics._kinematics.control_point_switches`); only a
+      *genuine* one counts: the point lands more than ``jump_distance`` (1 cm) from where it
+      last held still and keeps its new place for at least ``jump_hold`` (20 ms); every
+      other switch is chatter (:func:`~oacfw_plugins.metrics._kinematics.control_point_jumps`;
+      the count is ``safety``'s ``cp_chatter``).  With capsule distances two links are often
+      within micrometres of each other, and a nearest-part rule then alternates between
+      them every step (a 500 Hz limit cycle at 1 kHz): that is chatter, not the paper's
+      jump.  A genuine jump is a manipulability *jump* when
+      ``|w(t) - w(s)| > jump_rel * max(w(t), w(s))`` (``s``: the step the point last held
+      still) and that larger value exceeds ``w_zero`` (1e-9 m^3).  Points on links 1-3 have w = 0
       exactly in theory and 1e-16-1e-11 m^3 in floating point, with rounding that differs
       between CPUs (BLAS kernels): without the floor a switch between two such points
       counted as a jump by the noise alone (Ding's SRDO run counted 325 jumps on an Intel
@@ -53,7 +66,7 @@ class Manipulability(Metric):
     sphere around it (rank-2 translational Jacobian).  The series cover every used slot.
 
     Series: ``ee_manipulability`` (T,), ``cp_manipulability`` (T, K) (NaN where unused),
-    ``cp_switch`` (T, K) bool.
+    ``cp_switch`` (T, K) bool (genuine jumps), ``cp_chatter`` (T, K) bool.
     """
 
     name = "manipulability"
@@ -66,9 +79,9 @@ class Manipulability(Metric):
         ScalarSpec("cp_manip_mean", "m^3", "higher", "mean",
                    "mean manipulability (3x7) of active control points"),
         ScalarSpec("manip_jumps", "events", "lower", "mean",
-                   "control-point switches that change w by > jump_rel"),
+                   "genuine control-point jumps that change w by > jump_rel"),
         ScalarSpec("manip_jump_max", "m^3", "lower", "max",
-                   "largest |dw| at a control-point switch"),
+                   "largest |dw| at a genuine control-point jump"),
     )
 
     def compute(self, run) -> MetricOutput:
@@ -83,12 +96,13 @@ class Manipulability(Metric):
         if used.any():
             M = kin.control_point_gram(link, tr.cp_pos)
             w_cp = np.where(used, np.sqrt(np.clip(det3(M), 0.0, None)), np.nan)
-        sw = control_point_switches(tr, self.params.switch_speed)
-        dw = np.zeros((T, K))
-        dw[1:] = np.abs(w_cp[1:] - w_cp[:-1])
-        at_switch = dw[sw]
-        big = np.fmax(w_cp[1:], w_cp[:-1])[sw[1:]] if T > 1 else np.zeros(0)
         p = self.params
+        jumps = control_point_jumps(tr, p.switch_speed, p.jump_distance, p.jump_hold)
+        sw = jumps.genuine
+        t_new, k_new = np.nonzero(sw)
+        w_new, w_old = w_cp[t_new, k_new], w_cp[jumps.source[t_new, k_new], k_new]
+        at_switch = np.abs(w_new - w_old)
+        big = np.fmax(w_new, w_old)
         n_jumps = int(np.count_nonzero((at_switch > p.jump_rel * big) & (big > p.w_zero)))
         samples = w_cp[used & tr.cp_active]
         nan = float("nan")
@@ -101,7 +115,8 @@ class Manipulability(Metric):
                 "manip_jumps": float(n_jumps),
                 "manip_jump_max": float(at_switch.max()) if at_switch.size else 0.0,
             },
-            {"ee_manipulability": w_ee, "cp_manipulability": w_cp, "cp_switch": sw},
+            {"ee_manipulability": w_ee, "cp_manipulability": w_cp, "cp_switch": sw,
+             "cp_chatter": jumps.chatter},
         )
 
 

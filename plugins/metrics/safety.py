@@ -9,7 +9,7 @@ import oacfw
 from oacfw.metric import Metric, MetricOutput, ScalarSpec
 from oacfw.params import PluginParams
 from oacfw.types import FALLBACK_STATUSES
-from oacfw_plugins.metrics._kinematics import control_point_switches
+from oacfw_plugins.metrics._kinematics import control_point_jumps
 
 
 class SafetyParams(PluginParams):
@@ -20,6 +20,12 @@ class SafetyParams(PluginParams):
                                 "position limit is at the limit [rad]")
     switch_speed: float = Field(
         5.0, gt=0.0, description="a control point moving faster than this jumped [m/s]")
+    jump_distance: float = Field(
+        0.01, ge=0.0, description="a switch is a genuine jump only if the point lands more "
+        "than this far from where it last held still [m]")
+    jump_hold: float = Field(
+        0.02, gt=0.0, description="... and then holds its new place (no further switch) for "
+        "at least this long [s]; other switches are chatter")
 
 
 class Safety(Metric):
@@ -50,8 +56,11 @@ class Safety(Metric):
       limit (rising edges, summed over joints).
     * ``qp_fallbacks``: steps whose solve failed so that the controller's fallback was used
       (status MAX_ITER, INFEASIBLE, NUMERICS or FALLBACK); equals ``RunResult.qp_fallbacks``.
-    * ``cp_switches``: control-point jumps to another body or place (see
-      :func:`~oacfw_plugins.metrics._kinematics.control_point_switches`).
+    * ``cp_switches``: genuine control-point jumps to another body or place: the point lands
+      more than ``jump_distance`` (1 cm) from where it last held still and keeps its new
+      place for ``jump_hold`` (20 ms); ``cp_chatter``: every other switch, e.g. a
+      nearest-part rule alternating every step between two near-tied links (see
+      :func:`~oacfw_plugins.metrics._kinematics.control_point_jumps`).
 
     Controller compute time (p50/p99 against the control period) is deliberately **not** a
     scalar here: it is the trace's only non-deterministic column, and ``metrics`` must be
@@ -88,7 +97,10 @@ class Safety(Metric):
         ScalarSpec("joint_limit_hits", "events", "lower", "mean",
                    "arrivals of a joint at a position limit"),
         ScalarSpec("qp_fallbacks", "steps", "lower", "mean", "steps that used the fallback"),
-        ScalarSpec("cp_switches", "events", "lower", "mean", "control-point jumps"),
+        ScalarSpec("cp_switches", "events", "lower", "mean",
+                   "genuine control-point jumps (moved > jump_distance, held jump_hold)"),
+        ScalarSpec("cp_chatter", "events", "lower", "mean",
+                   "control-point switches that are not genuine jumps (chatter)"),
         ScalarSpec("ee_error_rms", "m", "lower", "mean", "RMS EE position error"),
         ScalarSpec("ee_error_max", "m", "lower", "max", "largest EE position error"),
     )
@@ -114,7 +126,7 @@ class Safety(Metric):
                   | (tr.q >= robot.q_upper - p.limit_margin))
         arrivals = np.count_nonzero(at_lim[0]) + np.count_nonzero(at_lim[1:] & ~at_lim[:-1])
         fallbacks = np.isin(tr.status, [int(s) for s in FALLBACK_STATUSES])
-        switches = control_point_switches(tr, p.switch_speed)
+        jumps = control_point_jumps(tr, p.switch_speed, p.jump_distance, p.jump_hold)
         if "self_clearance" in tr:
             self_c, self_caps = tr.self_clearance, tr.self_clearance_capsule
             self_scalars = {
@@ -138,7 +150,8 @@ class Safety(Metric):
                 "time_stopped": float(np.count_nonzero(stopped)) * dt,
                 "joint_limit_hits": float(arrivals),
                 "qp_fallbacks": float(np.count_nonzero(fallbacks)),
-                "cp_switches": float(np.count_nonzero(switches)),
+                "cp_switches": float(np.count_nonzero(jumps.genuine)),
+                "cp_chatter": float(np.count_nonzero(jumps.chatter)),
                 "ee_error_rms": float(np.sqrt(np.mean(err**2))),
                 "ee_error_max": float(err.max()),
             },
