@@ -101,11 +101,11 @@ def test_escobedo_authors_eq17_scales_by_distance_over_0_8_and_repels(d, scale):
 # --- item 3: Escobedo SRDO chatter -----------------------------------------------------------
 def test_escobedo_srdo_switches_every_step_without_hysteresis_and_rarely_with_it(tmp_path):
     """Links 4 and 5 are nearly equidistant from the obstacle; the one not constrained in a
-    step approaches and is the closest in the next: with no memory (the published rule, the
-    default) the control point (and q6) alternates every step.  A 1 cm switch hysteresis
-    removes that."""
-    _, raw = _run(tmp_path, "escobedo", "srdo")
-    _, held = _run(tmp_path, "escobedo", "srdo", switch_hysteresis=0.01)
+    step approaches and is the closest in the next: with no memory (the published rule,
+    ``switch_hysteresis=0``) the control point (and q6) alternates every step.  The default
+    1 cm switch hysteresis removes that."""
+    _, raw = _run(tmp_path, "escobedo", "srdo", switch_hysteresis=0.0)
+    _, held = _run(tmp_path, "escobedo", "srdo")
     assert _link_switches(raw) > 3000
     q6 = raw.qd_cmd[:, 5]
     assert np.sum(np.abs(np.diff(q6)) > 1.0) > 3000  # q6 flips by ~2 rad/s every step
@@ -116,8 +116,8 @@ def test_escobedo_srdo_switches_every_step_without_hysteresis_and_rarely_with_it
 def test_escobedo_srdo_chatter_lets_the_ee_drift_on_pybullet_and_hysteresis_holds_it(tmp_path):
     """Only the physics plant shows what the chatter does to the task: the EE drifts
     0.135 m; with the 1 cm hysteresis it stays within 4 mm."""
-    raw, _ = _run(tmp_path, "escobedo", "srdo", "pybullet")
-    held, _ = _run(tmp_path, "escobedo", "srdo", "pybullet", switch_hysteresis=0.01)
+    raw, _ = _run(tmp_path, "escobedo", "srdo", "pybullet", switch_hysteresis=0.0)
+    held, _ = _run(tmp_path, "escobedo", "srdo", "pybullet")
     assert raw.metrics["ee_error_max"] > 0.1
     assert held.metrics["ee_error_max"] < 0.01
 

@@ -22,6 +22,7 @@ if importlib.util.find_spec("pybullet") is None:  # not importorskip: that print
     pytest.skip("pybullet is not installed (pip install 'oacfw[pybullet]')",
                 allow_module_level=True)
 
+from oacfw.distance import SELF_CONTACT_TOLERANCE  # noqa: E402
 from oacfw.errors import OacfwError, ParameterError, RunError  # noqa: E402
 from oacfw.params import validate_params  # noqa: E402
 from oacfw.registry import Registry  # noqa: E402
@@ -364,7 +365,8 @@ def test_self_collision_is_detected_and_ends_the_episode(exclude, robot):
         plant.step(np.zeros(7), Obstacles.empty())
         ev = plant.events
         assert ev.self_collision and ("panda_hand", "panda_link2") in ev.contacts
-        assert ev.terminated.startswith("self_collision: panda_hand-panda_link2 at t=0.000 s")
+        # the ground truth decides the stop (the pair as SelfDistance names it)
+        assert ev.terminated.startswith("self_collision: panda_link2-panda_hand at t=0.000 s")
     finally:
         plant.close()
     # the capsule model (which encloses the meshes) agrees that these links overlap
@@ -437,8 +439,11 @@ def test_runner_reports_self_collision_termination(tmp_path):
     reg.register("scenario", _FoldedSRDO)
     result, data = _run(tmp_path, "folded", scenario="srdo_folded", registry=reg)
     assert result.status == "terminated"
-    assert result.termination.startswith("self_collision: panda_hand-panda_link2 at t=0.000")
+    assert result.termination.startswith("self_collision: panda_link2-panda_hand at t=0.000")
     assert len(data.trace) == 1 and data.trace.self_collision[0]
+    # one definition: the step that ended the run is the metric's self-collision step
+    assert data.trace.self_clearance[0] < SELF_CONTACT_TOLERANCE
+    assert result.metrics["self_collision_steps"] == 1
     assert ("panda_hand", "panda_link2") in set(zip(data.trace.contact_link.tolist(),
                                                     data.trace.contact_other.tolist()))
     saved = json.loads((tmp_path / "folded" / "result.json").read_text())

@@ -58,13 +58,23 @@ def test_a_detour_beyond_the_slack_costs_its_share_of_the_path():
 
 @pytest.mark.parametrize("column, value", [("clearance", -1e-4), ("in_contact", True),
                                            ("self_clearance", -1e-5),
-                                           ("self_collision", True)])
+                                           ("self_clearance", 1.9e-3)])  # < 2 mm
 def test_one_collision_or_self_collision_step_gates_the_score_to_0(column, value):
     col = np.array(getattr(make_trace(T), column))
     col[T // 2] = value
     s = Score().compute(run_of(make_trace(T, **{column: col}))).scalars
     assert s["success"] == 0.0 and s["score"] == 0.0
     assert s["score_tracking"] == 1.0  # the task was done: the gate alone decides
+
+
+def test_self_collision_is_the_ground_truth_definition_not_the_plants_contact_test():
+    # PyBullet reports contacts within its collision margin; the ground truth decides
+    selfc = np.zeros(T, bool)
+    selfc[10] = True
+    apart = np.full(T, 2.1e-3)  # hulls 2.1 mm apart: no self-collision
+    s = Score().compute(run_of(make_trace(T, self_collision=selfc,
+                                          self_clearance=apart))).scalars
+    assert s["success"] == 1.0
 
 
 def test_an_abandoned_task_earns_nothing_past_the_tolerance():

@@ -8,7 +8,7 @@ import pinocchio as pin
 import pytest
 from scipy.optimize import minimize
 
-from oacfw.distance import SelfDistance
+from oacfw.distance import SELF_CONTACT_TOLERANCE, SelfDistance
 from oacfw.robot import Q_READY
 from oacfw.runner import run
 from oacfw.trace import RunData
@@ -98,22 +98,25 @@ def test_kinematic_plant_stops_on_a_self_collision_only_when_asked(robot):
     assert plain.events.terminated is None and not plain.events.self_collision
 
 
-def test_ding_drdo_kinematic_self_collides_link2_link6_from_8_98_s(tmp_path):
+def test_ding_drdo_kinematic_self_collides_link2_link6_from_8_97_s(tmp_path):
     """The paper: Ding "ran for 8 seconds until ... the robot entered a self-collision state".
 
-    On the kinematic plant, with the stop enabled, the run ends at the first step in
-    self-collision; the ground-truth column agrees: no self-collision before, one at it.
-    (The capsules alone overlap from 4.73 s, link 2 - link 5: they are too fat to judge.)
+    On the kinematic plant, with the stop enabled and the memoryless nearest-part rule
+    (``switch_hysteresis=0``: the self-collision rides on its chatter, docs/fidelity.md
+    item 3), the run ends at the first step in self-collision (link hulls closer than
+    ``SELF_CONTACT_TOLERANCE``); the ground-truth column agrees: no self-collision before,
+    one at it.  (The capsules alone overlap from 4.73 s, link 2 - link 5: too fat to judge.)
     """
-    res = run({"controller": {"name": "ding"}, "scenario": {"name": "drdo"},
+    res = run({"controller": {"name": "ding", "params": {"switch_hysteresis": 0.0}},
+               "scenario": {"name": "drdo"},
                "plant": {"name": "kinematic", "params": {"terminate_on_self_collision": True}}},
               tmp_path)
     assert res.status == "terminated"
-    assert res.termination.startswith("self_collision: panda_link2-panda_link6 at t=8.98")
+    assert res.termination.startswith("self_collision: panda_link2-panda_link6 at t=8.97")
     tr = RunData.load(tmp_path).trace
     sc = tr.self_clearance
-    assert (sc[:-1] >= 0).all() and sc[-1] < 0
-    assert 8.97 < tr.t[-1] < 8.99
+    assert (sc[:-1] >= SELF_CONTACT_TOLERANCE).all() and sc[-1] < SELF_CONTACT_TOLERANCE
+    assert 8.96 < tr.t[-1] < 8.98
     assert tr.self_pair_names[tr.self_pair[-1]] == "panda_link2-panda_link6"
     assert (tr.self_clearance_capsule[tr.t < 4.7] > 0).all()
     assert (tr.self_clearance_capsule[tr.t > 4.75] < 0).any()

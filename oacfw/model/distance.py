@@ -34,6 +34,14 @@ pin = lazy_import("pinocchio")
 _POINT = 1e-9  # [m] radius of the query sphere standing for a point (coal needs > 0)
 _THIN = 1e-9  # [m] radius of the capsules standing for skeleton segments
 GEOMETRIES = ("capsules", "skeleton")
+#: [m] the one definition of a self-collision (docs/fidelity.md, item 4): two of the
+#: robot's bodies (an SRDF-filtered pair) whose link-mesh hulls are closer than this.
+#: 2 mm is Bullet's collision margin of two convex hulls (1 mm each: PyBullet's distances
+#: to a sphere are 1.0 mm shorter than coal's): PyBullet reports a self-contact where coal
+#: measures the hulls up to ~2 mm apart (Ding's DRDO run: at 1.7-2.0 mm), and a gap below
+#: it is below what the meshes model.  The ``self_collision_steps`` metric, the score's
+#: gate and both plants' ``terminate_on_self_collision`` use it.
+SELF_CONTACT_TOLERANCE = 2e-3
 
 
 def skeleton_segments(robot: RobotModel) -> list[pin.GeometryObject]:
@@ -301,8 +309,9 @@ class SelfContact:
 
     Attributes:
         distance: signed distance [m] between the convex hulls of the two link meshes
-            where the capsules overlap, else the capsule distance (a lower bound on it,
-            >= 0): its sign is exact, and so is its depth when negative.
+            where the capsules are closer than :data:`SELF_CONTACT_TOLERANCE`, else the
+            capsule distance (a lower bound on it, >= the tolerance): exact below the
+            tolerance; a self-collision is ``distance < SELF_CONTACT_TOLERANCE``.
         pair: index of that pair in :attr:`SelfDistance.pair_names`.
         capsule_distance: signed distance [m] of the capsule model (the one the
             clearance and the controllers use), which encloses the meshes by 3-55 mm.
@@ -399,9 +408,11 @@ class SelfDistance:
         return self._verdict(pin.computeDistances(self._caps, self._cd), data)
 
     def _verdict(self, c: int, data: pin.Data) -> tuple[float, int, float]:
-        """The hulls' closest pair where the capsules' closest pair ``c`` overlaps."""
+        """The hulls' closest pair where the capsules' closest pair ``c`` is closer than
+        :data:`SELF_CONTACT_TOLERANCE` (the capsules enclose the hulls, so farther
+        capsules mean hulls farther than that)."""
         d_caps = self._caps_res[c].min_distance
-        if d_caps >= 0.0:
+        if d_caps >= SELF_CONTACT_TOLERANCE:
             return d_caps, self._caps_pair[c], d_caps
         pin.updateGeometryPlacements(self._model, data, self._hulls, self._hd)
         h = pin.computeDistances(self._hulls, self._hd)

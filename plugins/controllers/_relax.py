@@ -24,9 +24,11 @@ from oacfw.distance import DistanceQuery
 from oacfw_plugins.controllers._shapes import G_MIN2, soften, sq_norm
 
 
-#: [m] default switch hysteresis of the dynamic control points: none, the published rule
-#: (issue 14, item 3; 0.01 removes the step-by-step alternation)
-HYSTERESIS = 0.0
+#: [m] default switch hysteresis of the dynamic control points (docs/fidelity.md, item 3):
+#: 1 cm, which ends the step-by-step alternation between near-tied capsules (a numerical
+#: limit cycle the authors' skeleton distances do not have) and keeps the genuine jumps;
+#: 0 is the memoryless nearest-part rule of the paper and the authors' code
+HYSTERESIS = 0.01
 
 
 class RestrictionParams(QPControllerParams):

@@ -103,16 +103,18 @@ class Ding(RestrictionController):
     too does the base class's safe stop ``qd = 0`` stand (``relax=False``: at once).
 
     **One point per obstacle, and switch hysteresis** (docs/fidelity.md, item 3).  Only
-    one closest point per obstacle is constrained, chosen afresh every step (the paper's
-    rule; the authors' code likewise keeps no memory).  Where two capsules are almost
-    equally close (capsules overlap at the joints) the one not constrained in a step
-    approaches and is the closest in the next, so the point alternates step by step (3102
-    switches in DRDO, links 5<->6 and 6<->7, 14 cm jumps; the authors' skeleton distances
-    switch 532 times).  That is the method on a capsule body, and the paper's DRDO
-    self-collision of Ding rides on it: with ``switch_hysteresis=0.01`` (an obstacle's
-    point stays on its body part while that part is at most 1 cm farther than the nearest
-    one) the switches drop to 67 and the self-collision (898 steps) disappears.  Default 0:
-    the published rule.
+    one closest point per obstacle is constrained.  The paper's rule, and the authors' code
+    (no memory, on skeleton segments), choose it afresh every step.  On capsules, which
+    overlap at the joints, two parts are often almost equally close; the one not
+    constrained in a step approaches and is the closest in the next, so with no memory
+    (``switch_hysteresis=0``) the point alternates step by step: a numerical limit cycle
+    the authors' skeleton distances do not have, and nearly all of the switches in DRDO
+    (``cp_chatter`` against the genuine ``cp_switches``).  The default
+    ``switch_hysteresis=0.01`` keeps an obstacle's point on its body part while that part
+    is at most 1 cm farther than the nearest one: the chatter is gone, the genuine jumps
+    stay, and so does the authors' behaviour (their point changes body only when another
+    part is clearly closer).  The kinematic plant's DRDO self-collision of Ding rides on
+    the chatter: it happens with ``switch_hysteresis=0`` only.
 
     **Distances** (``distance_geometry``, item 11): to the capsule surfaces (the robot's
     body, the paper's "closest point on the robot body"; default) or, as the authors' code,

@@ -77,11 +77,12 @@ class Escobedo(RestrictionController):
     :class:`~oacfw_plugins.controllers.ding.Ding`'s (closest capsule point ``c_i`` per
     obstacle, base excluded, ``J_ci`` of ``c_i`` fixed on its link, ``n_i`` from ``c_i``
     towards the obstacle, signed surface distance ``d_i``; one point per obstacle with the
-    same ``switch_hysteresis`` and ``distance_geometry`` choices).  With the published rule
-    (no hysteresis, the default) the SRDO point alternates between links 5 and 4 every step
-    from about 4 s (5638 switches, q6 +0.99/-1.04 rad/s): two nearly tied capsules, the
-    unconstrained one approaching; ``switch_hysteresis=0.01`` leaves 75 and ends the 0.135 m
-    EE drift on PyBullet (docs/fidelity.md, item 3).  ``xdot_a`` from
+    same ``switch_hysteresis`` (default 1 cm) and ``distance_geometry`` choices).  With no
+    hysteresis (``switch_hysteresis=0``, the memoryless published rule) the SRDO point
+    alternates between links 5 and 4 every step from about 4 s (q6 +0.99/-1.04 rad/s), all
+    of it chatter (``cp_chatter``; no genuine jump): two nearly tied capsules, the
+    unconstrained one approaching; the default 1 cm ends it and the EE drift it causes on
+    PyBullet (docs/fidelity.md, item 3).  ``xdot_a`` from
     :func:`~oacfw_plugins.controllers._shapes.escobedo_approach_velocity` — with the
     exponent's sign of the authors' code (see there):
     about ``-V_max`` at contact, 0 at ``d_crit`` (sign change), about ``+V_max`` near

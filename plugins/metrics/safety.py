@@ -7,6 +7,7 @@ from pydantic import Field
 
 import oacfw
 from oacfw.metric import Metric, MetricOutput, ScalarSpec
+from oacfw.distance import SELF_CONTACT_TOLERANCE
 from oacfw.params import PluginParams
 from oacfw.types import FALLBACK_STATUSES
 from oacfw_plugins.metrics._kinematics import control_point_jumps
@@ -38,8 +39,10 @@ class Safety(Metric):
       collision when any clearance is < 0 or the plant reported a robot-obstacle contact.
     * ``max_penetration``: ``max(0, -clearance)`` [m]; NaN without obstacles.
     * ``self_collision_steps``: steps in self-collision by the ground truth recorded for
-      every plant (trace ``self_clearance`` < 0: SRDF-filtered pairs, convex hulls of the
-      link meshes where the capsules overlap, :class:`oacfw.distance.SelfDistance`);
+      every plant (trace ``self_clearance`` below
+      :data:`oacfw.distance.SELF_CONTACT_TOLERANCE`, 2 mm: SRDF-filtered pairs, convex
+      hulls of the link meshes, :class:`oacfw.distance.SelfDistance`; the definition both
+      plants' ``terminate_on_self_collision`` use);
       ``max_self_penetration``: its deepest interpenetration [m] (0 if none);
       ``self_collision_steps_capsule``: the same test on the capsule model alone (the
       conservative geometry of the clearance); ``plant_self_collision_steps``: steps the
@@ -130,7 +133,7 @@ class Safety(Metric):
         if "self_clearance" in tr:
             self_c, self_caps = tr.self_clearance, tr.self_clearance_capsule
             self_scalars = {
-                "self_collision_steps": float(np.count_nonzero(self_c < 0.0)),
+                "self_collision_steps": float(np.count_nonzero(self_c < SELF_CONTACT_TOLERANCE)),
                 "max_self_penetration": float(max(0.0, -self_c.min())) if T else 0.0,
                 "self_collision_steps_capsule": float(np.count_nonzero(self_caps < 0.0)),
             }

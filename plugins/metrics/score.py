@@ -18,8 +18,8 @@ penalises infractions per event, but its infractions include ones a run survives
 light), while a collision here ends a real robot's run (its reflexes stop it).  The gate
 uses the same ground truth as the suite's success rate and ``safety``'s scalars: the signed
 capsule clearance (< 0) or a plant-reported robot-obstacle contact, and the self-collision
-ground truth (``self_clearance`` < 0, :class:`oacfw.distance.SelfDistance`) or a
-plant-reported self-collision.
+ground truth (``self_clearance`` below 2 mm, :class:`oacfw.distance.SelfDistance`, the
+definition both plants terminate on).
 
 **The task against the scenario's own reference.**  ``tracking`` is the time-averaged
 fraction of the reference tracked: full credit while the EE is on it, linearly less up to
@@ -58,6 +58,7 @@ import numpy as np
 from pydantic import Field
 
 import oacfw
+from oacfw.distance import SELF_CONTACT_TOLERANCE
 from oacfw.metric import Metric, MetricOutput, ScalarSpec
 from oacfw.params import PluginParams
 from oacfw_plugins.metrics._commanded import check_commands
@@ -92,14 +93,17 @@ def safe(trace) -> bool:
     """The safety gate: no robot-obstacle collision step and no self-collision step.
 
     Collision: any signed clearance < 0 or a plant-reported robot-obstacle contact (the
-    ``collision_steps`` of ``safety``).  Self-collision: the ground truth
-    ``self_clearance`` < 0 (where recorded) or a plant-reported self-collision.
+    ``collision_steps`` of ``safety``).  Self-collision: the one definition of
+    ``self_collision_steps`` and of the plants' termination, the ground truth
+    ``self_clearance`` below :data:`oacfw.distance.SELF_CONTACT_TOLERANCE` (2 mm); for a
+    trace recorded before that column existed, the plant's own report.
     """
     c = trace.clearance
     hit = bool(np.any(trace.in_contact)) or bool(c.size and np.min(c) < 0.0)
-    self_hit = bool(np.any(trace.self_collision))
     if "self_clearance" in trace:
-        self_hit |= bool(np.any(trace.self_clearance < 0.0))
+        self_hit = bool(np.any(trace.self_clearance < SELF_CONTACT_TOLERANCE))
+    else:
+        self_hit = bool(np.any(trace.self_collision))
     return not (hit or self_hit)
 
 

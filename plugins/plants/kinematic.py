@@ -19,8 +19,8 @@ class KinematicParams(PluginParams):
 
     terminate_on_self_collision: bool = Field(
         False, description="end the episode (status 'terminated') at the first step whose "
-        "configuration has a self-collision (SRDF-filtered pairs, convex hulls of the link "
-        "meshes where the capsules overlap: oacfw.distance.SelfDistance, the ground truth "
+        "configuration has a self-collision (SRDF-filtered pairs whose link-mesh hulls are "
+        "closer than 2 mm: oacfw.distance.SelfDistance and SELF_CONTACT_TOLERANCE, the ground truth "
         "recorded for every plant), as plant=pybullet's parameter of the same name does; off by default: an ideal plant has no reflex, and the ground-truth "
         "self-clearance is recorded either way")
 
@@ -37,7 +37,8 @@ class KinematicPlant(Plant):
     It has no contact model.  With ``terminate_on_self_collision`` it tests the
     configuration at the start of every step (the trace row of that step) with the
     self-distance the runner records as ground truth for every plant (``self_clearance``,
-    :class:`oacfw.distance.SelfDistance`), and a negative distance ends the episode with
+    :class:`oacfw.distance.SelfDistance`), and a distance below
+    :data:`oacfw.distance.SELF_CONTACT_TOLERANCE` (2 mm) ends the episode with
     ``terminated = "self_collision: panda_link2-panda_link6 at t=... s"``, as the PyBullet
     plant reports its contacts.  Cost: about 2 us per step (30 us where the capsules overlap), only when enabled.
     """
@@ -49,9 +50,9 @@ class KinematicPlant(Plant):
         super().__init__(params, robot, dt)
         self._self = None
         if params.terminate_on_self_collision:
-            from oacfw.distance import SelfDistance
+            from oacfw.distance import SELF_CONTACT_TOLERANCE, SelfDistance
 
-            self._self = SelfDistance(robot)
+            self._self, self._tol = SelfDistance(robot), SELF_CONTACT_TOLERANCE
 
     def reset(self, q0: np.ndarray, obstacles: Obstacles) -> RobotState:
         self.events = NO_EVENTS
@@ -82,13 +83,13 @@ class KinematicPlant(Plant):
         """Events of the configuration at the start of this step (time ``t`` [s])."""
         found = self._self.closest(np.array(self._q))
         d = found.distance
-        if d >= 0.0:
+        if d >= self._tol:
             return NO_EVENTS
         name = self._self.pair_names[found.pair]
         a, b = name.split("-", 1)
         return PlantEvents(contacts=((a, b),), self_collision=True,
                            terminated=f"self_collision: {name} at t={t:.3f} s "
-                           f"({-d * 1e3:.1f} mm deep)")
+                           f"(hulls {d * 1e3:.2f} mm apart)")
 
 
 @oacfw.hookimpl

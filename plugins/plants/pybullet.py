@@ -38,7 +38,9 @@ class PyBulletParams(PluginParams):
         "panda.srdf, 'adjacent' = only its Adjacent/Default pairs")
     terminate_on_self_collision: bool = Field(
         True, description="a self-collision ends the episode (status 'terminated'), as the "
-        "real Panda's reflex stopped the paper's Ding run")
+        "real Panda's reflex stopped the paper's Ding run; decided by the ground truth "
+        "(link-mesh hulls closer than 2 mm, oacfw.distance.SelfDistance), not by "
+        "PyBullet's contacts")
     terminate_on_contact: bool = Field(
         False, description="a robot-obstacle contact ends the episode")
     min_obstacle_radius: float = Field(
@@ -98,7 +100,17 @@ class PyBulletPlant(Plant):
       refer to the configuration at the start of the step, the trace row of that step.
       Self-collision pairs excluded: see :mod:`oacfw_plugins.plants._pybullet_sim`.
     * ``terminate_on_self_collision`` (default on) ends the run with
-      ``terminated = "self_collision: panda_link6-panda_link2 at t=... s"``.
+      ``terminated = "self_collision: panda_link2-panda_link6 at t=... s (hulls ... mm
+      apart)"`` at the first step whose configuration is in self-collision by the one
+      definition the ``self_collision_steps`` metric counts: an SRDF-filtered pair of link
+      hulls closer than :data:`oacfw.distance.SELF_CONTACT_TOLERANCE` (2 mm), tested with
+      :class:`oacfw.distance.SelfDistance` on the measured q at the start of the step (its
+      trace row), as the kinematic plant does.  PyBullet's own self-contacts (its
+      contact test, within Bullet's collision margin) are still reported every step
+      (``plant_self_collision_steps``) but decide nothing: within Bullet's margin they
+      fire where coal measures the hulls up to ~2 mm apart, and with a 0 tolerance the
+      plant ended Ding's DRDO run while the ground truth counted no self-collision
+      (docs/fidelity.md, item 4).
     * ``gui=true`` opens the GUI and paces the loop to ``real_time_factor`` x wall clock.
       The physics still runs on its own DIRECT server, so a GUI run computes exactly
       what a headless one does; the GUI is a second server that is shown the state
@@ -116,6 +128,11 @@ class PyBulletPlant(Plant):
         self.sim = None
         self.viewer = None
         self._radii: tuple[float, ...] | None = None
+        self._self = None
+        if params.terminate_on_self_collision:
+            from oacfw.distance import SELF_CONTACT_TOLERANCE, SelfDistance
+
+            self._self, self._tol = SelfDistance(robot), SELF_CONTACT_TOLERANCE
 
     def _build(self, obstacles: Obstacles) -> None:
         """Start the physics server (and the GUI viewer) with one body per obstacle."""
@@ -185,11 +202,12 @@ class PyBulletPlant(Plant):
         pb.setJointMotorControlArray(
             self._body, self._arm, self._velocity_control, targetVelocities=cmd,
             forces=self._forces, velocityGains=self._gains, physicsClientId=self._cid)
-        pb.stepSimulation(physicsClientId=self._cid)
         t_start = self._k * self.dt
+        truth = self._self_collision(t_start) if self._self is not None else None
+        pb.stepSimulation(physicsClientId=self._cid)
         self._k += 1
         q, qd = self._measure()
-        self.events = self._events(t_start)
+        self.events = self._events(t_start, truth)
         if self.viewer is not None:
             self._show(q, obstacles)
         return RobotState(self._k * self.dt, q, qd)
@@ -209,17 +227,27 @@ class PyBulletPlant(Plant):
         if lag > 0:
             time.sleep(lag)
 
-    def _events(self, t: float) -> PlantEvents:
+    def _self_collision(self, t: float) -> str | None:
+        """The termination reason if the configuration at the start of this step (its trace
+        row) is in self-collision by the one definition (``SelfDistance`` below
+        ``SELF_CONTACT_TOLERANCE``, the ground truth of ``self_collision_steps``), else None."""
+        found = self._self.closest(np.array(self._q))
+        if found.distance >= self._tol:
+            return None
+        return (f"self_collision: {self._self.pair_names[found.pair]} at t={t:.3f} s "
+                f"(hulls {found.distance * 1e3:.2f} mm apart)")
+
+    def _events(self, t: float, truth: str | None = None) -> PlantEvents:
         found = self.sim.contacts(self.params.contact_threshold)
-        if not found:
+        if not found and truth is None:
             return NO_EVENTS
         p = self.params
         pairs = tuple((c.link_a, c.other) for c in found)
         selfc = [f"{a}-{o}" for a, o in pairs if not o.startswith(("obstacle:", "body:"))]
         touch = [f"{a}-{o}" for a, o in pairs if o.startswith(("obstacle:", "body:"))]
         reason = None
-        if selfc and p.terminate_on_self_collision:
-            reason = f"self_collision: {', '.join(selfc)} at t={t:.3f} s"
+        if truth is not None:  # terminate_on_self_collision: the ground truth decides
+            reason = truth
         elif touch and p.terminate_on_contact:
             reason = f"contact: {', '.join(touch)} at t={t:.3f} s"
         return PlantEvents(contacts=pairs, self_collision=bool(selfc), terminated=reason)
