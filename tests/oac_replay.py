@@ -28,11 +28,16 @@ def window(golden: dict, name: str, seq: str) -> dict:
     return {k.rsplit("/", 1)[1]: v for k, v in golden.items() if k.startswith(f"{name}/{seq}/")}
 
 
+#: parameters whose default changed after the data was recorded, at their value then: the
+#: memoryless nearest-part rule of Ding and Escobedo (the default is 1 cm since issue 21)
+RECORDED = {"ding": {"switch_hysteresis": 0.0}, "escobedo": {"switch_hysteresis": 0.0}}
+
+
 def replay(name: str, g: dict) -> Iterator[tuple[int, float, object, object]]:
-    """Step a fresh default-parameter controller through window ``g``'s inputs; yields
-    ``(k, t, controller, output)`` after each step."""
+    """Step a fresh controller with the recorded version's parameters (:data:`RECORDED`)
+    through window ``g``'s inputs; yields ``(k, t, controller, output)`` after each step."""
     cls = default_registry().get("controller", name).cls
-    ctrl = cls(cls.Params(), RobotModel(), 1e-3)
+    ctrl = cls(cls.Params(**RECORDED.get(name, {})), RobotModel(), 1e-3)
     space, (kp, ko) = str(g["ref_space"]), g["ref_gains"]
     for k, t in enumerate(g["t"]):
         state = RobotState(float(t), g["q"][k].copy(), np.zeros(7))

@@ -1,6 +1,7 @@
 """The three OACs reproduce the outputs the pre-optimisation implementations produced.
 
-``data/oac_regression.npz`` holds, for Flacco, Ding and Escobedo with default parameters,
+``data/oac_regression.npz`` holds, for Flacco, Ding and Escobedo with the parameters of then
+(the defaults, and Ding's and Escobedo's memoryless switch rule: ``oac_replay.RECORDED``),
 short windows (150-250 consecutive 1 ms steps from a reset) of SRDO and DRDO closed loops:
 the inputs of every step (q, obstacles with radii and visibility flicker for the 5-obstacle
 sets, task reference) and what the controllers as of commit d6149a1 returned: the QP they

@@ -122,3 +122,28 @@ def test_ding_drdo_kinematic_self_collides_link2_link6_from_8_97_s(tmp_path):
     assert (tr.self_clearance_capsule[tr.t > 4.75] < 0).any()
     m = res.metrics
     assert m["self_collision_steps"] == 1 and m["plant_self_collision_steps"] == 1
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("hysteresis, pair, t0", [
+    (0.01, "panda_link2-panda_link6", 9.079),  # the default switch rule
+    (0.0, "panda_link1-panda_link5", 8.725),   # the memoryless rule
+])
+def test_ding_drdo_pybullet_ends_in_a_self_collision_by_the_one_definition(
+        tmp_path, hysteresis, pair, t0):
+    """The paper's "ran for 8 seconds until ... a self-collision state" on the physics plant
+    (docs/fidelity.md item 4): the plant stops at the first step whose configuration has
+    link hulls closer than SELF_CONTACT_TOLERANCE, and that step is the metric's
+    self-collision step (one definition); PyBullet's own contact test, reported beside it,
+    fires at no step the ground truth does not count.  A PyBullet episode of ~9 s."""
+    pytest.importorskip("pybullet")
+    res = run({"controller": {"name": "ding", "params": {"switch_hysteresis": hysteresis}},
+               "scenario": {"name": "drdo"}, "plant": {"name": "pybullet"},
+               "metrics": ["safety"]}, tmp_path)
+    assert res.status == "terminated"
+    assert res.termination.startswith(f"self_collision: {pair} at t={t0:.3f} s"), res.termination
+    tr = RunData.load(tmp_path).trace
+    sc = tr.self_clearance
+    assert (sc[:-1] >= SELF_CONTACT_TOLERANCE).all() and sc[-1] < SELF_CONTACT_TOLERANCE
+    assert res.metrics["self_collision_steps"] == 1
+    assert (sc[tr.self_collision] < SELF_CONTACT_TOLERANCE).all()

@@ -5,7 +5,7 @@ Usage (from the repository root)::
 
     python tools/fidelity_controllers.py [--pybullet] [--write docs/fidelity.md]
 
-Prints three markdown tables (kinematic plant; ``--pybullet`` adds Escobedo SRDO on the
+Prints four markdown tables (kinematic plant; ``--pybullet`` adds Escobedo SRDO on the
 PyBullet plant to item 3); ``--write`` replaces the blocks between
 ``<!-- fidelity-controllers:itemN -->`` and ``<!-- /fidelity-controllers:itemN -->`` in the
 given file with them.  Runs go to a temporary directory.
@@ -25,7 +25,7 @@ import numpy as np
 from oacfw.runner import run
 from oacfw.trace import Trace
 
-METRICS = ["safety", "manipulability", "jerk"]
+METRICS = ["safety", "manipulability", "jerk", "projection", "virtual_constraints", "score"]
 
 
 def _go(tmp: Path, controller: str, scenario: str, plant: str = "kinematic", **params):
@@ -88,10 +88,10 @@ def _switches(tr: Trace) -> int:
 def item3(tmp: Path, pybullet: bool) -> None:
     print("Item 3 -- closest-point switches: capsules vs skeleton, with and without hysteresis\n")
     print(_row("controller", "scenario", "plant", "distances", "hysteresis [m]",
-               "control-point switches", "q6 flips > 1 rad/s", "min capsule clearance [m]",
-               "time in collision [s]", "self-collision steps", "peak jerk / limit",
-               "max EE error [m]"))
-    print(_row(*["---"] * 12))
+               "control-point switches", "genuine jumps", "chatter", "q6 flips > 1 rad/s",
+               "min capsule clearance [m]", "time in collision [s]", "self-collision steps",
+               "peak jerk / limit", "max EE error [m]"))
+    print(_row(*["---"] * 14))
     runs = [(c, s, "kinematic", g, h) for c, s in (("escobedo", "srdo"), ("ding", "drdo"))
             for g in ("capsules", "skeleton") for h in (0.0, 0.01)]
     runs[5:5] = [("ding", "drdo", "kinematic", "capsules", h) for h in (0.002, 0.005)]
@@ -102,9 +102,36 @@ def item3(tmp: Path, pybullet: bool) -> None:
         m = r.metrics
         flips = int(np.sum(np.abs(np.diff(tr.qd_cmd[:, 5])) > 1.0))
         drift = float(np.linalg.norm(tr.ee_pos - tr.ee_pos_des, axis=1).max())
-        print(_row(c, s, plant, g, h, _switches(tr), flips, f"{m['min_clearance']:.3f}",
+        print(_row(c, s, plant, g, h, _switches(tr), f"{m['cp_switches']:.0f}",
+                   f"{m['cp_chatter']:.0f}", flips, f"{m['min_clearance']:.3f}",
                    f"{m['collision_time']:.2f}", f"{m['self_collision_steps']:.0f}",
                    f"{m['jerk_limit_ratio']:.1f}", f"{drift:.3f}"))
+    print()
+
+
+def hysteresis(tmp: Path) -> None:
+    """Every section V number that Ding's or Escobedo's switch hysteresis can move, under
+    the memoryless rule (0) and the default (1 cm); kinematic plant, paper scenarios."""
+    print("Item 3 -- the findings of Ding and Escobedo under both switch rules\n")
+    cols = (("manip_jumps", "manip. jumps (Fig. 6)", "{:.0f}"),
+            ("cp_chatter", "chatter", "{:.0f}"),
+            ("ee_error_max", "max EE error [m] (Fig. 7)", "{:.4f}"),
+            ("projection_above_0_9", "projection > 0.9 (Fig. 8)", "{:.3f}"),
+            ("self_collision_steps", "self-collision steps (Fig. 9c)", "{:.0f}"),
+            ("jerk_limit_ratio", "peak jerk / limit (Fig. 9)", "{:.1f}"),
+            ("jerk_peak_q6", "q6 peak jerk [rad/s^3] (Fig. 9)", "{:.0f}"),
+            ("cmd_would_abort", "cmd would abort", "{:.0f}"),
+            ("vc_magnitude_max", "max force [m/s] (Fig. 10)", "{:.3f}"),
+            ("min_clearance", "min clearance [m]", "{:.3f}"),
+            ("score", "score", "{:.3f}"))
+    print(_row("controller", "scenario", "hysteresis [m]", *(t for _, t, _ in cols)))
+    print(_row(*["---"] * (3 + len(cols))))
+    for c in ("ding", "escobedo"):
+        for s in ("srdo", "drdo"):
+            for h in (0.0, 0.01):
+                r, _ = _go(tmp, c, s, switch_hysteresis=h)
+                m = r.metrics
+                print(_row(c, s, h, *(f.format(m[k]) for k, _, f in cols)))
     print()
 
 
@@ -128,7 +155,8 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
         tables = {"item1": _captured(item1, tmp), "item2": _captured(item2, tmp),
-                  "item3": _captured(item3, tmp, args.pybullet)}
+                  "item3": _captured(item3, tmp, args.pybullet),
+                  "hysteresis": _captured(hysteresis, tmp)}
     if args.write:
         text = args.write.read_text()
         for name, table in tables.items():

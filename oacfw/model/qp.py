@@ -28,7 +28,7 @@ let it answer SOLVED up to 0.066 rad/s away from it (issue 14, item 10).  We set
 so 1e-14 is still ~100x the round-off of the gap itself): on the recorded ill-conditioned
 problems of real runs (``tests/data/qp_ill_conditioned.npz``, ``tools/record_qp_problems.py``)
 the answer is within 1e-4 rad/s of the exact KKT point (``tests/kkt_reference.py``), at the
-cost of about 2-4 more iterations (at most 15 of ``max_iter`` = 60 seen in the paper's runs).
+cost of about 2-4 more iterations (at most 16 of ``max_iter`` = 60 seen in the paper's runs).
 ``tests/test_qp.py`` checks both, and the answers against PIQP with its default settings.
 """
 

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from oacfw.model.distance import SELF_CONTACT_TOLERANCE
 from oacfw.reporting.leaderboard import ARROW
 from oacfw.reporting.readme import OtherSweep, Sweep, block
 from oacfw.reporting.runs import PAPER_CONTROLLERS, SCENARIO_ORDER
@@ -14,7 +15,8 @@ from oacfw.reporting.runs import PAPER_CONTROLLERS, SCENARIO_ORDER
 #: The README's results table: (metric, column title).
 PAPER_COLUMNS = (
     ("min_clearance", "min clearance"), ("collision_time", "time in collision"),
-    ("ee_error_rms", "EE error RMS"), ("manip_jumps", "control-point jumps"),
+    ("score", "score"), ("ee_error_rms", "EE error RMS"),
+    ("manip_jumps", "control-point jumps"), ("cp_chatter", "control-point chatter"),
     ("projection_mean", "projection mean"), ("jerk_limit_ratio", "peak jerk / limit"),
     ("cmd_jerk_limit_ratio", "commanded jerk / limit"),
     ("self_collision_steps", "self-collision steps"), ("qp_fallbacks", "QP fallbacks"),
@@ -90,9 +92,10 @@ def self_collision(sweep: Sweep) -> str:
         d = sweep.data(c, s)
         tr, m = d.trace, d.result.metrics
         sc = tr.self_clearance
-        hit = np.flatnonzero(sc < 0)
+        hit = np.flatnonzero(sc < SELF_CONTACT_TOLERANCE)
         pair = str(tr.self_pair_names[tr.self_pair[hit[0]]]) if hit.size else "—"
-        rows.append([s, c, d.result.status, fmt(m["self_collision_steps"]), _first(tr.t, sc < 0),
+        rows.append([s, c, d.result.status, fmt(m["self_collision_steps"]),
+                     _first(tr.t, sc < SELF_CONTACT_TOLERANCE),
                      pair, fmt(m["max_self_penetration"]), fmt(m["self_collision_steps_capsule"]),
                      _first(tr.t, tr.self_clearance_capsule < 0),
                      fmt(m["plant_self_collision_steps"])])
@@ -108,7 +111,7 @@ def jerk_limits(sweep: Sweep) -> str:
 
     ms = [f"{w * 1e3:g}" for w in SENSITIVITY_WINDOWS]
     head = ["scenario", "controller", *(f"paper {m} ms" for m in ms), "SG deriv=3, 51 ms",
-            "cmd jerk / limit", "cmd acc / limit", "cmd violations [steps]",
+            "cmd jerk / limit", "cmd acc / limit", "rejected commands [steps]",
             "first rejected [s]", "first rejected after 1 s [s]"]
     rows, verdicts = [], []
     i51 = SENSITIVITY_WINDOWS.index(0.051)
@@ -118,7 +121,7 @@ def jerk_limits(sweep: Sweep) -> str:
         paper, direct = window_sensitivity(tr.qd, tr.q, tr.dt)
         bad = check_commands(tr.qd_cmd, tr.q, tr.dt, d.robot.qd_max, d.robot.q_lower,
                              d.robot.q_upper).violating
-        viol = int(max(m["cmd_acc_violations"], m["cmd_jerk_violations"]))
+        viol = int(np.count_nonzero(bad))  # any limit: acceleration, jerk, velocity, position
         rows.append([s, c, *(fmt(x) for x in paper), fmt(direct[i51]),
                      fmt(m["cmd_jerk_limit_ratio"]), fmt(m["cmd_acc_limit_ratio"]), fmt(viol),
                      _first(tr.t, bad), _first(tr.t, bad & (tr.t >= 1.0))])
@@ -126,6 +129,8 @@ def jerk_limits(sweep: Sweep) -> str:
         where = ("at every window" if len(above) == len(ms) else
                  f"at {', '.join(above)} ms" if above else "at no window")
         first = _first(tr.t, bad)
+        if bad.size and bad[0]:
+            first += ", its first command after rest"
         verdicts.append(
             f"* {s} / {c}: paper's pipeline above the limit {where}; SG deriv=3 at 51 ms "
             f"{'above' if direct[i51] > 1 else 'below'}; a real Panda "
@@ -252,15 +257,18 @@ def findings(sweep: Sweep) -> str:
     fc = m[("flacco", "drdo")]
     row("V-C", "Flacco successfully avoids the obstacle",
         f"DRDO `min_clearance` {fmt(fc['min_clearance'])} m, `collision_time` "
-        f"{fmt(fc['collision_time'])} s", "reproduced for the obstacle-to-control-point "
-        "distance, not for the link surfaces (item 1)", "Fig. 9(b)", "1")
+        f"{fmt(fc['collision_time'])} s",
+        "not: its links are hit between the control points (item 1)"
+        if fc["collision_time"] > 0 else "reproduced", "Fig. 9(b)", "1")
     d = sweep.data("ding", "drdo")
-    hit = np.flatnonzero(d.trace.self_clearance < 0)
+    hit = np.flatnonzero(d.trace.self_clearance < SELF_CONTACT_TOLERANCE)
     t0 = float(d.trace.t[hit[0]]) if hit.size else float("nan")
     row("V-C", "Ding runs about 8 s, then self-collides",
-        f"first self-collision (ground truth) at {fmt(t0)} s, "
+        f"kinematic plant: first self-collision (ground truth) at {fmt(t0)} s, "
         + (str(d.trace.self_pair_names[d.trace.self_pair[hit[0]]]) if hit.size else "none"),
-        "reproduced" if 7.0 <= t0 <= 10.0 else "not", "Fig. 9(c)", "4")
+        "reproduced" if 7.0 <= t0 <= 10.0 else
+        "not on the kinematic plant (it rode on the chatter, item 3); on PyBullet see item 4",
+        "Fig. 9(c)", "4")
     e = sweep.data("escobedo", "drdo")
     ee = e.trace.ee_pos
     speed = np.r_[np.linalg.norm(np.diff(ee, axis=0), axis=1), 0.0] / e.trace.dt
@@ -269,14 +277,17 @@ def findings(sweep: Sweep) -> str:
         f"DRDO EE speed after 4 s: min {fmt(float(speed[late][:-1].min()))} m/s",
         "not with eq. 17 from the EE (the authors' code; item 2)", "Fig. 9(d)", "2")
     aborts = [m[(c, s)]["cmd_would_abort"] for c in ("ding", "escobedo") for s in SCENARIO_ORDER]
+    ratio = {c: m[(c, "drdo")]["jerk_limit_ratio"] for c in ("flacco", "ding", "escobedo")}
     row("V-C", "Ding's and Escobedo's restrictions are not smooth",
         "`cmd_would_abort` Ding, Escobedo (SRDO / DRDO): " + " / ".join(map(fmt, aborts))
-        + f"; `jerk_limit_ratio` DRDO Ding {fmt(m[('ding', 'drdo')]['jerk_limit_ratio'])}",
+        + "; `jerk_limit_ratio` DRDO " + ", ".join(f"{c} {fmt(v)}" for c, v in ratio.items()),
         "partly (item 5)", "Fig. 9, fig9s", "5")
     q6 = {c: m[(c, "drdo")]["jerk_peak_q6"] for c in ("flacco", "ding", "escobedo")}
+    below = [c for c in ("flacco", "ding") if q6["escobedo"] < q6[c]]
     row("V-C", "Escobedo's q6 jerk is less pronounced than Flacco's and Ding's",
         "DRDO `jerk_peak_q6` " + ", ".join(f"{c} {fmt(v)}" for c, v in q6.items()) + " rad/s³",
-        "reproduced" if q6["escobedo"] < min(q6["flacco"], q6["ding"]) else "not", "Fig. 9")
+        "reproduced" if len(below) == 2 else
+        f"partly: below {below[0]}'s only" if below else "not", "Fig. 9")
     fl = sweep.data("flacco", "srdo").result.controller.params
     from oacfw_plugins.controllers._shapes import repulsion
 
@@ -284,6 +295,12 @@ def findings(sweep: Sweep) -> str:
     row("V-D", "Flacco's force rises sharply at 0.3 m and quickly reaches its maximum",
         f"eq. (6) at 0.3 m: {fmt(share * 100)} % of V_max", "not" if share < 0.5 else "reproduced",
         "Fig. 10", "6")
+    fs = sweep.data("flacco", "srdo").trace
+    moved = float(np.linalg.norm(fs.q - fs.q[0], axis=1).max())
+    row("V-D", "Flacco's force makes the robot quickly move away from the obstacle (SRDO)",
+        f"SRDO largest joint displacement from the start {fmt(moved)} rad",
+        "not: the robot never moves (eq. 10 only limits motion towards the obstacle, item 1)"
+        if moved < 1e-3 else "see item 1", "Fig. 10", "1")
     vc = {c: m[(c, "srdo")]["vc_magnitude_max"] for c in ("flacco", "escobedo")}
     row("V-D", "Escobedo's force is mitigated by the EE velocity scaling (eq. 17)",
         "SRDO `vc_magnitude_max` " + ", ".join(f"{c} {fmt(v)}" for c, v in vc.items()) + " m/s",
