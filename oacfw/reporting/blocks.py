@@ -264,8 +264,9 @@ def findings(sweep: Sweep) -> str:
     hit = np.flatnonzero(d.trace.self_clearance < SELF_CONTACT_TOLERANCE)
     t0 = float(d.trace.t[hit[0]]) if hit.size else float("nan")
     row("V-C", "Ding runs about 8 s, then self-collides",
-        f"kinematic plant: first self-collision (ground truth) at {fmt(t0)} s, "
-        + (str(d.trace.self_pair_names[d.trace.self_pair[hit[0]]]) if hit.size else "none"),
+        (f"kinematic plant: first self-collision (ground truth) at {fmt(t0)} s, "
+         + str(d.trace.self_pair_names[d.trace.self_pair[hit[0]]]) if hit.size else
+         "kinematic plant: no self-collision step (ground truth)"),
         "reproduced" if 7.0 <= t0 <= 10.0 else
         "not on the kinematic plant (it rode on the chatter, item 3); on PyBullet see item 4",
         "Fig. 9(c)", "4")
@@ -298,7 +299,8 @@ def findings(sweep: Sweep) -> str:
     fs = sweep.data("flacco", "srdo").trace
     moved = float(np.linalg.norm(fs.q - fs.q[0], axis=1).max())
     row("V-D", "Flacco's force makes the robot quickly move away from the obstacle (SRDO)",
-        f"SRDO largest joint displacement from the start {fmt(moved)} rad",
+        "SRDO largest joint displacement from the start "
+        + (f"{fmt(moved)} rad" if moved >= 1e-6 else "< 1e-6 rad"),
         "not: the robot never moves (eq. 10 only limits motion towards the obstacle, item 1)"
         if moved < 1e-3 else "see item 1", "Fig. 10", "1")
     vc = {c: m[(c, "srdo")]["vc_magnitude_max"] for c in ("flacco", "escobedo")}
