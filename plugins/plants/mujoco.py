@@ -114,8 +114,12 @@ class MuJoCoPlant(Plant):
       pair of links but the SRDF's ``disable_collisions``.  ``panda_link0`` and the mocap
       bodies are both welded to the world, which MuJoCo never pairs, so their distance is
       asked for explicitly (``mj_geomDistance``).
-    * ``terminate_on_self_collision`` (default on) ends the run with
-      ``terminated = "self_collision: panda_link6-panda_link2 at t=... s"``.
+    * ``terminate_on_self_collision`` (default on) ends the run at the first step whose
+      configuration (its trace row) is in self-collision by the one definition the
+      ``self_collision_steps`` metric counts (link hulls closer than
+      :data:`oacfw.distance.SELF_CONTACT_TOLERANCE`, :class:`oacfw.distance.SelfDistance`),
+      ``terminated = "self_collision: panda_link2-panda_link6 at t=... s (hulls ... mm
+      apart)"``; MuJoCo's own self-contacts are reported beside it and decide nothing.
     * Deterministic: a new ``MjData`` per episode, no noise; equal commands give equal runs.
     * ``gui=true`` opens MuJoCo's passive viewer and paces the loop to
       ``real_time_factor`` x wall clock; the viewer only shows the state, so a GUI run
@@ -131,6 +135,11 @@ class MuJoCoPlant(Plant):
 
         self._mj = import_mujoco()
         self._models: dict[tuple[float, ...], object] = {}
+        self._self = None
+        if params.terminate_on_self_collision:
+            from oacfw.distance import SELF_CONTACT_TOLERANCE, SelfDistance
+
+            self._self, self._tol = SelfDistance(robot), SELF_CONTACT_TOLERANCE
         self.pm = self.data = self.viewer = None
 
     def _build(self, obstacles: Obstacles) -> None:
@@ -204,6 +213,7 @@ class MuJoCoPlant(Plant):
         if not math.isfinite(sum(cmd)):  # NaN or inf anywhere (inf - inf is NaN too)
             raise RunError(f"non-finite joint velocity command {cmd}")
         p, pm, d, mj = self.params, self.pm, self.data, self._mj
+        truth = self._self_collision(self._k * self.dt) if self._self is not None else None
         if p.clip_to_bounds:
             cmd = self.robot.clip_velocity(self._q, cmd, self.dt)
         self._move(obstacles)
@@ -223,7 +233,8 @@ class MuJoCoPlant(Plant):
         self._k += 1
         q = d.qpos[:7].copy()
         self._q = q.tolist()
-        self.events = self._events(tuple(found), t_start) if found else NO_EVENTS
+        self.events = (self._events(tuple(found), t_start, truth) if found or truth
+                       else NO_EVENTS)
         if self.viewer is not None:
             self._show()
         return RobotState(self._k * self.dt, q, d.qvel[:7].copy())
@@ -247,13 +258,24 @@ class MuJoCoPlant(Plant):
             elif g2 in obst:
                 found[(links[g1], f"obstacle:{obst[g2]}")] = None
 
-    def _events(self, pairs: tuple[tuple[str, str], ...], t: float) -> PlantEvents:
+    def _self_collision(self, t: float) -> str | None:
+        """The termination reason if the configuration at the start of this step (its trace
+        row) is in self-collision by the one definition (``SelfDistance`` below
+        ``SELF_CONTACT_TOLERANCE``, the ground truth of ``self_collision_steps``)."""
+        found = self._self.closest(np.array(self._q))
+        if found.distance >= self._tol:
+            return None
+        return (f"self_collision: {self._self.pair_names[found.pair]} at t={t:.3f} s "
+                f"(hulls {found.distance * 1e3:.2f} mm apart)")
+
+    def _events(self, pairs: tuple[tuple[str, str], ...], t: float,
+                truth: str | None = None) -> PlantEvents:
         p = self.params
         selfc = [f"{a}-{o}" for a, o in pairs if not o.startswith("obstacle:")]
         touch = [f"{a}-{o}" for a, o in pairs if o.startswith("obstacle:")]
         reason = None
-        if selfc and p.terminate_on_self_collision:
-            reason = f"self_collision: {', '.join(selfc)} at t={t:.3f} s"
+        if truth is not None:  # terminate_on_self_collision: the ground truth decides
+            reason = truth
         elif touch and p.terminate_on_contact:
             reason = f"contact: {', '.join(touch)} at t={t:.3f} s"
         return PlantEvents(contacts=pairs, self_collision=bool(selfc), terminated=reason)
