@@ -161,8 +161,9 @@ def main() -> None:
         text = args.write.read_text()
         for name, table in tables.items():
             tag = f"fidelity-controllers:{name}"
-            text, n = re.subn(rf"(<!-- {tag} -->\n).*?(\n<!-- /{tag} -->)",
-                              lambda mo: mo.group(1) + table + mo.group(2), text, flags=re.S)
+            text, n = re.subn(rf"(<!-- {tag} -->\n)(?:.*?\n)?(<!-- /{tag} -->)",
+                              lambda mo: mo.group(1) + table + "\n" + mo.group(2), text,
+                              flags=re.S)
             if n != 1:
                 raise SystemExit(f"{args.write}: no block <!-- {tag} --> ... <!-- /{tag} -->")
         args.write.write_text(text)
