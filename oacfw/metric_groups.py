@@ -12,13 +12,13 @@ import re
 
 #: group -> pattern of the metric keys it holds, in display order
 GROUPS: dict[str, re.Pattern[str]] = {
-    "summary": re.compile(r"^(score|success)$"),
+    "summary": re.compile(r"^(score|success|score_(task|tracking|path|motion))$"),
     "safety": re.compile(r"^(min_clearance|collision_|max_penetration|self_collision_|"
                          r"max_self_penetration|plant_self_collision_|joint_limit_hits)"),
     "task": re.compile(r"^(ee_error_|path_length|time_stopped)"),
     "motion": re.compile(r"^(jerk_|cmd_)"),
     "kinematics": re.compile(r"^(ee_manip_|cp_manip_|manip_jump|projection_)"),
-    "virtual constraints": re.compile(r"^(vc_|cp_switches$)"),
+    "virtual constraints": re.compile(r"^(vc_|cp_switches$|cp_chatter$)"),
     "compute": re.compile(r"^(compute_|qp_fallbacks$)"),
 }
 

@@ -38,8 +38,8 @@ def test_the_headline_is_a_short_block_with_what_to_read_first(runs_dir):
     lines = text.splitlines()
     assert lines[0] == "ding on srdo (kinematic): completed"
     assert len(lines) <= 12  # it replaced ~60 metric lines
-    labels = [ln.split("  ")[1].strip() for ln in lines[1:7]]
-    assert labels == ["collisions", "self-collisions", "min clearance", "EE error",
+    labels = [ln.split("  ")[1].strip() for ln in lines[1:8]]
+    assert labels == ["score", "collisions", "self-collisions", "min clearance", "EE error",
                       "real Panda", "step time"]
     m = res.metrics
     assert f"min clearance    {m['min_clearance']:.3g} m" in text
@@ -68,7 +68,7 @@ def test_the_headline_of_a_failed_run_and_of_a_scored_one(runs_dir):
     first = headline(failed, "d").splitlines()[0]
     assert first.startswith("crashing on drdo (kinematic): failed: RuntimeError: ")
     res = _result(runs_dir, "0_baseline_srdo")
-    scored = res.model_copy(update={"metrics": {"score": 0.75, "success": 1.0, **res.metrics}})
+    scored = res.model_copy(update={"metrics": {**res.metrics, "score": 0.75, "success": 1.0}})
     assert "  score            0.75 (success 1)" in headline(scored, "d").splitlines()
 
 
@@ -81,8 +81,8 @@ def test_show_lists_every_metric_once_in_its_group(runs_dir):
     text = details(res, "d")
     lines = text.splitlines()
     heads = [ln for ln in lines if ln and not ln.startswith(" ")][1:]
-    assert heads == ["safety", "task", "motion", "kinematics", "virtual constraints",
-                     "compute", "myplugin"]
+    assert heads == ["summary", "safety", "task", "motion", "kinematics",
+                     "virtual constraints", "compute", "myplugin"]
     for key in res.metrics:
         assert sum(ln.split()[0] == key for ln in lines if ln.startswith("  ")) == 1, key
     row = next(ln for ln in lines if ln.startswith("  min_clearance "))
