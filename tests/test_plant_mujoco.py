@@ -259,7 +259,7 @@ def test_self_collision_ends_the_episode_by_default():
         plant.reset(q, FAR)
         plant.step(np.zeros(7), FAR)
         assert plant.events.terminated.startswith("self_collision: panda_")
-        assert plant.events.terminated.endswith("at t=0.000 s")
+        assert " at t=0.000 s (hulls " in plant.events.terminated  # the ground truth's
         plant.reset(Q_READY, FAR)
         plant.step(np.zeros(7), FAR)
         assert plant.events.contacts == () and plant.events.terminated is None

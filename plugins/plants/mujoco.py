@@ -136,7 +136,7 @@ class MuJoCoPlant(Plant):
         self._mj = import_mujoco()
         self._models: dict[tuple[float, ...], object] = {}
         self._self = None
-        if params.terminate_on_self_collision:
+        if params.self_collision and params.terminate_on_self_collision:
             from oacfw.distance import SELF_CONTACT_TOLERANCE, SelfDistance
 
             self._self, self._tol = SelfDistance(robot), SELF_CONTACT_TOLERANCE

@@ -129,7 +129,7 @@ class PyBulletPlant(Plant):
         self.viewer = None
         self._radii: tuple[float, ...] | None = None
         self._self = None
-        if params.terminate_on_self_collision:
+        if params.self_collision and params.terminate_on_self_collision:
             from oacfw.distance import SELF_CONTACT_TOLERANCE, SelfDistance
 
             self._self, self._tol = SelfDistance(robot), SELF_CONTACT_TOLERANCE
