@@ -7,6 +7,7 @@ checks that every test here is listed).
 from __future__ import annotations
 
 import datetime as _dt
+from pathlib import Path
 
 import pytest
 
@@ -21,7 +22,12 @@ class _FrozenNow(_dt.datetime):
         return cls(2026, 12, 20, 15, 0, 0, 123456, tzinfo=tz)
 
 
-@pytest.mark.parametrize("experiment", ["suite-v1", "suite-v1-full", "paper"])
+#: every experiment shipped (a new one is held to the same rule)
+EXPERIMENTS = sorted(p.stem for p in (Path(__file__).resolve().parent.parent / "conf" /
+                                      "experiment").glob("*.yaml"))
+
+
+@pytest.mark.parametrize("experiment", EXPERIMENTS)
 def test_experiment_sweeps_started_in_the_same_instant_get_their_own_directories(
         monkeypatch, experiment):
     import hydra.core.utils

@@ -18,7 +18,7 @@
 # and docs/suite.md / README.md's blocks come from it (docs/suite.md, "Plant sensitivity").
 hydra:
   sweep:
-    dir: plant-sensitivity-v1/${now:%Y-%m-%d_%H-%M-%S}
+    dir: plant-sensitivity-v1/${oacfw_stamp:}  # unique per sweep (oacfw/cli/resolvers.py)
   sweeper:
     params:
       +controller: ${oacfw_installed:controller,baseline,flacco,ding,escobedo}
