@@ -12,7 +12,8 @@ import re
 
 #: group -> pattern of the metric keys it holds, in display order
 GROUPS: dict[str, re.Pattern[str]] = {
-    "summary": re.compile(r"^(score|success|score_(task|tracking|path|motion))$"),
+    # the headline score and its factors (the leaderboard's Summary shows score and success)
+    "score": re.compile(r"^(score|success|score_(task|tracking|path|motion))$"),
     "safety": re.compile(r"^(min_clearance|collision_|max_penetration|self_collision_|"
                          r"max_self_penetration|plant_self_collision_|joint_limit_hits)"),
     "task": re.compile(r"^(ee_error_|path_length|time_stopped)"),

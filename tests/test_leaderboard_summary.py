@@ -38,7 +38,11 @@ def test_success_counts_every_run_of_a_row_with_wilson_intervals(board):
     c = summary_cell(board, ding, "srdo-v1")  # 1 completed without contact, 1 invalid
     assert (c.successes, c.runs) == (1, 2)
     assert (c.lo, c.hi) == pytest.approx(_wilson(1, 2))
-    assert c.score is None and c.text == f"1/2 [{c.lo:.2f}, {c.hi:.2f}]"
+    # the completed run's headline score and the invalid run's 0 (as the suite ranks)
+    scored = [r.values["score"] for r in board.groups[(*ding, "srdo-v1")].runs
+              if r.result.status == "completed"]
+    assert len(scored) == 1 and c.score == pytest.approx(scored[0] / 2)
+    assert c.text.endswith(f"1/2 [{c.lo:.2f}, {c.hi:.2f}]")
     hit = summary_cell(board, ding, "drdo-v1")  # completed, but the obstacle hit it
     assert (hit.successes, hit.runs) == (0, 1)
     crash = summary_cell(board, ("crashing", "kinematic"), "drdo-v1")  # failed: counted
@@ -65,17 +69,19 @@ def test_the_score_plugins_scalars_are_used_when_runs_have_them(runs_dir, tmp_pa
     assert c.score_ci == pytest.approx(12.706 * 0.1, rel=1e-3)  # t_{0.975,1} s / sqrt(2)
     assert c.text.startswith("score 0.7 ± ")
     md = board_markdown(lb)
-    assert md.index("## Summary") < md.index("## summary") < md.index("## safety")
+    assert md.index("## Summary") < md.index("## score") < md.index("## safety")
     assert "| score [1] ↑ | success [1] ↑ |" in md  # in their own group, as any metric
 
 
 def test_the_markdown_is_the_summary_then_each_group(board):
     md = board_markdown(board)
     heads = [ln for ln in md.splitlines() if ln.startswith("## ")]
-    assert heads == ["## Summary", "## safety", "## task", "## motion", "## kinematics",
-                     "## virtual constraints", "## compute"]
+    assert heads == ["## Summary", "## score", "## safety", "## task", "## motion",
+                     "## kinematics", "## virtual constraints", "## compute"]
     first = md.split("## safety")[0]
-    assert "| ding | 1/2 [" in first and "| crashing | — | 0/1 [" in first
+    ding = next(ln for ln in first.splitlines() if ln.startswith("| ding |"))
+    crashing = next(ln for ln in first.splitlines() if ln.startswith("| crashing |"))
+    assert "· 1/2 [" in ding and "0/1 [" in crashing and "| — |" in crashing
     widest = max(ln.count("|") for ln in md.splitlines())
     assert widest < 20  # tables a phone can scroll: no table holds every metric
     for key in board.metrics:  # every metric but the per-joint ones is in a group
@@ -109,11 +115,11 @@ def test_the_page_shows_the_summary_first_and_groups_that_expand(runs_dir, tmp_p
         rows = b.eval("Array.from(document.querySelectorAll('#summary tbody tr')).map(r =>"
                       " Array.from(r.cells).map(c => c.textContent))")
         assert [r[0] for r in rows] == ["baseline", "ding", "crashing"]
-        assert rows[1][1].startswith("1/2 [")
+        assert rows[1][1].startswith("score ") and rows[1][1].endswith("1/2 [0.09, 0.91]")
         groups = b.eval("Array.from(document.querySelectorAll('details.group')).map(d =>"
                         " d.dataset.group)")
-        assert groups == ["safety", "task", "motion", "kinematics", "virtual constraints",
-                          "compute"]
+        assert groups == ["score", "safety", "task", "motion", "kinematics",
+                          "virtual constraints", "compute"]
         shown = ("document.querySelector('details[data-group=\"motion\"] table')"
                  ".checkVisibility()")
         assert b.eval(shown) is False  # closed

@@ -81,7 +81,7 @@ def test_show_lists_every_metric_once_in_its_group(runs_dir):
     text = details(res, "d")
     lines = text.splitlines()
     heads = [ln for ln in lines if ln and not ln.startswith(" ")][1:]
-    assert heads == ["summary", "safety", "task", "motion", "kinematics",
+    assert heads == ["score", "safety", "task", "motion", "kinematics",
                      "virtual constraints", "compute", "myplugin"]
     for key in res.metrics:
         assert sum(ln.split()[0] == key for ln in lines if ln.startswith("  ")) == 1, key

@@ -1,13 +1,14 @@
 """The leaderboard read first: controllers x scenarios (families) with the success rate and
 the headline score, then the metrics in their groups (:mod:`oacfw.metric_groups`).
 
-Success of a run: the ``success`` scalar of the ``score`` metric plugin when the run has
-it, else ``completed`` without a collision or self-collision step (``collision_steps``,
+Success of a run: ``completed``, and the ``success`` scalar of the ``score`` metric plugin
+when the run has it, else no collision or self-collision step (``collision_steps``,
 ``self_collision_steps``), as the suite statistics count it; a failed, invalid or
-terminated run is counted, as no success.  The rate's interval is Wilson's 95 % score
-interval (:func:`oacfw.reporting.stats.wilson`).  The score (``score`` in [0, 1], higher is
-better) is the mean over the usable runs with its 95 % Student's t interval, shown when the
-runs have it.
+terminated run is counted, as no success (a failed run's partial trace may hold no contact).
+The rate's interval is Wilson's 95 % score interval (:func:`oacfw.reporting.stats.wilson`).
+The score (``score`` in [0, 1], higher is better) is the mean over the row's runs, a failed
+or invalid run scoring 0 as in the suite's ranking, with its 95 % Student's t interval,
+shown when the runs have it.
 
 The Markdown (``leaderboard.md``) is the summary, then one section per group holding a
 narrow table per scenario: it reads on a phone-sized page.  The HTML page shows the same
@@ -62,11 +63,13 @@ class SummaryCell:
 def succeeded(run: Run) -> bool:
     """Whether a run counts as a success (see the module docstring)."""
     v = run.values
+    if run.result.status != "completed":  # a failed run's partial trace may have no contact
+        return False
     s = v.get("success")
     if s is not None and math.isfinite(s):
         return s >= 0.5
-    return (run.result.status == "completed" and not (v.get("collision_steps") or 0) > 0
-            and not (v.get("self_collision_steps") or 0) > 0)
+    return not (v.get("collision_steps") or 0) > 0 and not (v.get("self_collision_steps")
+                                                            or 0) > 0
 
 
 def summary_cell(lb: Leaderboard, row: tuple[str, str], scenario: str) -> SummaryCell:
@@ -78,6 +81,8 @@ def summary_cell(lb: Leaderboard, row: tuple[str, str], scenario: str) -> Summar
     lo, hi = wilson(k, n)
     scores = [s for r in g.runs if r.result.status in USABLE
               and (s := r.values.get("score")) is not None and math.isfinite(s)]
+    if scores:  # a run that failed or was invalid scores 0, as in the suite's ranking
+        scores += [0.0] * sum(r.result.status not in USABLE for r in g.runs)
     score = sum(scores) / len(scores) if scores else None
     return SummaryCell(n, k, lo, hi, score, t_ci95(scores) if scores else None)
 
