@@ -21,8 +21,10 @@ import weakref
 from dataclasses import dataclass
 
 import numpy as np
+from pydantic import Field
 
 from oacfw._lazy import lazy_import
+from oacfw.params import PluginParams
 
 pin = lazy_import("pinocchio")
 
@@ -197,6 +199,20 @@ def smallest_eigenvectors(M: np.ndarray, gap: float = 1e-6) -> tuple[np.ndarray,
     flagged |= ~np.isfinite(v).all(axis=1)
     v[flagged] = np.nan
     return v, flagged
+
+
+class JumpParams(PluginParams):
+    """The parameters of :func:`control_point_jumps`, shared by the metrics that count
+    control-point jumps (``manipulability``, ``safety``), so both count the same jumps."""
+
+    switch_speed: float = Field(
+        5.0, gt=0.0, description="a control point moving faster than this jumped [m/s]")
+    jump_distance: float = Field(
+        0.01, ge=0.0, description="a switch is a genuine jump only if the point lands more "
+        "than this far from where it last held still [m]")
+    jump_hold: float = Field(
+        0.02, gt=0.0, description="... and then holds its new place (no further switch) for "
+        "at least this long [s]; other switches are chatter")
 
 
 def control_point_switches(trace, switch_speed: float) -> np.ndarray:

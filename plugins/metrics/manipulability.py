@@ -7,19 +7,11 @@ from pydantic import Field
 
 import oacfw
 from oacfw.metric import Metric, MetricOutput, ScalarSpec
-from oacfw.params import PluginParams
-from oacfw_plugins.metrics._kinematics import control_point_jumps, det3, trace_kinematics
+from oacfw_plugins.metrics._kinematics import (JumpParams, control_point_jumps, det3,
+                                               trace_kinematics)
 
 
-class ManipulabilityParams(PluginParams):
-    switch_speed: float = Field(
-        5.0, gt=0.0, description="a control point moving faster than this jumped [m/s]")
-    jump_distance: float = Field(
-        0.01, ge=0.0, description="a switch is a genuine jump only if the point lands more "
-        "than this far from where it last held still [m]")
-    jump_hold: float = Field(
-        0.02, gt=0.0, description="... and then holds its new place (no further switch) for "
-        "at least this long [s]; other switches are chatter")
+class ManipulabilityParams(JumpParams):
     jump_rel: float = Field(
         0.2, gt=0.0, description="a switch is a manipulability jump when |dw| exceeds this "
         "fraction of the larger of the two values [1]")

@@ -8,25 +8,16 @@ from pydantic import Field
 import oacfw
 from oacfw.metric import Metric, MetricOutput, ScalarSpec
 from oacfw.distance import SELF_CONTACT_TOLERANCE
-from oacfw.params import PluginParams
 from oacfw.types import FALLBACK_STATUSES
-from oacfw_plugins.metrics._kinematics import control_point_jumps
+from oacfw_plugins.metrics._kinematics import JumpParams, control_point_jumps
 
 
-class SafetyParams(PluginParams):
+class SafetyParams(JumpParams):
     stop_speed: float = Field(0.005, gt=0.0, description="EE slower than this is stopped [m/s]")
     stop_error: float = Field(
         0.01, gt=0.0, description="EE error above which a stopped robot should move [m]")
     limit_margin: float = Field(1e-3, gt=0.0, description="a joint within this of its "
                                 "position limit is at the limit [rad]")
-    switch_speed: float = Field(
-        5.0, gt=0.0, description="a control point moving faster than this jumped [m/s]")
-    jump_distance: float = Field(
-        0.01, ge=0.0, description="a switch is a genuine jump only if the point lands more "
-        "than this far from where it last held still [m]")
-    jump_hold: float = Field(
-        0.02, gt=0.0, description="... and then holds its new place (no further switch) for "
-        "at least this long [s]; other switches are chatter")
 
 
 class Safety(Metric):
