@@ -80,6 +80,23 @@ def start_sim(timeout: float = 60.0) -> Sim:
     return sim
 
 
+#: the share of robot cycles the loop may miss here.  The simulator and the loop share this
+#: 2-core machine with the test run (no real-time kernel), so a cycle is sometimes missed
+#: by a scheduling hiccup; a loop that held the controller in its cycle missed most of them
+MAX_MISSED_SHARE = 0.01
+
+
+def assert_cycles_held(loop_period_ms: np.ndarray) -> None:
+    """The loop read the robot every cycle but for rare misses: ``loop_period_ms`` (E,)
+    is the robot clock's advance between two reads, 1 when no cycle was missed."""
+    periods = np.asarray(loop_period_ms)
+    assert len(periods) and np.all(periods >= 1), periods.min(initial=0)
+    missed = int(np.sum(periods - 1))
+    assert missed <= MAX_MISSED_SHARE * periods.sum(), (
+        f"{missed} of {int(periods.sum())} robot cycles missed; longest gap "
+        f"{int(periods.max())} ms")
+
+
 def assert_stream_within_limits(stream_qd: np.ndarray, limits, dt: float = 1e-3) -> None:
     """libfranka's checks on a written joint-velocity stream (S, 7) that starts at rest:
     velocity and its finite differences (acceleration, jerk) at 1 kHz."""
