@@ -301,6 +301,28 @@ def test_the_plant_itself_ramps_down_on_a_nan_command_when_driven_directly(sim):
     assert (cols["stream_phase"] == 2).sum() > 10  # it was moving at 0.1 rad/s
 
 
+def _priority_taken(priority: int, unprivileged: bool = False) -> int:
+    """The SCHED_FIFO priority a new process here gets when it asks for ``priority``
+    (as the loop process does), optionally after dropping every right to it."""
+    drop = ("import os, resource\n"  # (imported first: nobody may not read the venv)
+            "if os.geteuid() == 0: os.setuid(65534)\n"
+            "resource.setrlimit(resource.RLIMIT_RTPRIO, (0, 0))\n") if unprivileged else ""
+    code = ("from oacfw_plugins.plants._franka_loop import take_priority\n" + drop +
+            f"got, why = take_priority({priority})\n"
+            "import os; assert os.sched_getscheduler(0) == (os.SCHED_FIFO if got else "
+            "os.SCHED_OTHER)\nprint(got, why, sep='|')")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, timeout=60).stdout.strip()
+    got, why = out.split("|", 1)
+    assert (why == "") == (int(got) == priority) and (why == "" or "Permission" in why), out
+    return int(got)
+
+
+def test_the_loop_takes_a_realtime_priority_only_where_allowed_and_says_why_not():
+    assert _priority_taken(0) == 0  # the normal scheduler asked for
+    assert _priority_taken(30, unprivileged=True) == 0  # refused: no rights, and why
+
+
 def test_a_late_controller_step_never_makes_the_loop_miss_a_cycle(sim):
     """The controller stalls for six robot cycles at steps 100 and 200: the loop keeps
     writing every cycle, ramping through the filter towards the last command, the steps
@@ -329,6 +351,8 @@ def test_a_late_controller_step_never_makes_the_loop_miss_a_cycle(sim):
     late, lat = cols["late"], cols["command_latency_cycles"]
     assert late[100] and late[200] and lat[100] >= 6 and lat[200] >= 6
     assert_cycles_held(cols["loop_period_ms"])  # the stalls made it miss no robot cycle
+    # the loop ran under SCHED_FIFO wherever this machine lets a process take it
+    assert cols["loop_priority"].tolist() == [_priority_taken(params.loop_priority)]
     assert_stream_within_limits(cols["stream_qd"], _limits({}))
     at = np.flatnonzero(cols["stream_phase"] == 1)[0] + cols["command_cycle"]
     for k in (99, 199):  # through the stall the loop held the last command

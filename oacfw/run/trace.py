@@ -61,6 +61,8 @@ stream_phase           (S,)      0 move to start, 1 episode, 2 ramp-down, 3 hold
                                  until the first command
 robot_held_ns          (2,)      when the robot's lock was taken and released [ns since
                                  the epoch, wall clock] (one robot, one episode)
+loop_priority          (1,)      the 1 kHz loop's SCHED_FIFO priority (0: the normal
+                                 scheduler)
 command_latency_us     (T,)      from the read of the state a command answers to the
                                  command's first write, in the 1 kHz loop [us] (NaN:
                                  step 0, which answers the start, or never written)

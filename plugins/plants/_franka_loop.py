@@ -127,6 +127,8 @@ class Record:
             first write [ns] (-1 for the first command, which answers the state read
             before the start), and the velocity then written.
         status: ``DONE``, ``FAILED``, ``WATCHDOG`` or ``ABANDONED``; message: why.
+        priority: the loop's SCHED_FIFO priority (0: the normal scheduler);
+        priority_refused: why the priority asked for was not taken ("" when it was).
     """
 
     stream: list = field(default_factory=list)
@@ -136,6 +138,8 @@ class Record:
     status: float = DONE
     message: str = ""
     phase: str = "episode"
+    priority: int = 0
+    priority_refused: str = ""
 
 
 class Loop:
@@ -360,6 +364,20 @@ class Loop:
                     self.publish(tick, state.time.to_sec() - t_origin, state)
 
 
+def take_priority(priority: int) -> tuple[int, str]:
+    """Run this process under SCHED_FIFO at ``priority`` (1-99; 0 leaves the normal
+    scheduler), as real-time robot software runs its 1 kHz loop: the loop then preempts
+    the controller and everything else on its core, and blocks in ``readOnce`` between
+    cycles, so it never holds a core.  The priority taken and, when refused, why."""
+    if priority <= 0:
+        return 0, ""
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (AttributeError, OSError) as exc:  # no SCHED_FIFO here, or not permitted
+        return 0, f"{type(exc).__name__}: {exc}"
+    return priority, ""
+
+
 def main() -> int:
     """The loop process: ``python -m oacfw_plugins.plants._franka_loop <page fd> <tick fd>``
     with the settings and ``q0`` as the first frame on stdin."""
@@ -370,6 +388,7 @@ def main() -> int:
     cfg = recv(sys.stdin.buffer)
     loop = Loop(cfg, Channel(page_fd), tick_fd)
     rec, what = loop.rec, "connecting"
+    rec.priority, rec.priority_refused = take_priority(int(cfg.get("loop_priority", 0)))
     try:
         loop.connect()
         what = "the move to the start configuration"

@@ -91,6 +91,11 @@ class FrankaParams(PluginParams):
                                    "when every measured joint is this close to the start [rad]")
     move_timeout_s: float = Field(60.0, gt=0.0, le=600.0,
                                   description="give up the move to start after this [s]")
+    loop_priority: int = Field(
+        80, ge=0, le=99, description="SCHED_FIFO priority of the 1 kHz loop process "
+        "(Linux; 0: the normal scheduler).  Where the process may not take it (no "
+        "CAP_SYS_NICE or RLIMIT_RTPRIO), the loop runs at normal priority, says so in the "
+        "log, and the trace's loop_priority is 0")
 
     @field_validator("robot_ip")
     @classmethod
@@ -159,7 +164,12 @@ class FrankaPlant(Plant):
       robot cycle ``stream_qd``, ``stream_phase``; per cycle of the episode's motion
       ``loop_busy_us`` (the loop's time from the state read to the write) and
       ``loop_period_ms``; ``robot_held_ns`` (2,): when the
-      robot's lock was taken and released [ns since the epoch, wall clock].
+      robot's lock was taken and released [ns since the epoch, wall clock];
+      ``loop_priority`` (1,): the loop's SCHED_FIFO priority (0: the normal scheduler).
+    * The loop process asks for SCHED_FIFO at ``loop_priority`` (as real-time robot
+      software runs its 1 kHz loop; libfranka's ``realtime=enforce`` raises its own thread
+      to the highest priority as well) and falls back to the normal scheduler, with a
+      warning, where it may not.
     """
 
     name = "franka"
@@ -343,6 +353,11 @@ class FrankaPlant(Plant):
                 rec = self._stop()
                 if not ended_before and rec.status == L.FAILED:
                     self.close_error = rec.message
+                if rec.priority_refused:
+                    log.warning("Franka robot at %s: the 1 kHz loop ran under the normal "
+                                "scheduler (plant.loop_priority=%d refused: %s); on a real "
+                                "robot allow it (docs/franka.md)", self.params.robot_ip,
+                                self.params.loop_priority, rec.priority_refused)
                 steps = len(self._rows) - 1
                 late = int(_late_steps(rec.pickups, steps, self._cycles).sum())
                 if late:
@@ -385,7 +400,8 @@ class FrankaPlant(Plant):
                 "stream_qd": stream[:, 1:], "stream_phase": stream[:, 0].astype(np.int64),
                 "loop_busy_us": np.frombuffer(rec.busy_ns, np.int64) * 1e-3,
                 "loop_period_ms": np.frombuffer(rec.period_ms, np.int16).astype(np.int64),
-                "robot_held_ns": np.array(self._held_ns, np.int64)}
+                "robot_held_ns": np.array(self._held_ns, np.int64),
+                "loop_priority": np.array([rec.priority], np.int64)}
 
 
 def _late_steps(pickups: list, n: int, cycles: int) -> np.ndarray:
