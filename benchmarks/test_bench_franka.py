@@ -3,7 +3,10 @@
 The number that matters on a robot is the time per robot cycle spent in oacfw.  The
 controller is off the 1 kHz path (:mod:`oacfw_plugins.plants._franka_loop`), so that is the
 loop's own time from the state read to the write (the trace's ``loop_busy_us``), whatever
-the controller.  Here ``EPISODES`` DRDO episodes of ``DURATION_S`` per built-in controller
+the controller, and the part of it that is oacfw's own code: that time less libfranka's
+``writeOnce`` (``loop_write_us``: its checks and the UDP send, which on loopback includes
+the kernel delivering the datagram to the simulator; its floor, one bare loopback UDP
+send to a waiting reader, is measured in the same run).  Here ``EPISODES`` DRDO episodes of ``DURATION_S`` per built-in controller
 (``oacfw_ref`` included) run on the simulator, and ``extra_info`` holds, over the episodes'
 cycles: that time's p50/p99/p99.9 and its p99 share of the 1 ms cycle (target: at most
 15 %), the missed robot cycles (``loop_period_ms`` above 1), the late controller steps,
@@ -100,6 +103,50 @@ def test_franka_command_filter_cycle(benchmark):
     benchmark.extra_info["filter_p50_us"] = FLOOR["filter_p50_us"]
 
 
+_UDP_READER = """
+import socket, sys
+r = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+r.bind(("127.0.0.1", 0))
+print(r.getsockname()[1], flush=True)
+while r.recv(2048) != b"x":
+    pass
+"""
+
+
+def test_loopback_udp_send_to_a_waiting_reader(benchmark):
+    """The floor of libfranka's ``writeOnce`` here: one UDP datagram of a robot command's
+    size sent on loopback to a process blocked on it (on loopback the kernel delivers it,
+    and wakes the reader, inside the sender's call), every 0.9 ms as the loop does."""
+    import socket
+    import time
+
+    reader = subprocess.Popen([sys.executable, "-c", _UDP_READER], stdout=subprocess.PIPE,
+                              text=True)
+    try:
+        addr = ("127.0.0.1", int(reader.stdout.readline()))
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            msg = bytes(400)
+
+            def sends():
+                out = np.empty(3000)
+                for i in range(out.size):
+                    t0 = time.perf_counter_ns()
+                    s.sendto(msg, addr)
+                    out[i] = (time.perf_counter_ns() - t0) * 1e-3
+                    time.sleep(0.0009)
+                return out[200:]
+
+            laps = benchmark.pedantic(sends, rounds=1, iterations=1)
+            s.sendto(b"x", addr)
+    finally:
+        reader.wait(10)
+    FLOOR["udp_send_p50_us"] = float(np.median(laps))
+    FLOOR["udp_send_p99_us"] = float(np.percentile(laps, 99))
+    benchmark.extra_info.update({k: v for k, v in FLOOR.items() if k.startswith("udp")})
+    print(f"\nloopback UDP send to a waiting reader: p50 {FLOOR['udp_send_p50_us']:.0f} / "
+          f"p99 {FLOOR['udp_send_p99_us']:.0f} us")
+
+
 @pytest.mark.parametrize("controller", [c for c in OACS])
 def test_franka_drdo_loop_share_of_the_cycle(benchmark, sim, registry, controller, tmp_path):
     spec = {"controller": {"name": controller},
@@ -119,8 +166,12 @@ def test_franka_drdo_loop_share_of_the_cycle(benchmark, sim, registry, controlle
 
     traces = benchmark.pedantic(episodes, rounds=1, iterations=1)
     # loop_busy_us: per cycle of the episode's motion, stream rows S-E-1 .. S-2
-    busy = np.concatenate([t.loop_busy_us[t.stream_phase[-t.loop_busy_us.size - 1:-1] == 1]
-                           for t in traces])
+    episode = [t.stream_phase[-t.loop_busy_us.size - 1:-1] == 1 for t in traces]
+    busy = np.concatenate([t.loop_busy_us[e] for t, e in zip(traces, episode)])
+    write = np.concatenate([t.loop_write_us[e] for t, e in zip(traces, episode)])
+    own = busy - write  # oacfw's own code on the deadline path, libfranka's write aside
+    o50, o99 = np.percentile(own, [50, 99])
+    w50, w99 = np.percentile(write, [50, 99])
     missed = int(sum(np.clip(t.loop_period_ms - 1, 0, None).sum() for t in traces))
     lat = np.concatenate([t.command_latency_us[np.isfinite(t.command_latency_us)]
                           for t in traces])
@@ -133,6 +184,13 @@ def test_franka_drdo_loop_share_of_the_cycle(benchmark, sim, registry, controlle
         duration_s=DURATION_S, cycles=int(busy.size),
         loop_p50_us=p50, loop_p99_us=p99, loop_p999_us=p999, loop_max_us=float(busy.max()),
         p99_share_of_cycle=p99 / 1000.0, target_met=bool(p99 / 1000.0 <= TARGET_P99_SHARE),
+        write_p50_us=w50, write_p99_us=w99, oacfw_own_p50_us=o50, oacfw_own_p99_us=o99,
+        oacfw_own_p99_share=o99 / 1000.0,
+        own_target_met=bool(o99 / 1000.0 <= TARGET_P99_SHARE),
+        floor_udp_send_p50_us=FLOOR.get("udp_send_p50_us"),
+        write_p50_over_udp_floor=(w50 / FLOOR["udp_send_p50_us"]
+                                  if "udp_send_p50_us" in FLOOR else None),
+        loop_priority=int(traces[0].loop_priority[0]),
         missed_cycles=missed, late_steps=int(sum(t.late.sum() for t in traces)),
         steps=int(sum(len(t) for t in traces)),
         latency_p50_us=float(np.percentile(lat, 50)), latency_p99_us=float(np.percentile(lat, 99)),
@@ -143,7 +201,10 @@ def test_franka_drdo_loop_share_of_the_cycle(benchmark, sim, registry, controlle
         loop_p50_over_floor=p50 / FLOOR["filter_p50_us"] if FLOOR else None)
     benchmark.extra_info.update(info)
     print(f"\n{controller}: loop p50 {p50:.0f} / p99 {p99:.0f} / p99.9 {p999:.0f} us per cycle "
-          f"(p99 {info['p99_share_of_cycle']:.1%} of 1 ms) over {busy.size} cycles of "
+          f"(p99 {info['p99_share_of_cycle']:.1%} of 1 ms; of which libfranka's writeOnce "
+          f"p50 {w50:.0f} / p99 {w99:.0f} us, {info['write_p50_over_udp_floor'] or 0:.1f}x "
+          f"a bare loopback UDP send; oacfw's own p50 {o50:.0f} / p99 {o99:.0f} us, "
+          f"p99 {o99 / 1000:.1%}; SCHED_FIFO {info['loop_priority']}) over {busy.size} cycles of "
           f"{EPISODES} x {DURATION_S:g} s; missed cycles {missed}; late steps "
           f"{info['late_steps']} of {info['steps']}; latency state -> command p50 "
           f"{info['latency_p50_us']:.0f} / p99 {info['latency_p99_us']:.0f} us "

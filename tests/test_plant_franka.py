@@ -301,18 +301,30 @@ def test_the_plant_itself_ramps_down_on_a_nan_command_when_driven_directly(sim):
     assert (cols["stream_phase"] == 2).sum() > 10  # it was moving at 0.1 rad/s
 
 
+def _without_realtime_rights() -> tuple[list[str], object]:
+    """A command prefix and a ``preexec_fn`` that start a process with no right to a
+    real-time priority: root loses CAP_SYS_NICE (``setpriv``), anyone else gets an rtprio
+    limit of 0."""
+    import resource
+    import shutil
+
+    if os.geteuid() == 0:
+        if not shutil.which("setpriv"):
+            pytest.skip("root without setpriv: no way to drop CAP_SYS_NICE here")
+        return ["setpriv", "--bounding-set=-sys_nice", "--inh-caps=-sys_nice"], None
+    return [], lambda: resource.setrlimit(resource.RLIMIT_RTPRIO, (0, 0))
+
+
 def _priority_taken(priority: int, unprivileged: bool = False) -> int:
     """The SCHED_FIFO priority a new process here gets when it asks for ``priority``
-    (as the loop process does), optionally after dropping every right to it."""
-    drop = ("import os, resource\n"  # (imported first: nobody may not read the venv)
-            "if os.geteuid() == 0: os.setuid(65534)\n"
-            "resource.setrlimit(resource.RLIMIT_RTPRIO, (0, 0))\n") if unprivileged else ""
-    code = ("from oacfw_plugins.plants._franka_loop import take_priority\n" + drop +
+    (as the loop process does), optionally with no right to one."""
+    prefix, pre = _without_realtime_rights() if unprivileged else ([], None)
+    code = ("import os\nfrom oacfw_plugins.plants._franka_loop import take_priority\n"
             f"got, why = take_priority({priority})\n"
-            "import os; assert os.sched_getscheduler(0) == (os.SCHED_FIFO if got else "
-            "os.SCHED_OTHER)\nprint(got, why, sep='|')")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True, timeout=60).stdout.strip()
+            "assert os.sched_getscheduler(0) == (os.SCHED_FIFO if got else os.SCHED_OTHER)\n"
+            "print(got, why, sep='|')")
+    out = subprocess.run([*prefix, sys.executable, "-c", code], capture_output=True,
+                         text=True, check=True, timeout=60, preexec_fn=pre).stdout.strip()
     got, why = out.split("|", 1)
     assert (why == "") == (int(got) == priority) and (why == "" or "Permission" in why), out
     return int(got)
@@ -321,6 +333,57 @@ def _priority_taken(priority: int, unprivileged: bool = False) -> int:
 def test_the_loop_takes_a_realtime_priority_only_where_allowed_and_says_why_not():
     assert _priority_taken(0) == 0  # the normal scheduler asked for
     assert _priority_taken(30, unprivileged=True) == 0  # refused: no rights, and why
+
+
+def test_the_loop_priority_defaults_to_realtime_on_a_robot_and_normal_on_a_simulator():
+    from oacfw_plugins.plants.franka import DEFAULT_LOOP_PRIORITY, FrankaParams, FrankaPlant
+
+    def prio(**kw):
+        return FrankaPlant(FrankaParams(robot_ip="127.0.0.1", **kw), RobotModel(),
+                           1e-3).loop_priority
+
+    assert prio() == DEFAULT_LOOP_PRIORITY and prio(realtime="ignore") == 0
+    assert prio(realtime="ignore", loop_priority=40) == 40 and prio(loop_priority=0) == 0
+    with pytest.raises(ParameterError, match="loop_priority"):
+        run(_spec("baseline", "127.0.0.1", loop_priority=100))
+
+
+def test_a_realtime_loop_runs_where_allowed_and_warns_where_refused_on_a_simulator(
+        sim, tmp_path):
+    args = [sys.executable, "-m", "oacfw", "+controller=baseline", "+scenario=drdo",
+            "plant=franka", f"plant.robot_ip={sim.host}", "plant.realtime=ignore",
+            "plant.move_speed_scale=0.5", "plant.step_budget_us=200000",
+            "plant.loop_priority=50", "scenario.duration=0.3"]
+    env = {**os.environ, "PYTHONWARNINGS": "ignore"}
+    prefix, pre = _without_realtime_rights()
+    for where, cmd, want in (("allowed", args, _priority_taken(50)),
+                             ("refused", prefix + args, 0)):
+        proc = subprocess.run([*cmd, f"hydra.run.dir={tmp_path / where}"], env=env,
+                              capture_output=True, text=True, timeout=120,
+                              preexec_fn=pre if where == "refused" else None)
+        assert proc.returncode == 0, proc.stdout + proc.stderr
+        tr = RunData.load(tmp_path / where).trace
+        assert tr.loop_priority.tolist() == [want]
+        warned = "ran under the normal scheduler (plant.loop_priority=50 refused" in (
+            proc.stdout + proc.stderr)
+        assert warned == (want == 0), proc.stdout + proc.stderr
+
+
+def test_a_robot_run_whose_loop_may_not_take_its_priority_fails_before_moving(sim, tmp_path):
+    """realtime=enforce (a real robot) without real-time rights: one paragraph saying what
+    to do, and nothing sent (the simulator has no kernel check to trip first: the loop
+    refuses before it connects)."""
+    prefix, pre = _without_realtime_rights()
+    proc = subprocess.run(
+        [*prefix, sys.executable, "-m", "oacfw", "+controller=baseline", "+scenario=drdo",
+         "plant=franka", f"plant.robot_ip={sim.host}", "plant.realtime=enforce",
+         f"hydra.run.dir={tmp_path}"], env={**os.environ, "PYTHONWARNINGS": "ignore"},
+        capture_output=True, text=True, timeout=120, preexec_fn=pre)
+    out = proc.stdout + proc.stderr
+    assert proc.returncode != 0, out
+    assert "could not take SCHED_FIFO priority 80" in out and "rtprio" in out, out
+    result = json.loads((tmp_path / "result.json").read_text())
+    assert result["status"] == "failed" and result["n_steps"] == 0, result
 
 
 def test_a_late_controller_step_never_makes_the_loop_miss_a_cycle(sim):
@@ -351,8 +414,7 @@ def test_a_late_controller_step_never_makes_the_loop_miss_a_cycle(sim):
     late, lat = cols["late"], cols["command_latency_cycles"]
     assert late[100] and late[200] and lat[100] >= 6 and lat[200] >= 6
     assert_cycles_held(cols["loop_period_ms"])  # the stalls made it miss no robot cycle
-    # the loop ran under SCHED_FIFO wherever this machine lets a process take it
-    assert cols["loop_priority"].tolist() == [_priority_taken(params.loop_priority)]
+    assert cols["loop_priority"].tolist() == [0]  # a simulator's default: normal scheduler
     assert_stream_within_limits(cols["stream_qd"], _limits({}))
     at = np.flatnonzero(cols["stream_phase"] == 1)[0] + cols["command_cycle"]
     for k in (99, 199):  # through the stall the loop held the last command

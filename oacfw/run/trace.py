@@ -75,6 +75,8 @@ loop_busy_us           (E,)      the 1 kHz loop's time from the state read to th
                                  [us]: oacfw's share of each robot cycle, per cycle of the
                                  episode's motion (``stream_qd`` rows S-E-1 .. S-2: the
                                  hold, the episode and its ramp-down)
+loop_write_us          (E,)      the part of ``loop_busy_us`` inside libfranka's
+                                 ``writeOnce`` (its checks and the UDP send) [us]
 loop_period_ms         (E,)      the robot clock's advance between two reads in those
                                  cycles [ms] (1: no robot cycle missed)
 =====================  ========  ========================================================

@@ -118,7 +118,10 @@ class Record:
 
     Attributes:
         stream: per cycle, phase then the 7 velocities written [rad/s].
-        busy_ns: per cycle, from ``readOnce`` returning to ``writeOnce`` returning [ns].
+        busy_ns: per cycle, from ``readOnce`` returning to ``writeOnce`` returning [ns]
+            (the deadline path: the tick's state is published after the write).
+        write_ns: per cycle, the part of ``busy_ns`` inside libfranka's ``writeOnce``
+            (its checks and the UDP send) [ns].
         period_ms: per cycle, the robot clock's advance since the previous state [ms]
             (1 = no cycle missed).
         pickups: per command, ``(step, tick, cycle, latency_ns, *sent)``: the step that
@@ -133,6 +136,7 @@ class Record:
 
     stream: list = field(default_factory=list)
     busy_ns: array = field(default_factory=lambda: array("q"))
+    write_ns: array = field(default_factory=lambda: array("q"))
     period_ms: array = field(default_factory=lambda: array("h"))
     pickups: list = field(default_factory=list)
     status: float = DONE
@@ -300,9 +304,12 @@ class Loop:
         last_seq, cyc, t_origin = 0.0, -1, 0.0
         frm, to, ramp_i, answered = zero, zero, n, 0
         prev_time, stop, why = round(state.time.to_sec() * 1e3), None, ""
-        busy, period, stream, pickups = rec.busy_ns, rec.period_ms, rec.stream, rec.pickups
+        busy, write, period = rec.busy_ns, rec.write_ns, rec.period_ms
+        stream, pickups, due_tick = rec.stream, rec.pickups, None
         hold_until = time.monotonic() + _HOLD_TIMEOUT_S
         while True:
+            if cyc >= 0:
+                f.sync_position(state.q_d)  # the filter closes on the robot's q_d
             seq = v[CMD_SEQ]
             if seq != last_seq and stop is None:  # a new command: ramp to it over n cycles
                 last_seq = seq
@@ -347,9 +354,17 @@ class Loop:
                     if p[3] >= 0:
                         p[3] = clock() - p[3]
                     p[4:] = sent
-            self.ctl.writeOnce(self.fr.JointVelocities(sent))
+            cmd = self.fr.JointVelocities(sent)
+            t_write = clock()
+            self.ctl.writeOnce(cmd)
+            t_done = clock()
+            busy.append(t_done - t_read)
+            write.append(t_done - t_write)
             stream.append([phase, *sent])
-            busy.append(clock() - t_read)
+            # off the deadline path (the cycle's command is written): publish the tick
+            if due_tick is not None:
+                self.publish(*due_tick)
+                due_tick = None
             state = self.read()
             t_read = clock()
             now = round(state.time.to_sec() * 1e3)
@@ -357,11 +372,10 @@ class Loop:
             prev_time = now
             if cyc >= 0:
                 cyc += 1
-                f.sync_position(state.q_d)
                 if cyc % n == 0 and stop is None:
                     tick = cyc // n
                     tick_read[tick] = t_read
-                    self.publish(tick, state.time.to_sec() - t_origin, state)
+                    due_tick = (tick, state.time.to_sec() - t_origin, state)
 
 
 def take_priority(priority: int) -> tuple[int, str]:
@@ -378,6 +392,15 @@ def take_priority(priority: int) -> tuple[int, str]:
     return priority, ""
 
 
+def refused_priority(cfg: dict, why: str) -> str:
+    """The paragraph of a real-robot run whose loop may not take its priority."""
+    return (f"Franka robot at {cfg['robot_ip']}: the 1 kHz loop could not take SCHED_FIFO "
+            f"priority {cfg['loop_priority']} ({why}); plant.realtime=enforce needs "
+            f"real-time scheduling rights (rtprio in /etc/security/limits.conf, "
+            f"docs/franka.md), or set plant.loop_priority=0 to run it under the normal "
+            f"scheduler; nothing was sent to the robot")
+
+
 def main() -> int:
     """The loop process: ``python -m oacfw_plugins.plants._franka_loop <page fd> <tick fd>``
     with the settings and ``q0`` as the first frame on stdin."""
@@ -389,6 +412,11 @@ def main() -> int:
     loop = Loop(cfg, Channel(page_fd), tick_fd)
     rec, what = loop.rec, "connecting"
     rec.priority, rec.priority_refused = take_priority(int(cfg.get("loop_priority", 0)))
+    if rec.priority_refused and cfg["realtime"] == "enforce":
+        loop.end(FAILED, refused_priority(cfg, rec.priority_refused))
+        rec.phase = "setup"
+        send(out, {"kind": "end", "record": vars(rec)})
+        return 0
     try:
         loop.connect()
         what = "the move to the start configuration"

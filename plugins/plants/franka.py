@@ -43,6 +43,8 @@ _HOST = re.compile(r"^(?=.{1,253}$)[A-Za-z0-9]([A-Za-z0-9-]{0,61}[A-Za-z0-9])?"
 #: stream phases recorded in the trace's ``stream_phase`` column (3: the loop holds the
 #: robot at rest between the move to start and the controller's first command)
 MOVE_TO_START, EPISODE, RAMP_DOWN, HOLD = L.MOVE_TO_START, L.EPISODE, L.RAMP_DOWN, L.HOLD
+#: the loop's SCHED_FIFO priority on a real robot (``realtime=enforce``) when not given
+DEFAULT_LOOP_PRIORITY = 80
 _LOOP_SILENT_S = 2.0  # no tick from the loop process this long: it is gone or stuck
 _END_TIMEOUT_S = 30.0  # the loop's final ramp-down and report take well under a second
 _INSTALL = ("the Franka plant needs pylibfranka: pip install 'oacfw[franka]' "
@@ -91,11 +93,13 @@ class FrankaParams(PluginParams):
                                    "when every measured joint is this close to the start [rad]")
     move_timeout_s: float = Field(60.0, gt=0.0, le=600.0,
                                   description="give up the move to start after this [s]")
-    loop_priority: int = Field(
-        80, ge=0, le=99, description="SCHED_FIFO priority of the 1 kHz loop process "
-        "(Linux; 0: the normal scheduler).  Where the process may not take it (no "
-        "CAP_SYS_NICE or RLIMIT_RTPRIO), the loop runs at normal priority, says so in the "
-        "log, and the trace's loop_priority is 0")
+    loop_priority: int | None = Field(
+        None, ge=0, le=99, description="SCHED_FIFO priority of the 1 kHz loop process "
+        "(Linux; 0: the normal scheduler); None: 80 with realtime=enforce (a real robot: "
+        "libfranka's readOnce/writeOnce interface, unlike its callback one, leaves the "
+        "thread's priority as it is; refused rights then fail the run), 0 with "
+        "realtime=ignore (a simulator on the same machine, which a real-time loop was "
+        "measured to delay into missed cycles; refused rights then only warn)")
 
     @field_validator("robot_ip")
     @classmethod
@@ -162,14 +166,15 @@ class FrankaPlant(Plant):
       ``control_success_rate``, ``robot_mode``, ``command_latency_us``,
       ``command_latency_cycles``, ``command_cycle``, ``late``; per
       robot cycle ``stream_qd``, ``stream_phase``; per cycle of the episode's motion
-      ``loop_busy_us`` (the loop's time from the state read to the write) and
+      ``loop_busy_us`` (the loop's time from the state read to the write),
+      ``loop_write_us`` (the part of it in libfranka's ``writeOnce``) and
       ``loop_period_ms``; ``robot_held_ns`` (2,): when the
       robot's lock was taken and released [ns since the epoch, wall clock];
       ``loop_priority`` (1,): the loop's SCHED_FIFO priority (0: the normal scheduler).
     * The loop process asks for SCHED_FIFO at ``loop_priority`` (as real-time robot
-      software runs its 1 kHz loop; libfranka's ``realtime=enforce`` raises its own thread
-      to the highest priority as well) and falls back to the normal scheduler, with a
-      warning, where it may not.
+      software runs its 1 kHz loop; by default on a real robot only, see the parameter).
+      Refused, it fails the run with ``realtime=enforce`` and falls back to the normal
+      scheduler with a warning with ``ignore``.
     """
 
     name = "franka"
@@ -202,6 +207,15 @@ class FrankaPlant(Plant):
         self._lock: RobotLock | None = None
         self._held_ns = [0, 0]  # wall clock [ns since the epoch]: lock taken, released
 
+    @property
+    def loop_priority(self) -> int:
+        """The SCHED_FIFO priority the loop process asks for (``plant.loop_priority``
+        resolved: 80 with ``realtime=enforce``, 0 with ``ignore``, when not given)."""
+        p = self.params
+        if p.loop_priority is not None:
+            return p.loop_priority
+        return DEFAULT_LOOP_PRIORITY if p.realtime == "enforce" else 0
+
     # --- the loop process -------------------------------------------------------------
     def _take_robot(self) -> None:
         """Take the robot's lock (before anything is sent to it)."""
@@ -232,6 +246,7 @@ class FrankaPlant(Plant):
         os.set_blocking(tick_r, False)
         self._tick_r = tick_r
         cfg = p.model_dump()
+        cfg["loop_priority"] = self.loop_priority
         cfg.update(q0=q0, q_min=self.robot.q_lower.tolist(), q_max=self.robot.q_upper.tolist(),
                    cycles=self._cycles)
         L.send(self._proc.stdin, cfg)
@@ -357,7 +372,7 @@ class FrankaPlant(Plant):
                     log.warning("Franka robot at %s: the 1 kHz loop ran under the normal "
                                 "scheduler (plant.loop_priority=%d refused: %s); on a real "
                                 "robot allow it (docs/franka.md)", self.params.robot_ip,
-                                self.params.loop_priority, rec.priority_refused)
+                                self.loop_priority, rec.priority_refused)
                 steps = len(self._rows) - 1
                 late = int(_late_steps(rec.pickups, steps, self._cycles).sum())
                 if late:
@@ -399,6 +414,7 @@ class FrankaPlant(Plant):
                 "late": _late_steps(rec.pickups, n, self._cycles),
                 "stream_qd": stream[:, 1:], "stream_phase": stream[:, 0].astype(np.int64),
                 "loop_busy_us": np.frombuffer(rec.busy_ns, np.int64) * 1e-3,
+                "loop_write_us": np.frombuffer(rec.write_ns, np.int64) * 1e-3,
                 "loop_period_ms": np.frombuffer(rec.period_ms, np.int16).astype(np.int64),
                 "robot_held_ns": np.array(self._held_ns, np.int64),
                 "loop_priority": np.array([rec.priority], np.int64)}
