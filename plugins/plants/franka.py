@@ -99,7 +99,7 @@ class FrankaParams(PluginParams):
         "libfranka's readOnce/writeOnce interface, unlike its callback one, leaves the "
         "thread's priority as it is; refused rights then fail the run), 0 with "
         "realtime=ignore (a simulator on the same machine, which a real-time loop was "
-        "measured to delay into missed cycles; refused rights then only warn)")
+        "measured to delay into missed cycles; refused rights then only warn) [1]")
 
     @field_validator("robot_ip")
     @classmethod
