@@ -308,35 +308,22 @@ class Loop:
         stream, pickups, due_tick = rec.stream, rec.pickups, None
         hold_until = time.monotonic() + _HOLD_TIMEOUT_S
         while True:
+            # --- the deadline path: from the state read to the write ---------------------
             if cyc >= 0:
                 f.sync_position(state.q_d)  # the filter closes on the robot's q_d
-            seq = v[CMD_SEQ]
+            seq, picked = v[CMD_SEQ], None
             if seq != last_seq and stop is None:  # a new command: ramp to it over n cycles
                 last_seq = seq
-                step, tick = int(v[CMD_STEP]), int(v[CMD_TICK])
                 if cyc < 0:  # the episode's first command starts the motion's clock
                     cyc, t_origin = 0, state.time.to_sec()
                     f.start(state.q_d)
                 cur = to if ramp_i >= n else [a + ramp_i / n * (b - a) for a, b in zip(frm, to)]
-                frm, to, ramp_i, answered = cur, v[CMD_QD:CMD_QD + 7].tolist(), 0, tick
-                t_ans = tick_read.pop(tick, None) if tick else None
-                tick_read = {k: t for k, t in tick_read.items() if k > tick}
-                pickups.append([step, tick, cyc, -1 if t_ans is None else t_ans, 0.0])
-            if stop is None:
-                if v[CMD_STOP]:
-                    stop = DONE
-                elif cyc >= 0 and (due := tick_read.get(answered + 1)) is not None and \
-                        t_read - due > budget:
-                    stop, why = WATCHDOG, (
-                        f"watchdog: the control step took over {c['step_budget_us']:.0f} us "
-                        f"(plant.step_budget_us={c['step_budget_us']:g}): no command "
-                        f"answered the state read {(t_read - due) * 1e-3:.0f} us before")
-                elif os.getppid() != self.ppid:
-                    stop, why = ABANDONED, "the plant's process ended"
-                elif cyc < 0 and time.monotonic() > hold_until:
-                    stop, why = ABANDONED, "no first command from the plant"
-                if stop is not None:
-                    f.stop()
+                frm, to, ramp_i = cur, v[CMD_QD:CMD_QD + 7].tolist(), 0
+                picked = (int(v[CMD_STEP]), int(v[CMD_TICK]), cyc)
+                answered = picked[1]
+            if stop is None and v[CMD_STOP]:
+                stop = DONE
+                f.stop()
             if stop is not None and (cyc < 0 or f.at_rest):
                 self.write(zero, RAMP_DOWN, finished=True)
                 self.ctl = None
@@ -349,19 +336,36 @@ class Loop:
                 sent = f(to if ramp_i >= n else
                          [a + ramp_i / n * (b - a) for a, b in zip(frm, to)])
                 phase = RAMP_DOWN if stop is not None else EPISODE
-                if ramp_i == 1 and stop is None:
-                    p = pickups[-1]
-                    if p[3] >= 0:
-                        p[3] = clock() - p[3]
-                    p[4:] = sent
             cmd = self.fr.JointVelocities(sent)
             t_write = clock()
             self.ctl.writeOnce(cmd)
             t_done = clock()
             busy.append(t_done - t_read)
             write.append(t_done - t_write)
+            # --- off the deadline path: the records, the checks, the tick's publication ----
             stream.append([phase, *sent])
-            # off the deadline path (the cycle's command is written): publish the tick
+            if picked is not None:
+                step, tick, at = picked
+                t_ans = tick_read.pop(tick, None) if tick else None
+                tick_read = {k: t for k, t in tick_read.items() if k > tick}
+                if stop is None:  # written in this cycle, its ramp's first
+                    pickups.append([step, tick, at, -1 if t_ans is None else t_write - t_ans,
+                                    *sent])
+                else:
+                    pickups.append([step, tick, at, -1, 0.0])
+            if stop is None:
+                if cyc >= 0 and (due := tick_read.get(answered + 1)) is not None and \
+                        t_read - due > budget:
+                    stop, why = WATCHDOG, (
+                        f"watchdog: the control step took over {c['step_budget_us']:.0f} us "
+                        f"(plant.step_budget_us={c['step_budget_us']:g}): no command "
+                        f"answered the state read {(t_read - due) * 1e-3:.0f} us before")
+                elif os.getppid() != self.ppid:
+                    stop, why = ABANDONED, "the plant's process ended"
+                elif cyc < 0 and time.monotonic() > hold_until:
+                    stop, why = ABANDONED, "no first command from the plant"
+                if stop is not None:
+                    f.stop()
             if due_tick is not None:
                 self.publish(*due_tick)
                 due_tick = None
