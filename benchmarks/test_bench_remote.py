@@ -6,7 +6,8 @@
   (``test_floor_bare_eq1_eq3_step``: Pinocchio + PIQP, nothing else) so that the three see
   the same machine load.  The round trip is ``p50(remote) - p50(in-process)``; target:
   <= 1x the floor's p50.  ``extra_info`` holds every number [us], the ratio and the share
-  of the 1 ms control period.
+  of the 1 ms control period.  Run twice: the server blocking at once after each reply,
+  and busy-polling 1 ms for the next STEP first (``--spin-us 1000``).
 * ``test_transport_round_trip``: one STEP out and one COMMAND back (Flacco's sizes, one
   obstacle) through each transport considered, an echo server in another process: the
   Unix-domain SOCK_SEQPACKET socket and loopback TCP oacfw uses, and ZeroMQ REQ/REP over
@@ -43,11 +44,13 @@ def _cpu_s(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def test_remote_round_trip_against_the_floor(benchmark, registry):
+@pytest.mark.parametrize("spin_us", [0, 1000])
+def test_remote_round_trip_against_the_floor(benchmark, registry, spin_us):
     bare, _ = floor_step(registry)
     here, state, obs, ref = make_step(registry, "flacco", t=T)
     cls = registry.get("controller", "remote").cls
-    cmd = [sys.executable, "-m", "oacfw.remote", "serve", "--controller", "flacco"]
+    cmd = [sys.executable, "-m", "oacfw.remote", "serve", "--controller", "flacco",
+           "--spin-us", str(spin_us)]
     there = cls(cls.Params(command=cmd), RobotModel(), 1e-3)
     try:
         there.reset(state, obs)
@@ -74,7 +77,7 @@ def test_remote_round_trip_against_the_floor(benchmark, registry):
         # CPU the protocol adds per step, both processes: oacfw's remote step + the
         # server's step - the same step in-process (free of waiting for the scheduler)
         rt_cpu = rc + served_us - lc
-        info = dict(floor_p50_us=f50, inprocess_p50_us=l50, remote_p50_us=r50,
+        info = dict(server_spin_us=spin_us, floor_p50_us=f50, inprocess_p50_us=l50, remote_p50_us=r50,
                     remote_p99_us=r99, round_trip_p50_us=rt50, round_trip_p99_us=rt99,
                     round_trip_over_floor=rt50 / f50, share_of_1ms_period=rt50 / 1000.0,
                     floor_cpu_us=fc, inprocess_cpu_us=lc, remote_oacfw_cpu_us=rc,

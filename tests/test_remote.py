@@ -10,6 +10,7 @@ import socket
 import subprocess
 import sys
 import threading
+import time
 from pathlib import Path
 
 import numpy as np
@@ -338,3 +339,43 @@ def test_a_client_that_exits_before_listening_is_reported_with_its_output():
     cmd = [sys.executable, "-c", "import sys; print('no licence for the law'); sys.exit(4)"]
     failed(run(remote(command=cmd)), None, "it exited before listening", "code 4",
            "no licence for the law")
+
+
+def test_a_spinning_server_answers_bit_for_bit_like_a_blocking_one(tmp_path):
+    cmd = [sys.executable, "-m", "oacfw.remote", "serve", "--controller", "flacco",
+           "--spin-us", "300"]
+    scenario = {"name": "drdo", "params": {"duration": 1.5}}
+    here = run({"controller": {"name": "flacco"}, "scenario": scenario}, tmp_path / "here")
+    there = run({"controller": {"name": "remote", "params": {"command": cmd}},
+                 "scenario": scenario}, tmp_path / "there")
+    assert here.status == there.status == "completed" and there.metrics == here.metrics
+    a, b = RunData.load(tmp_path / "here").trace, RunData.load(tmp_path / "there").trace
+    assert np.array_equal(a.qd_cmd, b.qd_cmd)
+
+
+def test_a_channel_polls_for_its_spin_then_leaves_the_wait_to_the_blocking_receive():
+    from oacfw.remote.transport import Channel
+
+    a, b = socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET)
+    try:
+        buf = bytearray(64)
+        assert Channel(a, stream=False).poll(buf) is None  # no spin: at once
+        t0 = time.perf_counter()
+        assert Channel(a, stream=False, spin_s=0.02).poll(buf) is None  # nothing came
+        assert time.perf_counter() - t0 >= 0.02
+        b.send(b"hello")
+        assert Channel(a, stream=False, spin_s=0.02).poll(buf) == 5 and buf[:5] == b"hello"
+        b.send(b"again")
+        assert Channel(a, stream=False, spin_s=0.02).recv(buf, 1.0) == (buf, 5)
+    finally:
+        a.close()
+        b.close()
+
+
+@pytest.mark.parametrize("spin", ["-1", "2e6"])
+def test_serve_refuses_a_spin_out_of_range_with_exit_code_2(spin, tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "oacfw.remote", "serve", "--controller",
+                           "flacco", "--spin-us", spin, "--endpoint",
+                           f"unix://{tmp_path / 's.sock'}"], capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 2 and f"--spin-us {float(spin):g}" in proc.stderr, proc.stderr

@@ -280,8 +280,8 @@ def step_views(buf: bytearray, n_obstacles: int, kinematics: bool) -> dict[str, 
 
 
 def serve(factory: Callable[[dict, float], Session], endpoint: str | Endpoint, *,
-          max_sessions: int | None = None, on_ready: Callable[[Endpoint], None] | None = None
-          ) -> None:
+          max_sessions: int | None = None, on_ready: Callable[[Endpoint], None] | None = None,
+          spin_s: float = 0.0) -> None:
     """Listen at ``endpoint`` and serve one :class:`Session` per connection (each in its
     own thread) until SIGTERM/SIGINT, or ``max_sessions`` sessions have ended.
 
@@ -289,6 +289,10 @@ def serve(factory: Callable[[dict, float], Session], endpoint: str | Endpoint, *
         factory: ``(params, dt) -> Session`` (a Session subclass is one).
         endpoint: ``unix:///path`` or ``tcp://127.0.0.1:PORT``.
         on_ready: called once listening (e.g. to print the endpoint).
+        spin_s: after each reply, busy-poll this long [s] for the next message before
+            blocking (0: block at once).  It halves the wake-up part of the round trip on
+            a virtual machine (benchmarks/test_bench_remote.py) at the price of a core kept
+            busy through an episode; for a machine with a core to spare.
 
     Raises:
         EndpointError: the endpoint is malformed or taken.
@@ -306,7 +310,8 @@ def serve(factory: Callable[[dict, float], Session], endpoint: str | Endpoint, *
             conn, _ = sock.accept()
             if ep.scheme == "tcp":
                 conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-            th = threading.Thread(target=_Connection(Channel(conn, ep.stream), factory).run,
+            th = threading.Thread(target=_Connection(Channel(conn, ep.stream, spin_s),
+                                                     factory).run,
                                   daemon=True)
             th.start()
             threads.append(th)

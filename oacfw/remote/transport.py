@@ -164,9 +164,25 @@ class Channel:
         stream: TCP (messages delimited by the header's body length) or SOCK_SEQPACKET.
     """
 
-    def __init__(self, sock: socket.socket, stream: bool):
+    def __init__(self, sock: socket.socket, stream: bool, spin_s: float = 0.0):
         self.sock, self.stream = sock, stream
         self._timeout: float | None = -1.0
+        self.spin_ns = int(spin_s * 1e9)
+
+    def poll(self, buf: bytearray) -> int | None:
+        """Busy-poll for a message for up to ``spin_s`` (a non-blocking receive in a loop,
+        keeping this core awake: a halted virtual CPU takes tens of microseconds to wake);
+        its length [bytes], or ``None`` when none came (then block as usual)."""
+        if not self.spin_ns:
+            return None
+        clock, sock, flag = time.perf_counter_ns, self.sock, socket.MSG_DONTWAIT
+        deadline = clock() + self.spin_ns
+        while True:
+            try:
+                return sock.recv_into(buf, len(buf), flag)
+            except (BlockingIOError, InterruptedError):
+                if clock() > deadline:
+                    return None
 
     def send(self, data: bytes | bytearray) -> None:
         self.sock.sendall(data)
@@ -185,7 +201,9 @@ class Channel:
             self.sock.settimeout(timeout)
             self._timeout = timeout
         if not self.stream:
-            n = self.sock.recv_into(buf, len(buf))
+            n = self.poll(buf)
+            if n is None:
+                n = self.sock.recv_into(buf, len(buf))
             if n == 0:
                 raise PeerClosedError("the connection was closed")
             return buf, n  # n == len(buf): the message may be longer (the kernel cut it)
