@@ -41,21 +41,41 @@ class EntryPointInfo:
                 f"{self.distribution})")
 
 
-def distribution_label(ep: importlib.metadata.EntryPoint) -> str:
+_NAME_VERSION: dict[str, tuple[str, str]] = {}
+
+
+def name_version(ep: importlib.metadata.EntryPoint) -> tuple[str, str] | None:
+    """``(name, version)`` of the distribution declaring ``ep`` (``None`` unknown), its
+    metadata parsed once per distribution (each ``Distribution.name`` or ``.version``
+    parses the whole METADATA file again: most of a CLI's start-up with many plugins)."""
     dist = ep.dist
-    return f"{dist.name} {dist.version}" if dist else "?"
+    if dist is None:
+        return None
+    key = str(getattr(dist, "_path", ""))
+    if not key:  # not a distribution on disk: nothing to cache it by
+        return dist.name, dist.version
+    if key not in _NAME_VERSION:
+        md = dist.metadata
+        _NAME_VERSION[key] = (md["Name"], md["Version"])
+    return _NAME_VERSION[key]
 
 
-def near_miss_groups() -> list[EntryPointInfo]:
+def distribution_label(ep: importlib.metadata.EntryPoint) -> str:
+    nv = name_version(ep)
+    return f"{nv[0]} {nv[1]}" if nv else "?"
+
+
+def near_miss_groups(every=None) -> list[EntryPointInfo]:
     """Entry points declared in a group that is close to, but not, one oacfw reads
-    (``oacfw.controller``, ``oacfw_metrics``, ``oafcw.scenarios``...)."""
+    (``oacfw.controller``, ``oacfw_metrics``, ``oafcw.scenarios``...), among ``every``
+    (``importlib.metadata.entry_points()`` when not given)."""
     groups = list(hookspecs.ENTRY_POINT_GROUPS)
     found = []
-    every = (ep for dist in importlib.metadata.distributions() for ep in dist.entry_points)
-    for ep in every:
-        if ep.group in hookspecs.ENTRY_POINT_GROUPS:
-            continue
-        close = difflib.get_close_matches(ep.group.lower(), groups, n=1, cutoff=0.8)
+    every = importlib.metadata.entry_points() if every is None else every
+    near = {g: difflib.get_close_matches(g.lower(), groups, n=1, cutoff=0.8)
+            for g in sorted(every.groups) if g not in hookspecs.ENTRY_POINT_GROUPS}
+    for ep in (ep for g, close in near.items() if close for ep in every.select(group=g)):
+        close = near[ep.group]
         if close:
             found.append(EntryPointInfo(
                 ep.group, ep.name, ep.value, distribution_label(ep),

@@ -13,7 +13,8 @@ from types import ModuleType
 import pluggy
 
 from oacfw import hookspecs
-from oacfw._discovery import EntryPointInfo, distribution_label, near_miss_groups, why_nothing
+from oacfw._discovery import (EntryPointInfo, distribution_label, name_version, near_miss_groups,
+                              why_nothing)
 from oacfw.controller import Controller
 from oacfw.errors import (DuplicatePluginError, PluginDefinitionError, PluginLoadWarning,
                           UnknownPluginError, ValueNameClashError)
@@ -169,10 +170,11 @@ class Registry:
         """
         self._strict = strict
         try:
+            every = importlib.metadata.entry_points()  # one scan of the installed ones
             for group in hookspecs.ENTRY_POINT_GROUPS:
-                for ep in importlib.metadata.entry_points(group=group):
+                for ep in every.select(group=group):
                     self._load(ep, group)
-            self.entry_points += near_miss_groups()
+            self.entry_points += near_miss_groups(every)
         finally:
             self._strict = True
         for info in self.entry_points:
@@ -183,7 +185,7 @@ class Registry:
             warnings.warn(str(err), PluginLoadWarning, stacklevel=2)
 
     def _load(self, ep: importlib.metadata.EntryPoint, group: str) -> None:
-        dist = ep.dist
+        dist = name_version(ep)
         info = EntryPointInfo(group, ep.name, ep.value, distribution_label(ep))
         self.entry_points.append(info)
         self._registered = info.registered
@@ -195,7 +197,7 @@ class Registry:
                     f"got {type(module).__name__}")
             if module.__name__ in self._by_module:  # declared twice: registered the first time
                 info.registered += self._by_module[module.__name__]
-            self.add_module(module, dist.name if dist else None, dist.version if dist else None)
+            self.add_module(module, *(dist or (None, None)))
             self._by_module.setdefault(module.__name__, info.registered)
         except DuplicatePluginError:
             raise  # strict

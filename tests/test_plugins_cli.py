@@ -28,8 +28,11 @@ def installed(monkeypatch):
     real = md.entry_points
 
     def install(*extra):
-        def fake(group):
-            return [*real(group=group), *[e for e in extra if e.group == group]]
+        def fake(**select):
+            found = real()
+            every = md.EntryPoints([*(e for g in found.groups for e in found.select(group=g)),
+                                    *extra])
+            return every.select(**select) if select else every
 
         monkeypatch.setattr(md, "entry_points", fake)
         monkeypatch.setattr(oacfw.registry, "_default", None)

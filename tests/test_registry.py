@@ -65,8 +65,9 @@ def test_a_broken_entry_point_is_reported_not_fatal(monkeypatch):
     good = md.EntryPoint("tiny", "oacfw_plugins.controllers.baseline", "oacfw.controllers")
     bad = md.EntryPoint("broken", "no_such_module_xyz", "oacfw.controllers")
 
-    def fake(group):
-        return [good, bad] if group == "oacfw.controllers" else []
+    def fake(**select):
+        every = md.EntryPoints([good, bad])
+        return every.select(**select) if select else every
 
     monkeypatch.setattr(md, "entry_points", fake)
     reg = Registry()
