@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import subprocess
 import warnings
 
 import numpy as np
@@ -74,3 +75,12 @@ def floor_step(registry):
 
     return bare_step, (ctrl, state, obs, ref)
 
+
+def cpu_model() -> str:
+    """`lscpu`'s model name (every speed figure names its CPU)."""
+    try:
+        out = subprocess.run(["lscpu"], capture_output=True, text=True, timeout=10).stdout
+    except OSError:
+        return "unknown"
+    return next((ln.split(":", 1)[1].strip() for ln in out.splitlines()
+                 if ln.startswith("Model name")), "unknown")

@@ -30,6 +30,7 @@ import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from conftest import cpu_model  # noqa: E402
 from franka_sim import HAVE_SIM, SKIP_REASON, start_sim  # noqa: E402
 
 if not HAVE_SIM:
@@ -46,15 +47,6 @@ DURATION_S = float(os.environ.get("OACFW_BENCH_FRANKA_DURATION_S", "2.0"))
 TARGET_P99_SHARE = 0.15
 #: the floor's p50, set by test_franka_command_filter_cycle (run first, in file order)
 FLOOR: dict[str, float] = {}
-
-
-def cpu_model() -> str:
-    try:
-        out = subprocess.run(["lscpu"], capture_output=True, text=True, timeout=10).stdout
-    except OSError:
-        return "unknown"
-    return next((ln.split(":", 1)[1].strip() for ln in out.splitlines()
-                 if ln.startswith("Model name")), "unknown")
 
 
 @pytest.fixture(scope="module")
