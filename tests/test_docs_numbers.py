@@ -1,4 +1,4 @@
-"""Numbers typed in README.md's and docs/suite.md's prose are checked, never just typed.
+"""Numbers typed in the prose of README.md and docs/ are checked, never just typed.
 
 Every quantity in the prose (a number with a decimal point or a unit) outside the generated
 blocks (``<!-- oacfw:NAME -->``, ``<!-- fidelity-controllers:NAME -->``), code spans and
@@ -12,17 +12,23 @@ is run here:
   ``conf/config.yaml`` (or its reciprocal, a period);
 * ``("test", "<file>::<test>")``: that test exists and asserts the number (its source
   contains it as written);
-* ``("python", "requires-python")``: the Python version pyproject.toml requires.
+* ``("python", "requires-python")``: the Python version pyproject.toml requires;
+* ``("version", "<distribution>")``: the installed distribution's version starts with it.
 
-A new typed number fails until it is generated or listed with its check.  Other docs
-(docs/fidelity.md and the rest) are not covered yet: they hold measurement records of
-earlier runs (speed tables of items 9-10) that no run reproduces.
+A ``param`` whose field ends in ``_us`` or ``_ms`` holds micro- or milliseconds; a
+``test`` check may give the snippet of the test's source that states the number (a
+command-line argument, say) instead of the number in SI.
+
+A new typed number fails until it is generated or listed with its check.  Two docs are
+not covered yet: docs/fidelity.md and docs/sweeps.md hold measurement records of earlier
+runs (speed tables) that no run reproduces.
 """
 
 from __future__ import annotations
 
 import ast
 import importlib
+import importlib.metadata
 import re
 from pathlib import Path
 
@@ -60,6 +66,60 @@ CHECKED: dict[str, dict[str, tuple]] = {
         "95 %": ("const", "oacfw.reporting.stats:LEVEL"),
         "1 s": ("param", "drdo.ramp_time", "drdo.obstacle_delay"),
         "0.3 m/s": ("param", "drdo.speed"),
+    },
+    "docs/franka.md": {
+        "0.21": ("version", "pylibfranka"),
+        "1 kHz": ("config", "control_rate_hz"),
+        "1 ms": ("period", "control_rate_hz"),
+        "0.2": ("param", "franka.move_speed_scale"),
+        "4 ms": ("param", "franka.step_budget_us"),
+        "2.175": ("const", "oacfw_plugins.plants._franka_filter:PANDA_V_MAX"),
+        "2.61": ("const", "oacfw_plugins.plants._franka_filter:PANDA_V_MAX"),
+        "7.5": ("const", "oacfw_plugins.plants._franka_filter:PANDA_A_MAX"),
+        "12.5": ("const", "oacfw_plugins.plants._franka_filter:PANDA_A_MAX"),
+        "0.01 rad": ("param", "franka.position_margin"),
+        "100 Hz": ("test", "tests/test_franka_filter.py::adversarial",  # the tests' streams
+                   "a 100 Hz controller held for 10 cycles"),
+        "3 ms": ("test", "tests/test_plant_franka.py::"
+                 "test_brief_jitter_and_reordering_are_ridden_through_and_counted",
+                 '"--jitter-ms", "3"'),
+        "0.03": ("const", "oacfw_plugins.plants._franka_loop:_MOVE_FLOOR"),
+    },
+    "docs/remote.md": {
+        "2 s": ("const", "oacfw.remote.link:STOP_GRACE_S"),
+    },
+    "docs/plugins.md": {
+        "95 %": ("const", "oacfw.reporting.stats:LEVEL"),
+        "1 kHz": ("config", "control_rate_hz"),
+        "1 s": ("const", "oacfw.testing.scenes:EPISODE_S"),
+        "0.2 s": ("const", "oacfw.testing.controllers:COMPARE_S"),
+    },
+    "docs/reliability.md": {
+        "0.1 s": ("const", "oacfw.sweep.launch:WATCH_INTERVAL_S"),
+        "3600 s": ("test", "tests/test_reliability.py::"
+                   "test_a_huge_trace_is_announced_with_its_memory_before_it_is_reserved",
+                   "3600 s at 10 kHz"),
+        "10 kHz": ("test", "tests/test_reliability.py::"
+                   "test_a_huge_trace_is_announced_with_its_memory_before_it_is_reserved",
+                   "bytes_needed(36_000_000"),
+        "1.3 m": ("test", "tests/test_reliability_inputs.py::"
+                  "test_a_reference_out_of_reach_is_warned_and_one_within_reach_is_not"),
+    },
+    "docs/reproducibility.md": {
+        "1 kHz": ("config", "control_rate_hz"),
+        "1 ms": ("period", "control_rate_hz"),
+    },
+    "docs/controllers.md": {
+        "1 kHz": ("config", "control_rate_hz"),
+        "1 ms": ("period", "control_rate_hz"),
+        "0.9": ("param", "oacfw_ref.limit_fraction"),
+        "0.2 m": ("param", "oacfw_ref.d_avoid"),
+        "10 s": ("param", "drdo.duration", "srdo.duration"),
+    },
+    "docs/speed.md": {
+        "10 s": ("param", "drdo.duration"),
+        "5 s": ("param", "approach.duration", "crossing.duration", "pick_place.duration"),
+        "1 ms": ("period", "control_rate_hz"),
     },
     "docs/suite.md": {
         **{v: FAMILIES for v in (
@@ -119,7 +179,8 @@ def verify(token: str, value: float, check: tuple) -> str | None:
         for spec in args:
             plugin, field = spec.split(".")
             d = _defaults(plugin)
-            vals = [x for k, v in d.items() if field in ("*", k) for x in _flat(v)]
+            si = 1e-6 if field.endswith("_us") else 1e-3 if field.endswith("_ms") else 1.0
+            vals = [si * x for k, v in d.items() if field in ("*", k) for x in _flat(v)]
             if field != "*" and not any(_close(value, x) for x in vals):
                 return f"{spec} = {d.get(field)!r}, not {value:g}"
         if args[0].endswith(".*") and not any(
@@ -148,7 +209,12 @@ def verify(token: str, value: float, check: tuple) -> str | None:
         first = min([fn[0].lineno, *(d.lineno for d in fn[0].decorator_list)])
         src = "\n".join(lines[first - 1:fn[0].end_lineno])  # with its parametrize
         num = f"{value:g}"  # as the test writes it, in SI
+        if len(args) > 1:  # or as the snippet given writes it (a CLI argument, say)
+            return None if args[1] in src else f"{args[0]} has no {args[1]!r}"
         return None if num in src else f"{args[0]} does not assert {num}"
+    if kind == "version":
+        got = importlib.metadata.version(args[0])
+        return None if (got + ".").startswith(token + ".") else f"{args[0]} is {got}"
     if kind == "python":
         req = re.search(r'requires-python\s*=\s*">=\s*([\d.]+)"',
                         (ROOT / "pyproject.toml").read_text()).group(1)
@@ -178,4 +244,13 @@ def test_a_typed_number_is_caught_and_a_wrong_check_fails():
     assert quantities("waits 1.5 s, at 127.0.0.2, `2.5 m` in code, 6 seeds") == [("1.5 s", 1.5)]
     assert verify("51 ms", 0.051, ("param", "jerk.sg_window_s")) is None
     assert verify("52 ms", 0.052, ("param", "jerk.sg_window_s")) is not None
+    # a field in microseconds, in SI; a version; a test's own snippet
+    assert verify("4 ms", 0.004, ("param", "franka.step_budget_us")) is None
+    assert verify("5 ms", 0.005, ("param", "franka.step_budget_us")) is not None
+    assert verify("0.21", 0.21, ("version", "pylibfranka")) is None
+    assert verify("0.2", 0.2, ("version", "pylibfranka")) is not None
+    jitter = ("test", "tests/test_plant_franka.py::"
+              "test_brief_jitter_and_reordering_are_ridden_through_and_counted")
+    assert verify("3 ms", 0.003, (*jitter, '"--jitter-ms", "3"')) is None
+    assert verify("4 ms", 0.004, (*jitter, '"--jitter-ms", "4"')) is not None
     assert verify("3 mm", 0.003, ("const", "oacfw.distance:SELF_CONTACT_TOLERANCE"))

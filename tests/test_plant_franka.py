@@ -560,6 +560,30 @@ def test_packet_loss_mid_episode_ends_in_libfrankas_error_and_the_next_run_goes_
     assert "dropped=0 " not in counts, counts
 
 
+def test_a_delay_past_libfrankas_timeout_ends_in_its_error_and_a_short_one_is_ridden_through(
+        sim, tmp_path):
+    """Every state packet delayed: by 1.2 s (past libfranka's UDP receive timeout) the
+    first read times out, libfranka's own error in one paragraph, nothing sent; by 20 ms
+    the episode completes within the limits, the loop answering the states it gets."""
+    runs = {}
+    for delay in ("1200", "20"):
+        proxy = start_proxy(sim.host, free_loopback(), "--delay-ms", delay)
+        try:
+            runs[delay] = run(_spec("baseline", proxy.host, duration=0.3), tmp_path / delay)
+        finally:
+            counts = proxy.stop()
+        assert "delayed=0 " not in counts, counts
+    late = runs["1200"]
+    assert late.status == "failed" and late.error.type == "RobotError", late.error
+    msg = late.error.message
+    assert msg.startswith(f"Franka robot at 127.0.0.") and "libfranka: UDP receive: Timeout" \
+        in msg and "\n" not in msg, msg
+    assert late.n_steps == 0
+    short = runs["20"]
+    assert short.status == "completed" and short.n_steps == 300, short.error
+    assert_stream_within_limits(RunData.load(tmp_path / "20").trace.stream_qd, _limits({}))
+
+
 def test_brief_jitter_and_reordering_are_ridden_through_and_counted(sim, tmp_path):
     proxy = start_proxy(sim.host, free_loopback(), "--jitter-ms", "3")
     try:

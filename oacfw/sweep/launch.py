@@ -81,7 +81,11 @@ def execute_packed(idx: int, overrides: Sequence[str], blob: bytes,
 _WATCHED: dict[str, int] = {}
 
 
-def watch_parent(parent: int, interval_s: float = 0.1) -> None:
+#: how often a worker checks that the launching process still lives [s]
+WATCH_INTERVAL_S = 0.1
+
+
+def watch_parent(parent: int, interval_s: float = WATCH_INTERVAL_S) -> None:
     """End this worker process as soon as ``parent`` (the process that launched the sweep)
     is gone: a SIGKILLed sweep's loky workers would otherwise run their queued jobs for
     seconds, writing into the sweep while a resume redoes the same runs.  A daemon thread
