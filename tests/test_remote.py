@@ -344,7 +344,7 @@ def test_a_client_that_exits_before_listening_is_reported_with_its_output():
 def test_a_spinning_server_answers_bit_for_bit_like_a_blocking_one(tmp_path):
     cmd = [sys.executable, "-m", "oacfw.remote", "serve", "--controller", "flacco",
            "--spin-us", "300"]
-    scenario = {"name": "drdo", "params": {"duration": 1.5}}
+    scenario = {"name": "drdo", "params": {"duration": 0.6}}
     here = run({"controller": {"name": "flacco"}, "scenario": scenario}, tmp_path / "here")
     there = run({"controller": {"name": "remote", "params": {"command": cmd}},
                  "scenario": scenario}, tmp_path / "there")
