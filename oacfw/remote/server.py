@@ -292,7 +292,8 @@ def serve(factory: Callable[[dict, float], Session], endpoint: str | Endpoint, *
         spin_s: after each reply, busy-poll this long [s] for the next message before
             blocking (0: block at once).  It halves the wake-up part of the round trip on
             a virtual machine (benchmarks/test_bench_remote.py) at the price of a core kept
-            busy through an episode; for a machine with a core to spare.
+            busy through an episode; for a machine with a core to spare.  Unix-socket
+            endpoints only (a TCP session blocks at once).
 
     Raises:
         EndpointError: the endpoint is malformed or taken.

@@ -29,13 +29,14 @@ module listed in :data:`BLOCK_MODULES` (imported on first use).
 from __future__ import annotations
 
 import argparse
+import datetime as dt
 import difflib
 import functools
 import gzip
 import importlib
 import re
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -77,6 +78,20 @@ def known_blocks() -> dict[str, Callable[[Sweep], str]]:
     return BLOCKS
 
 
+@dataclass(frozen=True)
+class Provenance:
+    """What a generated block says of the runs behind it (:meth:`Sweep.provenance`).
+
+    Attributes:
+        runs: ``"N runs (k completed, ...)"``; seeds: ``"seeds a–b"``;
+        span: ``"first to last run start S s on <CPU>"``.
+    """
+
+    runs: str
+    seeds: str
+    span: str
+
+
 @dataclass
 class Sweep:
     """The runs below one directory, found by controller and scenario (variant) key.
@@ -90,6 +105,20 @@ class Sweep:
     root: Path
     runs: list[Run]
     leaderboard: Leaderboard
+
+    def provenance(self, seeds: Iterable[int]) -> Provenance:
+        """What a block says of the runs behind it, ``seeds`` being the seeds they ran."""
+        status: dict[str, int] = {}
+        for r in self.runs:
+            status[r.result.status] = status.get(r.result.status, 0) + 1
+        stamps = sorted(dt.datetime.fromisoformat(r.result.created_at) for r in self.runs)
+        span = (stamps[-1] - stamps[0]).total_seconds() if stamps else 0.0
+        cpus = sorted({r.result.host.cpu for r in self.runs if r.result.host is not None})
+        on = f" on {', '.join(cpus)}" if cpus else ""
+        seeds = sorted(seeds)
+        return Provenance(
+            f"{len(self.runs)} runs ({', '.join(f'{n} {k}' for k, n in sorted(status.items()))})",
+            f"seeds {seeds[0]}–{seeds[-1]}", f"first to last run start {span:.0f} s{on}")
 
     @classmethod
     def load(cls, root: str | Path) -> Sweep:

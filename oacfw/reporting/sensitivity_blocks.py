@@ -13,7 +13,6 @@ hold on every plant, and the per-seed differences of the ranked metric between p
 
 from __future__ import annotations
 
-import datetime as dt
 
 from oacfw.reporting.readme import OtherSweep, Sweep, block
 from oacfw.reporting.runs import unversioned
@@ -41,18 +40,9 @@ def _sensitivity(sweep: Sweep) -> Sensitivity:
 
 
 def _footer(sweep: Sweep, s: Sensitivity) -> str:
-    runs = sweep.runs
-    status: dict[str, int] = {}
-    for r in runs:
-        status[r.result.status] = status.get(r.result.status, 0) + 1
-    stamps = sorted(dt.datetime.fromisoformat(r.result.created_at) for r in runs)
-    span = (stamps[-1] - stamps[0]).total_seconds() if stamps else 0.0
-    seeds = sorted({x for v in s.seeds.values() for x in v})
-    cpus = sorted({r.result.host.cpu for r in runs if r.result.host is not None})
-    on = f" on {', '.join(cpus)}" if cpus else ""
-    return (f"{len(runs)} runs ({', '.join(f'{n} {k}' for k, n in sorted(status.items()))}), "
-            f"{len(s.controllers)} controllers, seeds {seeds[0]}–{seeds[-1]} per family and "
-            f"plant, first to last run start {span:.0f} s{on}; ranked on `{s.rank_metric}` "
+    p = sweep.provenance({x for v in s.seeds.values() for x in v})
+    return (f"{p.runs}, {len(s.controllers)} controllers, {p.seeds} per family and plant, "
+            f"{p.span}; ranked on `{s.rank_metric}` "
             f"(mean rank over the seeds); τ = Kendall's tau-b of the controllers' mean "
             f"ranks, 95 % interval from {s.n_boot} bootstrap resamples of the seeds; a "
             "conclusion is the order of a pair of controllers or a controller's verdict "

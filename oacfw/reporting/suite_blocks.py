@@ -9,7 +9,6 @@ sweep's ``stats.md``).
 
 from __future__ import annotations
 
-import datetime as dt
 
 from oacfw.reporting.readme import OtherSweep, Sweep, block
 from oacfw.reporting.stats import compute
@@ -56,18 +55,9 @@ def suite_ranking(sweep: Sweep) -> str:
     lines = ["| " + " | ".join(head) + " |",
              "|---:|---|---:|---:|" + "---:|" * len(st.families) + "---:|"]
     lines += ["| " + " | ".join(row) + " |" for row in rows]
-    runs = sweep.runs
-    status = {}
-    for r in runs:
-        status[r.result.status] = status.get(r.result.status, 0) + 1
-    stamps = sorted(dt.datetime.fromisoformat(r.result.created_at) for r in runs)
-    span = (stamps[-1] - stamps[0]).total_seconds() if stamps else 0.0
-    seeds = sorted({s for v in st.seeds.values() for s in v})
-    cpus = sorted({r.result.host.cpu for r in runs if r.result.host is not None})
-    on = f" on {', '.join(cpus)}" if cpus else ""
-    lines += ["", f"{len(runs)} runs ({', '.join(f'{n} {k}' for k, n in sorted(status.items()))}"
-              f"), seeds {seeds[0]}–{seeds[-1]} per family, first to last run start "
-              f"{span:.0f} s{on}; ranked on the mean `{st.rank_metric}` per family, then over "
+    p = sweep.provenance({s for v in st.seeds.values() for s in v})
+    lines += ["", f"{p.runs}, {p.seeds} per family, {p.span}; ranked on the mean "
+              f"`{st.rank_metric}` per family, then over "
               f"the families (position: 95 % bootstrap interval, {st.n_boot} resamples of "
               "the seeds); success = completed without a collision or self-collision step "
               f"(the score's safety gate); last column: position (mean rank) on "
