@@ -14,7 +14,9 @@ the end-to-end latency from a state read to the command answering it (p50/p99, w
 and robot cycles), the controller's step, the CPU and the machine's load average.  The
 floor, measured in the same run, is one call of the command filter (the loop's own work
 per cycle besides libfranka's read and write).  ``OACFW_BENCH_FRANKA_EPISODES`` and
-``OACFW_BENCH_FRANKA_DURATION_S`` shorten the runs on a busy machine.
+``OACFW_BENCH_FRANKA_DURATION_S`` shorten the runs on a busy machine;
+``OACFW_BENCH_FRANKA_LOOP_NICE`` sets ``plant.loop_nice`` (default: the plant's, -10
+where permitted) to compare the loop's weight under the normal scheduler.
 Run with ``pytest benchmarks/test_bench_franka.py --benchmark-enable -s``.
 """
 
@@ -45,6 +47,7 @@ OACS = ("baseline", "flacco", "ding", "escobedo", "velocity_damper", "cbf", "oac
 EPISODES = int(os.environ.get("OACFW_BENCH_FRANKA_EPISODES", "10"))
 DURATION_S = float(os.environ.get("OACFW_BENCH_FRANKA_DURATION_S", "2.0"))
 TARGET_P99_SHARE = 0.15
+LOOP_NICE = os.environ.get("OACFW_BENCH_FRANKA_LOOP_NICE")
 #: the floor's p50, set by test_franka_command_filter_cycle (run first, in file order)
 FLOOR: dict[str, float] = {}
 
@@ -145,7 +148,8 @@ def test_franka_drdo_loop_share_of_the_cycle(benchmark, sim, registry, controlle
             "scenario": {"name": "drdo", "params": {"duration": DURATION_S}},
             "plant": {"name": "franka", "params": {
                 "robot_ip": sim.host, "realtime": "ignore", "move_speed_scale": 0.5,
-                "step_budget_us": 200000.0}},
+                "step_budget_us": 200000.0,
+                **({} if LOOP_NICE is None else {"loop_nice": int(LOOP_NICE)})}},
             "metrics": []}
 
     def episodes():
@@ -182,7 +186,7 @@ def test_franka_drdo_loop_share_of_the_cycle(benchmark, sim, registry, controlle
         floor_udp_send_p50_us=FLOOR.get("udp_send_p50_us"),
         write_p50_over_udp_floor=(w50 / FLOOR["udp_send_p50_us"]
                                   if "udp_send_p50_us" in FLOOR else None),
-        loop_priority=int(traces[0].loop_priority[0]),
+        loop_priority=int(traces[0].loop_priority[0]), loop_nice=int(traces[0].loop_nice[0]),
         missed_cycles=missed, late_steps=int(sum(t.late.sum() for t in traces)),
         steps=int(sum(len(t) for t in traces)),
         latency_p50_us=float(np.percentile(lat, 50)), latency_p99_us=float(np.percentile(lat, 99)),
@@ -196,7 +200,7 @@ def test_franka_drdo_loop_share_of_the_cycle(benchmark, sim, registry, controlle
           f"(p99 {info['p99_share_of_cycle']:.1%} of 1 ms; of which libfranka's writeOnce "
           f"p50 {w50:.0f} / p99 {w99:.0f} us, {info['write_p50_over_udp_floor'] or 0:.1f}x "
           f"a bare loopback UDP send; oacfw's own p50 {o50:.0f} / p99 {o99:.0f} us, "
-          f"p99 {o99 / 1000:.1%}; SCHED_FIFO {info['loop_priority']}) over {busy.size} cycles of "
+          f"p99 {o99 / 1000:.1%}; SCHED_FIFO {info['loop_priority']}, nice {info['loop_nice']}) over {busy.size} cycles of "
           f"{EPISODES} x {DURATION_S:g} s; missed cycles {missed}; late steps "
           f"{info['late_steps']} of {info['steps']}; latency state -> command p50 "
           f"{info['latency_p50_us']:.0f} / p99 {info['latency_p99_us']:.0f} us "

@@ -335,6 +335,41 @@ def test_the_loop_takes_a_realtime_priority_only_where_allowed_and_says_why_not(
     assert _priority_taken(30, unprivileged=True) == 0  # refused: no rights, and why
 
 
+def _nice_taken(nice: int, unprivileged: bool = False) -> tuple[int, str]:
+    """The nice value a new process here has after asking for ``nice`` (as the loop
+    process does under the normal scheduler), and why not, optionally with no rights."""
+    prefix, pre = _without_realtime_rights() if unprivileged else ([], None)
+    code = ("import os\nfrom oacfw_plugins.plants._franka_loop import take_nice\n"
+            f"got, why = take_nice({nice})\n"
+            "assert got == os.getpriority(os.PRIO_PROCESS, 0)\nprint(got, why, sep='|')")
+    out = subprocess.run([*prefix, sys.executable, "-c", code], capture_output=True,
+                         text=True, check=True, timeout=60, preexec_fn=pre).stdout.strip()
+    got, why = out.split("|", 1)
+    return int(got), why
+
+
+def test_the_loop_raises_its_weight_only_where_allowed_and_may_always_lower_it():
+    base = os.getpriority(os.PRIO_PROCESS, 0)  # a child starts at its parent's value
+    got, why = _nice_taken(-10, unprivileged=True)
+    assert got == base and "Permission" in why  # refused: unchanged, and why
+    assert _nice_taken(min(base + 5, 19), unprivileged=True) == (min(base + 5, 19), "")
+    got, why = _nice_taken(-10)  # root or CAP_SYS_NICE or an RLIMIT_NICE limit: taken
+    assert (got, why) == (-10, "") or (got == base and "Permission" in why)
+
+
+def test_the_loop_nice_defaults_to_minus_ten_and_is_range_checked():
+    from oacfw_plugins.plants.franka import DEFAULT_LOOP_NICE, FrankaParams, FrankaPlant
+
+    def nice(**kw):
+        return FrankaPlant(FrankaParams(robot_ip="127.0.0.1", **kw), RobotModel(),
+                           1e-3).loop_nice
+
+    assert DEFAULT_LOOP_NICE == -10 and nice() == -10 and nice(loop_nice=0) == 0
+    for bad in (-21, 20):
+        with pytest.raises(ParameterError, match=f"loop_nice={bad}"):
+            run(_spec("baseline", "127.0.0.1", loop_nice=bad))
+
+
 def test_the_loop_priority_defaults_to_realtime_on_a_robot_and_normal_on_a_simulator():
     from oacfw_plugins.plants.franka import DEFAULT_LOOP_PRIORITY, FrankaParams, FrankaPlant
 
@@ -353,7 +388,7 @@ def test_a_realtime_loop_runs_where_allowed_and_warns_where_refused_on_a_simulat
     args = [sys.executable, "-m", "oacfw", "+controller=baseline", "+scenario=drdo",
             "plant=franka", f"plant.robot_ip={sim.host}", "plant.realtime=ignore",
             "plant.move_speed_scale=0.5", "plant.step_budget_us=200000",
-            "plant.loop_priority=50", "scenario.duration=0.3"]
+            "plant.loop_priority=50", "plant.loop_nice=-5", "scenario.duration=0.3"]
     env = {**os.environ, "PYTHONWARNINGS": "ignore"}
     prefix, pre = _without_realtime_rights()
     for where, cmd, want in (("allowed", args, _priority_taken(50)),
@@ -364,9 +399,13 @@ def test_a_realtime_loop_runs_where_allowed_and_warns_where_refused_on_a_simulat
         assert proc.returncode == 0, proc.stdout + proc.stderr
         tr = RunData.load(tmp_path / where).trace
         assert tr.loop_priority.tolist() == [want]
-        warned = "ran under the normal scheduler (plant.loop_priority=50 refused" in (
-            proc.stdout + proc.stderr)
-        assert warned == (want == 0), proc.stdout + proc.stderr
+        out = proc.stdout + proc.stderr
+        warned = "ran under the normal scheduler (plant.loop_priority=50 refused" in out
+        assert warned == (want == 0), out
+        # the nice value applies under the normal scheduler only; refused, it warns too
+        base = os.getpriority(os.PRIO_PROCESS, 0)
+        assert tr.loop_nice.tolist() == [base], out
+        assert ("plant.loop_nice=-5 refused" in out) == (want == 0), out
 
 
 def test_a_robot_run_whose_loop_may_not_take_its_priority_fails_before_moving(sim, tmp_path):
@@ -415,6 +454,7 @@ def test_a_late_controller_step_never_makes_the_loop_miss_a_cycle(sim):
     assert late[100] and late[200] and lat[100] >= 6 and lat[200] >= 6
     assert_cycles_held(cols["loop_period_ms"])  # the stalls made it miss no robot cycle
     assert cols["loop_priority"].tolist() == [0]  # a simulator's default: normal scheduler
+    assert cols["loop_nice"].tolist() == [_nice_taken(-10)[0]]  # -10 where permitted
     assert_stream_within_limits(cols["stream_qd"], _limits({}))
     at = np.flatnonzero(cols["stream_phase"] == 1)[0] + cols["command_cycle"]
     for k in (99, 199):  # through the stall the loop held the last command

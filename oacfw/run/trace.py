@@ -63,6 +63,8 @@ robot_held_ns          (2,)      when the robot's lock was taken and released [n
                                  the epoch, wall clock] (one robot, one episode)
 loop_priority          (1,)      the 1 kHz loop's SCHED_FIFO priority (0: the normal
                                  scheduler)
+loop_nice              (1,)      the 1 kHz loop's nice value (it weighs under the normal
+                                 scheduler only)
 command_latency_us     (T,)      from the read of the state a command answers to the
                                  command's first write, in the 1 kHz loop [us] (NaN:
                                  step 0, which answers the start, or never written)

@@ -132,6 +132,10 @@ class Record:
         status: ``DONE``, ``FAILED``, ``WATCHDOG`` or ``ABANDONED``; message: why.
         priority: the loop's SCHED_FIFO priority (0: the normal scheduler);
         priority_refused: why the priority asked for was not taken ("" when it was).
+        nice: the loop's nice value under the normal scheduler (unchanged under
+            SCHED_FIFO, where it does not apply);
+        nice_refused: why the nice value asked for was not taken ("" when it was, or when
+            none was asked for).
     """
 
     stream: list = field(default_factory=list)
@@ -144,6 +148,8 @@ class Record:
     phase: str = "episode"
     priority: int = 0
     priority_refused: str = ""
+    nice: int = 0
+    nice_refused: str = ""
 
 
 class Loop:
@@ -396,6 +402,20 @@ def take_priority(priority: int) -> tuple[int, str]:
     return priority, ""
 
 
+def take_nice(nice: int) -> tuple[int, str]:
+    """Set this process's nice value to ``nice`` (-20..19) for the normal scheduler: below
+    0 the kernel's fair scheduler weighs the loop above the controller's process and the
+    rest of the machine (nice -10: about 9x the weight of nice 0), so when the state packet
+    wakes it, it preempts them sooner and is preempted less inside its cycle.  Lowering
+    the value needs the right to (``CAP_SYS_NICE`` or an ``RLIMIT_NICE`` limit).  The nice
+    value in force afterwards and, when refused, why."""
+    try:
+        os.setpriority(os.PRIO_PROCESS, 0, nice)
+    except OSError as exc:  # not permitted
+        return os.getpriority(os.PRIO_PROCESS, 0), f"{type(exc).__name__}: {exc}"
+    return os.getpriority(os.PRIO_PROCESS, 0), ""
+
+
 def refused_priority(cfg: dict, why: str) -> str:
     """The paragraph of a real-robot run whose loop may not take its priority."""
     return (f"Franka robot at {cfg['robot_ip']}: the 1 kHz loop could not take SCHED_FIFO "
@@ -416,6 +436,9 @@ def main() -> int:
     loop = Loop(cfg, Channel(page_fd), tick_fd)
     rec, what = loop.rec, "connecting"
     rec.priority, rec.priority_refused = take_priority(int(cfg.get("loop_priority", 0)))
+    rec.nice = os.getpriority(os.PRIO_PROCESS, 0)
+    if rec.priority == 0 and cfg.get("loop_nice") is not None:  # the normal scheduler
+        rec.nice, rec.nice_refused = take_nice(int(cfg["loop_nice"]))
     if rec.priority_refused and cfg["realtime"] == "enforce":
         loop.end(FAILED, refused_priority(cfg, rec.priority_refused))
         rec.phase = "setup"

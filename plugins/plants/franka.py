@@ -45,6 +45,9 @@ _HOST = re.compile(r"^(?=.{1,253}$)[A-Za-z0-9]([A-Za-z0-9-]{0,61}[A-Za-z0-9])?"
 MOVE_TO_START, EPISODE, RAMP_DOWN, HOLD = L.MOVE_TO_START, L.EPISODE, L.RAMP_DOWN, L.HOLD
 #: the loop's SCHED_FIFO priority on a real robot (``realtime=enforce``) when not given
 DEFAULT_LOOP_PRIORITY = 80
+#: the loop's nice value under the normal scheduler unless ``plant.loop_nice`` is given
+#: (tried; left at the process's own when not permitted, without a warning)
+DEFAULT_LOOP_NICE = -10
 _LOOP_SILENT_S = 2.0  # no tick from the loop process this long: it is gone or stuck
 _END_TIMEOUT_S = 30.0  # the loop's final ramp-down and report take well under a second
 _INSTALL = ("the Franka plant needs pylibfranka: pip install 'oacfw[franka]' "
@@ -100,6 +103,12 @@ class FrankaParams(PluginParams):
         "thread's priority as it is; refused rights then fail the run), 0 with "
         "realtime=ignore (a simulator on the same machine, which a real-time loop was "
         "measured to delay into missed cycles; refused rights then only warn) [1]")
+    loop_nice: int | None = Field(
+        None, ge=-20, le=19, description="nice value of the 1 kHz loop process when it runs "
+        "under the normal scheduler (loop_priority 0; Linux): below 0 it outweighs the "
+        "controller's process when both want a core (docs/franka.md); None: -10 if the "
+        "process may raise its weight (CAP_SYS_NICE or an RLIMIT_NICE limit), else left "
+        "as it is; a value given and refused warns [1]")
 
     @field_validator("robot_ip")
     @classmethod
@@ -170,11 +179,13 @@ class FrankaPlant(Plant):
       ``loop_write_us`` (the part of it in libfranka's ``writeOnce``) and
       ``loop_period_ms``; ``robot_held_ns`` (2,): when the
       robot's lock was taken and released [ns since the epoch, wall clock];
-      ``loop_priority`` (1,): the loop's SCHED_FIFO priority (0: the normal scheduler).
+      ``loop_priority`` (1,): the loop's SCHED_FIFO priority (0: the normal scheduler);
+      ``loop_nice`` (1,): its nice value under the normal scheduler.
     * The loop process asks for SCHED_FIFO at ``loop_priority`` (as real-time robot
       software runs its 1 kHz loop; by default on a real robot only, see the parameter).
       Refused, it fails the run with ``realtime=enforce`` and falls back to the normal
-      scheduler with a warning with ``ignore``.
+      scheduler with a warning with ``ignore``.  Under the normal scheduler it asks for
+      the nice value ``loop_nice`` (by default -10, where permitted).
     """
 
     name = "franka"
@@ -216,6 +227,13 @@ class FrankaPlant(Plant):
             return p.loop_priority
         return DEFAULT_LOOP_PRIORITY if p.realtime == "enforce" else 0
 
+    @property
+    def loop_nice(self) -> int:
+        """The nice value the loop process asks for under the normal scheduler
+        (``plant.loop_nice`` resolved: :data:`DEFAULT_LOOP_NICE` when not given)."""
+        p = self.params
+        return DEFAULT_LOOP_NICE if p.loop_nice is None else p.loop_nice
+
     # --- the loop process -------------------------------------------------------------
     def _take_robot(self) -> None:
         """Take the robot's lock (before anything is sent to it)."""
@@ -246,7 +264,7 @@ class FrankaPlant(Plant):
         os.set_blocking(tick_r, False)
         self._tick_r = tick_r
         cfg = p.model_dump()
-        cfg["loop_priority"] = self.loop_priority
+        cfg["loop_priority"], cfg["loop_nice"] = self.loop_priority, self.loop_nice
         cfg.update(q0=q0, q_min=self.robot.q_lower.tolist(), q_max=self.robot.q_upper.tolist(),
                    cycles=self._cycles)
         L.send(self._proc.stdin, cfg)
@@ -373,6 +391,11 @@ class FrankaPlant(Plant):
                                 "scheduler (plant.loop_priority=%d refused: %s); on a real "
                                 "robot allow it (docs/franka.md)", self.params.robot_ip,
                                 self.loop_priority, rec.priority_refused)
+                if rec.nice_refused and self.params.loop_nice is not None:
+                    log.warning("Franka robot at %s: the 1 kHz loop ran at nice %d "
+                                "(plant.loop_nice=%d refused: %s; docs/franka.md)",
+                                self.params.robot_ip, rec.nice, self.loop_nice,
+                                rec.nice_refused)
                 steps = len(self._rows) - 1
                 late = int(_late_steps(rec.pickups, steps, self._cycles).sum())
                 if late:
@@ -417,7 +440,8 @@ class FrankaPlant(Plant):
                 "loop_write_us": np.frombuffer(rec.write_ns, np.int64) * 1e-3,
                 "loop_period_ms": np.frombuffer(rec.period_ms, np.int16).astype(np.int64),
                 "robot_held_ns": np.array(self._held_ns, np.int64),
-                "loop_priority": np.array([rec.priority], np.int64)}
+                "loop_priority": np.array([rec.priority], np.int64),
+                "loop_nice": np.array([rec.nice], np.int64)}
 
 
 def _late_steps(pickups: list, n: int, cycles: int) -> np.ndarray:
