@@ -179,13 +179,13 @@ def test_a_client_of_another_protocol_version_is_refused_naming_both_versions(tm
     assert err.type == "ProtocolError"
 
 
-def _script(step_reply):
-    """Answers HELLO and RESET (K = 0) correctly, STEPs with ``step_reply(step)``."""
+def _script(step_reply, k=0):
+    """Answers HELLO and RESET (K = ``k``) correctly, STEPs with ``step_reply(step)``."""
     def answer(mtype, step, body):
         if mtype == MsgType.HELLO:
             return welcome()
         if mtype == MsgType.RESET:
-            return message(MsgType.READY, 0, np.zeros(1).tobytes())
+            return message(MsgType.READY, 0, np.full(1, float(k)).tobytes())
         if mtype == MsgType.STEP:
             return step_reply(step)
         return message(MsgType.BYE)
@@ -211,6 +211,31 @@ def command(step, n=18, qd=0.0):
 def test_a_malformed_command_fails_the_run_at_its_step_saying_what_is_wrong(tmp_path, bad,
                                                                            words):
     ep = raw_server(tmp_path, _script(lambda k: bad(k) if k == 3 else command(k)))
+    failed(run(remote(endpoint=ep)), 3, "'raw 0.1'", "at step 3", *words)
+
+
+def diagnosed(step, **fields):
+    """A COMMAND for K = 1 (18 + 11 floats): qd 0, status 5, one unused control point, with
+    ``fields`` (names of the COMMAND's fields) set."""
+    body = np.zeros(29)
+    body[7], body[18], body[27] = 5, -1, -1  # status; cp_link, cp_obstacle: unused slot
+    at = {"status": 7, "iterations": 8, "n_rows": 9, "n_rows_active": 10, "cp_link": 18,
+          "cp_obstacle": 27}
+    for name, value in fields.items():
+        body[at[name]] = value
+    return message(MsgType.COMMAND, step, body.astype("<f8").tobytes())
+
+
+@pytest.mark.parametrize("bad, words", [
+    ({"cp_link": 2.5}, ["its cp_link [2.5] / cp_obstacle [-1.0] are not integers"]),
+    ({"cp_obstacle": np.nan}, ["cp_obstacle [nan] are not integers"]),
+    ({"status": 7}, ["its status 7.0 is not an oacfw.types.SolveStatus (0-5)"]),
+    ({"iterations": 1.5}, ["its iterations, n_rows, n_rows_active [1.5, 0.0, 0.0] must be"]),
+    ({"n_rows": 1, "n_rows_active": 2}, ["n_rows_active <= n_rows"]),
+])
+def test_malformed_diagnostics_fail_the_run_at_their_step_naming_the_field(tmp_path, bad,
+                                                                           words):
+    ep = raw_server(tmp_path, _script(lambda k: diagnosed(k, **(bad if k == 3 else {})), k=1))
     failed(run(remote(endpoint=ep)), 3, "'raw 0.1'", "at step 3", *words)
 
 

@@ -177,10 +177,12 @@ class Remote(Controller):
         d.bounds_active = c["bounds_active"] != 0.0
         if self._k:
             cp = d.control_points
-            link, obstacle = c["cp_link"], c["cp_obstacle"]
-            if (link - np.rint(link)).any() or (obstacle - np.rint(obstacle)).any():
-                self.link.fail(k, f"its cp_link {link.tolist()} / cp_obstacle "
-                               f"{obstacle.tolist()} are not integers")
+            link, obstacle = c["cp_link"].tolist(), c["cp_obstacle"].tolist()
+            # (on 2K floats, Python's float.is_integer is 3x faster than numpy's rint test;
+            # NaN and inf are not integers either)
+            if not all(map(float.is_integer, link + obstacle)):
+                self.link.fail(k, f"its cp_link {link} / cp_obstacle {obstacle} are not "
+                               "integers")
             cp.link[:], cp.obstacle[:] = link, obstacle
             np.not_equal(c["cp_active"], 0.0, out=cp.active)
         return ControlOutput(np.array(qd), d)
