@@ -107,10 +107,14 @@ def test_a_jump_in_the_reference_is_followed_within_the_acceleration_limit():
     assert np.linalg.norm(robot.ee_jacobian(3) @ u) > 0.3  # it got going: ~0.5 m/s wanted
 
 
-def test_a_point_that_cannot_move_along_its_normal_gets_no_row():
+def test_a_point_that_cannot_move_along_its_normal_gets_no_row(monkeypatch):
     """Obstacle straight above the shoulder, upper arm tilted back: link 2's top cannot
     move vertically (reach 0), nor can link 1's capsule.  Neither gets a row (hard or soft);
-    the pairs that can comply do."""
+    the pairs that can comply do (all of them: the rows that cannot act at rest, inside the
+    narrow acceleration box, are kept in the QP here)."""
+    import oacfw_plugins.controllers.oacfw_ref as ref_mod
+
+    monkeypatch.setattr(ref_mod, "box_redundant", lambda top, h: np.zeros(len(h), bool))
     robot = RobotModel()
     q = Q_READY.copy()
     q[1] = -1.5
@@ -172,3 +176,44 @@ def test_motion_bounds_per_joint_equal_the_vector_formulas_to_the_bit(rng):
         got = np.array([motion_bounds(*x, DT, *lim) for x, lim in
                         zip(zip(u.tolist(), a.tolist(), q.tolist()), ctrl._limits)]).T
         np.testing.assert_array_equal(got, np.array(want))
+
+
+def test_rows_left_out_of_the_qp_change_no_command(registry):
+    """The rows oacfw_ref leaves out (box-redundant) are rows that cannot act: through
+    DRDO's closest approach, a controller that keeps every row in its QP, given the same
+    inputs and previous command at each step, commands the same joint velocities to the
+    solver's tolerance: 1e-4 rad/s, what ``oacfw/model/qp.py`` guarantees of the interior
+    point's answer against the exact minimiser along the task's null space (seen: 1.9e-5
+    rad/s at the worst of the 400 steps)."""
+    import oacfw_plugins.controllers.oacfw_ref as ref_mod
+
+    class KeepsEveryRow(OacfwRef):
+        def avoid(self, ctx):
+            real, ref_mod.box_redundant = ref_mod.box_redundant, (
+                lambda top, h: np.zeros(len(h), bool))
+            try:
+                super().avoid(ctx)
+            finally:
+                ref_mod.box_redundant = real
+
+    sc_cls = registry.get("scenario", "drdo").cls
+    sc = sc_cls(sc_cls.Params())
+    q, qd = sc.initial_configuration(RobotModel()), np.zeros(7)
+    pruned = OacfwRef(OacfwRefParams(), RobotModel(), DT)
+    full = KeepsEveryRow(OacfwRefParams(), RobotModel(), DT)
+    for c in (pruned, full):
+        c.reset(RobotState(1.2, q, qd), sc.obstacles(1.2))
+    rows, rows_full, worst = 0, 0, 0.0
+    for k in range(400):  # t = 1.2-1.6 s: the obstacle passes the hand
+        t = 1.2 + k * DT
+        full._u, full._a = pruned._u.copy(), pruned._a.copy()  # the same previous command
+        state, obs, ref = RobotState(t, q.copy(), qd), sc.obstacles(t), sc.reference(t)
+        a, b = pruned.step(state, obs, ref), full.step(state, obs, ref)
+        assert a.diagnostics.status is b.diagnostics.status is SolveStatus.SOLVED
+        rows += a.diagnostics.n_rows
+        rows_full += b.diagnostics.n_rows
+        worst = max(worst, float(np.abs(a.qd - b.qd).max()))
+        qd = a.qd
+        q = q + qd * DT
+    assert rows < rows_full / 2  # most rows were left out
+    assert worst < 1e-4, worst

@@ -10,6 +10,7 @@ from pydantic import Field, model_validator
 
 import oacfw
 from oacfw.controller import QPContext, QPControllerParams
+from oacfw.qp import box_max, box_redundant
 from oacfw.types import ControlOutput, Obstacles, RobotState, SolveStatus, TaskReference
 from oacfw.distance import SelfPairs
 from oacfw_plugins.controllers._pairs import PairController, pair_rows
@@ -17,6 +18,9 @@ from oacfw_plugins.controllers._shapes import G_MIN2
 
 
 _USABLE = (SolveStatus.SOLVED, SolveStatus.FALLBACK)
+#: [rad/s] a joint's box narrower than this is a fixed joint (lb = ub); far below what a
+#: command resolves (the solver's tolerance is 1e-9 rad/s)
+FIXED_WIDTH = 1e-9
 
 
 def smoothstep(x: np.ndarray) -> np.ndarray:
@@ -194,6 +198,13 @@ class OacfwRef(PairController):
     class clips to it), so the commands always stay inside eq. (2).  The previous command is
     this controller's own (``reset``: the measured velocity, acceleration 0).
 
+    **Rows that cannot act.**  A row of R2 or R3 that every command inside this step's
+    box (R4 ∩ eq. 2) satisfies, ``max_box n_k^T J_k qd <= bound - 1e-9``
+    (:func:`oacfw.qp.box_redundant`), changes neither the feasible set nor the cost (its
+    slack is 0 for every such command), so the QP is solved without it: R4's box is only
+    ``2 A dt`` wide (0.027 rad/s per joint at 1 kHz), and most pairs' rows are of that kind.
+    Their diagnostics are those of a row that acts.
+
     **Diagnostics.**  Every pair's slot is filled (link, point, distance, obstacle);
     ``active`` where R2 or R3 acts, direction ``-n_k``, magnitude the retreat speed asked
     (``v_k - n_k . v_o`` for R3, else ``-(gamma h_k + n_k . v_o)``) [m/s].
@@ -242,13 +253,16 @@ class OacfwRef(PairController):
     def motion_box(self, q: np.ndarray, lb: list[float], ub: list[float]
                    ) -> tuple[list[float], list[float]]:
         """This step's box R4 ∩ eq. (2) [rad/s], 7 floats each: :func:`motion_bounds` per
-        joint intersected with eq. (2)'s ``lb``, ``ub``."""
+        joint intersected with eq. (2)'s ``lb``, ``ub``.  A joint whose box is narrower than
+        :data:`FIXED_WIDTH` is fixed at its upper bound (PIQP converges on ``lb = ub`` but
+        did not within 100 iterations on a width of 1.4e-11 rad/s, DRDO t = 6.965 s)."""
         dt, lo, hi = self.dt, [], []
         for u, a, qi, lim, l2, u2 in zip(self._u.tolist(), self._a.tolist(), q.tolist(),
                                          self._limits, lb, ub):
             u_lo, u_hi = motion_bounds(u, a, qi, dt, *lim)
-            lo.append(max(l2, u_lo))
-            hi.append(min(u2, u_hi))
+            u_lo, u_hi = max(l2, u_lo), min(u2, u_hi)
+            lo.append(u_hi if u_hi - u_lo < FIXED_WIDTH else u_lo)
+            hi.append(u_hi)
         return lo, hi
 
     def avoid(self, ctx: QPContext) -> None:
@@ -275,6 +289,10 @@ class OacfwRef(PairController):
         h_soft = t.along - v  # R3
         act = soft | hard
         self.mark(ctx, t, act, np.where(soft, -h_soft, -b_hard)[act])
+        # a row every command inside R4 meets cannot act: the QP is solved without it
+        top = box_max(t.row, ctx.lb, ctx.ub)
+        hard &= ~box_redundant(top, b_hard)
+        soft &= ~box_redundant(top, h_soft)
         ctx.add_rows(t.row[hard], b_hard[hard])
         ctx.add_soft_rows(t.row[soft], h_soft[soft], w[soft])
 
@@ -292,6 +310,7 @@ class OacfwRef(PairController):
             jac, links[:, 1], sd.point_b[near], n)
         b = p.gamma * (sd.distance[near] - p.d_self_safe)
         movable = np.einsum("ij,ij->i", rows, rows) >= G_MIN2  # (same-body pairs: 0)
+        movable &= ~box_redundant(box_max(rows, ctx.lb, ctx.ub), b)  # (it cannot act)
         ctx.add_rows(rows[movable], b[movable])
 
     def recover(self, ctx: QPContext, H: np.ndarray, c: np.ndarray):
