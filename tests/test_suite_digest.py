@@ -56,6 +56,16 @@ def test_the_digest_is_a_complete_suite_v1_run(suite):
     assert all(r.result.complete for r in suite.runs)
 
 
+def test_the_slowest_step_of_the_suite_is_oacfw_refs_as_docs_suite_md_says(suite):
+    steps: dict[str, list[float]] = {}
+    for r in suite.runs:
+        steps.setdefault(r.result.controller.name, []).append(r.result.compute_time.p50_us)
+    median = {c: sorted(v)[len(v) // 2] for c, v in steps.items()}
+    assert max(median, key=median.get) == "oacfw_ref", median
+    assert "Its longest runs are `oacfw_ref`'s, whose step is the slowest" in " ".join(
+        (ROOT / "docs" / "suite.md").read_text().split())
+
+
 def _sample(suite) -> list:
     by_controller: dict[str, list] = {}
     for r in sorted(suite.runs, key=lambda r: (r.result.scenario.name, r.result.seed)):
