@@ -203,7 +203,8 @@ class OacfwRef(PairController):
     (:func:`oacfw.qp.box_redundant`), changes neither the feasible set nor the cost (its
     slack is 0 for every such command), so the QP is solved without it: R4's box is only
     ``2 A dt`` wide (0.027 rad/s per joint at 1 kHz), and most pairs' rows are of that kind.
-    Their diagnostics are those of a row that acts.
+    Their diagnostics are those of a row that acts.  A step whose pairs are all at or
+    beyond ``max(d_avoid, d_hard)`` (weight 0, no barrier) computes no row terms at all.
 
     **Diagnostics.**  Every pair's slot is filled (link, point, distance, obstacle);
     ``active`` where R2 or R3 acts, direction ``-n_k``, magnitude the retreat speed asked
@@ -225,6 +226,9 @@ class OacfwRef(PairController):
         self._limits = list(zip(self._A.tolist(), self._Jm.tolist(), self._V.tolist(),
                                 self._brake.tolist(), robot.q_lower.tolist(),
                                 robot.q_upper.tolist()))
+        #: [m] pairs at or beyond this distance get no row: beta = 0 (no soft row) and
+        #: d >= d_hard (no hard row); a step with none closer skips the rows' terms
+        self._row_cut = max(float(p.d_avoid), float(p.d_hard))
         self._self = SelfPairs(robot) if p.self_collision else None
         self._n_self = 0 if self._self is None else len(self._self.links)
 
@@ -277,7 +281,10 @@ class OacfwRef(PairController):
         self.terms = t = self.pairs(ctx)
         if t is None:
             return
-        d, r = t.distance, t.reach
+        d = t.distance
+        if not (d < self._row_cut).any():  # no pair within d_avoid or d_hard: no R2/R3 row
+            return
+        r = t.reach
         beta = smoothstep((p.d_avoid - d) / (p.d_avoid - p.d_full))  # blend-in
         chi = smoothstep((r - p.reach_min) / (p.reach_full - p.reach_min))  # can comply
         w = p.weight * beta * chi
