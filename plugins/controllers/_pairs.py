@@ -196,13 +196,17 @@ class PairBarrierController(RelaxRetreats, PairController):
     def max_rows(self, n_obstacles: int) -> int:
         return n_obstacles * self.n_capsules
 
+    #: [m] :meth:`bound` is NaN for every pair at or beyond this distance, so a step whose
+    #: pairs all are computes no row (inf: every pair may get one)
+    row_cut: float = math.inf
+
     def bound(self, t: PairTerms) -> np.ndarray:
         """Right-hand side of each pair's row (P,) [m/s]; NaN: no row for that pair."""
         raise NotImplementedError
 
     def avoid(self, ctx: QPContext) -> None:
         self.terms = t = self.pairs(ctx)
-        if t is None:
+        if t is None or not (t.distance < self.row_cut).any():
             return
         b = self.bound(t)
         keep = np.isfinite(b) & (np.einsum("ij,ij->i", t.row, t.row) >= G_MIN2)

@@ -99,6 +99,7 @@ class VelocityDamper(PairBarrierController):
         p = params
         self._xi, self._di, self._ds = float(p.xi), float(p.d_i), float(p.d_s)
         self._slack, self._lq = bool(p.slack), float(p.lambda_q)
+        self.row_cut = self._di  # no row at or beyond d_i
 
     def bound(self, t: PairTerms) -> np.ndarray:
         b = self._xi * (t.distance - self._ds) / (self._di - self._ds) + t.along  # (D)
