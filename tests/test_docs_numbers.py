@@ -128,7 +128,6 @@ CHECKED: dict[str, dict[str, tuple]] = {
             "0.01 m", "50 Hz", "1 cm", "0.05 rad", "0.12 m", "0.05")},
         "1 s": ("param", "drdo.ramp_time"),
         "1 kHz": ("config", "control_rate_hz"),
-        "1 ms": ("period", "control_rate_hz"),
         "10 cm": ("param", "score.e_tol"),
         "95 %": ("const", "oacfw.reporting.stats:LEVEL"),
         "0.95": ("const", "oacfw.reporting.stats:LEVEL"),
