@@ -63,12 +63,20 @@ def test_the_barrier_holds_and_binds_with_the_obstacles_own_motion(cls, params, 
     assert margin.min() < 1e-4, margin.min()  # binding: the task pulls into the obstacle
 
 
-def test_oacfw_refs_rows_are_its_formulas_by_hand_with_a_moving_obstacle():
+@pytest.mark.parametrize("prune", [False, True])
+def test_oacfw_refs_rows_are_its_formulas_by_hand_with_a_moving_obstacle(prune, monkeypatch):
     """R2 ``n^T J qd <= gamma (d - d_safe) + n . v_o`` and R3 ``n^T J qd <= n . v_o - v_k
     + s`` with ``v_k = c_k v_retreat min(1, (d_hold - d)/(d_hold - d_full))`` (a retreat
     below d_hold), weight ``W S(beta) S(chi)``: from coal's distances and Pinocchio's point
     Jacobians, for an obstacle near the hand's capsules moving towards it (slowly enough
-    that R2 can be met within R4's acceleration box from rest, so it stays hard)."""
+    that R2 can be met within R4's acceleration box from rest, so it stays hard).  Every
+    row, with the controller's leaving out of rows that cannot act switched off; with it
+    on, exactly the rows whose largest value over the step's box reaches their bound to
+    within 1e-9."""
+    import oacfw_plugins.controllers.oacfw_ref as ref_mod
+
+    if not prune:
+        monkeypatch.setattr(ref_mod, "box_redundant", lambda top, h: np.zeros(len(h), bool))
     p = OacfwRefParams(self_collision=False)
     state, obs, ref = _scene(-0.05, gap=0.12)
     ctrl = OacfwRef(p, RobotModel(), DT)
@@ -91,6 +99,12 @@ def test_oacfw_refs_rows_are_its_formulas_by_hand_with_a_moving_obstacle():
     assert (along[hard] < 0).all() and along[hard].min() < -0.04 and (d[soft] < p.d_hold).any()
     ctx = ctrl.ctx
     assert ctrl.diagnostics.status.name == "SOLVED"
+    if prune:  # left out: every command in the box R4 meets the row
+        top = np.maximum(rows * ctx.lb, rows * ctx.ub).sum(axis=1)
+        hard &= ~(top <= p.gamma * (d - p.d_safe) + along - 1e-9)
+        soft &= ~(top <= along - retreat - 1e-9)
+        # from rest R4 is 2 A dt wide: the retreat rows act, the barrier rows cannot
+        assert soft.any() and not hard.any()
     np.testing.assert_allclose(ctx.G[:ctx.n_rows], rows[hard], atol=1e-9)
     np.testing.assert_allclose(ctx.h[:ctx.n_rows], p.gamma * (d - p.d_safe)[hard]
                                + along[hard], atol=1e-9)
