@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from lockstep import lockstep
 
 from oacfw.robot import JERK_MAX, QDD_MAX, Q_READY, RobotModel
 from oacfw.runner import run
@@ -183,28 +184,11 @@ def test_steps_with_every_pair_beyond_the_row_distances_skip_to_the_same_command
     row can exist) gives the commands and diagnostics of the full computation, bit for
     bit, over DRDO's first 2 s (the obstacle far, then passing the hand)."""
     sc_cls = registry.get("scenario", "drdo").cls
-    sc = sc_cls(sc_cls.Params())
-    q0 = sc.initial_configuration(RobotModel())
     short = OacfwRef(OacfwRefParams(), RobotModel(), DT)
     full = OacfwRef(OacfwRefParams(), RobotModel(), DT)
     full._row_cut = np.inf  # never takes the shortcut
-    state = RobotState(0.0, q0.copy(), np.zeros(7))
-    for c in (short, full):
-        c.reset(state, sc.obstacles(0.0))
-    q, skipped = q0.copy(), 0
-    for k in range(2000):
-        t = k * DT
-        state, obs, ref = RobotState(t, q.copy(), np.zeros(7)), sc.obstacles(t), sc.reference(t)
-        a, b = short.step(state, obs, ref), full.step(state, obs, ref)
-        np.testing.assert_array_equal(a.qd, b.qd)
-        ca, cb = a.diagnostics.control_points, b.diagnostics.control_points
-        for f in ("link", "position", "direction", "magnitude", "distance", "obstacle",
-                  "active"):
-            np.testing.assert_array_equal(getattr(ca, f), getattr(cb, f), err_msg=f)
-        assert (a.diagnostics.n_rows, a.diagnostics.status) == (
-            b.diagnostics.n_rows, b.diagnostics.status)
-        skipped += bool(short.terms.distance.min() >= short._row_cut)
-        q = q + a.qd * DT
+    skipped = sum(bool(short.terms.distance.min() >= short._row_cut)
+                  for _ in lockstep(short, full, sc_cls(sc_cls.Params()), 2000))
     assert 200 < skipped < 1900, skipped  # both paths were taken
 
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import piqp
 import pytest
+from lockstep import lockstep
 
 from oacfw.distance import DistanceQuery, pair_points
 from oacfw.robot import Q_READY, RobotModel
@@ -188,24 +189,9 @@ def test_a_damper_step_with_every_pair_beyond_d_i_skips_to_the_same_commands(reg
     """The damper's shortcut (every pair at or beyond d_i: no row) gives the commands and
     diagnostics of the full computation, bit for bit, over DRDO's first 3 s."""
     sc_cls = registry.get("scenario", "drdo").cls
-    sc = sc_cls(sc_cls.Params())
-    q = sc.initial_configuration(RobotModel())
     short = VelocityDamper(VelocityDamperParams(), RobotModel(), DT)
     full = VelocityDamper(VelocityDamperParams(), RobotModel(), DT)
     full.row_cut = np.inf  # never takes the shortcut
-    for c in (short, full):
-        c.reset(RobotState(0.0, q.copy(), np.zeros(7)), sc.obstacles(0.0))
-    skipped = 0
-    for k in range(3000):
-        t = k * DT
-        state, obs, ref = RobotState(t, q.copy(), np.zeros(7)), sc.obstacles(t), sc.reference(t)
-        a, b = short.step(state, obs, ref), full.step(state, obs, ref)
-        np.testing.assert_array_equal(a.qd, b.qd)
-        ca, cb = a.diagnostics.control_points, b.diagnostics.control_points
-        for f in ("link", "position", "direction", "magnitude", "distance", "obstacle",
-                  "active"):
-            np.testing.assert_array_equal(getattr(ca, f), getattr(cb, f), err_msg=f)
-        assert a.diagnostics.n_rows == b.diagnostics.n_rows
-        skipped += bool(short.terms.distance.min() >= short.row_cut)
-        q = q + a.qd * DT
+    skipped = sum(bool(short.terms.distance.min() >= short.row_cut)
+                  for _ in lockstep(short, full, sc_cls(sc_cls.Params()), 3000))
     assert 100 < skipped < 2900, skipped  # both paths were taken
