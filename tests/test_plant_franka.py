@@ -451,16 +451,23 @@ def test_a_late_controller_step_never_makes_the_loop_miss_a_cycle(sim):
     assert plant.close_error is None
     cols = plant.trace_columns(300)
     late, lat = cols["late"], cols["command_latency_cycles"]
-    assert late[100] and late[200] and lat[100] >= 6 and lat[200] >= 6
     assert_cycles_held(cols["loop_period_ms"])  # the stalls made it miss no robot cycle
     assert cols["loop_priority"].tolist() == [0]  # a simulator's default: normal scheduler
     assert cols["loop_nice"].tolist() == [_nice_taken(-10)[0]]  # -10 where permitted
     assert_stream_within_limits(cols["stream_qd"], _limits({}))
+    written = cols["command_cycle"] >= 0
     at = np.flatnonzero(cols["stream_phase"] == 1)[0] + cols["command_cycle"]
-    for k in (99, 199):  # through the stall the loop held the last command
-        held = cols["stream_qd"][at[k] + 1:at[k + 1]]
+    for stall in (100, 200):
+        # late: written six or more cycles after its state, or replaced by the next step's
+        # command before the loop picked it up (published between a cycle's pickup and its
+        # tick), never written
+        assert late[stall] and (lat[stall] >= 6 or not written[stall]), (stall, lat[stall])
+        # through the stall the loop held the last command it had written
+        before = max(j for j in range(stall) if written[j])
+        after = min(j for j in range(stall, 300) if written[j])
+        held = cols["stream_qd"][at[before] + 1:at[after]]
         assert len(held) >= 6
-        np.testing.assert_allclose(held, np.tile(cmds[k], (len(held), 1)), atol=1e-12)
+        np.testing.assert_allclose(held, np.tile(cmds[before], (len(held), 1)), atol=1e-12)
     assert ts[100] - ts[99] >= 0.006 - 1e-9 and ts[200] - ts[199] >= 0.006 - 1e-9
 
 
