@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from lockstep import lockstep
 
 from oacfw.robot import JERK_MAX, QDD_MAX, Q_READY, RobotModel
 from oacfw.runner import run
@@ -177,19 +176,6 @@ def test_motion_bounds_per_joint_equal_the_vector_formulas_to_the_bit(rng):
         got = np.array([motion_bounds(*x, DT, *lim) for x, lim in
                         zip(zip(u.tolist(), a.tolist(), q.tolist()), ctrl._limits)]).T
         np.testing.assert_array_equal(got, np.array(want))
-
-
-def test_steps_with_every_pair_beyond_the_row_distances_skip_to_the_same_commands(registry):
-    """The shortcut of a step whose pairs are all at or beyond max(d_avoid, d_hard) (no
-    row can exist) gives the commands and diagnostics of the full computation, bit for
-    bit, over DRDO's first 2 s (the obstacle far, then passing the hand)."""
-    sc_cls = registry.get("scenario", "drdo").cls
-    short = OacfwRef(OacfwRefParams(), RobotModel(), DT)
-    full = OacfwRef(OacfwRefParams(), RobotModel(), DT)
-    full._row_cut = np.inf  # never takes the shortcut
-    skipped = sum(bool(short.terms.distance.min() >= short._row_cut)
-                  for _ in lockstep(short, full, sc_cls(sc_cls.Params()), 2000))
-    assert 200 < skipped < 1900, skipped  # both paths were taken
 
 
 def test_rows_left_out_of_the_qp_change_no_command(registry):

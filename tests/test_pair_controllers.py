@@ -15,6 +15,7 @@ from oacfw.trace import Trace
 from oacfw.types import Obstacles, RobotState, SolveStatus, TaskReference
 from oacfw_plugins.controllers._pairs import pair_rows
 from oacfw_plugins.controllers.cbf import CBF, CBFParams
+from oacfw_plugins.controllers.oacfw_ref import OacfwRef
 from oacfw_plugins.controllers.velocity_damper import VelocityDamper, VelocityDamperParams
 
 DT = 1e-3
@@ -185,13 +186,18 @@ def test_neo_slack_formulation_equals_the_explicit_slack_qp(rng):
     assert n_ok >= 4 and n_rows > 0
 
 
-def test_a_damper_step_with_every_pair_beyond_d_i_skips_to_the_same_commands(registry):
-    """The damper's shortcut (every pair at or beyond d_i: no row) gives the commands and
-    diagnostics of the full computation, bit for bit, over DRDO's first 3 s."""
+@pytest.mark.parametrize("cls, steps, fewest, most", [(OacfwRef, 2000, 200, 1900),
+                                                      (VelocityDamper, 3000, 100, 2900)])
+def test_a_step_with_every_pair_beyond_the_row_cut_skips_to_the_same_commands(
+        registry, cls, steps, fewest, most):
+    """The shortcut of a step whose pairs are all at or beyond ``row_cut`` (oacfw_ref:
+    max(d_avoid, d_hard); the damper: d_i; no row can exist) gives the commands and
+    diagnostics of the full computation, bit for bit, over DRDO's first seconds (the
+    obstacle far, then passing the hand)."""
     sc_cls = registry.get("scenario", "drdo").cls
-    short = VelocityDamper(VelocityDamperParams(), RobotModel(), DT)
-    full = VelocityDamper(VelocityDamperParams(), RobotModel(), DT)
+    short, full = (cls(cls.Params(), RobotModel(), DT) for _ in range(2))
+    assert np.isfinite(short.row_cut)
     full.row_cut = np.inf  # never takes the shortcut
     skipped = sum(bool(short.terms.distance.min() >= short.row_cut)
-                  for _ in lockstep(short, full, sc_cls(sc_cls.Params()), 3000))
-    assert 100 < skipped < 2900, skipped  # both paths were taken
+                  for _ in lockstep(short, full, sc_cls(sc_cls.Params()), steps))
+    assert fewest < skipped < most, skipped  # both paths were taken

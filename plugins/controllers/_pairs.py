@@ -107,6 +107,9 @@ class PairController(QPController):
     """
 
     use_obstacle_velocity = True
+    #: [m] no pair at or beyond this distance gets a row (a subclass's constraint is off
+    #: there); inf: any pair may get one
+    row_cut: float = math.inf
 
     def reset(self, state, obstacles) -> None:
         super().reset(state, obstacles)
@@ -149,6 +152,13 @@ class PairController(QPController):
         cp.link[where], cp.position[where] = link, point
         cp.distance[where], cp.obstacle[where] = t.distance, obstacle
         return t
+
+    def row_pairs(self, ctx: QPContext) -> PairTerms | None:
+        """This step's pairs (:meth:`pairs`: their slots filled; kept in ``self.terms``)
+        when at least one is closer than :attr:`row_cut`; ``None`` otherwise, when no pair
+        can get a row and the rows' terms need not be computed."""
+        self.terms = t = self.pairs(ctx)
+        return t if t is not None and (t.distance < self.row_cut).any() else None
 
     def _along(self, obs, obstacle: np.ndarray, normal: np.ndarray) -> np.ndarray:
         """``n . v_obs`` of each pair (P,) [m/s]; 0 where the obstacle's velocity is unknown
@@ -196,17 +206,13 @@ class PairBarrierController(RelaxRetreats, PairController):
     def max_rows(self, n_obstacles: int) -> int:
         return n_obstacles * self.n_capsules
 
-    #: [m] :meth:`bound` is NaN for every pair at or beyond this distance, so a step whose
-    #: pairs all are computes no row (inf: every pair may get one)
-    row_cut: float = math.inf
-
     def bound(self, t: PairTerms) -> np.ndarray:
         """Right-hand side of each pair's row (P,) [m/s]; NaN: no row for that pair."""
         raise NotImplementedError
 
     def avoid(self, ctx: QPContext) -> None:
-        self.terms = t = self.pairs(ctx)
-        if t is None or not (t.distance < self.row_cut).any():
+        t = self.row_pairs(ctx)
+        if t is None:
             return
         b = self.bound(t)
         keep = np.isfinite(b) & (np.einsum("ij,ij->i", t.row, t.row) >= G_MIN2)

@@ -226,9 +226,8 @@ class OacfwRef(PairController):
         self._limits = list(zip(self._A.tolist(), self._Jm.tolist(), self._V.tolist(),
                                 self._brake.tolist(), robot.q_lower.tolist(),
                                 robot.q_upper.tolist()))
-        #: [m] pairs at or beyond this distance get no row: beta = 0 (no soft row) and
-        #: d >= d_hard (no hard row); a step with none closer skips the rows' terms
-        self._row_cut = max(float(p.d_avoid), float(p.d_hard))
+        # pairs at or beyond this get no row: beta = 0 (no soft row), d >= d_hard (no hard)
+        self.row_cut = max(float(p.d_avoid), float(p.d_hard))
         self._self = SelfPairs(robot) if p.self_collision else None
         self._n_self = 0 if self._self is None else len(self._self.links)
 
@@ -278,13 +277,10 @@ class OacfwRef(PairController):
         ctx.bounds[:] = self.motion_box(ctx.state.q, ctx.lb.tolist(), ctx.ub.tolist())  # R4
         if self._self is not None:
             self.self_rows(ctx)
-        self.terms = t = self.pairs(ctx)
+        t = self.row_pairs(ctx)  # None: no pair within d_avoid or d_hard, no R2/R3 row
         if t is None:
             return
-        d = t.distance
-        if not (d < self._row_cut).any():  # no pair within d_avoid or d_hard: no R2/R3 row
-            return
-        r = t.reach
+        d, r = t.distance, t.reach
         beta = smoothstep((p.d_avoid - d) / (p.d_avoid - p.d_full))  # blend-in
         chi = smoothstep((r - p.reach_min) / (p.reach_full - p.reach_min))  # can comply
         w = p.weight * beta * chi
