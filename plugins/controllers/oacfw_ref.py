@@ -38,22 +38,39 @@ def motion_bounds(u: float, a: float, q: float, dt: float, A: float, Jm: float, 
     ``q`` the position [rad], ``dt`` [s], ``A``, ``Jm`` the acceleration [rad/s^2] and jerk
     [rad/s^3] limits used, ``V`` the velocity ceiling [rad/s], ``b`` the braking
     deceleration [rad/s^2], ``q_lower``, ``q_upper`` the position limits [rad] (formulas:
-    :class:`OacfwRef`, "Motion limits").  Scalar code: seven joints cost less than the
-    twenty numpy calls of the same formulas on 7-vectors (``tests/test_oacfw_ref.py``
-    holds it equal to them to the bit).
+    :class:`OacfwRef`, "Motion limits"; each line's comment is its formula).
+
+    Scalar code with conditional expressions for ``max``/``min``: seven joints cost less
+    than the twenty numpy calls of the same formulas on 7-vectors, and a conditional
+    expression costs a fifth of a call of the ``max``/``min`` builtins (1.2 against 5.9 us
+    per joint, AMD EPYC).  ``tests/test_oacfw_ref.py`` holds it equal to the vector formulas
+    to the bit: each ``max(x, y)`` is written ``y if y > x else x`` and each ``min(x, y)``
+    ``y if y < x else x``, the builtins' own rule (the first argument unless the second is
+    larger, or smaller), so signed zeros and NaN come out as they would.
     """
-    j_lo, j_hi = max(-A, a - Jm * dt), min(A, a + Jm * dt)  # |acceleration|, |jerk|
+    lo, hi = a - Jm * dt, a + Jm * dt
+    j_lo = lo if lo > -A else -A  # max(-A, a - Jm dt): |acceleration|, |jerk|
+    j_hi = hi if hi < A else A  # min(A, a + Jm dt)
     # braking ceilings before the position limits, and the rate at which they fall
-    vb_hi = math.sqrt(2.0 * b * max(q_upper - q - 1e-3, 0.0))
-    vb_lo = math.sqrt(2.0 * b * max(q - q_lower - 1e-3, 0.0))
-    fall_hi = min(b * max(u, 0.0) / max(vb_hi, 1e-9), A)
-    fall_lo = min(b * max(-u, 0.0) / max(vb_lo, 1e-9), A)
-    c_hi = min(math.sqrt(2.0 * Jm * max(V - u, 0.0)),
-               math.sqrt(2.0 * Jm * max(vb_hi - u, 0.0)) - fall_hi)
-    c_lo = max(-math.sqrt(2.0 * Jm * max(V + u, 0.0)),
-               -math.sqrt(2.0 * Jm * max(vb_lo + u, 0.0)) + fall_lo)
-    a_hi = min(max(c_hi, j_lo), j_hi)  # the jerk box wins over the ceilings
-    a_lo = min(max(c_lo, j_lo), a_hi)
+    gap_hi, gap_lo = q_upper - q - 1e-3, q - q_lower - 1e-3
+    vb_hi = math.sqrt(2.0 * b * (0.0 if 0.0 > gap_hi else gap_hi))  # sqrt(2 b max(gap, 0))
+    vb_lo = math.sqrt(2.0 * b * (0.0 if 0.0 > gap_lo else gap_lo))
+    fall_hi = b * (0.0 if 0.0 > u else u) / (1e-9 if 1e-9 > vb_hi else vb_hi)  # b u+ / Vb
+    fall_lo = b * (0.0 if 0.0 > -u else -u) / (1e-9 if 1e-9 > vb_lo else vb_lo)
+    fall_hi = A if A < fall_hi else fall_hi  # min(., A)
+    fall_lo = A if A < fall_lo else fall_lo
+    e_v, e_b = V - u, vb_hi - u  # c_hi = min(sqrt(2 Jm (V - u)+), sqrt(2 Jm (Vb - u)+) - fall)
+    c_v = math.sqrt(2.0 * Jm * (0.0 if 0.0 > e_v else e_v))
+    c_b = math.sqrt(2.0 * Jm * (0.0 if 0.0 > e_b else e_b)) - fall_hi
+    c_hi = c_b if c_b < c_v else c_v
+    e_v, e_b = V + u, vb_lo + u  # c_lo: the mirror image, a max
+    c_v = -math.sqrt(2.0 * Jm * (0.0 if 0.0 > e_v else e_v))
+    c_b = -math.sqrt(2.0 * Jm * (0.0 if 0.0 > e_b else e_b)) + fall_lo
+    c_lo = c_b if c_b > c_v else c_v
+    x = j_lo if j_lo > c_hi else c_hi  # a_hi = min(max(c_hi, j_lo), j_hi): the jerk box wins
+    a_hi = j_hi if j_hi < x else x
+    x = j_lo if j_lo > c_lo else c_lo  # a_lo = min(max(c_lo, j_lo), a_hi)
+    a_lo = a_hi if a_hi < x else x
     return u + a_lo * dt, u + a_hi * dt
 
 
@@ -263,7 +280,8 @@ class OacfwRef(PairController):
         for u, a, qi, lim, l2, u2 in zip(self._u.tolist(), self._a.tolist(), q.tolist(),
                                          self._limits, lb, ub):
             u_lo, u_hi = motion_bounds(u, a, qi, dt, *lim)
-            u_lo, u_hi = max(l2, u_lo), min(u2, u_hi)
+            u_lo = u_lo if u_lo > l2 else l2  # max(l2, u_lo), min(u2, u_hi): eq. (2)
+            u_hi = u_hi if u_hi < u2 else u2
             lo.append(u_hi if u_hi - u_lo < FIXED_WIDTH else u_lo)
             hi.append(u_hi)
         return lo, hi
