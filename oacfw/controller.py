@@ -28,14 +28,12 @@ pin = lazy_import("pinocchio")
 
 
 #: duality-gap tolerances (absolute, relative) of the QP with slacks: its objective carries
-#: the soft rows' weights (up to ~1e4 x the task's); at the task QP's 1e-14 absolute only,
-#: PIQP reached its iteration cap on DRDO steps of oacfw_ref and on heavily weighted
-#: recovered problems (200 iterations), which a relative 1e-12 solves in ~20
-SOFT_EPS_GAP = (1e-12, 1e-12)
-#: upper bound of a soft row's slack [m/s]: never reached (joint speeds bound every row to
-#: a few m/s); finite because a PIQP workspace, reused for another split of the same row
-#: count into hard and soft rows, keeps the set of infinite bounds it was set up with
-SLACK_MAX = 1e3
+#: the soft rows' weights (up to ~1e4 x the task's, R2 gone soft), so the task QP's 1e-14
+#: absolute alone is below round-off there (PIQP hit its iteration cap on such problems);
+#: with a relative 1e-14 as well, recorded oacfw_ref problems of DRDO, pick_place and
+#: crossing (and the same with the slack weights x100 and x1e4) solve in 10 iterations
+#: (p50; at most 15, 23, 33) to 1.6e-5 rad/s of a 1e-15-gap reference at the worst
+SOFT_EPS_GAP = (1e-14, 1e-14)
 
 
 class Controller(ABC):
@@ -308,6 +306,13 @@ class QPController(Controller):
         One QP (and buffers) per ``k`` in use, so a step solves for exactly ``7 + k``
         variables.  The returned solution's ``x``, ``z_lower``, ``z_upper`` are those of
         ``qd`` (7,), ``z_rows`` those of the hard rows.
+
+        The slacks have no upper bound.  PIQP fixes at setup which bounds are infinite, and
+        in each ``k``'s workspace the slacks are always its last ``k`` variables, so that
+        pattern never changes; a finite bound far away (1e3 m/s, before) only added a
+        barrier term the interior point had to converge on: 19-22 iterations against 8-13
+        on 1500 recorded problems of oacfw_ref's DRDO, pick_place and crossing runs
+        (``tests/test_oacfw_ref.py`` checks the iterations and the exact minimiser).
         """
         ctx = self.ctx
         k = ctx.n_soft
@@ -318,7 +323,7 @@ class QPController(Controller):
                 QP(n, self.qp.max_rows + k, eps_gap=SOFT_EPS_GAP[0],
                    eps_gap_rel=SOFT_EPS_GAP[1], max_iter=100),
                 np.zeros((n, n)), np.zeros(n), np.zeros(n),
-                np.r_[np.zeros(7), np.full(k, SLACK_MAX)])
+                np.r_[np.zeros(7), np.full(k, np.inf)])  # slacks: no upper bound
         qp, Ha, ca, lo, hi = got
         Ha[:7, :7] = H
         Ha.reshape(-1)[7 * (8 + k)::8 + k] = ctx.ws[:k]  # the slacks' diagonal

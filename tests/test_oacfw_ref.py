@@ -217,3 +217,47 @@ def test_rows_left_out_of_the_qp_change_no_command(registry):
         q = q + qd * DT
     assert rows < rows_full / 2  # most rows were left out
     assert worst < 1e-4, worst
+
+
+def test_the_soft_rows_qp_is_solved_to_its_exact_minimiser_in_few_iterations(registry):
+    """The QP with slacks (R3's rows, over ``(qd, s)``) along 0.4 s of DRDO where they act: every
+    answer is within 1e-6 rad/s of the exact KKT point of the same problem
+    (``tests/kkt_reference.py``, numpy, independent of PIQP), in at most 16 interior-point
+    iterations, 12 at the median.  With a finite upper bound on the slacks (1e3 m/s,
+    before) and a relative duality gap of 1e-12 the same problems took 19-22 iterations,
+    up to 3.3e-4 rad/s off."""
+    from kkt_reference import exact_qp, seed_from_multipliers
+
+    solved = []
+
+    class Records(OacfwRef):
+        def solve_soft(self, H, c, m):
+            sol = super().solve_soft(H, c, m)
+            k = self.ctx.n_soft
+            qp, Ha, ca, lo, hi = self._soft[k]
+            n = m + k
+            full = qp.solve(Ha, ca, lo, hi, n)  # the same problem again: its multipliers
+            seed = seed_from_multipliers(full.z_upper, full.z_lower, full.z_rows)
+            exact = exact_qp(Ha.copy(), ca.copy(), lo.copy(), hi.copy(), qp.G[:n].copy(),
+                             qp.h[:n].copy(), seed)
+            solved.append((sol.x.copy(), sol.iterations, exact, lo[:7].copy(), hi[:7].copy()))
+            return sol
+
+    T0 = 4.0  # [s] R3's rows act from t ~ 3.5 s to 9 s of DRDO
+    sc_cls = registry.get("scenario", "drdo").cls
+    sc = sc_cls(sc_cls.Params())
+    q, qd = sc.initial_configuration(RobotModel()), np.zeros(7)
+    ctrl = Records(OacfwRefParams(), RobotModel(), DT)
+    ctrl.reset(RobotState(T0, q, qd), sc.obstacles(T0))
+    for k in range(400):
+        t = T0 + k * DT
+        out = ctrl.step(RobotState(t, q.copy(), qd), sc.obstacles(t), sc.reference(t))
+        assert out.diagnostics.status is SolveStatus.SOLVED
+        qd = out.qd
+        q = q + qd * DT
+    assert len(solved) > 50  # R3 acts on many of these steps
+    its = [s[1] for s in solved]
+    for x, _, exact, lb, ub in solved:
+        assert exact is not None
+        assert np.abs(np.clip(x, lb, ub) - exact[:7]).max() < 1e-6
+    assert max(its) <= 16 and np.median(its) <= 12, (np.median(its), max(its))
