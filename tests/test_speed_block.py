@@ -77,3 +77,31 @@ def test_an_unreadable_floor_file_is_an_error_naming_it(speed_run, tmp_path):
     with pytest.raises(OacfwError, match=FLOOR_FILE):
         readme.render("<!-- oacfw:controller-speed -->\n<!-- /oacfw:controller-speed -->",
                       readme.Sweep.load(bad))
+
+
+def test_with_a_floor_beside_each_run_each_cell_is_divided_by_its_own(speed_run, tmp_path):
+    """The benchmark times the floor in every plant step of each run (``beside``, keyed by
+    the run's directory): each run's ratio uses its own floor, not the run's median."""
+    root, results = speed_run
+    for d in root.iterdir():
+        if d.is_dir():
+            (tmp_path / d.name).mkdir()
+            (tmp_path / d.name / "result.json").write_text((d / "result.json").read_text())
+    dirs = {("baseline", "drdo"): "baseline_drdo", ("baseline", "crossing_faults"):
+            "baseline_faults", ("cbf", "drdo"): "cbf_drdo", ("cbf", "crossing_faults"):
+            "cbf_faults"}
+    floors = {"baseline_drdo": 50.0, "baseline_faults": 80.0, "cbf_drdo": 40.0,
+              "cbf_faults": 100.0}
+    (tmp_path / FLOOR_FILE).write_text(json.dumps({
+        "floor_p50_us": 65.0, "hot_floor_p50_us": 42.0, "cpu": "Test CPU",
+        "beside": {k: {"p50_us": v, "p99_us": 2 * v, "n": 200} for k, v in floors.items()}}))
+    text = readme.render("<!-- oacfw:controller-speed -->\n<!-- /oacfw:controller-speed -->",
+                         readme.Sweep.load(tmp_path))
+    rows = {ln.split(" | ")[0].lstrip("| "): ln for ln in text.splitlines()
+            if ln.startswith("| ")}
+    for key, r in results.items():
+        ct = r.compute_time
+        cell = f"{ct.p50_us:.0f} / {ct.p99_us:.0f} ({ct.p50_us / floors[dirs[key]]:.1f}×)"
+        assert cell in rows[key[0]], (key, rows[key[0]])
+    assert "p50 40.0–100.0 µs over the 4 runs (median 65.0)" in text
+    assert "tight loop between the runs instead: 42.0 µs; Test CPU" in text

@@ -1,9 +1,12 @@
 """The generated block of docs/speed.md: every controller's in-episode step time on DRDO and
-on each suite family, and its ratio to the floor measured in the same run (issue 24).
+on each suite family, and its ratio to the floor measured beside it (issue 24).
 
 ``python -m oacfw.reporting.readme RUN docs/speed.md`` with ``RUN`` the directory that
 ``benchmarks/test_bench_episodes.py`` wrote (one run per controller and scene, and
-:data:`FLOOR_FILE` with the floor's median step time and the CPU model).
+:data:`FLOOR_FILE`: the floor timed in every plant step of each run, ``beside``, keyed by
+the run's directory name, its median ``floor_p50_us``, the floor timed in a tight loop
+between the runs, ``hot_floor_p50_us``, and the CPU model).  A file with only
+``floor_p50_us`` (the floor timed between the runs, before) divides every run by it.
 """
 
 from __future__ import annotations
@@ -58,9 +61,11 @@ def floor_of(sweep: Sweep) -> dict:
 
 @block("controller-speed")
 def controller_speed(sweep: Sweep) -> str:
-    """Per controller and scene: in-episode step p50 / p99 [us] and p50 / floor."""
+    """Per controller and scene: in-episode step p50 / p99 [us] and p50 / the floor's p50
+    beside that run (or the run's one floor)."""
     floor = floor_of(sweep)
     f50 = float(floor["floor_p50_us"])
+    beside = floor.get("beside") or {}
     cells: dict[tuple[str, str], str] = {}
     over: dict[str, int] = {}
     for r in sweep.runs:
@@ -69,7 +74,8 @@ def controller_speed(sweep: Sweep) -> str:
         if scene is None or ct is None:
             continue
         name = res.controller.name
-        cells[name, scene] = f"{ct.p50_us:.0f} / {ct.p99_us:.0f} ({ct.p50_us / f50:.1f}×)"
+        f = float(beside[r.path.name]["p50_us"]) if r.path.name in beside else f50
+        cells[name, scene] = f"{ct.p50_us:.0f} / {ct.p99_us:.0f} ({ct.p50_us / f:.1f}×)"
         over[name] = over.get(name, 0) + ct.over_budget_steps
     if not cells:
         raise OtherSweep(f"{sweep.root}: no run of DRDO or a suite family")
@@ -79,10 +85,21 @@ def controller_speed(sweep: Sweep) -> str:
     rows = [[c, *(cells.get((c, s), "—") for s in scenes), str(over.get(c, 0))]
             for c in names]
     head = ["controller", *(TITLES[s] for s in scenes), "steps over 1 ms"]
+    test = floor.get("test", "test_floor_bare_eq1_eq3_step")
+    where = f"{floor.get('cpu', 'unknown CPU')}, kinematic plant, seed 0; steps over 1 ms: " \
+            "over all scenes of the row."
+    if beside:
+        b50 = [float(b["p50_us"]) for b in beside.values()]
+        hot = floor.get("hot_floor_p50_us")
+        hot_text = (f"; timed in a tight loop between the runs instead: {float(hot):.1f} µs"
+                    if hot is not None else "")
+        return (_table(head, rows, right_from=1) + "\n\n"
+                f"Each cell: in-episode step p50 / p99 [µs] (p50 / the floor's p50 beside it). "
+                f"Floor (`{test}`) timed once in every plant step of the same run, between two "
+                f"controller steps: p50 {min(b50):.1f}–{max(b50):.1f} µs over the "
+                f"{len(b50)} runs (median {f50:.1f}){hot_text}; {where}")
     samples = floor.get("floor_samples_us") or [f50]
     return (_table(head, rows, right_from=1) + "\n\n"
             f"Each cell: in-episode step p50 / p99 [µs] (p50 / floor). Floor "
-            f"(`{floor.get('test', 'test_floor_bare_eq1_eq3_step')}`, timed between the "
-            f"episodes of the same run): {f50:.1f} µs median of {len(samples)} "
-            f"({min(samples):.1f}–{max(samples):.1f}); {floor.get('cpu', 'unknown CPU')}, "
-            f"kinematic plant, seed 0; steps over 1 ms: over all scenes of the row.")
+            f"(`{test}`, timed between the episodes of the same run): {f50:.1f} µs median "
+            f"of {len(samples)} ({min(samples):.1f}–{max(samples):.1f}); {where}")
