@@ -73,10 +73,8 @@ def test_oacfw_refs_rows_are_its_formulas_by_hand_with_a_moving_obstacle(prune, 
     row, with the controller's leaving out of rows that cannot act switched off; with it
     on, exactly the rows whose largest value over the step's box reaches their bound to
     within 1e-9."""
-    import oacfw_plugins.controllers.oacfw_ref as ref_mod
-
     if not prune:
-        monkeypatch.setattr(ref_mod, "box_redundant", lambda top, h: np.zeros(len(h), bool))
+        monkeypatch.setattr(OacfwRef, "prune", False)
     p = OacfwRefParams(self_collision=False)
     state, obs, ref = _scene(-0.05, gap=0.12)
     ctrl = OacfwRef(p, RobotModel(), DT)

@@ -11,6 +11,7 @@ from oacfw.runner import run
 from oacfw.trace import Trace
 from oacfw.types import Obstacles, RobotState, SolveStatus, TaskReference
 from oacfw_plugins.controllers.oacfw_ref import (OacfwRef, OacfwRefParams, motion_bounds,
+                                                 pair_terms,
                                                  smoothstep)
 
 DT = 1e-3
@@ -112,9 +113,7 @@ def test_a_point_that_cannot_move_along_its_normal_gets_no_row(monkeypatch):
     move vertically (reach 0), nor can link 1's capsule.  Neither gets a row (hard or soft);
     the pairs that can comply do (all of them: the rows that cannot act at rest, inside the
     narrow acceleration box, are kept in the QP here)."""
-    import oacfw_plugins.controllers.oacfw_ref as ref_mod
-
-    monkeypatch.setattr(ref_mod, "box_redundant", lambda top, h: np.zeros(len(h), bool))
+    monkeypatch.setattr(OacfwRef, "prune", False)
     robot = RobotModel()
     q = Q_READY.copy()
     q[1] = -1.5
@@ -185,16 +184,8 @@ def test_rows_left_out_of_the_qp_change_no_command(registry):
     solver's tolerance: 1e-4 rad/s, what ``oacfw/model/qp.py`` guarantees of the interior
     point's answer against the exact minimiser along the task's null space (seen: 1.9e-5
     rad/s at the worst of the 400 steps)."""
-    import oacfw_plugins.controllers.oacfw_ref as ref_mod
-
     class KeepsEveryRow(OacfwRef):
-        def avoid(self, ctx):
-            real, ref_mod.box_redundant = ref_mod.box_redundant, (
-                lambda top, h: np.zeros(len(h), bool))
-            try:
-                super().avoid(ctx)
-            finally:
-                ref_mod.box_redundant = real
+        prune = False
 
     sc_cls = registry.get("scenario", "drdo").cls
     sc = sc_cls(sc_cls.Params())
@@ -261,3 +252,78 @@ def test_the_soft_rows_qp_is_solved_to_its_exact_minimiser_in_few_iterations(reg
         assert exact is not None
         assert np.abs(np.clip(x, lb, ub) - exact[:7]).max() < 1e-6
     assert max(its) <= 16 and np.median(its) <= 12, (np.median(its), max(its))
+
+
+def _vector_terms(d, r, along, p):
+    """R2 and R3 of every pair as the vector formulas of :class:`OacfwRef` (numpy)."""
+    beta = smoothstep((p.d_avoid - d) / (p.d_avoid - p.d_full))
+    chi = smoothstep((r - p.reach_min) / (p.reach_full - p.reach_min))
+    w = p.weight * beta * chi
+    capable = np.minimum(1.0, p.qd_budget * r / p.v_retreat) if p.v_retreat else 0.0 * r
+    v = capable * p.v_retreat * np.minimum(1.0, (p.d_hold - d) / (p.d_hold - p.d_full))
+    return w, along - v, p.gamma * (d - p.d_safe) + along, (d < p.d_hard) & (r >= p.reach_min)
+
+
+@pytest.mark.parametrize("params", [{}, {"v_retreat": 0.0}, {"d_hard": 0.3, "d_full": 0.0}])
+def test_pair_terms_equal_the_vector_formulas_to_the_bit(rng, params):
+    p = OacfwRefParams(**params)
+    ctrl = OacfwRef(p, RobotModel(), DT)
+    # inside, at and beyond each breakpoint of the blends and of the retreat demand
+    d = np.r_[rng.uniform(-0.05, 0.35, 4000), p.d_avoid, p.d_full, p.d_hold, p.d_hard, 0.0]
+    r = np.r_[rng.uniform(0.0, 0.3, 4000), p.reach_min, p.reach_full, 0.0, 0.05, 1.0]
+    along = np.r_[rng.uniform(-1.0, 1.0, 4000), 0.0, -0.0, 0.3, -0.3, 0.0]
+    want = _vector_terms(d, r, along, p)
+    got = [pair_terms(a, b, c, ctrl._terms) for a, b, c in zip(d.tolist(), r.tolist(),
+                                                                along.tolist())]
+    for k, column in enumerate(zip(*got)):
+        np.testing.assert_array_equal(np.array(column), want[k])
+        if k < 3:  # signed zeros too
+            assert (np.signbit(np.array(column)) == np.signbit(want[k])).all()
+
+
+@pytest.mark.parametrize("scenario,steps,params", [
+    ("drdo", 5000, {}), ("crossing", 2500, {}),
+    ("drdo", 2500, {"gamma": 0.1, "d_hard": 0.4, "d_avoid": 0.3})])  # hard rows in the QP
+def test_the_terms_of_the_near_pairs_alone_give_the_same_commands(registry, scenario, steps,
+                                                                  params):
+    """oacfw_ref computes R2 and R3 in floats for its pairs within ``row_cut`` only; a
+    controller computing them with the vector formulas on every pair (the code before)
+    gives the same commands, rows, statuses and diagnostics to the bit, through steps where
+    both kinds of rows act."""
+    from lockstep import lockstep
+    from oacfw.qp import box_max, box_redundant
+
+    class EveryPairInNumpy(OacfwRef):
+        def avoid(self, ctx):
+            p = self.params
+            ctx.bounds[:] = self.motion_box(ctx.state.q, ctx.lb.tolist(), ctx.ub.tolist())
+            if self._self is not None:
+                self.self_rows(ctx)
+            t = self.row_pairs(ctx)
+            if t is None:
+                return
+            w, h_soft, b_hard, hard = _vector_terms(t.distance, t.reach, t.along, p)
+            soft = w > 0.0
+            act = soft | hard
+            self.mark(ctx, t, act, np.where(soft, -h_soft, -b_hard)[act])
+            self.seen[2] += int(hard.any())
+            top = box_max(t.row, ctx.lb, ctx.ub)
+            hard &= ~box_redundant(top, b_hard)
+            soft &= ~box_redundant(top, h_soft)
+            ctx.add_rows(t.row[hard], b_hard[hard])
+            ctx.add_soft_rows(t.row[soft], h_soft[soft], w[soft])
+            self.seen[0] += int(hard.any())
+            self.seen[1] += int(soft.any())
+
+    sc_cls = registry.get("scenario", scenario).cls
+    sc = sc_cls(sc_cls.Params())
+    if hasattr(sc, "reset"):  # a family: its instance of seed 0
+        sc.reset(np.random.default_rng(0))
+    p = OacfwRefParams(**params)
+    ref = EveryPairInNumpy(p, RobotModel(), DT)
+    ref.seen = [0, 0, 0]  # steps with hard rows in the QP, soft rows, hard rows at all
+    for _ in lockstep(ref, OacfwRef(p, RobotModel(), DT), sc, steps):
+        pass
+    # the defaults: soft rows in the QP (hard ones all box-redundant); the tight barrier:
+    # hard rows in the QP
+    assert (ref.seen[0] if params else ref.seen[1]) > 0 and ref.seen[2] > 0, ref.seen

@@ -172,8 +172,9 @@ class PairController(QPController):
         return np.einsum("ij,ij->i", normal, v)
 
     @staticmethod
-    def mark(ctx: QPContext, t: PairTerms, sel: np.ndarray, magnitude: np.ndarray) -> None:
-        """Diagnostics of the pairs ``sel`` (bool (P,)) whose constraint acts this step."""
+    def mark(ctx: QPContext, t: PairTerms, sel, magnitude) -> None:
+        """Diagnostics of the pairs ``sel`` (bool (P,), or their indices) whose constraint
+        acts this step; ``magnitude`` one per selected pair [m/s]."""
         cp, s = ctx.control_points, t.slot[sel]
         cp.active[s] = True
         cp.direction[s] = -t.normal[sel]

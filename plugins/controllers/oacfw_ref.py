@@ -10,7 +10,7 @@ from pydantic import Field, model_validator
 
 import oacfw
 from oacfw.controller import QPContext, QPControllerParams
-from oacfw.qp import box_max, box_redundant
+from oacfw.qp import REDUNDANT_MARGIN, box_max, box_redundant
 from oacfw.types import ControlOutput, Obstacles, RobotState, SolveStatus, TaskReference
 from oacfw.distance import SelfPairs
 from oacfw_plugins.controllers._pairs import PairController, pair_rows
@@ -72,6 +72,41 @@ def motion_bounds(u: float, a: float, q: float, dt: float, A: float, Jm: float, 
     x = j_lo if j_lo > c_lo else c_lo  # a_lo = min(max(c_lo, j_lo), a_hi)
     a_lo = a_hi if a_hi < x else x
     return u + a_lo * dt, u + a_hi * dt
+
+
+def pair_terms(d: float, r: float, along: float, k: tuple[float, ...]
+               ) -> tuple[float, float, float, bool]:
+    """R2 and R3 of one pair, in floats: ``(w, h_soft, b_hard, hard)``.
+
+    ``d`` the pair's distance [m], ``r`` its reach along the normal [m/s per rad/s],
+    ``along`` ``n . v_o`` [m/s]; ``k`` the parameters ``(d_avoid, d_full, d_hold, d_hard,
+    d_safe, gamma, weight, reach_min, reach_full, qd_budget, v_retreat)`` (SI).  Returns
+    the soft row's weight ``w`` (a row when ``w > 0``) and bound ``h_soft = n . v_o - v``
+    [m/s], the hard row's bound ``b_hard = gamma (d - d_safe) + n . v_o`` [m/s] and whether
+    it has one (formulas: :class:`OacfwRef`).  A step computes this only for its pairs
+    closer than ``max(d_avoid, d_hard)``, a few, where a dozen numpy calls on every pair
+    cost more; equal to the vector formulas to the bit (``tests/test_oacfw_ref.py``:
+    ``min``/``clip`` as conditional expressions, the products in the same order).
+    """
+    d_avoid, d_full, d_hold, d_hard, d_safe, gamma, weight, reach_min, reach_full, \
+        qd_budget, v_retreat = k
+    x = (d_avoid - d) / (d_avoid - d_full)
+    x = x if x > 0.0 else 0.0  # clip(x, 0, 1), numpy's rule: min(max(x, 0), 1)
+    x = x if x < 1.0 else 1.0
+    beta = x * x * (3.0 - 2.0 * x)  # S((d_avoid - d)/(d_avoid - d_full)): blend-in
+    x = (r - reach_min) / (reach_full - reach_min)
+    x = x if x > 0.0 else 0.0
+    x = x if x < 1.0 else 1.0
+    chi = x * x * (3.0 - 2.0 * x)  # S((r - r_min)/(r_full - r_min)): can comply
+    w = weight * beta * chi
+    if v_retreat:
+        c = qd_budget * r / v_retreat
+        capable = c if c < 1.0 else 1.0  # min(1, qd_budget r / v_retreat)
+    else:
+        capable = 0.0 * r
+    x = (d_hold - d) / (d_hold - d_full)
+    v = capable * v_retreat * (x if x < 1.0 else 1.0)  # retreat asked
+    return w, along - v, gamma * (d - d_safe) + along, d < d_hard and r >= reach_min
 
 
 class OacfwRefParams(QPControllerParams):
@@ -231,6 +266,9 @@ class OacfwRef(PairController):
     name = "oacfw_ref"
     Params: ClassVar[type[OacfwRefParams]] = OacfwRefParams
     motion_limited = True  # R4 applies with and without obstacles
+    #: leave out of the QP the rows that cannot act ("Rows that cannot act"); off only to
+    #: check that leaving them out changes no command (``tests/test_oacfw_ref.py``)
+    prune: ClassVar[bool] = True
 
     def __init__(self, params: OacfwRefParams, robot, dt: float):
         super().__init__(params, robot, dt)
@@ -245,6 +283,10 @@ class OacfwRef(PairController):
                                 robot.q_upper.tolist()))
         # pairs at or beyond this get no row: beta = 0 (no soft row), d >= d_hard (no hard)
         self.row_cut = max(float(p.d_avoid), float(p.d_hard))
+        #: the parameters of :func:`pair_terms`, as floats
+        self._terms = tuple(float(getattr(p, n)) for n in (
+            "d_avoid", "d_full", "d_hold", "d_hard", "d_safe", "gamma", "weight", "reach_min",
+            "reach_full", "qd_budget", "v_retreat"))
         self._self = SelfPairs(robot) if p.self_collision else None
         self._n_self = 0 if self._self is None else len(self._self.links)
 
@@ -298,24 +340,31 @@ class OacfwRef(PairController):
         t = self.row_pairs(ctx)  # None: no pair within d_avoid or d_hard, no R2/R3 row
         if t is None:
             return
-        d, r = t.distance, t.reach
-        beta = smoothstep((p.d_avoid - d) / (p.d_avoid - p.d_full))  # blend-in
-        chi = smoothstep((r - p.reach_min) / (p.reach_full - p.reach_min))  # can comply
-        w = p.weight * beta * chi
-        capable = np.minimum(1.0, p.qd_budget * r / p.v_retreat) if p.v_retreat else 0.0 * r
-        v = capable * p.v_retreat * np.minimum(1.0, (p.d_hold - d) / (p.d_hold - p.d_full))
-        soft = w > 0.0
-        hard = (d < p.d_hard) & (r >= p.reach_min)
-        b_hard = p.gamma * (d - p.d_safe) + t.along  # R2
-        h_soft = t.along - v  # R3
-        act = soft | hard
-        self.mark(ctx, t, act, np.where(soft, -h_soft, -b_hard)[act])
+        # R2 and R3 of the pairs that may have a row (closer than max(d_avoid, d_hard))
+        near = np.flatnonzero(t.distance < self.row_cut)
+        rows = t.row[near]
         # a row every command inside R4 meets cannot act: the QP is solved without it
-        top = box_max(t.row, ctx.lb, ctx.ub)
-        hard &= ~box_redundant(top, b_hard)
-        soft &= ~box_redundant(top, h_soft)
-        ctx.add_rows(t.row[hard], b_hard[hard])
-        ctx.add_soft_rows(t.row[soft], h_soft[soft], w[soft])
+        top = box_max(rows, ctx.lb, ctx.ub).tolist()
+        d, r, along = t.distance.tolist(), t.reach.tolist(), t.along.tolist()
+        act, magnitude, hard, b_hard, soft, h_soft, w_soft = [], [], [], [], [], [], []
+        for j, i in enumerate(near.tolist()):
+            w, h_s, b_h, is_hard = pair_terms(d[i], r[i], along[i], self._terms)
+            if w > 0.0 or is_hard:
+                act.append(i)
+                magnitude.append(-h_s if w > 0.0 else -b_h)
+            if is_hard and not (self.prune and top[j] <= b_h - REDUNDANT_MARGIN):
+                hard.append(j)
+                b_hard.append(b_h)
+            if w > 0.0 and not (self.prune and top[j] <= h_s - REDUNDANT_MARGIN):
+                soft.append(j)
+                h_soft.append(h_s)
+                w_soft.append(w)
+        if act:
+            self.mark(ctx, t, act, magnitude)
+        if hard:
+            ctx.add_rows(rows[hard], b_hard)
+        if soft:
+            ctx.add_soft_rows(rows[soft], h_soft, w_soft)
 
     def self_rows(self, ctx: QPContext) -> None:
         """R2 between the robot's own capsules: for each SRDF pair (a, b) closer than
@@ -331,7 +380,8 @@ class OacfwRef(PairController):
             jac, links[:, 1], sd.point_b[near], n)
         b = p.gamma * (sd.distance[near] - p.d_self_safe)
         movable = np.einsum("ij,ij->i", rows, rows) >= G_MIN2  # (same-body pairs: 0)
-        movable &= ~box_redundant(box_max(rows, ctx.lb, ctx.ub), b)  # (it cannot act)
+        if self.prune:  # (a row that cannot act)
+            movable &= ~box_redundant(box_max(rows, ctx.lb, ctx.ub), b)
         ctx.add_rows(rows[movable], b[movable])
 
     def recover(self, ctx: QPContext, H: np.ndarray, c: np.ndarray):
