@@ -42,11 +42,11 @@ def motion_bounds(u: float, a: float, q: float, dt: float, A: float, Jm: float, 
 
     Scalar code with conditional expressions for ``max``/``min``: seven joints cost less
     than the twenty numpy calls of the same formulas on 7-vectors, and a conditional
-    expression costs a fifth of a call of the ``max``/``min`` builtins (1.2 against 5.9 us
-    per joint, AMD EPYC).  ``tests/test_oacfw_ref.py`` holds it equal to the vector formulas
-    to the bit: each ``max(x, y)`` is written ``y if y > x else x`` and each ``min(x, y)``
-    ``y if y < x else x``, the builtins' own rule (the first argument unless the second is
-    larger, or smaller), so signed zeros and NaN come out as they would.
+    expression costs a fraction of a call of the ``max``/``min`` builtins (1.2 against
+    4.3-5.9 us per joint, AMD EPYC).  ``tests/test_oacfw_ref.py`` holds it equal to the
+    vector formulas to the bit: each ``max(x, y)`` is written ``y if y > x else x`` and each
+    ``min(x, y)`` ``y if y < x else x``, the builtins' own rule (the first argument unless
+    the second is larger, or smaller), so signed zeros and NaN come out as they would.
     """
     lo, hi = a - Jm * dt, a + Jm * dt
     j_lo = lo if lo > -A else -A  # max(-A, a - Jm dt): |acceleration|, |jerk|
@@ -344,6 +344,7 @@ class OacfwRef(PairController):
         near = np.flatnonzero(t.distance < self.row_cut)
         rows = t.row[near]
         # a row every command inside R4 meets cannot act: the QP is solved without it
+        # (oacfw.qp.box_redundant's test, top <= bound - REDUNDANT_MARGIN, per pair)
         top = box_max(rows, ctx.lb, ctx.ub).tolist()
         d, r, along = t.distance.tolist(), t.reach.tolist(), t.along.tolist()
         act, magnitude, hard, b_hard, soft, h_soft, w_soft = [], [], [], [], [], [], []
