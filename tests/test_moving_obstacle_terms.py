@@ -89,8 +89,9 @@ def test_oacfw_refs_rows_are_its_formulas_by_hand_with_a_moving_obstacle(prune, 
     reach = np.linalg.norm(rows, axis=1)
     along = normal @ obs.velocity[0]  # n . v_o < 0: the obstacle comes closer
     hard = (d < p.d_hard) & (reach >= p.reach_min)
-    weight = (p.weight * smoothstep((p.d_avoid - d) / (p.d_avoid - p.d_full))
-              * smoothstep((reach - p.reach_min) / (p.reach_full - p.reach_min)))
+    S = np.vectorize(smoothstep)
+    weight = (p.weight * S((p.d_avoid - d) / (p.d_avoid - p.d_full))
+              * S((reach - p.reach_min) / (p.reach_full - p.reach_min)))
     soft = weight > 0
     retreat = (np.minimum(1.0, p.qd_budget * reach / p.v_retreat) * p.v_retreat
                * np.minimum(1.0, (p.d_hold - d) / (p.d_hold - p.d_full)))

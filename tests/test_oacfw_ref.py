@@ -139,8 +139,9 @@ def test_a_point_that_cannot_move_along_its_normal_gets_no_row(monkeypatch):
 
 def test_smoothstep_blends_continuously():
     x = np.linspace(-0.5, 1.5, 20001)
-    s = smoothstep(x)
-    assert s[0] == 0.0 and s[-1] == 1.0 and smoothstep(np.array([0.5]))[0] == 0.5
+    s = np.array([smoothstep(v) for v in x.tolist()])
+    np.testing.assert_array_equal(s, _smoothstep(x))  # numpy's clip, to the bit
+    assert s[0] == 0.0 and s[-1] == 1.0 and smoothstep(0.5) == 0.5 and smoothstep(-0.0) == 0.0
     assert np.all(np.diff(s) >= 0) and np.abs(np.diff(s)).max() < 1.5 * (x[1] - x[0]) * 1.001
     slope = np.diff(s) / np.diff(x)
     assert abs(slope[0]) < 1e-12 and abs(slope[-1]) < 1e-12  # C1 at both ends
@@ -254,10 +255,16 @@ def test_the_soft_rows_qp_is_solved_to_its_exact_minimiser_in_few_iterations(reg
     assert max(its) <= 16 and np.median(its) <= 12, (np.median(its), max(its))
 
 
+def _smoothstep(x: np.ndarray) -> np.ndarray:
+    """S of :func:`smoothstep` on arrays (numpy)."""
+    x = np.clip(x, 0.0, 1.0)
+    return x * x * (3.0 - 2.0 * x)
+
+
 def _vector_terms(d, r, along, p):
     """R2 and R3 of every pair as the vector formulas of :class:`OacfwRef` (numpy)."""
-    beta = smoothstep((p.d_avoid - d) / (p.d_avoid - p.d_full))
-    chi = smoothstep((r - p.reach_min) / (p.reach_full - p.reach_min))
+    beta = _smoothstep((p.d_avoid - d) / (p.d_avoid - p.d_full))
+    chi = _smoothstep((r - p.reach_min) / (p.reach_full - p.reach_min))
     w = p.weight * beta * chi
     capable = np.minimum(1.0, p.qd_budget * r / p.v_retreat) if p.v_retreat else 0.0 * r
     v = capable * p.v_retreat * np.minimum(1.0, (p.d_hold - d) / (p.d_hold - p.d_full))

@@ -23,10 +23,12 @@ _USABLE = (SolveStatus.SOLVED, SolveStatus.FALLBACK)
 FIXED_WIDTH = 1e-9
 
 
-def smoothstep(x: np.ndarray) -> np.ndarray:
+def smoothstep(x: float) -> float:
     """``S(x) = 3x^2 - 2x^3`` on ``[0, 1]``, 0 below, 1 above: C1, so nothing blended with it
-    ever switches on or off with a jump."""
-    x = np.clip(x, 0.0, 1.0)
+    ever switches on or off with a jump.  The clip is numpy's rule, ``min(max(x, 0), 1)``,
+    so it equals ``np.clip``'s to the bit."""
+    x = x if x > 0.0 else 0.0
+    x = x if x < 1.0 else 1.0
     return x * x * (3.0 - 2.0 * x)
 
 
@@ -90,14 +92,8 @@ def pair_terms(d: float, r: float, along: float, k: tuple[float, ...]
     """
     d_avoid, d_full, d_hold, d_hard, d_safe, gamma, weight, reach_min, reach_full, \
         qd_budget, v_retreat = k
-    x = (d_avoid - d) / (d_avoid - d_full)
-    x = x if x > 0.0 else 0.0  # clip(x, 0, 1), numpy's rule: min(max(x, 0), 1)
-    x = x if x < 1.0 else 1.0
-    beta = x * x * (3.0 - 2.0 * x)  # S((d_avoid - d)/(d_avoid - d_full)): blend-in
-    x = (r - reach_min) / (reach_full - reach_min)
-    x = x if x > 0.0 else 0.0
-    x = x if x < 1.0 else 1.0
-    chi = x * x * (3.0 - 2.0 * x)  # S((r - r_min)/(r_full - r_min)): can comply
+    beta = smoothstep((d_avoid - d) / (d_avoid - d_full))  # blend-in
+    chi = smoothstep((r - reach_min) / (reach_full - reach_min))  # can comply
     w = weight * beta * chi
     if v_retreat:
         c = qd_budget * r / v_retreat
