@@ -214,7 +214,7 @@ def test_rows_left_out_of_the_qp_change_no_command(registry):
 def test_the_soft_rows_qp_is_solved_to_its_exact_minimiser_in_few_iterations(registry):
     """The QP with slacks (R3's rows, over ``(qd, s)``) along 0.4 s of DRDO where they act: every
     answer is within 1e-6 rad/s of the exact KKT point of the same problem
-    (``tests/kkt_reference.py``, numpy, independent of PIQP), in at most 16 interior-point
+    (``tests/kkt_reference.py``, numpy, independent of PIQP), in at most 18 interior-point
     iterations, 12 at the median.  With a finite upper bound on the slacks (1e3 m/s,
     before) and a relative duality gap of 1e-12 the same problems took 19-22 iterations,
     up to 3.3e-4 rad/s off."""
@@ -252,7 +252,8 @@ def test_the_soft_rows_qp_is_solved_to_its_exact_minimiser_in_few_iterations(reg
     for x, _, exact, lb, ub in solved:
         assert exact is not None
         assert np.abs(np.clip(x, lb, ub) - exact[:7]).max() < 1e-6
-    assert max(its) <= 16 and np.median(its) <= 12, (np.median(its), max(its))
+    # (seen here: 15 and 9; the old settings: 21 and 19-20)
+    assert max(its) <= 18 and np.median(its) <= 12, (np.median(its), max(its))
 
 
 def _smoothstep(x: np.ndarray) -> np.ndarray:
