@@ -225,6 +225,7 @@ def test_the_soft_rows_qp_is_solved_to_its_exact_minimiser_in_few_iterations(reg
     class Records(OacfwRef):
         def solve_soft(self, H, c, m):
             sol = super().solve_soft(H, c, m)
+            x = sol.x.copy()  # (a view of the solver's result, which the next solve reuses)
             k = self.ctx.n_soft
             qp, Ha, ca, lo, hi = self._soft[k]
             n = m + k
@@ -232,7 +233,7 @@ def test_the_soft_rows_qp_is_solved_to_its_exact_minimiser_in_few_iterations(reg
             seed = seed_from_multipliers(full.z_upper, full.z_lower, full.z_rows)
             exact = exact_qp(Ha.copy(), ca.copy(), lo.copy(), hi.copy(), qp.G[:n].copy(),
                              qp.h[:n].copy(), seed)
-            solved.append((sol.x.copy(), sol.iterations, exact, lo[:7].copy(), hi[:7].copy()))
+            solved.append((x, sol.iterations, exact, lo[:7].copy(), hi[:7].copy()))
             return sol
 
     T0 = 4.0  # [s] R3's rows act from t ~ 3.5 s to 9 s of DRDO
@@ -249,9 +250,11 @@ def test_the_soft_rows_qp_is_solved_to_its_exact_minimiser_in_few_iterations(reg
         q = q + qd * DT
     assert len(solved) > 50  # R3 acts on many of these steps
     its = [s[1] for s in solved]
+    worst = 0.0
     for x, _, exact, lb, ub in solved:
         assert exact is not None
-        assert np.abs(np.clip(x, lb, ub) - exact[:7]).max() < 1e-6
+        worst = max(worst, float(np.abs(np.clip(x, lb, ub) - exact[:7]).max()))
+    assert worst < 1e-6, worst  # (seen here: 1.6e-8)
     # (seen here: 15 and 9; the old settings: 21 and 19-20)
     assert max(its) <= 18 and np.median(its) <= 12, (np.median(its), max(its))
 
