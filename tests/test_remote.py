@@ -404,3 +404,22 @@ def test_serve_refuses_a_spin_out_of_range_with_exit_code_2(spin, tmp_path):
                            f"unix://{tmp_path / 's.sock'}"], capture_output=True, text=True,
                           timeout=120)
     assert proc.returncode == 2 and f"--spin-us {float(spin):g}" in proc.stderr, proc.stderr
+
+
+def test_listing_the_plugins_imports_neither_the_link_nor_the_server():
+    """Every command that lists the plugins imports the ``remote`` controller plugin; it
+    needs only the protocol's errors and header then (the session's link and the Python
+    SDK's server are imported when used), and ``from oacfw.remote import Session`` still
+    works."""
+    code = ("import sys, warnings\n"
+            "warnings.simplefilter('ignore')\n"
+            "from oacfw.registry import default_registry\n"
+            "assert 'remote' in default_registry().names('controller')\n"
+            "heavy = [m for m in ('oacfw.remote.link', 'oacfw.remote.server')\n"
+            "         if m in sys.modules]\n"
+            "assert not heavy, heavy\n"
+            "from oacfw.remote import Session, serve\n"
+            "assert Session.__module__ == 'oacfw.remote.server' and callable(serve)\n")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 0, proc.stderr

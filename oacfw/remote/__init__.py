@@ -12,8 +12,20 @@ The C++ SDK is the header ``sdk/cpp/include/oacfw/remote.hpp``.
 
 from oacfw.remote.errors import (EndpointError, ProtocolError, RemoteControllerError,
                                  RemoteError)
-from oacfw.remote.server import Command, Kinematics, Session, StepInput, serve
 from oacfw.remote.wire import PROTOCOL_VERSION
 
 __all__ = ["PROTOCOL_VERSION", "Command", "EndpointError", "Kinematics", "ProtocolError",
            "RemoteControllerError", "RemoteError", "Session", "StepInput", "serve"]
+
+#: the Python SDK's names, imported from :mod:`oacfw.remote.server` on first use: the
+#: ``remote`` controller plugin needs only the errors, and every command that lists the
+#: plugins imports it
+_SERVER = ("Command", "Kinematics", "Session", "StepInput", "serve")
+
+
+def __getattr__(name: str):
+    if name in _SERVER:
+        from oacfw.remote import server
+
+        return getattr(server, name)
+    raise AttributeError(f"module 'oacfw.remote' has no attribute {name!r}")

@@ -20,8 +20,6 @@ from oacfw.distance import DistanceQuery
 from oacfw.errors import ParameterError
 from oacfw.params import PluginParams
 from oacfw.remote.errors import EndpointError
-from oacfw.remote.link import RemoteLink
-from oacfw.remote.transport import parse_endpoint
 from oacfw.remote.wire import HEADER_SIZE
 from oacfw.types import ControlOutput, ControlPoints, Diagnostics, Obstacles, RobotState, \
     SolveStatus, TaskReference
@@ -53,6 +51,8 @@ class RemoteParams(PluginParams):
     @classmethod
     def _endpoint(cls, v: str | None) -> str | None:
         if v is not None:
+            from oacfw.remote.transport import parse_endpoint  # (listing plugins needs none)
+
             try:
                 parse_endpoint(v, "endpoint")
             except EndpointError as exc:  # a ValueError for pydantic: a ParameterError
@@ -94,6 +94,8 @@ class Remote(Controller):
         if isinstance(params.command, str) and not shlex.split(params.command):
             raise ParameterError("controller remote", [(
                 "controller.command", params.command, "a non-empty command line")])
+        from oacfw.remote.link import RemoteLink  # the protocol, when a session starts
+
         self.link = RemoteLink(params.endpoint, params.command, dict(params.params), dt,
                                params.handshake_timeout_s, params.step_timeout_s)
         self._k = 0
