@@ -73,10 +73,15 @@ def test_an_unreadable_floor_file_is_an_error_naming_it(speed_run, tmp_path):
         if d.is_dir():
             (bad / d.name).mkdir()
             (bad / d.name / "result.json").write_text((d / "result.json").read_text())
+    block = "<!-- oacfw:controller-speed -->\n<!-- /oacfw:controller-speed -->"
     (bad / FLOOR_FILE).write_text("{not json")
     with pytest.raises(OacfwError, match=FLOOR_FILE):
-        readme.render("<!-- oacfw:controller-speed -->\n<!-- /oacfw:controller-speed -->",
-                      readme.Sweep.load(bad))
+        readme.render(block, readme.Sweep.load(bad))
+    # a floor beside one run without its p50
+    (bad / FLOOR_FILE).write_text(json.dumps({"floor_p50_us": 40.0,
+                                              "beside": {"cbf_drdo": {"p99_us": 80.0}}}))
+    with pytest.raises(OacfwError, match="p50_us"):
+        readme.render(block, readme.Sweep.load(bad))
 
 
 def test_with_a_floor_beside_each_run_each_cell_is_divided_by_its_own(speed_run, tmp_path):

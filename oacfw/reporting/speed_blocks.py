@@ -52,10 +52,13 @@ def floor_of(sweep: Sweep) -> dict:
     try:
         floor = json.loads(path.read_text())
         float(floor["floor_p50_us"])
-    except (OSError, ValueError, KeyError, TypeError) as exc:
+        for entry in (floor.get("beside") or {}).values():
+            float(entry["p50_us"])
+    except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
         raise OacfwError(f"{path}: not a readable {FLOOR_FILE} ({type(exc).__name__}: {exc}); "
-                         "expected JSON with floor_p50_us [us] and cpu, as "
-                         "benchmarks/test_bench_episodes.py writes it") from None
+                         "expected JSON with floor_p50_us [us], cpu and, per run directory, "
+                         "beside: {p50_us [us], ...}, as benchmarks/test_bench_episodes.py "
+                         "writes it") from None
     return floor
 
 
