@@ -310,9 +310,10 @@ class QPController(Controller):
         The slacks have no upper bound.  PIQP fixes at setup which bounds are infinite, and
         in each ``k``'s workspace the slacks are always its last ``k`` variables, so that
         pattern never changes; a finite bound far away (1e3 m/s, before) only added a
-        barrier term the interior point had to converge on: 19-22 iterations against 8-13
-        on 1500 recorded problems of oacfw_ref's DRDO, pick_place and crossing runs
-        (``tests/test_oacfw_ref.py`` checks the iterations and the exact minimiser).
+        barrier term the interior point had to converge on: 19-22 iterations against 8-13,
+        at the same duality gap, on 1500 recorded problems of oacfw_ref's DRDO, pick_place
+        and crossing runs (10-15 at :data:`SOFT_EPS_GAP`; ``tests/test_oacfw_ref.py`` checks
+        the iterations and the exact minimiser).
         """
         ctx = self.ctx
         k = ctx.n_soft
