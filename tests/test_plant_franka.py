@@ -91,6 +91,9 @@ def test_every_builtin_controller_runs_drdo_on_the_simulator_and_the_leaderboard
         # the loop wrote every robot cycle of the episode, one controller step or more each
         assert np.count_nonzero(phases == 1) >= res.n_steps
         assert_cycles_held(tr.loop_period_ms)  # and it (all but rarely) missed no robot cycle
+        # one robot-clock period per state read, one busy time per write of the loop
+        # (recorded after the write, off the deadline path): one each per episode cycle
+        assert tr.loop_period_ms.size == tr.loop_busy_us.size > res.n_steps
         # every command answered its state within one controller period or is late; one
         # picked up in the very cycle its state was read (the loop preempted between its
         # read and its write) answered at once

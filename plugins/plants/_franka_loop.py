@@ -119,7 +119,8 @@ class Record:
     Attributes:
         stream: per cycle, phase then the 7 velocities written [rad/s].
         busy_ns: per cycle, from ``readOnce`` returning to ``writeOnce`` returning [ns]
-            (the deadline path: the tick's state is published after the write).
+            (the deadline path: the robot clock's period, the tick's record and its
+            state's publication come after the write).
         write_ns: per cycle, the part of ``busy_ns`` inside libfranka's ``writeOnce``
             (its checks and the UDP send) [ns].
         period_ms: per cycle, the robot clock's advance since the previous state [ms]
@@ -312,6 +313,7 @@ class Loop:
         prev_time, stop, why = round(state.time.to_sec() * 1e3), None, ""
         busy, write, period = rec.busy_ns, rec.write_ns, rec.period_ms
         stream, pickups, due_tick = rec.stream, rec.pickups, None
+        fresh, new_tick = False, 0  # a state read since the first; a tick it starts
         hold_until = time.monotonic() + _HOLD_TIMEOUT_S
         while True:
             # --- the deadline path: from the state read to the write ---------------------
@@ -333,6 +335,8 @@ class Loop:
             if stop is not None and (cyc < 0 or f.at_rest):
                 self.write(zero, RAMP_DOWN, finished=True)
                 self.ctl = None
+                if fresh:
+                    period.append(int(round(state.time.to_sec() * 1e3) - prev_time))
                 self.end(stop, why)
                 return
             if cyc < 0:
@@ -349,6 +353,14 @@ class Loop:
             busy.append(t_done - t_read)
             write.append(t_done - t_write)
             # --- off the deadline path: the records, the checks, the tick's publication ----
+            if fresh:  # the robot clock's advance to the state read this cycle
+                now = round(state.time.to_sec() * 1e3)
+                period.append(int(now - prev_time))
+                prev_time = now
+            if new_tick:  # the tick that state read starts: recorded, then published
+                tick_read[new_tick] = t_read
+                due_tick = (new_tick, state.time.to_sec() - t_origin, state)
+                new_tick = 0
             stream.append([phase, *sent])
             if picked is not None:
                 step, tick, at = picked
@@ -376,16 +388,11 @@ class Loop:
                 self.publish(*due_tick)
                 due_tick = None
             state = self.read()
-            t_read = clock()
-            now = round(state.time.to_sec() * 1e3)
-            period.append(int(now - prev_time))
-            prev_time = now
+            t_read, fresh = clock(), True
             if cyc >= 0:
                 cyc += 1
                 if cyc % n == 0 and stop is None:
-                    tick = cyc // n
-                    tick_read[tick] = t_read
-                    due_tick = (tick, state.time.to_sec() - t_origin, state)
+                    new_tick = cyc // n  # recorded and published after this cycle's write
 
 
 def take_priority(priority: int) -> tuple[int, str]:
