@@ -1,13 +1,15 @@
 """Speed of the remote-controller protocol (issue 25), as ratios to the floor in one run.
 
-* ``test_remote_round_trip_against_the_floor``: Flacco served by ``python -m oacfw.remote
-  serve`` in another process vs the same controller in-process, on the same DRDO inputs
-  (t = 1.4 s, avoidance active), interleaved with the floor's step
-  (``test_floor_bare_eq1_eq3_step``: Pinocchio + PIQP, nothing else) so that the three see
-  the same machine load.  The round trip is ``p50(remote) - p50(in-process)``; target:
+* ``test_remote_round_trip_against_the_floor``: Flacco (and the baseline, whose COMMAND
+  carries no control points) served by ``python -m oacfw.remote serve`` in another
+  process vs the same controller in-process, on the same DRDO inputs (t = 1.4 s, Flacco's
+  avoidance active), interleaved with the floor's step (``test_floor_bare_eq1_eq3_step``:
+  Pinocchio + PIQP, nothing else) so that the three see the same machine load.  The round trip is ``p50(remote) - p50(in-process)``; target:
   <= 1x the floor's p50.  ``extra_info`` holds every number [us], the ratio and the share
-  of the 1 ms control period.  Run twice: the server blocking at once after each reply,
-  and busy-polling 1 ms for the next STEP first (``--spin-us 1000``).
+  of the 1 ms control period.  Run four ways: both ends blocking at once for the next
+  message; the server busy-polling 1 ms for the next STEP first (``--spin-us 1000``);
+  oacfw's end busy-polling 1 ms for each COMMAND first (``controller.spin_us=1000``);
+  both.
 * ``test_transport_round_trip``: one STEP out and one COMMAND back (Flacco's sizes, one
   obstacle) through each transport considered, an echo server in another process: the
   Unix-domain SOCK_SEQPACKET socket and loopback TCP oacfw uses, and ZeroMQ REQ/REP over
@@ -44,18 +46,23 @@ def _cpu_s(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-@pytest.mark.parametrize("spin_us", [0, 1000])
-def test_remote_round_trip_against_the_floor(benchmark, registry, spin_us):
+@pytest.mark.parametrize("spin_us,oacfw_spin_us",
+                         [(0, 0), (1000, 0), (0, 1000), (1000, 1000)])
+@pytest.mark.parametrize("controller", ["flacco", "baseline"])
+def test_remote_round_trip_against_the_floor(benchmark, registry, controller, spin_us,
+                                             oacfw_spin_us):
     bare, _ = floor_step(registry)
-    here, state, obs, ref = make_step(registry, "flacco", t=T)
+    here, state, obs, ref = make_step(registry, controller, t=T)
     cls = registry.get("controller", "remote").cls
-    cmd = [sys.executable, "-m", "oacfw.remote", "serve", "--controller", "flacco",
+    cmd = [sys.executable, "-m", "oacfw.remote", "serve", "--controller", controller,
            "--spin-us", str(spin_us)]
-    there = cls(cls.Params(command=cmd), RobotModel(), 1e-3)
+    there = cls(cls.Params(command=cmd, spin_us=oacfw_spin_us), RobotModel(), 1e-3)
     try:
         there.reset(state, obs)
         a, b = here.step(state, obs, ref), there.step(state, obs, ref)
-        assert np.array_equal(a.qd, b.qd) and a.diagnostics.control_points.active.any()
+        assert np.array_equal(a.qd, b.qd)
+        # Flacco's avoidance acts at these inputs (its control points travel the wire too)
+        assert controller != "flacco" or a.diagnostics.control_points.active.any()
         wall, cpu = time.perf_counter_ns, time.thread_time_ns
         us = np.empty((6, N_INTERLEAVED))  # wall and CPU [ns] of floor, in-process, remote
         pid = there.link.proc.pid
@@ -77,15 +84,19 @@ def test_remote_round_trip_against_the_floor(benchmark, registry, spin_us):
         # CPU the protocol adds per step, both processes: oacfw's remote step + the
         # server's step - the same step in-process (free of waiting for the scheduler)
         rt_cpu = rc + served_us - lc
-        info = dict(server_spin_us=spin_us, floor_p50_us=f50, inprocess_p50_us=l50, remote_p50_us=r50,
+        info = dict(controller=controller, server_spin_us=spin_us,
+                    oacfw_spin_us=oacfw_spin_us, floor_p50_us=f50, inprocess_p50_us=l50,
+                    remote_p50_us=r50,
                     remote_p99_us=r99, round_trip_p50_us=rt50, round_trip_p99_us=rt99,
                     round_trip_over_floor=rt50 / f50, share_of_1ms_period=rt50 / 1000.0,
                     floor_cpu_us=fc, inprocess_cpu_us=lc, remote_oacfw_cpu_us=rc,
                     remote_server_cpu_us=served_us, round_trip_cpu_us=rt_cpu,
                     round_trip_cpu_over_floor_cpu=rt_cpu / fc,
                     load_average_1min=os.getloadavg()[0])
-        benchmark.extra_info.update({k: round(float(v), 3) for k, v in info.items()})
-        print("\n" + ", ".join(f"{k} {v:.3g}" for k, v in info.items()))
+        benchmark.extra_info.update({k: v if isinstance(v, str) else round(float(v), 3)
+                                     for k, v in info.items()})
+        print("\n" + ", ".join(f"{k} {v}" if isinstance(v, str) else f"{k} {v:.3g}"
+                                for k, v in info.items()))
         benchmark.group = "remote"
         benchmark.pedantic(there.step, args=(state, obs, ref), rounds=500, iterations=1)
     finally:

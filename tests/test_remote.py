@@ -147,20 +147,26 @@ def failed(result, step, *words):
     return err
 
 
+@pytest.mark.parametrize("spin_us", [0.0, 1e6])
 def test_a_client_that_crashes_mid_episode_fails_the_run_naming_it_step_and_exit_code(
-        monkeypatch):
+        monkeypatch, spin_us):
     monkeypatch.setenv("PYTHONPATH", str(TESTS))
     cmd = [sys.executable, "-m", "oacfw.remote", "serve", "--session", "remote_clients:Hold"]
-    res = run(remote(command=cmd, params={"fault": "crash", "at": 7}))
+    res = run(remote(command=cmd, spin_us=spin_us, params={"fault": "crash", "at": 7}))
+    # a spin on oacfw's end (here up to 1 s) ends at the hang-up, not at its deadline
+    assert res.phase_times.episode_s < 0.9
     err = failed(res, 7, "'hold 1.0'", "at step 7", "closed the connection", "code 3")
     assert err.type == "RemoteControllerError" and err.phase == "episode"
     # the next run goes on as if nothing happened (a sweep's next job)
     assert run(remote(command=cmd)).status == "completed"
 
 
-def test_a_client_that_hangs_past_the_step_timeout_fails_the_run_at_that_step(tmp_path):
-    ep = served(tmp_path, Hold)
-    res = run(remote(endpoint=ep, step_timeout_s=0.2, params={"fault": "hang", "at": 4}))
+@pytest.mark.parametrize("spin_us", [0.0, 2000.0])
+def test_a_client_that_hangs_past_the_step_timeout_fails_the_run_at_that_step(tmp_path,
+                                                                              spin_us):
+    ep = served(tmp_path, Hold)  # (with spin_us: oacfw's end spins first, then times out)
+    res = run(remote(endpoint=ep, step_timeout_s=0.2, spin_us=spin_us,
+                     params={"fault": "hang", "at": 4}))
     failed(res, 4, "'hold 1.0'", "no COMMAND within controller.step_timeout_s=0.2 s")
 
 
@@ -366,13 +372,14 @@ def test_a_client_that_exits_before_listening_is_reported_with_its_output():
            "no licence for the law")
 
 
-def test_a_spinning_server_answers_bit_for_bit_like_a_blocking_one(tmp_path):
+@pytest.mark.parametrize("oacfw_spin_us", [0.0, 300.0])
+def test_a_spinning_server_answers_bit_for_bit_like_a_blocking_one(tmp_path, oacfw_spin_us):
     cmd = [sys.executable, "-m", "oacfw.remote", "serve", "--controller", "flacco",
            "--spin-us", "300"]
     scenario = {"name": "drdo", "params": {"duration": 0.6}}
     here = run({"controller": {"name": "flacco"}, "scenario": scenario}, tmp_path / "here")
-    there = run({"controller": {"name": "remote", "params": {"command": cmd}},
-                 "scenario": scenario}, tmp_path / "there")
+    there = run({"controller": {"name": "remote", "params": {
+        "command": cmd, "spin_us": oacfw_spin_us}}, "scenario": scenario}, tmp_path / "there")
     assert here.status == there.status == "completed" and there.metrics == here.metrics
     a, b = RunData.load(tmp_path / "here").trace, RunData.load(tmp_path / "there").trace
     assert np.array_equal(a.qd_cmd, b.qd_cmd)

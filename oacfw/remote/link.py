@@ -5,6 +5,8 @@ naming the client and the step."""
 from __future__ import annotations
 
 import json
+import select
+import time
 import struct
 import os
 import shlex
@@ -77,11 +79,18 @@ class RemoteLink:
         dt: control period [s].
         handshake_timeout: [s] for the client to listen and answer HELLO, and RESET.
         step_timeout: [s] for each COMMAND.
+        spin_s: [s] after each STEP, busy-poll this long for its COMMAND before blocking
+            (Unix-socket endpoints; 0: block at once).  With the client spinning too
+            (``serve --spin-us``) neither process's CPU halts between the two messages;
+            spinning on this end alone was measured slower than blocking
+            (``benchmarks/test_bench_remote.py``, docs/remote.md).  The step timeout counts from the end of the spin.
     """
 
     def __init__(self, endpoint: str | None, command: list[str] | str | None, params: dict,
-                 dt: float, handshake_timeout: float, step_timeout: float):
+                 dt: float, handshake_timeout: float, step_timeout: float,
+                 spin_s: float = 0.0):
         self.step_timeout, self.handshake_timeout = step_timeout, handshake_timeout
+        self.spin_ns = int(spin_s * 1e9)
         self.proc: subprocess.Popen | None = None
         self.tmp: Path | None = None
         self.channel: Channel | None = None
@@ -129,6 +138,8 @@ class RemoteLink:
                                     "start it") from None
         self.channel = Channel(sock, ep.stream)
         self._state["channel"] = self.channel
+        self._poller = select.poll()
+        self._poller.register(sock, select.POLLIN)
         self.rbuf = bytearray(1 << 16)
         self._hello(params, dt, cmd)
 
@@ -273,6 +284,11 @@ class RemoteLink:
         if ch._timeout != self.step_timeout:  # SOCK_SEQPACKET, the common case (1 kHz)
             ch.sock.settimeout(self.step_timeout)
             ch._timeout = self.step_timeout
+        if self.spin_ns:  # until the COMMAND (or a hang-up) is there, or the spin is over
+            poll, clock = self._poller.poll, time.perf_counter_ns
+            deadline = clock() + self.spin_ns
+            while not poll(0) and clock() < deadline:
+                pass
         try:
             n = ch.sock.recv_into(self.rbuf)
         except TimeoutError:

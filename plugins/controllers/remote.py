@@ -46,6 +46,10 @@ class RemoteParams(PluginParams):
     handshake_timeout_s: float = Field(30.0, gt=0.0, le=600.0, description="longest wait "
                                        "for the client to listen and answer HELLO and "
                                        "RESET [s]")
+    spin_us: float = Field(0.0, ge=0.0, le=1e6, description="after sending a STEP, "
+                           "busy-poll this long [us] for its COMMAND before blocking "
+                           "(Unix-socket endpoints; 0: block at once); for a client that "
+                           "spins too (serve --spin-us), each process on a core of its own")
 
     @field_validator("endpoint")
     @classmethod
@@ -97,7 +101,8 @@ class Remote(Controller):
         from oacfw.remote.link import RemoteLink  # the protocol, when a session starts
 
         self.link = RemoteLink(params.endpoint, params.command, dict(params.params), dt,
-                               params.handshake_timeout_s, params.step_timeout_s)
+                               params.handshake_timeout_s, params.step_timeout_s,
+                               params.spin_us * 1e-6)
         self._k = 0
 
     @property
