@@ -4,9 +4,10 @@
   carries no control points) served by ``python -m oacfw.remote serve`` in another
   process vs the same controller in-process, on the same DRDO inputs (t = 1.4 s, Flacco's
   avoidance active), interleaved with the floor's step (``test_floor_bare_eq1_eq3_step``:
-  Pinocchio + PIQP, nothing else) so that the three see the same machine load.  The round trip is ``p50(remote) - p50(in-process)``; target:
-  <= 1x the floor's p50.  ``extra_info`` holds every number [us], the ratio and the share
-  of the 1 ms control period.  Run four ways: both ends blocking at once for the next
+  Pinocchio + PIQP, nothing else) so that the three see the same machine load.  The round
+  trip is ``p50(remote) - p50(in-process)``; target: <= 1x the floor's p50.
+  ``extra_info`` holds every number [us], the ratio and the share of the 1 ms control
+  period.  Run four ways: both ends blocking at once for the next
   message; the server busy-polling 1 ms for the next STEP first (``--spin-us 1000``);
   oacfw's end busy-polling 1 ms for each COMMAND first (``controller.spin_us=1000``);
   both.
