@@ -5,6 +5,7 @@ the conformance checks pass through the wire; the C++ side refuses another proto
 from __future__ import annotations
 
 import json
+import resource
 import shutil
 import socket
 import subprocess
@@ -19,6 +20,7 @@ from oacfw.registry import Registry
 from oacfw.remote.server import Command, _step_input, step_views
 from oacfw.remote.wire import HEADER_SIZE, MsgType, message, parse_header
 from oacfw.runner import run
+from oacfw.trace import RunData
 from oacfw_plugins.controllers.remote import Remote
 
 SDK = Path(__file__).parents[1] / "sdk" / "cpp"
@@ -106,3 +108,32 @@ def test_the_cpp_sdk_answers_another_protocol_version_with_an_error_naming_its_o
     finally:
         server.terminate()
         server.wait(5)
+
+
+def test_a_spinning_cpp_client_answers_bit_for_bit_like_a_blocking_one(binary, tmp_path,
+                                                                       monkeypatch):
+    scenario = {"name": "drdo", "params": {"duration": 1.0}}
+    res, cpu = {}, {}
+    for spin in ("0", "1000"):
+        monkeypatch.setenv("OACFW_REMOTE_SPIN_US", spin)  # the client inherits it
+        params = {"command": [str(binary)], "spin_us": float(spin)}  # both ends spin
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
+        res[spin] = run({"controller": {"name": "remote", "params": params},
+                         "scenario": scenario}, tmp_path / spin)
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)  # the client, reaped at the end
+        cpu[spin] = (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime)
+        assert res[spin].status == "completed", res[spin].error
+    # the client spun: it used the CPU between the steps (tens of microseconds of each of
+    # the 1000 at least) that it leaves idle when it blocks
+    assert cpu["1000"] - cpu["0"] > 0.03, cpu
+    assert res["0"].metrics == res["1000"].metrics
+    a, b = (RunData.load(tmp_path / s).trace for s in ("0", "1000"))
+    assert np.array_equal(a.qd_cmd, b.qd_cmd) and np.array_equal(a.q, b.q)
+
+
+@pytest.mark.parametrize("spin", ["-5", "1e7", "fast"])
+def test_the_cpp_sdk_refuses_a_spin_out_of_range_with_exit_code_2(binary, tmp_path, spin):
+    proc = subprocess.run([str(binary), f"unix://{tmp_path / 'c.sock'}"], capture_output=True,
+                          text=True, timeout=30, env={"OACFW_REMOTE_SPIN_US": spin})
+    assert proc.returncode == 2
+    assert f"OACFW_REMOTE_SPIN_US={spin}: expected 0 to 1000000 [us]" in proc.stderr

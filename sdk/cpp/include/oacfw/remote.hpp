@@ -21,6 +21,7 @@
 #include <unistd.h>
 
 #include <cerrno>
+#include <chrono>
 #include <cmath>
 #include <cstdint>
 #include <cstdlib>
@@ -172,13 +173,23 @@ inline void put_header(char* p, MsgType type, std::uint32_t step, std::uint32_t 
 
 class Connection {
  public:
-  Connection(int fd, bool stream) : fd_(fd), stream_(stream) {}
+  Connection(int fd, bool stream, double spin_us = 0.0)
+      : fd_(fd), stream_(stream), spin_(std::chrono::nanoseconds(
+                                       static_cast<std::int64_t>(spin_us * 1e3))) {}
   ~Connection() { ::close(fd_); }
 
-  /// the next message into buf_ (header + body); its length, 0 when the peer closed
+  /// the next message into buf_ (header + body); its length, 0 when the peer closed.  On a
+  /// Unix socket with a spin, busy-polls that long for it first, then blocks.
   std::size_t recv() {
     if (!stream_) {
       if (buf_.size() < (1u << 16)) buf_.resize(1u << 16);
+      if (spin_.count() > 0) {  // until a message (or a hang-up) is there, or the spin ends
+        auto deadline = std::chrono::steady_clock::now() + spin_;
+        while (::recv(fd_, buf_.data(), 1, MSG_PEEK | MSG_DONTWAIT) < 0 &&
+               (errno == EAGAIN || errno == EWOULDBLOCK || errno == EINTR) &&
+               std::chrono::steady_clock::now() < deadline) {
+        }
+      }
       for (;;) {
         ssize_t n = ::recv(fd_, buf_.data(), buf_.size(), MSG_PEEK | MSG_TRUNC);
         if (n < 0 && errno == EINTR) continue;
@@ -229,6 +240,7 @@ class Connection {
   }
   int fd_;
   bool stream_;
+  std::chrono::nanoseconds spin_;
 };
 
 struct Reply : std::runtime_error {  // answered with ERROR; the session ends
@@ -400,8 +412,8 @@ inline void session(Connection& c, const Factory& factory) {
   }
 }
 
-inline void run_session(int fd, bool stream, Factory factory) {
-  Connection c(fd, stream);
+inline void run_session(int fd, bool stream, Factory factory, double spin_us) {
+  Connection c(fd, stream, spin_us);
   try {
     session(c, factory);
   } catch (const std::exception& e) {  // Reply, a JSON error, a send failure
@@ -423,15 +435,32 @@ inline std::string endpoint_from(int argc, char** argv) {
 }
 
 /// Listen at `endpoint` and serve one controller per connection (each in its own thread)
-/// until killed, or after `max_sessions` (> 0) sessions.  Returns 2 (with a message on
-/// stderr) when the endpoint is malformed or taken.
-inline int serve(const std::string& endpoint, Factory factory, int max_sessions = -1) {
+/// until killed, or after `max_sessions` (> 0) sessions.  After each reply a session
+/// busy-polls `spin_us` [us] for the next message before it blocks (Unix sockets; 0:
+/// block at once), as `python -m oacfw.remote serve --spin-us` does; negative: the value
+/// of $OACFW_REMOTE_SPIN_US, else 0.  Returns 2 (with a message on stderr) when the
+/// endpoint is malformed or taken, or the spin is not a number from 0 to 1000000.
+inline int serve(const std::string& endpoint, Factory factory, int max_sessions = -1,
+                 double spin_us = -1.0) {
   detail::Endpoint ep;
   try {
     ep = detail::parse(endpoint);
   } catch (const std::exception& e) {
     std::cerr << "oacfw remote: " << e.what() << "\n";
     return 2;
+  }
+  if (spin_us < 0.0) {
+    const char* env = std::getenv("OACFW_REMOTE_SPIN_US");
+    spin_us = 0.0;
+    if (env && *env) {
+      char* end = nullptr;
+      spin_us = std::strtod(env, &end);
+      if (*end != '\0' || !(spin_us >= 0.0 && spin_us <= 1e6)) {
+        std::cerr << "oacfw remote: OACFW_REMOTE_SPIN_US=" << env
+                  << ": expected 0 to 1000000 [us]\n";
+        return 2;
+      }
+    }
   }
   int fd;
   if (ep.tcp) {
@@ -479,7 +508,7 @@ inline int serve(const std::string& endpoint, Factory factory, int max_sessions 
       int one = 1;
       ::setsockopt(c, IPPROTO_TCP, TCP_NODELAY, &one, sizeof one);
     }
-    sessions.emplace_back(detail::run_session, c, ep.tcp, factory);
+    sessions.emplace_back(detail::run_session, c, ep.tcp, factory, spin_us);
   }
   for (auto& t : sessions) t.join();
   ::close(fd);
