@@ -20,6 +20,7 @@
 #include <sys/un.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <chrono>
 #include <cmath>
@@ -221,7 +222,7 @@ class Connection {
   void send(MsgType type, std::uint32_t step, const std::string& body) {
     std::vector<char> m(kHeaderSize + body.size());
     put_header(m.data(), type, step, static_cast<std::uint32_t>(body.size()));
-    if (!body.empty()) std::memcpy(m.data() + kHeaderSize, body.data(), body.size());
+    std::copy(body.begin(), body.end(), m.begin() + kHeaderSize);
     send(m.data(), m.size());
   }
 
