@@ -82,7 +82,7 @@ class RemoteLink:
         spin_s: [s] after each STEP, busy-poll this long for its COMMAND before blocking
             (Unix-socket endpoints; 0: block at once).  With the client spinning too
             (``serve --spin-us``) neither process's CPU halts between the two messages;
-            spinning on this end alone was measured slower than blocking
+            spinning on this end alone was mostly slower than blocking
             (``benchmarks/test_bench_remote.py``, docs/remote.md).  The step timeout counts from the end of the spin.
     """
 
