@@ -83,7 +83,8 @@ class RemoteLink:
             (Unix-socket endpoints; 0: block at once).  With the client spinning too
             (``serve --spin-us``) neither process's CPU halts between the two messages;
             spinning on this end alone was mostly slower than blocking
-            (``benchmarks/test_bench_remote.py``, docs/remote.md).  The step timeout counts from the end of the spin.
+            (``benchmarks/test_bench_remote.py``, docs/remote.md).  The step timeout
+            counts from the end of the spin.
     """
 
     def __init__(self, endpoint: str | None, command: list[str] | str | None, params: dict,

@@ -462,6 +462,9 @@ inline int serve(const std::string& endpoint, Factory factory, int max_sessions 
         return 2;
       }
     }
+  } else if (!(spin_us <= 1e6)) {
+    std::cerr << "oacfw remote: spin_us=" << spin_us << ": expected 0 to 1000000 [us]\n";
+    return 2;
   }
   int fd;
   if (ep.tcp) {
