@@ -312,7 +312,7 @@ class Loop:
         frm, to, ramp_i, answered = zero, zero, n, 0
         prev_time, stop, why = round(state.time.to_sec() * 1e3), None, ""
         busy, write, period = rec.busy_ns, rec.write_ns, rec.period_ms
-        stream, pickups, due_tick = rec.stream, rec.pickups, None
+        stream, pickups = rec.stream, rec.pickups
         fresh, new_tick = False, 0  # a state read since the first; a tick it starts
         hold_until = time.monotonic() + _HOLD_TIMEOUT_S
         while True:
@@ -357,10 +357,8 @@ class Loop:
                 now = round(state.time.to_sec() * 1e3)
                 period.append(int(now - prev_time))
                 prev_time = now
-            if new_tick:  # the tick that state read starts: recorded, then published
+            if new_tick:  # the tick that state read starts (published below)
                 tick_read[new_tick] = t_read
-                due_tick = (new_tick, state.time.to_sec() - t_origin, state)
-                new_tick = 0
             stream.append([phase, *sent])
             if picked is not None:
                 step, tick, at = picked
@@ -384,9 +382,9 @@ class Loop:
                     stop, why = ABANDONED, "no first command from the plant"
                 if stop is not None:
                     f.stop()
-            if due_tick is not None:
-                self.publish(*due_tick)
-                due_tick = None
+            if new_tick:
+                self.publish(new_tick, state.time.to_sec() - t_origin, state)
+                new_tick = 0
             state = self.read()
             t_read, fresh = clock(), True
             if cyc >= 0:
