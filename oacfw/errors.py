@@ -78,6 +78,10 @@ class PluginDefinitionError(OacfwError):
     """A plugin class does not follow its interface (missing name, bad Params...)."""
 
 
+#: how a field that the parameter model does not have is described (oacfw.params)
+UNKNOWN = "unknown parameter"
+
+
 class ParameterError(ConfigError, ValueError):
     """A plugin parameter failed validation.
 
@@ -96,8 +100,11 @@ class ParameterError(ConfigError, ValueError):
                      len(self.problems) - k)
             group = self.problems[k:k + n]
             given = ", ".join(f"{f}={v!r}" for f, v, _ in group)
-            parts.append(f"{given} {'is' if n == 1 else 'are'} invalid"
-                         f"{'' if n == 1 else ' together'}: {group[0][2]}")
+            if n > 1 and group[0][2].startswith(UNKNOWN):  # unknown names: none depends on another
+                parts.append(f"{given} are invalid: {UNKNOWN}s{group[0][2][len(UNKNOWN):]}")
+            else:
+                parts.append(f"{given} {'is' if n == 1 else 'are'} invalid"
+                             f"{'' if n == 1 else ' together'}: {group[0][2]}")
             k += n
         super().__init__(f"Bad parameter for {plugin}: {'; '.join(parts)}.")
 

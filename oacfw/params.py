@@ -11,7 +11,7 @@ import pydantic
 from pydantic import BaseModel, ConfigDict
 from pydantic.fields import FieldInfo
 
-from oacfw.errors import ParameterError
+from oacfw.errors import UNKNOWN, ParameterError
 
 
 class PluginParams(BaseModel):
@@ -38,14 +38,28 @@ def field_bounds(field: FieldInfo) -> str:
     return " and ".join(parts)
 
 
+def _owner(model: type[BaseModel], loc: tuple) -> type[BaseModel]:
+    """The model that holds the field at ``loc``: ``model`` itself, or the nested model
+    that ``loc[:-1]`` leads to (``("controller", "command")`` of a run configuration: its
+    ``controller`` model's)."""
+    for part in loc[:-1]:
+        field = model.model_fields.get(str(part))
+        ann = getattr(field, "annotation", None)
+        if not (isinstance(ann, type) and issubclass(ann, BaseModel)):
+            break
+        model = ann
+    return model
+
+
 def _allowed(model: type[BaseModel], loc: tuple, err: Mapping[str, Any]) -> str:
     """Describe what the failing field accepts: the pydantic message plus its bounds."""
     msg = err.get("msg", "invalid value")
     field = model.model_fields.get(str(loc[0])) if loc else None
     if err.get("type") == "extra_forbidden":
-        near = difflib.get_close_matches(str(loc[-1]) if loc else "", list(model.model_fields), 1)
+        known = list(_owner(model, loc).model_fields)
+        near = difflib.get_close_matches(str(loc[-1]) if loc else "", known, 1)
         hint = f"did you mean {near[0]!r}? " if near else ""
-        return f"unknown parameter; {hint}known parameters: {', '.join(sorted(model.model_fields))}"
+        return f"{UNKNOWN}; {hint}known parameters: {', '.join(sorted(known))}"
     if field is None:
         return msg
     bounds = field_bounds(field)

@@ -33,6 +33,29 @@ def test_errors_name_field_value_and_allowed(values, expected):
     assert exc.value.problems[0][0] == expected[0].split("=")[0]
 
 
+def test_several_unknown_names_are_reported_as_unknown_not_as_invalid_together():
+    with pytest.raises(ParameterError) as exc:
+        validate_params(P, {"foo": 1, "bar": 2}, "controller", "controller x")
+    msg = str(exc.value)
+    assert "controller.foo=1, controller.bar=2 are invalid: unknown parameters; known " \
+        "parameters: mode, rho" in msg
+    assert "together" not in msg
+
+
+def test_an_unknown_name_inside_a_plugin_choice_lists_that_choices_fields():
+    """A run configuration given in Python with the controller's parameters beside its name
+    (not under ``params``): the known names are the choice's, not the run's."""
+    from oacfw.runner import validate_spec
+
+    with pytest.raises(ParameterError) as exc:
+        validate_spec({"controller": {"name": "remote", "command": "x"},
+                       "scenario": {"name": "drdo"}})
+    msg = str(exc.value)
+    assert "controller.command='x' is invalid: unknown parameter; known parameters: name, " \
+        "params" in msg
+    assert "seed" not in msg
+
+
 def test_params_are_frozen():
     p = validate_params(P, None, "controller", "controller x")
     with pytest.raises(Exception):
