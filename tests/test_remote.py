@@ -366,6 +366,15 @@ def test_serve_refuses_a_taken_endpoint_with_exit_code_2(tmp_path):
     assert f"endpoint {ep.text} is taken" in proc.stderr
 
 
+def test_serve_suggests_the_controller_in_its_own_syntax_with_exit_code_2(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "oacfw.remote", "serve", "--controller",
+                           "flaco", "--endpoint", f"unix://{tmp_path / 's.sock'}"],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2
+    assert "Did you mean 'flacco'? Use --controller flacco." in proc.stderr, proc.stderr
+    assert "+controller" not in proc.stderr
+
+
 def test_a_client_that_exits_before_listening_is_reported_with_its_output():
     cmd = [sys.executable, "-c", "import sys; print('no licence for the law'); sys.exit(4)"]
     failed(run(remote(command=cmd)), None, "it exited before listening", "code 4",
