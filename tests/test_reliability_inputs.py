@@ -379,9 +379,10 @@ def test_a_sweep_into_a_finished_sweeps_directory_is_refused_and_leaves_it_as_it
     board = (sweep / "leaderboard.md").stat().st_mtime_ns
     capsys.readouterr()
     assert _main(*SWEEP, f"hydra.sweep.dir={sweep}") == 2
-    err = capsys.readouterr().err
+    out, err = capsys.readouterr()
     _only_one_paragraph(err)
     assert f"sweep directory {sweep} holds the 2 run directories of an earlier sweep" in err
+    assert "without a result" not in out + err and "0 runs in" not in out + err  # no tally
     assert "resume=true" in err and "overwrite=true" in err
     assert (sweep / "multirun.yaml").read_text() == recorded
     assert (sweep / "leaderboard.md").stat().st_mtime_ns == board

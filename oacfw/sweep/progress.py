@@ -209,6 +209,8 @@ class SweepProgress(Callback):
         if self._tqdm is not None:
             self._tqdm.close()
             self._tqdm = None
+        if refused(self.sweep_dir):  # no job ran: the refusal said why, and there is no tally
+            return
         c = self.counts()
         n = sum(c.values())
         missing = (self.total - n) if self.total is not None else 0
