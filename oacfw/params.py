@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import difflib
+import math
 import re
 from collections.abc import Mapping
 from typing import Any
 
 import pydantic
-from pydantic import BaseModel, ConfigDict
+from pydantic import BaseModel, ConfigDict, ValidationInfo, field_validator
 from pydantic.fields import FieldInfo
 
 from oacfw.errors import UNKNOWN, ParameterError
@@ -21,10 +22,43 @@ class PluginParams(BaseModel):
     Models are frozen (a run's parameters never change while it runs) and reject unknown
     fields, so a typo in ``controller.rhoo=0.3`` is an error rather than a silent default.
     Values are parsed strictly enough that ``"abc"`` for a float fails, but ``"0.3"`` from a
-    command line is accepted.
+    command line is accepted.  A number given is finite: NaN never (``scenario.start_angle=
+    nan`` would make every pose NaN), and +-inf only in a field whose default holds an inf
+    itself (a threshold that is off by default, e.g. ``cbf``'s ``d_detect``); the check
+    reaches into tuples and lists, and leaves the plugin's own defaults alone.
     """
 
     model_config = ConfigDict(frozen=True, extra="forbid", validate_default=True)
+
+    @field_validator("*", mode="after")
+    @classmethod
+    def _finite(cls, value: Any, info: ValidationInfo) -> Any:
+        default = cls.model_fields[info.field_name].default
+        numbers = list(_floats(value))
+        if not numbers or all(math.isfinite(x) for x in numbers) or _same(value, default):
+            return value
+        if any(math.isnan(x) for x in numbers):
+            raise ValueError("NaN is not a number a parameter can take")
+        if not any(math.isinf(x) for x in _floats(default)):
+            raise ValueError("an infinite value is allowed only where the default is one")
+        return value
+
+
+def _floats(value: Any):
+    """The floats in ``value``: itself, or those in its tuples and lists (not in dicts: a
+    dict parameter is passed on as it is, e.g. a remote client's own parameters)."""
+    if isinstance(value, float):
+        yield value
+    elif isinstance(value, (tuple, list)):
+        for v in value:
+            yield from _floats(v)
+
+
+def _same(a: Any, b: Any) -> bool:
+    """Whether ``a`` holds the floats of ``b``, NaN equal to NaN (the default given back)."""
+    fa, fb = list(_floats(a)), list(_floats(b))
+    return len(fa) == len(fb) and all(
+        x == y or (math.isnan(x) and math.isnan(y)) for x, y in zip(fa, fb))
 
 
 def field_bounds(field: FieldInfo) -> str:
@@ -54,6 +88,11 @@ def _owner(model: type[BaseModel], loc: tuple) -> type[BaseModel]:
 def _allowed(model: type[BaseModel], loc: tuple, err: Mapping[str, Any]) -> str:
     """Describe what the failing field accepts: the pydantic message plus its bounds."""
     msg = err.get("msg", "invalid value")
+    if err.get("type") == "value_error":  # a validator's own message, without pydantic's tag
+        msg = msg.removeprefix("Value error, ")
+    given = err.get("input")
+    if isinstance(given, float) and math.isnan(given):  # (a bound's message would mislead)
+        msg = "NaN is not a number a parameter can take"
     field = model.model_fields.get(str(loc[0])) if loc else None
     if err.get("type") == "extra_forbidden":
         known = list(_owner(model, loc).model_fields)
@@ -63,7 +102,8 @@ def _allowed(model: type[BaseModel], loc: tuple, err: Mapping[str, Any]) -> str:
     if field is None:
         return msg
     bounds = field_bounds(field)
-    ann = getattr(field.annotation, "__name__", str(field.annotation))
+    ann = field.annotation  # a generic alias by its arguments too: tuple[float, float, float]
+    ann = str(ann) if getattr(ann, "__args__", None) else getattr(ann, "__name__", str(ann))
     allowed = f"{msg}; expected {ann}" + (f" {bounds}" if bounds else "")
     if field.description:
         allowed += f" ({field.description})"
@@ -110,7 +150,7 @@ def _cross_field(model: type[BaseModel], values: dict[str, Any], prefix: str,
                  err: Mapping[str, Any]) -> list[tuple[str, Any, str]]:
     """One problem per field a model validator's message names (its value as given, else
     its default), or per field the user set when the message names none."""
-    msg = err.get("msg", "invalid combination")
+    msg = err.get("msg", "invalid combination").removeprefix("Value error, ")
     named = [f for f in model.model_fields if re.search(rf"\b{re.escape(f)}\b", msg)]
     fields = named or list(values) or list(model.model_fields)
     return [(".".join([*([prefix] if prefix else []), f]),

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import pytest
 from pydantic import Field
 
@@ -54,6 +56,40 @@ def test_an_unknown_name_inside_a_plugin_choice_lists_that_choices_fields():
     assert "controller.command='x' is invalid: unknown parameter; known parameters: name, " \
         "params" in msg
     assert "seed" not in msg
+
+
+class Geometry(PluginParams):
+    centre: tuple[float, float, float] = (0.5, 0.0, 0.25)
+    angle: float = 0.0
+    radius: float = Field(0.1, gt=0.0, le=1.0)
+    cutoff: float = Field(math.inf, gt=0.0)
+    unset: float = math.nan  # a third party's own default is left alone
+    extra: dict = Field(default_factory=dict)
+
+
+@pytest.mark.parametrize("values, field, expected", [
+    ({"angle": math.nan}, "angle", "NaN is not a number a parameter can take; expected float"),
+    ({"centre": [0.5, math.nan, 0.2]}, "centre",
+     "NaN is not a number a parameter can take; expected tuple[float, float, float]"),
+    ({"centre": (math.inf, 0.0, 0.2)}, "centre",
+     "an infinite value is allowed only where the default is one"),
+    ({"angle": -math.inf}, "angle", "an infinite value is allowed only where the default is one"),
+    ({"radius": math.nan}, "radius", "NaN is not a number a parameter can take; expected "
+     "float > 0.0 and <= 1.0"),  # not the bound's 'should be less than or equal to 1'
+    ({"cutoff": math.nan}, "cutoff", "NaN is not a number a parameter can take"),
+])
+def test_a_number_given_must_be_finite_naming_the_field(values, field, expected):
+    with pytest.raises(ParameterError) as exc:
+        validate_params(Geometry, values, "scenario", "scenario x")
+    assert exc.value.problems[0][0] == f"scenario.{field}"
+    assert expected in str(exc.value) and "Value error" not in str(exc.value)
+
+
+def test_inf_is_taken_where_the_default_is_inf_and_defaults_and_dicts_are_left_alone():
+    p = validate_params(Geometry, {"cutoff": math.inf, "extra": {"gain": math.nan}},
+                        "scenario", "scenario x")
+    assert p.cutoff == math.inf and math.isnan(p.unset) and math.isnan(p.extra["gain"])
+    assert math.isnan(validate_params(Geometry, {"unset": math.nan}, "s", "s x").unset)
 
 
 def test_params_are_frozen():

@@ -108,6 +108,22 @@ def test_a_huge_seed_with_a_config_error_still_writes_an_invalid_result(tmp_path
 
 
 # --- silent or unclear failures: the command line --------------------------------------------
+@pytest.mark.parametrize("typed", ["scenario.ee_position=[nan,0,0.45]",
+                                   "scenario.obstacle_start=[inf,-0.5,0.6]",
+                                   "controller.mu=nan"])
+def test_a_nan_or_inf_parameter_is_a_config_error_not_a_nan_robot(tmp_path, capsys, typed):
+    """Before: an unbounded parameter took NaN or inf and the run failed at step 0 with
+    the plant's 'non-finite robot state'; a bounded one said 'should be <= 2'."""
+    from oacfw.results import RunResult
+
+    assert _main(*RUN, typed, f"hydra.run.dir={tmp_path}") == 2
+    err = capsys.readouterr().err
+    _only_one_paragraph(err)
+    assert f"{typed.split('=')[0]}=" in err and "non-finite robot state" not in err, err
+    assert "NaN is not a number" in err or "infinite value is allowed only" in err, err
+    assert RunResult.load(tmp_path / "result.json").status == "invalid"
+
+
 @pytest.mark.parametrize("typed, hint", [
     ("+sed=3", "Did you mean seed=3?"),
     ("+scenaro=drdo", "Did you mean +scenario=drdo?"),
