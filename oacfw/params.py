@@ -135,14 +135,22 @@ def problems_of(model: type[BaseModel], exc: pydantic.ValidationError,
     """``(dotted field, value, what is allowed)`` for each error of a pydantic validation
     of ``model`` (``prefix`` is prepended to the field path, e.g. ``"controller"``).  A
     cross-field (model) validator's error names the fields it is about, not the dict."""
-    problems = []
+    problems, short = [], set()
     for err in exc.errors():
         loc = tuple(err.get("loc", ()))
         if not loc and isinstance(err.get("input"), Mapping):
             problems += _cross_field(model, dict(err["input"]), prefix, err)
             continue
+        given = err.get("input")
+        if err.get("type") == "missing" and len(loc) > 1 and isinstance(loc[-1], int) \
+                and isinstance(given, (list, tuple)):  # too few values: one problem, the field's
+            loc = loc[:-1]
+            if loc in short:
+                continue
+            short.add(loc)
+            err = {**err, "type": "too_short", "msg": f"too few values ({len(given)})"}
         path = ".".join([*([prefix] if prefix else []), *map(str, loc)]) or "(top level)"
-        problems.append((path, err.get("input"), _allowed(model, loc, err)))
+        problems.append((path, given, _allowed(model, loc, err)))
     return problems
 
 

@@ -85,6 +85,13 @@ def test_a_number_given_must_be_finite_naming_the_field(values, field, expected)
     assert expected in str(exc.value) and "Value error" not in str(exc.value)
 
 
+def test_too_few_values_for_a_tuple_are_one_problem_of_the_field():
+    with pytest.raises(ParameterError) as exc:
+        validate_params(Geometry, {"centre": [0.5]}, "scenario", "scenario x")
+    assert exc.value.problems == [("scenario.centre", [0.5], "too few values (1); expected "
+                                   "tuple[float, float, float]")]
+
+
 def test_inf_is_taken_where_the_default_is_inf_and_defaults_and_dicts_are_left_alone():
     p = validate_params(Geometry, {"cutoff": math.inf, "extra": {"gain": math.nan}},
                         "scenario", "scenario x")
