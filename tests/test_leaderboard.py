@@ -305,6 +305,9 @@ def test_command_line_metric_selection(runs_dir, tmp_path, capsys):
     assert main([str(runs_dir), "-o", str(tmp_path), "--metrics", "nope"]) == 2
     err = capsys.readouterr().err
     assert "unknown metric(s) nope" in err and "the metric plugins jerk, manipulability" in err
+    assert "did you mean" not in err  # nothing is close to 'nope'
+    assert main([str(runs_dir), "-o", str(tmp_path), "--metrics", "min_clearence"]) == 2
+    assert "did you mean 'min_clearance' for 'min_clearence'?" in capsys.readouterr().err
 
 
 def test_callback_failure_is_logged_not_raised(tmp_path, caplog):

@@ -9,6 +9,7 @@ rendered on request).
 from __future__ import annotations
 
 import argparse
+import difflib
 import logging
 import sys
 from collections.abc import Iterable, Sequence
@@ -147,7 +148,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         shown, unknown = expand_metrics(lb, split(args.metrics))
         if unknown:
             plugins = sorted({lb.info[m].metric for m in lb.metrics} - {"(runner)"})
-            print(f"oacfw-leaderboard: error: unknown metric(s) {', '.join(unknown)}; known: "
+            near = [f"did you mean {m[0]!r} for {u!r}? " for u in unknown
+                    if (m := difflib.get_close_matches(u, [*plugins, *lb.metrics], 1))]
+            print(f"oacfw-leaderboard: error: unknown metric(s) {', '.join(unknown)}; "
+                  f"{''.join(near)}known: "
                   f"the metric plugins {', '.join(plugins)} (as in metrics=[...]) or their "
                   f"keys {', '.join(lb.metrics)}", file=sys.stderr)
             return 2
