@@ -78,6 +78,17 @@ class NaNStatePlant(KinematicPlant):
         return state
 
 
+class CtrlCPlant(KinematicPlant):
+    """Ctrl-C (a KeyboardInterrupt) arrives in its step 40, as SIGINT would."""
+
+    name = "ctrl_c"
+
+    def step(self, qd, obstacles):
+        if self._k == 40:
+            raise KeyboardInterrupt
+        return super().step(qd, obstacles)
+
+
 def _shape_controller(shape):
     class Shaped(QPController):
         name = f"shape_{'x'.join(map(str, shape))}"
@@ -124,6 +135,7 @@ def reg():
     for cls in (Slow, _shape_controller((6,)), _shape_controller((7, 1))):
         reg.register("controller", cls)
     reg.register("plant", NaNStatePlant)
+    reg.register("plant", CtrlCPlant)
     for name, out in GARBAGE.items():
         reg.register("metric", _metric(name, out))
     return reg
@@ -303,6 +315,41 @@ def test_a_non_finite_plant_state_fails_the_run_naming_plant_and_step(tmp_path, 
     assert result.status == "failed" and result.error.step == 30
     assert "robot state from plant nan_state at step 30" in result.error.message
     assert issubclass(NonFiniteError, Exception) and result.n_steps == 30
+
+
+def test_ctrl_c_in_the_episode_keeps_the_trace_and_a_failed_result_then_stops(tmp_path, reg):
+    with pytest.raises(KeyboardInterrupt) as exc:
+        run(spec(plant="ctrl_c", metrics=["safety", "jerk"]), tmp_path, registry=reg)
+    result = exc.value.result
+    assert result == RunResult.load(tmp_path / "result.json")
+    assert result.status == "failed" and result.error.type == "KeyboardInterrupt"
+    assert result.error.phase == "episode" and result.error.step == 40
+    assert "interrupted (Ctrl-C, SIGINT) in the episode at step 40" in result.error.message
+    assert result.n_steps == 41 and len(Trace.load(tmp_path / "trace.npz")) == 41
+    assert result.metrics and not result.metric_errors
+
+
+def test_ctrl_c_exits_130_naming_the_directory_without_a_traceback(tmp_path, monkeypatch,
+                                                                    capsys):
+    from oacfw.cli.app import INTERRUPTED, _entry
+
+    step = KinematicPlant.step
+
+    def ctrl_c_at_40(self, qd, obstacles):
+        if self._k == 40:
+            raise KeyboardInterrupt
+        return step(self, qd, obstacles)
+
+    monkeypatch.setattr(KinematicPlant, "step", ctrl_c_at_40)
+    monkeypatch.setattr("sys.argv", ["oacfw", "+controller=baseline", "+scenario=drdo",
+                                     "scenario.duration=0.1", f"hydra.run.dir={tmp_path}"])
+    with pytest.raises(SystemExit) as exc:
+        _entry()
+    assert exc.value.code == INTERRUPTED == 130
+    err = capsys.readouterr().err
+    assert f"oacfw: interrupted (Ctrl-C): the run's trace so far and its result (failed, " \
+        f"KeyboardInterrupt) are in {tmp_path}" in err and "Traceback" not in err
+    assert RunResult.load(tmp_path / "result.json").error.step == 40
 
 
 @pytest.mark.parametrize("shape", [(6,), (7, 1)])

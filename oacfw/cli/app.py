@@ -193,6 +193,11 @@ def _job(cfg) -> int:
         claimed = True
         _save_hydra_files(cfg, out_dir)
         result = run(validate_spec(spec_like), out_dir, run_id=run_id)
+    except KeyboardInterrupt as exc:  # Ctrl-C: the runner wrote what the run did; stop
+        if getattr(exc, "result", None) is not None:
+            print(f"oacfw: interrupted (Ctrl-C): the run's trace so far and its result "
+                  f"(failed, KeyboardInterrupt) are in {out_dir}", file=sys.stderr)
+        raise
     except RunDirectoryInUseError as exc:  # someone else's directory: write nothing there
         print(f"oacfw: error: {exc}", file=sys.stderr)
         return 2
@@ -306,8 +311,16 @@ def check_override_syntax(argv: Sequence[str]) -> None:
                 f"with spaces or special characters, e.g. 'key=\"a b\"'.") from None
 
 
+#: exit code after Ctrl-C (128 + SIGINT, the shell's)
+INTERRUPTED = 130
+
+
 def _entry() -> None:
-    sys.exit(main())
+    try:
+        code = main()
+    except KeyboardInterrupt:  # what was computed is on disk (the job said where): no traceback
+        code = INTERRUPTED
+    sys.exit(code)
 
 
 def _plugins_entry() -> None:

@@ -88,6 +88,7 @@ exit codes:
      its metrics could not be computed (printed), or its directory cannot be written
   2  the configuration was invalid (nothing ran; the message names the field), or the
      run or sweep directory holds another run or sweep
+  130  interrupted with Ctrl-C (the interrupted run's trace so far and result are kept)
 
 more:
   oacfw --version          oacfw, Python and the plugin distributions

@@ -212,6 +212,9 @@ def run(spec: RunSpec | Mapping[str, Any], out_dir: str | Path | None = None,
     input, the ground-truth pass, writing the trace) ends the episode with a ``failed``
     result whose ``error`` says what and in which phase and step; the trace so far and its
     metrics are still written, and a failing metric is that metric's ``metric_errors`` entry.
+    Ctrl-C (``KeyboardInterrupt``) during setup or the episode is such a failure too (error
+    type ``KeyboardInterrupt``): once the result is written the ``KeyboardInterrupt`` is
+    raised again, carrying it as ``.result``, so that a sweep or a script stops.
 
     Args:
         run_id: this run's id (a new one if ``None``); the CLI passes the one it claimed.
@@ -242,6 +245,7 @@ def run(spec: RunSpec | Mapping[str, Any], out_dir: str | Path | None = None,
     notes: list[str] = []
     logged = 0  # notes[:logged] were logged when they arose
     phase, k = "setup", None
+    interrupted: KeyboardInterrupt | None = None
     laps = _Laps()
     try:
         scenario = s_spec.cls(s_par)
@@ -300,6 +304,13 @@ def run(spec: RunSpec | Mapping[str, Any], out_dir: str | Path | None = None,
         k = None
     except ConfigError:
         raise
+    except KeyboardInterrupt as exc:  # Ctrl-C: the episode ends here, and keeps what it did
+        status, interrupted = "failed", exc
+        error = ErrorInfo(type="KeyboardInterrupt", phase=phase, step=k, message=(
+            f"interrupted (Ctrl-C, SIGINT) in the {phase}"
+            + (f" at step {k}" if k is not None else "")
+            + "; the trace up to there and its metrics are kept, and a sweep's resume=true "
+            "runs it again"))
     except Exception as exc:
         status = "failed"
         error = _error(exc, phase, exc.step if isinstance(exc, NonFiniteError) else k)
@@ -404,6 +415,9 @@ def run(spec: RunSpec | Mapping[str, Any], out_dir: str | Path | None = None,
             raise RunError(f"cannot write {out / 'result.json'}: {exc}; the run's result is "
                            f"lost on disk (status {result.status})") from exc
         release(out, run_id)
+    if interrupted is not None:  # saved: now stop the caller (a sweep, a script) as asked
+        interrupted.result = result
+        raise interrupted
     return result
 
 
