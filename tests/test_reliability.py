@@ -349,6 +349,7 @@ def test_ctrl_c_exits_130_naming_the_directory_without_a_traceback(tmp_path, mon
     err = capsys.readouterr().err
     assert f"oacfw: interrupted (Ctrl-C): the run's trace so far and its result (failed, " \
         f"KeyboardInterrupt) are in {tmp_path}" in err and "Traceback" not in err
+    assert err.count("oacfw: interrupted") == 1, err
     assert RunResult.load(tmp_path / "result.json").error.step == 40
 
 

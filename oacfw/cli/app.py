@@ -194,9 +194,10 @@ def _job(cfg) -> int:
         _save_hydra_files(cfg, out_dir)
         result = run(validate_spec(spec_like), out_dir, run_id=run_id)
     except KeyboardInterrupt as exc:  # Ctrl-C: the runner wrote what the run did; stop
-        if getattr(exc, "result", None) is not None:
-            print(f"oacfw: interrupted (Ctrl-C): the run's trace so far and its result "
-                  f"(failed, KeyboardInterrupt) are in {out_dir}", file=sys.stderr)
+        kept = ("the run's trace so far and its result (failed, KeyboardInterrupt) are in"
+                if getattr(exc, "result", None) is not None else "no result was written into")
+        print(f"oacfw: interrupted (Ctrl-C): {kept} {out_dir}", file=sys.stderr)
+        exc.reported = True
         raise
     except RunDirectoryInUseError as exc:  # someone else's directory: write nothing there
         print(f"oacfw: error: {exc}", file=sys.stderr)
@@ -318,7 +319,9 @@ INTERRUPTED = 130
 def _entry() -> None:
     try:
         code = main()
-    except KeyboardInterrupt:  # what was computed is on disk (the job said where): no traceback
+    except KeyboardInterrupt as exc:  # what was computed is on disk (the job said where)
+        if not getattr(exc, "reported", False):
+            print("oacfw: interrupted (Ctrl-C)", file=sys.stderr)
         code = INTERRUPTED
     sys.exit(code)
 
