@@ -82,8 +82,10 @@ def start_sim(timeout: float = 60.0) -> Sim:
 
 #: the share of robot cycles the loop may miss here.  The simulator and the loop share this
 #: 2-core machine with the test run (no real-time kernel), so a cycle is sometimes missed
-#: by a scheduling hiccup; a loop that held the controller in its cycle missed most of them
-MAX_MISSED_SHARE = 0.01
+#: by a scheduling hiccup -- 16 of 935 (1.7 %) in one CI run, in a burst of gaps of 2-3 ms
+#: -- while a loop that held the controller in its cycle missed most of them: 5 % keeps
+#: the two apart (the benchmark, not this test, measures how many a machine misses)
+MAX_MISSED_SHARE = 0.05
 
 
 def assert_cycles_held(loop_period_ms: np.ndarray) -> None:
