@@ -168,3 +168,27 @@ def test_a_terminated_run_scores_0_in_the_headline_and_fails_the_success_rate():
     ok = {r.controller: r.k for r in st.rates if r.kind == "success"}
     # cbf completed without a collision step, but its score's gate saw a plant contact
     assert ok == {"baseline": 3, "ding": 0, "cbf": 0}
+
+
+def test_values_within_the_reproducibility_tolerance_tie_on_a_seed():
+    from oacfw.run.reproduce import TOLERANCES
+
+    length = TOLERANCES["length"]
+    # two controllers that act alike (round-off apart) and one clearly apart, on 3 seeds
+    alike = np.array([0.05, 0.06, 0.07])
+    vals = {"f": {"a": alike, "b": alike + 5e-10, "c": alike - 0.01}}
+    strict = ranking(vals, "higher")
+    assert [r.controller for r in strict][:2] == ["b", "a"] and strict[0].p_first == 1.0
+    tied = {r.controller: r for r in ranking(vals, "higher", tol=length)}
+    assert tied["a"].score == tied["b"].score == 1.5 and tied["c"].score == 3.0
+    assert tied["a"].position == tied["b"].position == 1 and tied["c"].position == 3
+
+
+def test_a_tie_does_not_creep_along_a_chain_of_small_steps():
+    from oacfw.reporting.stats import tie_within
+    from oacfw.run.reproduce import Tolerance
+
+    tol = Tolerance(abs_tol=1.0, rel_tol=0.0)
+    # 0, 0.8 agree; 1.6 agrees with 0.8 but not with 0 (the run's first): a new run
+    assert tie_within(np.array([1.6, 0.0, 0.8, 3.0]), tol).tolist() == [1.6, 0.0, 0.0, 3.0]
+    assert tie_within(np.array([np.inf, 2.0, np.inf]), tol).tolist() == [np.inf, 2.0, np.inf]

@@ -7,8 +7,9 @@ leaderboard column, e.g. ``crossing-v1``), every statistic scipy.stats':
 
 * **Ranked metric**: the headline score ``score`` (issue 21's metric plugin: in [0, 1],
   higher is better) when the runs have it, else ``min_clearance`` (higher is better).
-  Per plant and seed the controllers are ranked on it (1 = best; ties averaged; a run
-  without a value ranks last: :func:`oacfw.reporting.stats.rank_scores`), and a
+  Per plant and seed the controllers are ranked on it (1 = best; ties averaged, values
+  within the metric's reproducibility tolerance being ties; a run without a value ranks
+  last: :func:`oacfw.reporting.stats.rank_scores`), and a
   controller's place on a plant is its mean rank over the seeds.
 * **Agreement of the rankings** (:class:`Agreement`), for every pair of plants: Kendall's
   tau-b of the controllers' mean ranks (``scipy.stats.kendalltau``; 1 = the same order,
@@ -47,6 +48,7 @@ from scipy import stats as sps
 from oacfw.errors import OacfwError
 from oacfw.reporting.leaderboard import Group, Leaderboard, fmt
 from oacfw.reporting.runs import BASELINE, Run
+from oacfw.run.reproduce import TOLERANCES, metric_class
 from oacfw.reporting.stats import LEVEL, PAIRED_METRICS, Paired, _by_seed, paired, rank_scores
 
 #: the ranked metric: the headline score when the runs have it, else the clearance
@@ -197,6 +199,7 @@ def compute(lb: Leaderboard, reference_plant: str = REFERENCE_PLANT,
         raise OacfwError(f"rank metric {metric or ' or '.join(RANK_METRICS)!r} is not in the "
                          f"runs; they have: {', '.join(lb.info) or 'no metrics'}")
     direction = lb.info[metric].direction
+    tol = TOLERANCES[metric_class(metric, lb.info[metric].unit)]  # ties: within a re-run's
     found = {p for _, p in lb.rows}
     plants = [p for p in PLANT_ORDER if p in found] + sorted(found - set(PLANT_ORDER))
     if len(plants) < 2:
@@ -230,7 +233,7 @@ def compute(lb: Leaderboard, reference_plant: str = REFERENCE_PLANT,
     for f in families:
         per_plant = {p: {c: array(values(c, p, f, metric)[0], f) for c in controllers}
                      for p in plants}
-        ranks = rank_scores(per_plant, direction)  # plant -> controller -> per-seed ranks
+        ranks = rank_scores(per_plant, direction, tol)  # plant -> controller -> seed ranks
         R = {p: np.array([ranks[p][c] for c in controllers]) for p in plants}
         for p in plants:
             mean_rank[(f, p)] = {c: float(R[p][i].mean()) for i, c in enumerate(controllers)}

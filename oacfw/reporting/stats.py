@@ -32,7 +32,9 @@ metrics.  Nothing of these is dropped silently:
   (failed, invalid, missing: nothing to vouch for) counts 0, and so does a run that did not
   complete (``terminated``).  The overall position orders those means (1 = best).
 * **Secondary ranking** on one metric's ranks (``min_clearance``): per family and seed,
-  controllers are ranked (average ranks for ties, ``scipy.stats.rankdata``); a run without
+  controllers are ranked (average ranks for ties, ``scipy.stats.rankdata``; values within
+  the metric's reproducibility tolerance, ``oacfw.run.reproduce.TOLERANCES``, are ties:
+  round-off between two controllers that act alike is no order); a run without
   a value ranks last on that seed; a controller's value is its mean rank over the seeds of
   a family, averaged over the families.  It is a view, not the headline: a controller that
   abandons its task and flees maximises it (``tests/test_score.py``).
@@ -57,6 +59,7 @@ from scipy import stats as sps
 
 from oacfw.reporting.leaderboard import USABLE, Group, Leaderboard, fmt, md_text
 from oacfw.reporting.runs import BASELINE, Run, base_name
+from oacfw.run.reproduce import TOLERANCES, Tolerance, metric_class
 
 #: metrics compared in pairs (those present in the runs are used)
 PAIRED_METRICS = ("score", "min_clearance", "collision_time", "ee_error_rms", "jerk_peak",
@@ -198,24 +201,47 @@ def wilson(k: int, n: int) -> tuple[float, float]:
     return float(ci.low), float(ci.high)
 
 
-def rank_scores(values: dict[str, dict[str, np.ndarray]], direction: str
-                ) -> dict[str, dict[str, np.ndarray]]:
+def rank_scores(values: dict[str, dict[str, np.ndarray]], direction: str,
+                tol: Tolerance | None = None) -> dict[str, dict[str, np.ndarray]]:
     """Per family, controller -> its rank on each seed (1 = best; NaN = no value ranks last,
     ties averaged, ``scipy.stats.rankdata``).  ``values[family][controller]`` are aligned
-    arrays over the family's seeds."""
+    arrays over the family's seeds.  With ``tol`` (the metric's reproducibility tolerance,
+    :data:`oacfw.run.reproduce.TOLERANCES`), values of one seed that agree within it are
+    a tie (:func:`tie_within`): a re-run may move them that much, so their order is not a
+    result (two controllers that act alike would otherwise rank 1 and 2 on every seed by
+    their round-off)."""
     out = {}
     for fam, per in values.items():
         names = list(per)
         m = np.array([per[c] for c in names], float)  # (controllers, seeds)
         oriented = -m if direction == "higher" else m.copy()
         oriented[np.isnan(oriented)] = np.inf  # no value: last
+        if tol is not None:
+            oriented = np.column_stack([tie_within(col, tol) for col in oriented.T]) \
+                if oriented.size else oriented
         r = sps.rankdata(oriented, axis=0, method="average")
         out[fam] = {c: r[i] for i, c in enumerate(names)}
     return out
 
 
+def tie_within(col: np.ndarray, tol: Tolerance) -> np.ndarray:
+    """``col`` (C,) with each value that agrees within ``tol`` with the smallest of a run of
+    sorted values set to it (so that ``rankdata`` ties them): in ascending order, a value
+    joins the current run when it agrees with the run's first value, else starts a run.
+    Comparing with the run's first value, not the previous one, keeps a run from creeping
+    along a chain of small steps."""
+    out = col.copy()
+    first = None
+    for i in np.argsort(col, kind="stable").tolist():
+        if first is not None and tol.agree(float(col[first]), float(col[i])):
+            out[i] = col[first]
+        else:
+            first = i
+    return out
+
+
 def ranking(values: dict[str, dict[str, np.ndarray]], direction: str, n_boot: int = 2000,
-            seed: int = 0, by: str = "rank") -> list[Rank]:
+            seed: int = 0, by: str = "rank", tol: Tolerance | None = None) -> list[Rank]:
     """Overall ranking with bootstrap stability (see the module docstring).
 
     Args:
@@ -227,12 +253,13 @@ def ranking(values: dict[str, dict[str, np.ndarray]], direction: str, n_boot: in
         by: ``"rank"``: on the mean rank per family (NaN ranks last; ``Rank.score`` is a
             mean rank, lower is better); ``"mean"``: on the mean value per family (NaN
             counts 0; ``Rank.score`` is that mean, better in ``direction``).
+        tol: with ``by="rank"``, values of a seed within it are a tie (:func:`rank_scores`).
     """
     if by not in ("rank", "mean"):
         raise ValueError(f"by={by!r}: expected 'rank' or 'mean'")
     fams = list(values)
     if by == "rank":
-        ranks = rank_scores(values, direction)
+        ranks = rank_scores(values, direction, tol)
     else:
         ranks = {f: {c: np.nan_to_num(np.asarray(v, float), nan=0.0) for c, v in per.items()}
                  for f, per in values.items()}
@@ -375,7 +402,9 @@ def compute(lb: Leaderboard, reference: str = BASELINE, metrics: Sequence[str] |
                          for s, x in v.items()}
                 values[f][lb.row_label(row)] = np.array(
                     [np.nan if v.get(s) is None else v[s] for s in seeds[f]], float)
-        return ranking(values, lb.info[metric].direction, n_boot, seed, by=by)
+        info = lb.info[metric]
+        return ranking(values, info.direction, n_boot, seed, by=by,
+                       tol=TOLERANCES[metric_class(metric, info.unit)])
 
     ranks = rank_on(rank_metric, "mean")
     second = rank_on(secondary_metric, "rank") if secondary_metric else []
@@ -432,8 +461,9 @@ def sections(st: SuiteStats) -> list[Section]:
     if st.secondary:
         out.append(Section(
             f"Ranking on {st.secondary_metric} (secondary view)",
-            f"Rank on `{st.secondary_metric}` per family and seed (1 = best; a failed, "
-            "invalid or missing run ranks last), mean over the seeds, then over the families. "
+            f"Rank on `{st.secondary_metric}` per family and seed (1 = best; values within "
+            "the metric's reproducibility tolerance tie; a failed, invalid or missing run "
+            "ranks last), mean over the seeds, then over the families. "
             f"Not the headline: fleeing from the task maximises it. {boot}",
             ["position", "controller", "mean rank", "95 % CI", "position 95 % CI", "P(first)",
              *st.families], right, table(st.secondary)))
