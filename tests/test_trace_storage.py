@@ -61,11 +61,20 @@ def test_rescoring_a_compact_trace_reproduces_the_runs_metrics_exactly(runs):
 
 
 def test_rescoring_a_light_trace_reproduces_the_runs_metrics_exactly(runs):
-    """A light run scores its decoded file (float32 columns, q integrated from them)."""
+    """A light run scores its decoded file (float32 columns, q integrated from them); the
+    metrics that need the columns it leaves out are computed from the trace in memory and
+    kept in result.json only (docs/sweeps.md), where the file cannot give them again."""
     results, base = runs
-    values, _, errors = score(RunData.load(base / "light"), _metrics())
-    assert set(errors) == set(results["light"].metric_errors)
-    assert values == results["light"].metrics
+    light, full = results["light"], results["full"]
+    values, infos, errors = score(RunData.load(base / "light"), _metrics())
+    assert set(errors) == {"projection", "virtual_constraints"} and not light.metric_errors
+    lost = {k for k, i in infos.items() if i.metric in errors}
+    assert {k: v for k, v in values.items() if k not in lost} == {
+        k: v for k, v in light.metrics.items() if k not in lost}
+    # the metrics of the left-out columns: those of the full trace, which holds them as
+    # recorded (the same episode: commands do not depend on the layout)
+    for k in lost:
+        assert light.metrics[k] is not None and light.metrics[k] == full.metrics[k], k
 
 
 def _recorded_columns(rng, n: int = 400) -> dict[str, np.ndarray]:

@@ -391,6 +391,14 @@ def run(spec: RunSpec | Mapping[str, Any], out_dir: str | Path | None = None,
             notes.append(far)
         try:
             values, infos, errors = score(RunData(trace, None, out), res.metrics)
+            if errors and trace._dropped:  # a layout without some columns (light): the
+                # metrics that need them come from the trace in memory, which has them
+                # (docs/sweeps.md: they keep their result.json values)
+                again = [ms for ms in res.metrics if ms.name in errors]
+                full = Trace(recorder.arrays(obs_radius, meta, plant_columns))
+                v, _, errors_again = score(RunData(full, None, out), again)
+                values.update(v)
+                errors = {k: e for k, e in errors.items() if k in errors_again}
             result_kw.update(metrics=values, metric_info=infos, metric_errors=errors)
             laps.lap("metrics_s")
         finally:  # never leave with the file half written
