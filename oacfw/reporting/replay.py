@@ -31,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
+from oacfw._argtypes import number
 from oacfw.errors import OacfwError
 from oacfw.reporting.replay_data import DISPLAY_FPS, REPLAY_FILE, ReplayData, load_replay
 from oacfw.reporting.replay_meshes import body_poses, panda_meshes
@@ -185,7 +186,7 @@ def main(argv: list[str] | None = None) -> int:
         "vectors, the closest pair, a time slider and synchronised plots."))
     ap.add_argument("runs", nargs="+", type=Path, help="run directories")
     ap.add_argument("--open", action="store_true", help="open the page in a browser")
-    ap.add_argument("--fps", type=float, default=DISPLAY_FPS,
+    ap.add_argument("--fps", type=number(gt=0.0), default=DISPLAY_FPS,
                     help=f"frames per second of run time (default {DISPLAY_FPS:g})")
     ap.add_argument("-o", "--output", type=Path, default=None,
                     help="where to write the page (one run only; default RUN/replay.html)")

@@ -33,6 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
+from oacfw._argtypes import number
 from oacfw.errors import OacfwError
 
 
@@ -151,18 +152,18 @@ def replay_main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
         prog="oacfw-replay", description="Replay a finished oacfw run in the PyBullet GUI.")
     ap.add_argument("run_dir", help="a run directory (holding result.json and trace.npz)")
-    ap.add_argument("--speed", type=float, default=1.0, help="playback speed (1 = real time)")
-    ap.add_argument("--fps", type=float, default=60.0, help="GUI frames per second (default 60)")
+    ap.add_argument("--speed", type=number(gt=0.0), default=1.0,
+                    help="playback speed (1 = real time)")
+    ap.add_argument("--fps", type=number(gt=0.0), default=60.0,
+                    help="GUI frames per second (default 60)")
     ap.add_argument("--loop", action="store_true", help="play until the window is closed")
     ap.add_argument("--direct", action="store_true",
                     help="no GUI: replay headless and check PyBullet FK against the trace")
-    ap.add_argument("--tol", type=float, default=1e-6,
+    ap.add_argument("--tol", type=number(ge=0.0), default=1e-6,
                     help="with --direct: largest allowed FK difference [m] (default 1e-6)")
-    ap.add_argument("--obstacle-radius", type=float, default=0.01,
+    ap.add_argument("--obstacle-radius", type=number(ge=0.0), default=0.01,
                     help="drawn radius of point obstacles [m]")
     args = ap.parse_args(argv)
-    if args.speed <= 0 or args.fps <= 0:
-        ap.error("--speed and --fps must be > 0")
     try:
         worst = replay(args.run_dir, direct=args.direct, speed=args.speed,
                        fps=args.fps, loop=args.loop,
@@ -275,27 +276,25 @@ def animate_main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("run_dir", help="a run directory (holding result.json and trace.npz)")
     ap.add_argument("-o", "--output", default=None, help="output .gif or .mp4 "
                     "(default RUN_DIR/run.gif)")
-    ap.add_argument("--fps", type=float, default=10.0, help="frames per second (default 10)")
-    ap.add_argument("--speed", type=float, default=1.0,
+    ap.add_argument("--fps", type=number(gt=0.0), default=10.0,
+                    help="frames per second (default 10)")
+    ap.add_argument("--speed", type=number(gt=0.0), default=1.0,
                     help="simulated seconds per second of animation (default 1)")
-    ap.add_argument("--stride", type=int, default=None,
+    ap.add_argument("--stride", type=number(int, ge=1), default=None,
                     help="render every N-th step (overrides the sampling from --fps/--speed)")
-    ap.add_argument("--width", type=int, default=400)
-    ap.add_argument("--height", type=int, default=300)
-    ap.add_argument("--yaw", type=float, default=50.0, help="camera yaw [deg]")
-    ap.add_argument("--pitch", type=float, default=-25.0, help="camera pitch [deg]")
-    ap.add_argument("--distance", type=float, default=1.6, help="camera distance [m]")
-    ap.add_argument("--target", type=float, nargs=3, default=(0.25, 0.0, 0.4),
+    ap.add_argument("--width", type=number(int, ge=16), default=400)
+    ap.add_argument("--height", type=number(int, ge=16), default=300)
+    ap.add_argument("--yaw", type=number(), default=50.0, help="camera yaw [deg]")
+    ap.add_argument("--pitch", type=number(), default=-25.0, help="camera pitch [deg]")
+    ap.add_argument("--distance", type=number(gt=0.0), default=1.6, help="camera distance [m]")
+    ap.add_argument("--target", type=number(), nargs=3, default=(0.25, 0.0, 0.4),
                     metavar=("X", "Y", "Z"), help="camera target [m]")
-    ap.add_argument("--obstacle-radius", type=float, default=0.01,
+    ap.add_argument("--obstacle-radius", type=number(ge=0.0), default=0.01,
                     help="drawn radius of point obstacles [m]")
     ap.add_argument("--no-path", action="store_true", help="do not draw the EE reference path")
     ap.add_argument("--no-floor", action="store_true", help="do not draw the floor")
     ap.add_argument("--no-label", action="store_true", help="no time/contact text")
     args = ap.parse_args(argv)
-    if args.fps <= 0 or args.speed <= 0 or args.width < 16 or args.height < 16 or (
-            args.stride is not None and args.stride < 1):
-        ap.error("--fps and --speed must be > 0, --width/--height >= 16, --stride >= 1")
     out = args.output or str(Path(args.run_dir) / "run.gif")
     t0 = time.perf_counter()
     try:

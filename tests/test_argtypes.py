@@ -1,0 +1,40 @@
+"""The command-line tools' numeric options refuse what they cannot use, naming it."""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+import pytest
+
+from oacfw._argtypes import number
+from oacfw.reporting.replay import main as view_main
+
+
+@pytest.mark.parametrize("text, kind, bounds, why", [
+    ("0", float, {"gt": 0.0}, "0 is invalid: expected a finite number > 0"),
+    ("nan", float, {"gt": 0.0}, "nan is invalid: expected a finite number > 0"),
+    ("-inf", float, {}, "-inf is invalid: expected a finite number"),
+    ("abc", float, {}, "'abc' is not a finite number"),
+    ("0", int, {"ge": 1}, "0 is invalid: expected an integer >= 1"),
+    ("2.5", int, {"ge": 1}, "'2.5' is not an integer"),
+])
+def test_a_number_out_of_range_or_not_finite_is_refused_naming_it(text, kind, bounds, why):
+    with pytest.raises(argparse.ArgumentTypeError, match=f"^{why}$".replace("(", r"\(")):
+        number(kind, **bounds)(text)
+
+
+def test_a_number_in_range_is_parsed_as_its_kind():
+    assert number(gt=0.0)("0.5") == 0.5 and number(int, ge=16)("16") == 16
+    assert math.isclose(number()("-25"), -25.0)
+
+
+@pytest.mark.parametrize("fps", ["nan", "0", "-1"])
+def test_the_replay_refuses_a_frame_rate_it_cannot_use_before_reading_the_run(fps, capsys,
+                                                                              tmp_path):
+    with pytest.raises(SystemExit) as exc:  # (the directory is not read: no run there)
+        view_main([str(tmp_path), "--fps", fps])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert f"argument --fps: {fps} is invalid: expected a finite number > 0" in err
+    assert "Traceback" not in err
