@@ -146,6 +146,22 @@ def test_an_empty_run_or_sweep_directory_is_refused(tmp_path, monkeypatch, capsy
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.parametrize("key, sweep", [("hydra.run.dir", False), ("hydra.sweep.dir", True)])
+@pytest.mark.parametrize("under", [False, True])
+def test_a_run_or_sweep_directory_on_a_file_is_refused_naming_it(tmp_path, capsys, key,
+                                                                 sweep, under):
+    """Before: Hydra's own mkdir ended in a FileExistsError traceback."""
+    file = tmp_path / "notes.txt"
+    file.write_text("mine")
+    target = file / "run" if under else file
+    assert _main(*(["-m"] if sweep else []), *RUN, f"{key}={target}") == 2
+    err = capsys.readouterr().err
+    _only_one_paragraph(err)
+    assert (f"{key} lies under the file {file}, not a directory" if under
+            else f"{key} is a file, not a directory") in err, err
+    assert file.read_text() == "mine"
+
+
 # --- silent or unclear failures: directories that cannot be written --------------------------
 def _fail_writes(monkeypatch, errno_, where):
     """Make every write of a file below ``where`` fail with ``errno_`` after writing half

@@ -14,6 +14,7 @@ import functools
 import importlib.resources
 import re
 from collections.abc import Sequence
+from pathlib import Path
 
 from oacfw.errors import ConfigError, UnknownPluginError
 from oacfw.registry import Registry
@@ -112,12 +113,26 @@ def _check_added_key(arg: str) -> None:
 
 
 def _check_dirs(arg: str) -> None:
-    """Refuse an empty run or sweep directory (it would write into the current one)."""
+    """Refuse an empty run or sweep directory (it would write into the current one), and
+    one that is, or lies under, an existing file (Hydra's own mkdir would end in a
+    traceback)."""
     key, sep, value = arg.lstrip("+").partition("=")
-    if sep and key in _DIRS and value.strip() in ("", "''", '""', "null"):
+    if not (sep and key in _DIRS):
+        return
+    if value.strip() in ("", "''", '""', "null"):
         raise ConfigError(
             f"{arg}: {key} is empty, which would write into the current directory. Give a "
             f"directory ({key}=<path>) or leave the default, which is unique per run.")
+    if "${" in value:  # an interpolation: Hydra resolves it
+        return
+    path = Path(value.strip("'\"")).expanduser()
+    for p in (path, *path.parents):
+        if p.exists():
+            if not p.is_dir():
+                what = "is a file" if p == path else f"lies under the file {p}"
+                raise ConfigError(f"{arg}: {key} {what}, not a directory. Give a directory "
+                                  f"({key}=<path>) or leave the default, which is unique per run.")
+            return
 
 
 def check_overrides(argv: Sequence[str], registry: Registry) -> None:
