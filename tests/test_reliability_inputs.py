@@ -146,6 +146,29 @@ def test_an_empty_run_or_sweep_directory_is_refused(tmp_path, monkeypatch, capsy
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.parametrize("experiment", ["suite-v1", "paper"])
+def test_a_sweep_experiment_without_m_is_refused_with_the_command_that_runs_it(
+        tmp_path, capsys, experiment):
+    """Before: Hydra composed a single run without a controller and ended in an
+    InterpolationKeyError traceback."""
+    assert _main(f"+experiment={experiment}", f"hydra.run.dir={tmp_path / 'run'}") == 2
+    err = capsys.readouterr().err
+    _only_one_paragraph(err)
+    assert f"+experiment={experiment} is a sweep" in err and \
+        f"`oacfw -m +experiment={experiment} hydra.run.dir=" in err, err
+    assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.parametrize("flags", [("-m", "--cfg", "job"), ("-m", "--info"),
+                                   ("--cfg", "job", "--info")])
+def test_two_of_hydras_exclusive_modes_are_refused_naming_them(capsys, flags):
+    """Before: Hydra's 'Only one of --run, --multirun, ...' ValueError traceback."""
+    assert _main(*RUN, *flags) == 2
+    err = capsys.readouterr().err
+    _only_one_paragraph(err)
+    assert "Hydra takes one of -m/--multirun, --cfg, --info and --shell-completion" in err
+
+
 @pytest.mark.parametrize("key, sweep", [("hydra.run.dir", False), ("hydra.sweep.dir", True)])
 @pytest.mark.parametrize("under", [False, True])
 def test_a_run_or_sweep_directory_on_a_file_is_refused_naming_it(tmp_path, capsys, key,

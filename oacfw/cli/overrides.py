@@ -21,6 +21,9 @@ from oacfw.registry import Registry
 
 GROUPS = ("controller", "scenario", "plant")
 INFO_FLAGS = ("--help", "-h", "--hydra-help", "--cfg", "-c", "--info", "-i", "--version")
+#: Hydra's mutually exclusive modes, by flag
+_MODES = {"-m": "multirun", "--multirun": "multirun", "--cfg": "cfg", "-c": "cfg",
+          "--info": "info", "-i": "info", "--shell-completion": "shell", "-sc": "shell"}
 _OVERRIDE = re.compile(r"^(\+{0,2})(controller|scenario|plant|experiment)=(.*)$")
 
 
@@ -48,6 +51,22 @@ def experiments() -> list[str]:
     """Names of the shipped experiment configs (``+experiment=<name>``)."""
     files = importlib.resources.files("oacfw.conf").joinpath("experiment").iterdir()
     return sorted(f.name[:-5] for f in files if f.name.endswith(".yaml"))
+
+
+def chosen_experiments(argv: Sequence[str]) -> list[str]:
+    """The shipped experiments that ``argv``'s ``+experiment=`` overrides name."""
+    names = [n.strip() for a in argv if (m := _OVERRIDE.match(a)) and m[2] == "experiment"
+             for n in m[3].split(",")]
+    return [n for n in names if n in experiments()]
+
+
+def sweep_experiment(name: str) -> bool:
+    """Whether the shipped experiment ``name`` is a sweep (it sets sweeper parameters)."""
+    import yaml
+
+    text = importlib.resources.files("oacfw.conf").joinpath("experiment", f"{name}.yaml")
+    cfg = yaml.safe_load(text.read_text()) or {}
+    return bool(((cfg.get("hydra") or {}).get("sweeper") or {}).get("params"))
 
 
 def presets(kind: str) -> set[str]:
@@ -142,6 +161,10 @@ def check_overrides(argv: Sequence[str], registry: Registry) -> None:
     Raises:
         ConfigError: naming the override, the value and what to write instead.
     """
+    modes = [a for a in argv if a.split("=")[0] in _MODES]
+    if len({_MODES[a.split("=")[0]] for a in modes}) > 1:  # Hydra: a ValueError traceback
+        raise ConfigError(f"{' and '.join(modes)}: Hydra takes one of -m/--multirun, "
+                          f"--cfg, --info and --shell-completion at a time")
     given = set()
     for arg in argv:
         if not arg.startswith("-"):
@@ -171,8 +194,15 @@ def check_overrides(argv: Sequence[str], registry: Registry) -> None:
                                       f"(conf/experiment/): {', '.join(experiments())}.")
             elif name not in registry.names(kind) and name not in presets(kind):
                 raise _unknown(kind, name, registry)
-    if "experiment" in given:
-        return  # an experiment config (conf/experiment/) chooses the plugins; Hydra checks
+    if "experiment" in given:  # an experiment config (conf/experiment/) chooses the plugins
+        multirun = {"-m", "--multirun"} & set(argv)
+        info = any(a in INFO_FLAGS or a.startswith(("--info", "--cfg")) for a in argv)
+        sweeps = [n for n in chosen_experiments(argv) if sweep_experiment(n)]
+        if sweeps and not (multirun or info):  # Hydra would compose a run without a plugin
+            raise ConfigError(
+                f"+experiment={sweeps[0]} is a sweep (its runs are the sweeper's): run it "
+                f"with -m, as in `oacfw -m {' '.join(argv)}`.")
+        return  # Hydra checks the rest
     if any(a in INFO_FLAGS or a.startswith(("--info", "--cfg")) for a in argv):
         return  # Hydra's help and config printing need no run
     for kind in ("controller", "scenario"):
