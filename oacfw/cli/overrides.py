@@ -194,16 +194,15 @@ def check_overrides(argv: Sequence[str], registry: Registry) -> None:
                                       f"(conf/experiment/): {', '.join(experiments())}.")
             elif name not in registry.names(kind) and name not in presets(kind):
                 raise _unknown(kind, name, registry)
+    info = any(a in INFO_FLAGS or a.startswith(("--info", "--cfg")) for a in argv)
     if "experiment" in given:  # an experiment config (conf/experiment/) chooses the plugins
-        multirun = {"-m", "--multirun"} & set(argv)
-        info = any(a in INFO_FLAGS or a.startswith(("--info", "--cfg")) for a in argv)
         sweeps = [n for n in chosen_experiments(argv) if sweep_experiment(n)]
-        if sweeps and not (multirun or info):  # Hydra would compose a run without a plugin
+        if sweeps and not (info or {"-m", "--multirun"} & set(argv)):  # a run, no plugins
             raise ConfigError(
                 f"+experiment={sweeps[0]} is a sweep (its runs are the sweeper's): run it "
                 f"with -m, as in `oacfw -m {' '.join(argv)}`.")
         return  # Hydra checks the rest
-    if any(a in INFO_FLAGS or a.startswith(("--info", "--cfg")) for a in argv):
+    if info:
         return  # Hydra's help and config printing need no run
     for kind in ("controller", "scenario"):
         if kind not in given:
