@@ -317,6 +317,29 @@ def test_a_non_finite_plant_state_fails_the_run_naming_plant_and_step(tmp_path, 
     assert issubclass(NonFiniteError, Exception) and result.n_steps == 30
 
 
+def test_the_episode_runs_with_what_existed_before_it_frozen_out_of_the_collector(
+        tmp_path, reg, monkeypatch):
+    """A full collection of a large process must not stall a control step (a robot's
+    watchdog): objects from before the episode are frozen during it, and thawed after."""
+    import gc
+
+    seen = []
+    step = KinematicPlant.step
+
+    def counting(self, qd, obstacles):
+        seen.append(gc.get_freeze_count())
+        return step(self, qd, obstacles)
+
+    monkeypatch.setattr(KinematicPlant, "step", counting)
+    assert gc.get_freeze_count() == 0
+    assert run(spec(metrics=["safety"]), tmp_path, registry=reg).status == "completed"
+    assert len(seen) == 300 and min(seen) > 1000  # (0.3 s at 1 kHz) the setup's objects
+    assert gc.get_freeze_count() == 0  # thawed, also after a failure:
+    with pytest.raises(KeyboardInterrupt):
+        run(spec(plant="ctrl_c", metrics=["safety"]), tmp_path / "b", registry=reg)
+    assert gc.get_freeze_count() == 0
+
+
 def test_ctrl_c_in_the_episode_keeps_the_trace_and_a_failed_result_then_stops(tmp_path, reg):
     with pytest.raises(KeyboardInterrupt) as exc:
         run(spec(plant="ctrl_c", metrics=["safety", "jerk"]), tmp_path, registry=reg)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import datetime as _dt
+import gc
 import hashlib
 import json
 import logging
@@ -246,6 +247,7 @@ def run(spec: RunSpec | Mapping[str, Any], out_dir: str | Path | None = None,
     logged = 0  # notes[:logged] were logged when they arose
     phase, k = "setup", None
     interrupted: KeyboardInterrupt | None = None
+    froze = False  # (gc.freeze() for the episode)
     laps = _Laps()
     try:
         scenario = s_spec.cls(s_par)
@@ -279,6 +281,13 @@ def run(spec: RunSpec | Mapping[str, Any], out_dir: str | Path | None = None,
         # per step: its end [ns] and the plant's total wait so far (index 0: the start)
         ends, waits = np.zeros(n_steps + 1, np.int64), np.zeros(n_steps + 1, np.int64)
         ends[0], waits[0] = clock(), plant.wait_ns
+        # what exists now lives through the episode: out of the cyclic collector's reach
+        # for its length, so that a full collection of a large process (a notebook, a
+        # test session: ~0.1 s per 150 000 objects here) cannot stall a control step past
+        # a robot's watchdog; the episode's own objects are still collected
+        froze = gc.get_freeze_count() == 0  # (a caller's own freeze is left as it is)
+        if froze:
+            gc.freeze()
         phase = "episode"
         laps.lap("setup_s")
         for k in range(n_steps):
@@ -315,6 +324,8 @@ def run(spec: RunSpec | Mapping[str, Any], out_dir: str | Path | None = None,
         status = "failed"
         error = _error(exc, phase, exc.step if isinstance(exc, NonFiniteError) else k)
     finally:
+        if froze:
+            gc.unfreeze()
         laps.lap("episode_s" if phase == "episode" else "setup_s")
         if controller is not None:
             try:
