@@ -31,5 +31,4 @@ def number(kind: type = float, *, gt: float | None = None,
             raise argparse.ArgumentTypeError(f"{text} is invalid: expected {want}")
         return value
 
-    parse.__name__ = kind.__name__
     return parse

@@ -221,14 +221,15 @@ class Registry:
                 + [str(d) + clash for d in self.duplicates])
 
     # --- lookup -----------------------------------------------------------------------
-    def get(self, kind: str, name: str) -> PluginSpec:
-        """The plugin ``name`` of ``kind``; raises UnknownPluginError with suggestions."""
+    def get(self, kind: str, name: str, choose_with: str | None = None) -> PluginSpec:
+        """The plugin ``name`` of ``kind``; raises UnknownPluginError with suggestions, in
+        the syntax ``choose_with`` (default ``+<kind>=<name>``) of the command asking."""
         try:
             return self._plugins[kind][name]
         except KeyError:
             if (kind, name) in self.blocked:
                 raise self.blocked[kind, name] from None
-            err = UnknownPluginError(kind, name, self._plugins.get(kind, {}))
+            err = UnknownPluginError(kind, name, self._plugins.get(kind, {}), choose_with)
             err.args = (err.args[0] + self.hints(kind),)
             raise err from None
 

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import importlib.metadata
 
-from oacfw.errors import UnknownPluginError
 from oacfw.model.robot import RobotModel
 from oacfw.params import validate_params
 from oacfw.registry import Registry, default_registry
@@ -27,13 +26,7 @@ def served_controller(name: str, registry: Registry | None = None) -> type[Sessi
     Raises:
         UnknownPluginError: no controller of that name is installed (with suggestions).
     """
-    reg = registry or default_registry()
-    try:
-        spec = reg.get("controller", name)
-    except UnknownPluginError as exc:  # the suggestion in this command's own syntax
-        err = UnknownPluginError("controller", name, exc.known, "--controller <name>")
-        err.args = (err.args[0] + reg.hints("controller"),)
-        raise err from None
+    spec = (registry or default_registry()).get("controller", name, "--controller <name>")
     version = spec.version or importlib.metadata.version("oacfw")
 
     class Served(Session):

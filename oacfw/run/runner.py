@@ -283,7 +283,7 @@ def run(spec: RunSpec | Mapping[str, Any], out_dir: str | Path | None = None,
         ends[0], waits[0] = clock(), plant.wait_ns
         # what exists now lives through the episode: out of the cyclic collector's reach
         # for its length, so that a full collection of a large process (a notebook, a
-        # test session: ~0.1 s per 150 000 objects here) cannot stall a control step past
+        # test session: 0.07 s for 150 000 objects here) cannot stall a control step past
         # a robot's watchdog; the episode's own objects are still collected
         froze = gc.get_freeze_count() == 0  # (a caller's own freeze is left as it is)
         if froze:
@@ -317,9 +317,9 @@ def run(spec: RunSpec | Mapping[str, Any], out_dir: str | Path | None = None,
         status, interrupted = "failed", exc
         error = ErrorInfo(type="KeyboardInterrupt", phase=phase, step=k, message=(
             f"interrupted (Ctrl-C, SIGINT) in the {phase}"
-            + (f" at step {k}" if k is not None else "")
-            + "; the trace up to there and its metrics are kept, and a sweep's resume=true "
-            "runs it again"))
+            + (f" at step {k}; the trace up to there and its metrics are kept"
+               if k is not None else "")
+            + "; a sweep's resume=true runs it again"))
     except Exception as exc:
         status = "failed"
         error = _error(exc, phase, exc.step if isinstance(exc, NonFiniteError) else k)
@@ -407,9 +407,8 @@ def run(spec: RunSpec | Mapping[str, Any], out_dir: str | Path | None = None,
                 # (docs/sweeps.md: they keep their result.json values)
                 again = [ms for ms in res.metrics if ms.name in errors]
                 full = Trace(recorder.arrays(obs_radius, meta, plant_columns))
-                v, _, errors_again = score(RunData(full, None, out), again)
+                v, _, errors = score(RunData(full, None, out), again)
                 values.update(v)
-                errors = {k: e for k, e in errors.items() if k in errors_again}
             result_kw.update(metrics=values, metric_info=infos, metric_errors=errors)
             laps.lap("metrics_s")
         finally:  # never leave with the file half written
