@@ -33,7 +33,7 @@ class PluginParams(BaseModel):
     @field_validator("*", mode="after")
     @classmethod
     def _finite(cls, value: Any, info: ValidationInfo) -> Any:
-        default = cls.model_fields[info.field_name].default
+        default = field_default(cls.model_fields[info.field_name])
         numbers = list(_floats(value))
         if not numbers or all(math.isfinite(x) for x in numbers) or _same(value, default):
             return value
@@ -72,6 +72,24 @@ def field_bounds(field: FieldInfo) -> str:
     return " and ".join(parts)
 
 
+def field_default(field: FieldInfo) -> Any:
+    """The value a field gets when it is not given: its ``default``, or what its
+    ``default_factory`` makes (pydantic's ``PydanticUndefined`` for a required field)."""
+    try:
+        return field.get_default(call_default_factory=True)
+    except TypeError:  # a factory that takes the other fields' values
+        return field.default
+
+
+def type_name(annotation: Any) -> str:
+    """A field's type as a user writes it, generics with their arguments:
+    ``float``, ``tuple[float, float, float]``, ``Literal['position', 'pose']``,
+    ``dict[str, Any]``, ``str | list[str] | None``."""
+    if getattr(annotation, "__args__", None) is None and hasattr(annotation, "__name__"):
+        return annotation.__name__
+    return str(annotation).replace("typing.", "")
+
+
 def _owner(model: type[BaseModel], loc: tuple) -> type[BaseModel]:
     """The model that holds the field at ``loc``: ``model`` itself, or the nested model
     that ``loc[:-1]`` leads to (``("controller", "command")`` of a run configuration: its
@@ -102,9 +120,7 @@ def _allowed(model: type[BaseModel], loc: tuple, err: Mapping[str, Any]) -> str:
     if field is None:
         return msg
     bounds = field_bounds(field)
-    ann = field.annotation  # a generic alias by its arguments too: tuple[float, float, float]
-    ann = str(ann) if getattr(ann, "__args__", None) else getattr(ann, "__name__", str(ann))
-    allowed = f"{msg}; expected {ann}" + (f" {bounds}" if bounds else "")
+    allowed = f"{msg}; expected {type_name(field.annotation)}" + (f" {bounds}" if bounds else "")
     if field.description:
         allowed += f" ({field.description})"
     return allowed
@@ -162,7 +178,7 @@ def _cross_field(model: type[BaseModel], values: dict[str, Any], prefix: str,
     named = [f for f in model.model_fields if re.search(rf"\b{re.escape(f)}\b", msg)]
     fields = named or list(values) or list(model.model_fields)
     return [(".".join([*([prefix] if prefix else []), f]),
-             values.get(f, model.model_fields[f].default), msg) for f in fields]
+             values.get(f, field_default(model.model_fields[f])), msg) for f in fields]
 
 
 def check_constructor(plugin: object, params: PluginParams, dt: float | None = None) -> None:

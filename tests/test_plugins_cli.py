@@ -115,6 +115,21 @@ def test_plugins_show_gives_docs_bounds_units_and_the_override(capsys):
     assert "min_clearance  [m]  higher  min" in capsys.readouterr().out
 
 
+def test_plugins_show_and_list_give_factory_defaults_and_full_types(capsys):
+    """A field with a ``default_factory`` shows the value it gets, not pydantic's
+    ``PydanticUndefined``; tuples and Literals show their items, not only ``tuple``."""
+    assert plugins(["show", "remote"]) == 0
+    out = capsys.readouterr().out
+    assert "PydanticUndefined" not in out and "params: dict[str, Any] = {}" in out
+    assert plugins(["show", "drdo"]) == 0
+    out = capsys.readouterr().out
+    assert "obstacle_start: tuple[float, float, float] = (0.45, -0.5, 0.45)" in out
+    assert "task_space: Literal['position', 'pose'] = 'position'" in out
+    assert plugins(["list"]) == 0
+    out = capsys.readouterr().out
+    assert "PydanticUndefined" not in out and "params = {}" in out
+
+
 def test_plugins_check_reports_and_sets_the_exit_code(capsys):
     assert plugins(["check", "srdo", "-p", "duration=2"]) == 0
     assert "scenario srdo: conforms" in capsys.readouterr().out

@@ -15,7 +15,7 @@ from typing import Any
 
 from oacfw.errors import OacfwError, UnknownPluginError
 from oacfw.cli.help import guide, load_registry
-from oacfw.params import field_bounds
+from oacfw.params import field_bounds, field_default, type_name
 from oacfw.cli.overrides import syntax
 from oacfw.registry import KINDS, PluginSpec, Registry
 
@@ -58,7 +58,7 @@ def _listing(registry: Registry, kind: str | None, verbose: bool = False) -> str
             continue
         lines.append(f"{spec.kind:10s} {spec.name:12s} {spec.origin}")
         for fname, f in spec.cls.Params.model_fields.items():
-            lines.append(f"{'':24s}{fname} = {f.default!r}  {f.description or ''}")
+            lines.append(f"{'':24s}{fname} = {field_default(f)!r}  {f.description or ''}")
     for (k, name), err in registry.blocked.items():
         if not kind or k == kind:
             lines.append(f"{k:10s} {name:12s} UNUSABLE: {err}")
@@ -92,9 +92,8 @@ def _show(spec: PluginSpec) -> str:
     if fields:
         lines.append("  parameters:")
     for fname, f in fields.items():
-        ann = getattr(f.annotation, "__name__", str(f.annotation)).replace("typing.", "")
         bounds = field_bounds(f)
-        lines.append(f"    {fname}: {ann} = {f.default!r}{f'  ({bounds})' if bounds else ''}")
+        lines.append(f"    {fname}: {type_name(f.annotation)} = {field_default(f)!r}{f'  ({bounds})' if bounds else ''}")
         if f.description:
             lines.append(f"        {f.description}")
     return "\n".join(lines)
