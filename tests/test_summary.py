@@ -96,6 +96,11 @@ def test_oacfw_show_prints_a_run_and_refuses_a_path_that_is_not_one(runs_dir, tm
     assert main(["show", str(runs_dir / "0_baseline_srdo")]) == 0
     out = capsys.readouterr().out
     assert out.startswith("baseline on srdo (kinematic): completed") and "\nmotion\n" in out
+    assert main(["show", str(runs_dir / "0_baseline_srdo"), "--bogus"]) == 2
+    out, err = capsys.readouterr()  # an unknown option: refused before anything is shown
+    assert not out and "unrecognized arguments: --bogus" in err and "usage: oacfw show" in err
+    assert main(["show"]) == 2
+    assert "the following arguments are required: RUN" in capsys.readouterr().err
     assert main(["show", str(tmp_path)]) == 2
     assert f"{tmp_path} is not a run directory (no result.json)" in capsys.readouterr().err
     (tmp_path / "result.json").write_text("[]")

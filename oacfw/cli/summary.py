@@ -10,6 +10,7 @@ direction and description.
 
 from __future__ import annotations
 
+import argparse
 import math
 import sys
 from collections.abc import Sequence
@@ -121,12 +122,17 @@ def details(result: RunResult, run_dir: str | Path) -> str:
 
 def show_main(argv: Sequence[str]) -> int:
     """``oacfw show RUN...``: :func:`details` of each run; exit 2 for a path that is not a
-    run directory."""
-    if not argv or {"-h", "--help"} & set(argv):
-        print("usage: oacfw show RUN...\n\nEvery metric of each run directory's result.json, "
-              "grouped (safety, task, motion, kinematics, virtual constraints, compute, then "
-              "plugin metrics), with units, directions and descriptions.")
-        return 0 if argv else 2
+    run directory (the others are still shown) and for an unknown option (nothing shown)."""
+    parser = argparse.ArgumentParser(
+        prog="oacfw show", description="Every metric of each run directory's result.json, "
+        "grouped (safety, task, motion, kinematics, virtual constraints, compute, then plugin "
+        "metrics), with units, directions and descriptions.")
+    parser.add_argument("runs", nargs="+", metavar="RUN",
+                        help="a run directory (or its result.json)")
+    try:
+        argv = parser.parse_args(argv).runs
+    except SystemExit as exc:  # --help (0), or usage and the error on stderr (2)
+        return int(exc.code or 0)
     code = 0
     for i, arg in enumerate(argv):
         path = Path(arg)
