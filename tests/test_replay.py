@@ -109,9 +109,12 @@ def test_replay_needs_a_trace(runs_dir, tmp_path, capsys):
     shutil.copy(runs_dir / "0_baseline_srdo" / "result.json", bare / "result.json")
     with pytest.raises(OacfwError, match="save_trace=true"):
         write_replay(bare)
-    assert main([str(bare), str(tmp_path / "nothing")]) == 1
+    assert main([str(bare)]) == 1  # a run whose files cannot be read
+    assert "no trace" in capsys.readouterr().err
+    # a path that is no run directory is a usage error, as in oacfw show and oacfw-replay
+    assert main([str(bare), str(tmp_path / "nothing")]) == 2
     err = capsys.readouterr().err
-    assert "no trace" in err and "not a run directory (no result.json)" in err
+    assert "no trace" in err and "nothing is not a run directory (no result.json)" in err
 
 
 def _png(b64: str) -> np.ndarray:

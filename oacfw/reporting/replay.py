@@ -183,7 +183,10 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="oacfw-view", description=(
         "Write a run's web replay (one offline HTML file, replay.html in the run "
         "directory): the Panda, obstacles, paths, control points and their repulsive "
-        "vectors, the closest pair, a time slider and synchronised plots."))
+        "vectors, the closest pair, a time slider and synchronised plots."),
+        epilog="exit codes: 0 every page written; 1 a run's files could not be read (the "
+        "error names the file; the other runs' pages are written); 2 a usage error or a "
+        "path that is not a run directory")
     ap.add_argument("runs", nargs="+", type=Path, help="run directories")
     ap.add_argument("--open", action="store_true", help="open the page in a browser")
     ap.add_argument("--fps", type=number(gt=0.0), default=DISPLAY_FPS,
@@ -195,11 +198,16 @@ def main(argv: list[str] | None = None) -> int:
         ap.error("-o/--output names one file: give one run")
     code = 0
     for run in args.runs:
+        if not (run / "result.json").is_file():  # as oacfw show and oacfw-replay: a usage error
+            print(f"oacfw-view: error: {run} is not a run directory (no result.json)",
+                  file=sys.stderr)
+            code = 2
+            continue
         try:
             path = write_replay(run, args.output, args.fps)
         except OacfwError as exc:
             print(f"oacfw-view: error: {exc}", file=sys.stderr)
-            code = 1
+            code = max(code, 1)
             continue
         print(f"{run} -> {path} ({path.stat().st_size / 1e6:.2f} MB)")
         if args.open:
