@@ -72,7 +72,7 @@ def remote(endpoint=None, command=None, scenario=SHORT, **params):
     p = dict(params)
     if endpoint:
         p["endpoint"] = endpoint
-    if command:
+    if command is not None:
         p["command"] = command
     return {"controller": {"name": "remote", "params": p}, "scenario": scenario,
             "save_trace": False}
@@ -110,6 +110,12 @@ def test_an_endpoint_off_loopback_or_malformed_is_a_parameter_error_naming_it(te
 def test_neither_command_nor_endpoint_is_a_parameter_error_naming_both():
     with pytest.raises(ParameterError, match="controller.command.*controller.endpoint"):
         run(remote())
+
+
+@pytest.mark.parametrize("command", [[], "", "  ", "serve 'unclosed", [""]])
+def test_an_empty_or_unsplittable_command_is_a_parameter_error_naming_it(command):
+    with pytest.raises(ParameterError, match="controller.command"):
+        run(remote(command=command))
 
 
 # --- proof: served = in-process, bit for bit ------------------------------------------------

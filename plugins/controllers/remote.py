@@ -51,6 +51,19 @@ class RemoteParams(PluginParams):
                            "(Unix-socket endpoints; 0: block at once); for a client that "
                            "spins too (serve --spin-us), each process on a core of its own")
 
+    @field_validator("command")
+    @classmethod
+    def _command(cls, v: str | list[str] | None) -> str | list[str] | None:
+        if v is None:
+            return v
+        try:
+            words = shlex.split(v) if isinstance(v, str) else v
+        except ValueError as exc:  # "No closing quotation"
+            raise ValueError(f"a command line a shell can split ({exc})") from None
+        if not words or not words[0].strip():
+            raise ValueError("a non-empty command line (the program, then its arguments)")
+        return v
+
     @field_validator("endpoint")
     @classmethod
     def _endpoint(cls, v: str | None) -> str | None:
@@ -95,9 +108,6 @@ class Remote(Controller):
             raise ParameterError("controller remote", [(
                 "controller.command", None, "set controller.command (oacfw starts the "
                 "client) or controller.endpoint (a client already listening)")])
-        if isinstance(params.command, str) and not shlex.split(params.command):
-            raise ParameterError("controller remote", [(
-                "controller.command", params.command, "a non-empty command line")])
         from oacfw.remote.link import RemoteLink  # the protocol, when a session starts
 
         self.link = RemoteLink(params.endpoint, params.command, dict(params.params), dt,
