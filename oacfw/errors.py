@@ -82,6 +82,12 @@ class PluginDefinitionError(OacfwError):
 UNKNOWN = "unknown parameter"
 
 
+class JointRule(str):
+    """What a rule on several fields together allows (a model validator's message, e.g.
+    ``d_0l < d_0u``): a :class:`ParameterError` states such fields as "invalid together",
+    and fields that each fail the same per-field check as "invalid, each"."""
+
+
 class ParameterError(ConfigError, ValueError):
     """A plugin parameter failed validation.
 
@@ -102,6 +108,8 @@ class ParameterError(ConfigError, ValueError):
             given = ", ".join(f"{f}={v!r}" for f, v, _ in group)
             if n > 1 and group[0][2].startswith(UNKNOWN):  # unknown names: none depends on another
                 parts.append(f"{given} are invalid: {UNKNOWN}s{group[0][2][len(UNKNOWN):]}")
+            elif n > 1 and not isinstance(group[0][2], JointRule):  # each fails on its own
+                parts.append(f"{given} are invalid, each: {group[0][2]}")
             else:
                 parts.append(f"{given} {'is' if n == 1 else 'are'} invalid"
                              f"{'' if n == 1 else ' together'}: {group[0][2]}")

@@ -12,7 +12,7 @@ import pydantic
 from pydantic import BaseModel, ConfigDict, ValidationInfo, field_validator
 from pydantic.fields import FieldInfo
 
-from oacfw.errors import UNKNOWN, ParameterError
+from oacfw.errors import UNKNOWN, JointRule, ParameterError
 
 
 class PluginParams(BaseModel):
@@ -178,7 +178,8 @@ def _cross_field(model: type[BaseModel], values: dict[str, Any], prefix: str,
     named = [f for f in model.model_fields if re.search(rf"\b{re.escape(f)}\b", msg)]
     fields = named or list(values) or list(model.model_fields)
     return [(".".join([*([prefix] if prefix else []), f]),
-             values.get(f, field_default(model.model_fields[f])), msg) for f in fields]
+             values.get(f, field_default(model.model_fields[f])), JointRule(msg))
+            for f in fields]
 
 
 def check_constructor(plugin: object, params: PluginParams, dt: float | None = None) -> None:

@@ -44,6 +44,29 @@ def test_several_unknown_names_are_reported_as_unknown_not_as_invalid_together()
     assert "together" not in msg
 
 
+def test_fields_failing_the_same_check_each_are_not_called_invalid_together():
+    from oacfw.runner import validate_spec
+
+    with pytest.raises(ParameterError) as exc:
+        validate_spec({"controller": 5, "scenario": 6})
+    msg = str(exc.value)
+    assert "controller=5, scenario=6 are invalid, each: Input should be" in msg
+    assert "together" not in msg
+
+
+def test_a_bare_plugin_name_stands_for_the_plugin_with_its_defaults():
+    """As Gymnasium's ``make("name")``: ``run({"controller": "flacco", ...})``."""
+    from oacfw.registry import default_registry
+    from oacfw.runner import Resolved, validate_spec
+
+    bare = validate_spec({"controller": "flacco", "scenario": "drdo", "plant": "kinematic"})
+    full = validate_spec({"controller": {"name": "flacco", "params": {}},
+                          "scenario": {"name": "drdo"}})
+    assert bare == full
+    registry = default_registry()
+    assert Resolved(bare, registry).config_hash() == Resolved(full, registry).config_hash()
+
+
 def test_an_unknown_name_inside_a_plugin_choice_lists_that_choices_fields():
     """A run configuration given in Python with the controller's parameters beside its name
     (not under ``params``): the known names are the choice's, not the run's."""

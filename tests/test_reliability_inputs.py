@@ -124,6 +124,22 @@ def test_a_nan_or_inf_parameter_is_a_config_error_not_a_nan_robot(tmp_path, caps
     assert RunResult.load(tmp_path / "result.json").status == "invalid"
 
 
+@pytest.mark.parametrize("typed, given", [
+    (["scenario.duration=0.0001"], "scenario.duration=0.0001, control_rate_hz=1000.0"),
+    (["scenario.duration=0.2", "control_rate_hz=2"], "scenario.duration=0.2, control_rate_hz=2.0"),
+])
+def test_an_episode_shorter_than_one_control_period_is_a_config_error(tmp_path, capsys,
+                                                                     typed, given):
+    """Before: a run of no step "completed" with exit 0 and no metric at all."""
+    from oacfw.results import RunResult
+
+    assert _main(*RUN, *typed, f"hydra.run.dir={tmp_path}") == 2
+    err = capsys.readouterr().err
+    _only_one_paragraph(err)
+    assert f"{given} are invalid together: an episode of at least one control period" in err
+    assert RunResult.load(tmp_path / "result.json").status == "invalid"
+
+
 @pytest.mark.parametrize("typed, hint", [
     ("+sed=3", "Did you mean seed=3?"),
     ("+scenaro=drdo", "Did you mean +scenario=drdo?"),

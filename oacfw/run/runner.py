@@ -19,11 +19,11 @@ from typing import Any, Literal
 
 import numpy as np
 import pydantic
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 import oacfw
 from oacfw.model.distance import DistanceQuery, SelfDistance
-from oacfw.errors import ConfigError, NonFiniteError, ParameterError, RunError
+from oacfw.errors import ConfigError, JointRule, NonFiniteError, ParameterError, RunError
 from oacfw.run.guard import InputGuard
 from oacfw.metric import MetricOutput
 from oacfw.params import problems_of, validate_params
@@ -45,11 +45,17 @@ OVER_BUDGET_WARN_FRACTION = 0.5
 
 
 class PluginChoice(BaseModel):
-    """A plugin name and its raw (not yet validated) parameters."""
+    """A plugin name and its raw (not yet validated) parameters; a bare name
+    (``"flacco"``) stands for ``{"name": "flacco"}``, the plugin with its defaults."""
 
     model_config = ConfigDict(extra="forbid")
     name: str
     params: dict[str, Any] = Field(default_factory=dict)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _bare_name(cls, value: Any) -> Any:
+        return {"name": value} if isinstance(value, str) else value
 
 
 class RunSpec(BaseModel):
@@ -252,6 +258,9 @@ def run(spec: RunSpec | Mapping[str, Any], out_dir: str | Path | None = None,
     try:
         scenario = s_spec.cls(s_par)
         scenario.reset(np.random.default_rng(spec.seed))
+        n_steps = int(round(scenario.duration / dt))
+        if n_steps < 1:  # a run of no step would "complete" with no metric
+            raise _no_step(s_spec, scenario.duration, spec.control_rate_hz)
         observer = RobotModel()
         q0 = np.asarray(scenario.initial_configuration(observer), float)
         controller = c_spec.cls(c_par, RobotModel(), dt)
@@ -269,7 +278,6 @@ def run(spec: RunSpec | Mapping[str, Any], out_dir: str | Path | None = None,
         if controller.provenance:
             base["controller"] = base["controller"].model_copy(
                 update={"provenance": dict(controller.provenance)})
-        n_steps = int(round(scenario.duration / dt))
         query = DistanceQuery(observer, n_obs, include_base=True)
         _check_memory(TraceRecorder.bytes_needed(n_steps, n_obs, controller.max_control_points),
                       n_steps, scenario.duration, spec.control_rate_hz, notes)
@@ -507,6 +515,16 @@ def _unreachable(scenario: str, trace: Trace, dt: float) -> str | None:
 def _error(exc: BaseException, phase: str, step: int | None, prefix: str = "") -> ErrorInfo:
     return ErrorInfo(type=type(exc).__name__, message=prefix + str(exc), phase=phase,
                      step=step, traceback=traceback.format_exc(limit=8))
+
+
+def _no_step(s_spec: PluginSpec, duration: float, rate: float) -> ParameterError:
+    """The error for an episode shorter than half a control period (no step): it names
+    ``scenario.duration`` (when the scenario has that parameter) and ``control_rate_hz``."""
+    why = JointRule(f"an episode of at least one control period, {1.0 / rate:g} s at "
+                    f"control_rate_hz={rate:g} (this is {duration * rate:.3g} of a step)")
+    fields = [("scenario.duration", duration, why)] \
+        if "duration" in s_spec.cls.Params.model_fields else []
+    return ParameterError(f"scenario {s_spec.name}", [*fields, ("control_rate_hz", rate, why)])
 
 
 def _size(n: int) -> str:
