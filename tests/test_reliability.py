@@ -468,6 +468,41 @@ def test_the_same_run_given_twice_or_copied_counts_once(one_run, tmp_path):
     assert lb.cell(lb.rows[0], lb.scenarios[0], "min_clearance").n == 1
 
 
+def test_a_rerun_of_the_same_configuration_counts_once_unless_its_numbers_differ(
+        one_run, tmp_path, capsys):
+    """A sweep or a run repeated into another directory (new run id, same config hash) on a
+    deterministic plant gives the same numbers: counted twice, it would narrow every
+    interval by sqrt(2).  Repeats whose numbers differ (a real robot) are all counted."""
+    import json
+
+    from oacfw.reporting.leaderboard import build, to_markdown
+    from oacfw.reporting.publish import main as leaderboard_main
+    from oacfw.reporting.runs import load_runs
+
+    again = run(spec(), tmp_path / "again")
+    first = json.loads((one_run / "result.json").read_text())
+    assert again.run_id != first["run_id"] and again.config_hash == first["config_hash"]
+    runs, bad = load_runs([one_run, tmp_path / "again"])
+    assert len(runs) == 1 and len(bad) == 1
+    (path, why), = bad
+    assert path == (tmp_path / "again").resolve() and "repeats run" in why
+    assert first["run_id"] in why and "counted once" in why
+    lb = build(runs, bad)
+    assert lb.cell(lb.rows[0], lb.scenarios[0], "min_clearance").n == 1
+    assert "repeats run" in to_markdown(lb)
+    assert leaderboard_main([str(one_run), str(tmp_path / "again"), "-o",
+                             str(tmp_path / "lb")]) == 0
+    assert "repeats run" in capsys.readouterr().err
+    # the same configuration with other numbers (a robot's second trial): both counted
+    other = {**first, "run_id": "f" * 32,
+             "metrics": {**first["metrics"], "min_clearance": first["metrics"]["min_clearance"]
+                         + 0.01}}
+    (tmp_path / "trial2").mkdir()
+    (tmp_path / "trial2" / "result.json").write_text(json.dumps(other))
+    runs, bad = load_runs([one_run, tmp_path / "trial2"])
+    assert len(runs) == 2 and bad == []
+
+
 def test_partial_runs_are_listed_not_ignored(one_run, tmp_path, capsys):
     import shutil
 

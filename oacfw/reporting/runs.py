@@ -74,10 +74,17 @@ def load_runs(paths: Iterable[str | Path], use_index: bool = True
     instead of one per run, checked against every ``result.json``'s size, mtime and inode);
     ``use_index=False`` reads every file (hidden directories are skipped either way).
 
+    A run that repeats another's configuration (another run id, the same config hash) with
+    the same numbers (:func:`oacfw.run.reproduce.compare`: within the reproducibility
+    contract) is the same experiment and counts once (the first by path): a sweep repeated
+    into another directory, or ``+controller=a,a``, on a deterministic plant would otherwise
+    narrow every interval as if it were new evidence.  Repeats with other numbers (trials
+    on a real robot) all count.
+
     Returns:
         ``(runs, bad)``: the runs, and what could not be counted, never dropped silently:
-        each unreadable ``result.json`` with the reason, and each partial run directory
-        (no ``result.json``: killed or still running).
+        each unreadable ``result.json`` with the reason, each partial run directory (no
+        ``result.json``: killed or still running), and each repeat counted once.
     """
     from oacfw.reporting.index import RunIndex
 
@@ -117,12 +124,37 @@ def load_runs(paths: Iterable[str | Path], use_index: bool = True
                     continue
                 seen.add(dump)
         runs_out.append(Run(f.parent, result))
+    runs_out, repeats = _one_per_experiment(runs_out)
+    bad.extend(repeats)
     for d in sorted(partial):  # started, no result.json (oacfw.reporting.index._walk)
         holder = read_claim(d)
         why = ("still running" if holder is not None and holder.alive()
                else "killed or interrupted before its result was written")
         bad.append((d, f"partial run: no result.json ({why})"))
     return runs_out, bad
+
+
+def _one_per_experiment(runs: list[Run]) -> tuple[list[Run], list[tuple[Path, str]]]:
+    """``runs`` without the repeats of an experiment already kept (see :func:`load_runs`),
+    and one ``(path, why)`` per repeat left out."""
+    from oacfw.run.reproduce import compare
+
+    by_hash: dict[str, list[Run]] = {}
+    kept: list[Run] = []
+    repeats: list[tuple[Path, str]] = []
+    for r in runs:
+        h = r.result.config_hash
+        same = by_hash.setdefault(h, []) if h is not None else []
+        twin = next((k for k in same if k.result.run_id != r.result.run_id
+                     and compare(k.result, r.result).ok), None)
+        if twin is not None:
+            repeats.append((r.path, f"repeats run {twin.result.run_id} ({twin.path}): the same "
+                            f"configuration (config hash {h}) with the same numbers (within "
+                            "the reproducibility contract): one experiment, counted once"))
+            continue
+        same.append(r)
+        kept.append(r)
+    return kept, repeats
 
 
 def _fmt_param(v) -> str:
