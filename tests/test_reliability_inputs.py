@@ -140,6 +140,22 @@ def test_an_episode_shorter_than_one_control_period_is_a_config_error(tmp_path, 
     assert RunResult.load(tmp_path / "result.json").status == "invalid"
 
 
+@pytest.mark.parametrize("launcher", ["joblib", "oacfw_joblib"])
+def test_a_launcher_refusing_its_parameters_is_exit_2_naming_them_not_a_traceback(
+        tmp_path, capsys, launcher):
+    """Before: ``hydra.launcher.n_jobs=0`` ended in joblib's ValueError traceback, exit 1."""
+    sweep_dir = tmp_path / "sweep"
+    assert _main("-m", *RUN, f"hydra/launcher={launcher}", "hydra.launcher.n_jobs=0",
+                 f"hydra.sweep.dir={sweep_dir}") == 2
+    err = capsys.readouterr().err
+    assert f"the launcher {launcher} refused the sweep before any job started: ValueError: " \
+        "n_jobs == 0" in err and "n_jobs=0" in err and "Traceback" not in err, err
+    assert [p.name for p in sweep_dir.iterdir()] == ["multirun.yaml"]  # no job, no board
+    # the directory takes the corrected sweep
+    assert _main("-m", *RUN, f"hydra/launcher={launcher}", "hydra.launcher.n_jobs=1",
+                 f"hydra.sweep.dir={sweep_dir}") == 0
+
+
 @pytest.mark.parametrize("typed, hint", [
     ("+sed=3", "Did you mean seed=3?"),
     ("+scenaro=drdo", "Did you mean +scenario=drdo?"),

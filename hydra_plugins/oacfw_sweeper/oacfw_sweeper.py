@@ -15,6 +15,7 @@ Hydra's own.  Kept in Hydra's ``hydra_plugins`` namespace, where Hydra looks for
 import logging
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, Dict, List, Optional
 
 from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
@@ -35,6 +36,40 @@ class OacfwSweeperConf:
 
 ConfigStore.instance().store(group="hydra/sweeper", name="oacfw", node=OacfwSweeperConf,
                              provider="oacfw")
+
+
+class LauncherRefused(Exception):
+    """The launcher raised at its first launch, before any job of the sweep started (e.g.
+    ``hydra.launcher.n_jobs=0``: joblib's ValueError)."""
+
+
+def _entries(sweep_dir: Path) -> set:
+    """What the sweep directory holds (the job directories a launch would add)."""
+    try:
+        return {p.name for p in sweep_dir.iterdir()}
+    except OSError:
+        return set()
+
+
+def _first_launch(launch: Any, batch: Any, idx: int, sweep_dir: Path, before: set,
+                  config: Any) -> Any:
+    """``launch(batch)``; an exception before any job directory appeared is the launcher
+    refusing its configuration: :class:`LauncherRefused`, naming it and its parameters."""
+    try:
+        return launch(batch, initial_job_idx=idx)
+    except Exception as exc:
+        if _entries(sweep_dir) - before - {"multirun.yaml"}:
+            raise  # jobs had started: not a refusal (their results are on disk)
+        from omegaconf import OmegaConf
+
+        name = config.hydra.runtime.choices.get("hydra/launcher", "?")
+        params = {k: v for k, v in OmegaConf.to_container(config.hydra.launcher).items()
+                  if k != "_target_"}
+        shown = ", ".join(f"{k}={v!r}" for k, v in params.items())
+        raise LauncherRefused(
+            f"the launcher {name} refused the sweep before any job started: "
+            f"{type(exc).__name__}: {exc}. Its parameters (hydra.launcher.<name>=...): "
+            f"{shown or 'none'}; no job ran") from exc
 
 
 class OacfwSweeper(BasicSweeper):
@@ -69,11 +104,21 @@ class OacfwSweeper(BasicSweeper):
             progress.refuse(self.config.hydra.sweep.dir, str(exc),
                             2 if isinstance(exc, ConfigError) else 1)
             return []
+        sweep_dir = Path(self.config.hydra.sweep.dir)
+        before = _entries(sweep_dir)
+        first = self.launcher.launch
+        self.launcher.launch = lambda batch, initial_job_idx: (  # the first launch, watched
+            _first_launch(first, batch, initial_job_idx, sweep_dir, before, self.config)
+            if initial_job_idx == 0 else first(batch, initial_job_idx=initial_job_idx))
         try:
             returns = super().sweep(arguments)
             progress.record_jobs(returns)
             return returns
+        except LauncherRefused as exc:  # before any job started: nothing was written
+            progress.refuse(sweep_dir, str(exc), 2)
+            return []
         finally:  # the leaderboard is written next: let idle workers exit meanwhile
+            self.launcher.launch = first
             release_workers()
 
     def _compose(self, batch: Sequence[Sequence[str]]) -> List[Any]:
