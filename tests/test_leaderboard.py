@@ -310,6 +310,18 @@ def test_command_line_metric_selection(runs_dir, tmp_path, capsys):
     assert "did you mean 'min_clearance' for 'min_clearence'?" in capsys.readouterr().err
 
 
+def test_an_expected_name_without_a_run_is_warned_with_the_closest_name(runs_dir, tmp_path,
+                                                                      capsys):
+    """A typo in --expect-controllers adds an empty 'missing' row: the command says so."""
+    assert main([str(runs_dir), "-o", str(tmp_path), "--expect-controllers", "baselin,ding",
+                 "--expect-scenarios", "srdo,drdp"]) == 0
+    err = capsys.readouterr().err
+    assert "expected controller 'baselin' has no run: its cells are 'missing'. Did you mean " \
+        "'baseline'?" in err
+    assert "expected scenario 'drdp' has no run" in err and "Did you mean 'drdo'?" in err
+    assert "'ding'" not in err and "'srdo'" not in err  # they have runs
+
+
 def test_callback_failure_is_logged_not_raised(tmp_path, caplog):
     from omegaconf import OmegaConf
 

@@ -20,7 +20,7 @@ from oacfw.reporting.figures import render_figures
 from oacfw.reporting.html import to_html
 from oacfw.reporting.leaderboard import (Leaderboard, build, to_markdown, write_csv,
                                          write_metrics_csv, write_runs_csv)
-from oacfw.reporting.runs import load_runs
+from oacfw.reporting.runs import Run, load_runs
 from oacfw.reporting.stats import compute as compute_stats
 from oacfw.reporting.stats import to_html as stats_html
 from oacfw.reporting.stats import to_markdown as stats_markdown
@@ -160,7 +160,28 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"-> {paths['html']}")
     for path, err in bad:
         print(f"oacfw-leaderboard: warning: not counted {path}: {err}", file=sys.stderr)
+    for kind, expected in (("controller", split(args.expect_controllers)),
+                           ("scenario", split(args.expect_scenarios))):
+        for line in _absent(kind, expected, runs):
+            print(f"oacfw-leaderboard: warning: {line}", file=sys.stderr)
     return 0
+
+
+def _absent(kind: str, expected: Sequence[str], runs: Sequence[Run]) -> list[str]:
+    """One line per expected ``kind`` name that no run has (shown as missing), with the
+    closest name the runs have: a typo in ``--expect-controllers`` adds an empty row."""
+    have = sorted({getattr(r.result, kind).name for r in runs} |
+                  {r.result.scenario_id for r in runs if kind == "scenario" and
+                   r.result.scenario_id})
+    lines = []
+    for name in expected:
+        if name in have or (kind == "scenario" and any(h.startswith(f"{name}-v") for h in have)):
+            continue
+        near = difflib.get_close_matches(name, have, 1)
+        lines.append(f"expected {kind} {name!r} has no run: its cells are 'missing'."
+                     + (f" Did you mean {near[0]!r}?" if near else "")
+                     + f" The runs' {kind}s: {', '.join(have)}")
+    return lines
 
 
 if __name__ == "__main__":  # pragma: no cover
