@@ -67,6 +67,18 @@ def test_a_bare_plugin_name_stands_for_the_plugin_with_its_defaults():
     assert Resolved(bare, registry).config_hash() == Resolved(full, registry).config_hash()
 
 
+def test_a_metric_named_twice_is_one_metric_with_one_config_hash():
+    from oacfw.registry import default_registry
+    from oacfw.runner import Resolved, validate_spec
+
+    base = {"controller": "baseline", "scenario": "srdo"}
+    twice = validate_spec({**base, "metrics": ["jerk", "safety", "jerk"]})
+    once = validate_spec({**base, "metrics": ["jerk", "safety"]})
+    assert twice.metrics == ["jerk", "safety"]
+    registry = default_registry()
+    assert Resolved(twice, registry).config_hash() == Resolved(once, registry).config_hash()
+
+
 def test_an_unknown_name_inside_a_plugin_choice_lists_that_choices_fields():
     """A run configuration given in Python with the controller's parameters beside its name
     (not under ``params``): the known names are the choice's, not the run's."""

@@ -140,6 +140,21 @@ def test_an_episode_shorter_than_one_control_period_is_a_config_error(tmp_path, 
     assert RunResult.load(tmp_path / "result.json").status == "invalid"
 
 
+def test_a_replay_without_a_trace_is_a_config_error_naming_both_keys(tmp_path, capsys,
+                                                                    caplog):
+    """Before: ``view=true save_trace=false`` ran, warned that there was no trace to draw
+    the replay from, and exited 0."""
+    from oacfw.results import RunResult
+
+    assert _main(*RUN, "view=true", "save_trace=false", f"hydra.run.dir={tmp_path}") == 2
+    err = capsys.readouterr().err
+    _only_one_paragraph(err)
+    assert "view=True, save_trace=False are invalid together: view=true draws the replay " \
+        "from the trace, so it needs save_trace=true" in err
+    assert RunResult.load(tmp_path / "result.json").status == "invalid"
+    assert "no replay" not in caplog.text + err  # nothing ran, nothing to draw
+
+
 @pytest.mark.parametrize("launcher", ["joblib", "oacfw_joblib"])
 def test_a_launcher_refusing_its_parameters_is_exit_2_naming_them_not_a_traceback(
         tmp_path, capsys, launcher):

@@ -14,7 +14,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from oacfw.errors import ConfigError, OacfwError
 from oacfw.cli.help import load_registry, main_help, version_text
@@ -85,6 +85,15 @@ class _Options(BaseModel):
                             "run's results")
     view: bool = Field(False, description="also write the run's web replay, replay.html in "
                        "its directory (oacfw-view)")
+    save_trace: bool = Field(True, description="the run's save_trace (its configuration's): "
+                             "view needs the trace")
+
+    @model_validator(mode="after")
+    def _replay_needs_the_trace(self):
+        if self.view and not self.save_trace:
+            raise ValueError("view=true draws the replay from the trace, so it needs "
+                             "save_trace=true")
+        return self
 
 
 def _options(cfg) -> _Options:
@@ -93,7 +102,8 @@ def _options(cfg) -> _Options:
     from oacfw.errors import ParameterError
     from oacfw.params import problems_of
 
-    raw = {k: cfg.get(k) for k in ("resume", "overwrite", "view") if cfg.get(k) is not None}
+    raw = {k: cfg.get(k) for k in ("resume", "overwrite", "view", "save_trace")
+           if cfg.get(k) is not None}
     try:
         return _Options.model_validate(raw)
     except pydantic.ValidationError as exc:

@@ -19,7 +19,7 @@ from typing import Any, Literal
 
 import numpy as np
 import pydantic
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 import oacfw
 from oacfw.model.distance import DistanceQuery, SelfDistance
@@ -74,6 +74,12 @@ class RunSpec(BaseModel):
         "compact", description="trace.npz layout (oacfw.run.trace_storage): compact = exact "
         "where a metric needs it, light = smaller (float32, no constraint diagnostics), "
         "full = every column as recorded (float64)")
+
+    @field_validator("metrics")
+    @classmethod
+    def _each_metric_once(cls, names: list[str] | None) -> list[str] | None:
+        """A name given twice is the same metric (one score, one config hash)."""
+        return None if names is None else list(dict.fromkeys(names))
 
 
 def validate_spec(spec: RunSpec | Mapping[str, Any]) -> RunSpec:
