@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import re
 
 import pytest
 
@@ -18,9 +19,11 @@ from oacfw.reporting.replay import main as view_main
     ("abc", float, {}, "'abc' is not a finite number"),
     ("0", int, {"ge": 1}, "0 is invalid: expected an integer >= 1"),
     ("2.5", int, {"ge": 1}, "'2.5' is not an integer"),
+    ("2e6", float, {"ge": 0.0, "le": 1e6}, "2e6 is invalid: expected a finite number >= 0 and "
+     "<= 1e+06"),
 ])
 def test_a_number_out_of_range_or_not_finite_is_refused_naming_it(text, kind, bounds, why):
-    with pytest.raises(argparse.ArgumentTypeError, match=f"^{why}$".replace("(", r"\(")):
+    with pytest.raises(argparse.ArgumentTypeError, match=f"^{re.escape(why)}$"):
         number(kind, **bounds)(text)
 
 
@@ -38,3 +41,17 @@ def test_the_replay_refuses_a_frame_rate_it_cannot_use_before_reading_the_run(fp
     err = capsys.readouterr().err
     assert f"argument --fps: {fps} is invalid: expected a finite number > 0" in err
     assert "Traceback" not in err
+
+
+@pytest.mark.parametrize("option, value, why", [
+    ("--sessions", "0", "0 is invalid: expected an integer >= 1"),  # (it served for ever)
+    ("--sessions", "-1", "-1 is invalid: expected an integer >= 1"),
+])
+def test_serve_refuses_a_session_count_or_spin_it_cannot_use(option, value, why, capsys):
+    from oacfw.remote.__main__ import main as remote_main
+
+    with pytest.raises(SystemExit) as exc:
+        remote_main(["serve", "--controller", "flacco", "--endpoint",
+                     "unix:///tmp/oacfw-never.sock", option, value])
+    assert exc.value.code == 2
+    assert f"argument {option}: {why}" in capsys.readouterr().err

@@ -419,13 +419,14 @@ def test_a_channel_polls_for_its_spin_then_leaves_the_wait_to_the_blocking_recei
         b.close()
 
 
-@pytest.mark.parametrize("spin", ["-1", "2e6"])
+@pytest.mark.parametrize("spin", ["-1", "2e6", "nan"])
 def test_serve_refuses_a_spin_out_of_range_with_exit_code_2(spin, tmp_path):
     proc = subprocess.run([sys.executable, "-m", "oacfw.remote", "serve", "--controller",
                            "flacco", "--spin-us", spin, "--endpoint",
                            f"unix://{tmp_path / 's.sock'}"], capture_output=True, text=True,
                           timeout=120)
-    assert proc.returncode == 2 and f"--spin-us {float(spin):g}" in proc.stderr, proc.stderr
+    assert proc.returncode == 2 and f"argument --spin-us: {spin} is invalid: expected a " \
+        "finite number >= 0 and <= 1e+06" in proc.stderr, proc.stderr
 
 
 def test_listing_the_plugins_imports_neither_the_link_nor_the_server():

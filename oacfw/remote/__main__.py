@@ -16,6 +16,7 @@ import os
 import sys
 from collections.abc import Sequence
 
+from oacfw._argtypes import number
 from oacfw.errors import OacfwError
 from oacfw.remote.link import ENDPOINT_ENV
 
@@ -33,11 +34,11 @@ def _parser() -> argparse.ArgumentParser:
                       help="an oacfw.remote.Session subclass")
     s.add_argument("--endpoint", default=os.environ.get(ENDPOINT_ENV),
                    help=f"unix:///path or tcp://127.0.0.1:PORT (default ${ENDPOINT_ENV})")
-    s.add_argument("--spin-us", type=float, default=0.0, metavar="US",
+    s.add_argument("--spin-us", type=number(ge=0.0, le=1e6), default=0.0, metavar="US",
                    help="after each reply, busy-poll this long [us] for the next step "
                         "before blocking: a lower round trip for a core kept busy "
                         "(default 0: block at once)")
-    s.add_argument("--sessions", type=int, default=None,
+    s.add_argument("--sessions", type=number(int, ge=1), default=None,
                    help="exit after this many sessions (default: serve until SIGTERM)")
     return p
 
@@ -64,8 +65,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         else:
             factory = _session_class(args.session)
         label = args.controller or args.session
-        if not 0.0 <= args.spin_us <= 1e6:
-            raise OacfwError(f"--spin-us {args.spin_us:g}: expected 0 to 1000000 [us]")
         serve(factory, args.endpoint, max_sessions=args.sessions, spin_s=args.spin_us * 1e-6,
               on_ready=lambda ep: print(f"{PROG}: serving {label} at {ep.text}",
                                         file=sys.stderr, flush=True))
