@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import re
+from pathlib import Path
 
 import matplotlib.colors as mcolors
 import numpy as np
@@ -209,3 +210,24 @@ def test_reference_run_is_fig9_panel_a_and_relabels_nothing(tmp_path_factory, tm
     assert titles == ["(a) baseline\nobstacle_enabled=False", "(b) baseline", "(c) ding"]
     pngs = F.render(runs, tmp_path / "figs")
     assert not any("obstacle_enabled" in p.name for p in pngs)  # drawn only as panel (a)
+
+
+def test_a_figure_save_that_fails_half_way_leaves_the_old_file_and_no_temporary(tmp_path):
+    """A killed or failing render (or two renders into one directory) never leaves a torn
+    PNG or SVG where a figure was."""
+    from oacfw.reporting.figures import _figure, _save
+
+    fig, _ = _figure(1)
+    png = _save(fig, tmp_path, "fig_x")
+    before = png.read_bytes()
+
+    class Torn(type(fig)):
+        def savefig(self, fname, **kw):
+            Path(fname).write_bytes(b"half a png")
+            raise OSError("disk full")
+
+    fig.__class__ = Torn
+    with pytest.raises(OSError, match="disk full"):
+        _save(fig, tmp_path, "fig_x")
+    assert png.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["fig_x.png", "fig_x.svg"]

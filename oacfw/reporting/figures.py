@@ -40,6 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
+from oacfw.run.files import atomic_path
 from oacfw.reporting.runs import load_runs, scenario_key, variant_keys
 from oacfw.run.trace import RunData
 
@@ -165,9 +166,11 @@ def _save(fig, out: Path, name: str) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     name = re.sub(r"[^A-Za-z0-9_.=+-]+", "_", name).strip("_")  # variant keys in names
     png = out / f"{name}.png"
-    fig.savefig(png, dpi=110)
+    with atomic_path(png) as tmp:  # never a torn figure (a kill, a concurrent render)
+        fig.savefig(tmp, dpi=110)
     fig.set_layout_engine("none")  # keep the layout just computed: it costs most of a save
-    fig.savefig(out / f"{name}.svg")
+    with atomic_path(out / f"{name}.svg") as tmp:
+        fig.savefig(tmp)
     return png
 
 

@@ -35,6 +35,7 @@ import numpy as np
 
 from oacfw._argtypes import number
 from oacfw.errors import OacfwError
+from oacfw.run.files import atomic_path
 
 
 def _load(run_dir: str):
@@ -249,8 +250,10 @@ def write_animation(frames: list[np.ndarray], rate: float, out: str | Path) -> P
 
         images = [Image.fromarray(f).quantize(colors=128, method=Image.Quantize.MEDIANCUT)
                   for f in frames]
-        images[0].save(out, save_all=True, append_images=images[1:],
-                       duration=max(20, int(round(1000.0 / rate))), loop=0, optimize=False)
+        with atomic_path(out) as tmp:  # never a torn file (a kill, a concurrent render)
+            images[0].save(tmp, save_all=True, append_images=images[1:],
+                           duration=max(20, int(round(1000.0 / rate))), loop=0,
+                           optimize=False)
     elif suffix == ".mp4":
         ffmpeg = shutil.which("ffmpeg")
         if ffmpeg is None:
@@ -258,11 +261,12 @@ def write_animation(frames: list[np.ndarray], rate: float, out: str | Path) -> P
         h, w = frames[0].shape[:2]
         cmd = [ffmpeg, "-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "rgb24",
                "-s", f"{w}x{h}", "-r", f"{rate:g}", "-i", "-", "-pix_fmt", "yuv420p",
-               "-vf", "pad=ceil(iw/2)*2:ceil(ih/2)*2", str(out)]
-        proc = subprocess.run(cmd, input=b"".join(f.tobytes() for f in frames),
-                              capture_output=True)
-        if proc.returncode:
-            raise OacfwError(f"ffmpeg failed: {proc.stderr.decode(errors='replace')[-500:]}")
+               "-vf", "pad=ceil(iw/2)*2:ceil(ih/2)*2"]
+        with atomic_path(out) as tmp:
+            proc = subprocess.run([*cmd, str(tmp)], input=b"".join(f.tobytes() for f in frames),
+                                  capture_output=True)
+            if proc.returncode:
+                raise OacfwError(f"ffmpeg failed: {proc.stderr.decode(errors='replace')[-500:]}")
     else:
         raise OacfwError(f"unknown animation format {out.suffix!r}: use .gif or .mp4")
     return out
