@@ -49,6 +49,7 @@ from oacfw.errors import OacfwError
 from oacfw.reporting.leaderboard import Group, Leaderboard, fmt
 from oacfw.reporting.runs import BASELINE, Run
 from oacfw.run.reproduce import TOLERANCES, metric_class
+from oacfw.run.files import write_text_atomic
 from oacfw.reporting.stats import LEVEL, PAIRED_METRICS, Paired, _by_seed, paired, rank_scores
 
 #: the ranked metric: the headline score when the runs have it, else the clearance
@@ -389,7 +390,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"oacfw.reporting.sensitivity: error: {exc}", file=sys.stderr)
         return 2
     if args.out:
-        Path(args.out).write_text(text)
+        write_text_atomic(args.out, text)
         print(f"plant sensitivity -> {args.out}")
     else:
         sys.stdout.write(text)
