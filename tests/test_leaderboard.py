@@ -360,6 +360,26 @@ def test_parameter_variants_are_separate_rows(runs_dir, tmp_path):
     assert lb.cell(("baseline [lambda0=0]", "kinematic"), "srdo-v1", "ee_error_rms").n == 1
 
 
+def test_two_versions_of_a_controller_are_two_rows_never_averaged(runs_dir, tmp_path):
+    """A lab's next release of its controller, read with the runs of the one before."""
+    src = RunResult.load(runs_dir / "0_baseline_srdo" / "result.json")
+    for i, version in enumerate(("1.0.0", "1.1.0", "1.1.0")):
+        info = src.controller.model_copy(update={"distribution": "mylab-oac",
+                                                 "version": version})
+        d = tmp_path / f"r{i}"
+        d.mkdir()
+        src.model_copy(update={"controller": info, "seed": i,
+                               "run_id": f"{i:032x}", "config_hash": f"{i:016x}"}
+                              ).save(d / "result.json")
+    lb = build(*load_runs([tmp_path]))
+    assert sorted(lb.rows) == [("baseline [version=1.0.0]", "kinematic"),
+                               ("baseline [version=1.1.0]", "kinematic")]
+    assert lb.cell(("baseline [version=1.1.0]", "kinematic"), "srdo-v1", "ee_error_rms").n == 2
+    # one version only: no label
+    lb = build(*load_runs([tmp_path / "r1", tmp_path / "r2"]))
+    assert lb.rows == [("baseline", "kinematic")]
+
+
 LABELS = """Array.from(document.querySelectorAll('#lb th.scen span')).map(s => {
   const r = s.getBoundingClientRect(), th = s.parentElement.getBoundingClientRect();
   return [s.textContent, r.left, r.right, th.left, th.right]; })"""

@@ -184,7 +184,10 @@ def variant_keys(runs: Sequence[Run], kind: str, versioned: bool = True) -> dict
 
     Runs of the same plugin with different parameters (a parameter sweep) must not be
     averaged together as if they were seeds: the parameters whose values differ among the
-    runs of a plugin are appended, e.g. ``flacco [rho=0.3]``.  An ``invalid`` run carries
+    runs of a plugin are appended, e.g. ``flacco [rho=0.3]``.  So is the plugin's version
+    when runs of several versions of its distribution are read together, e.g. ``mylab_oac
+    [version=0.2.0]``: a controller's next release is another row, never averaged with the
+    one before.  An ``invalid`` run carries
     only the raw parameters it was given: it is counted in its plugin's row (the only one,
     or the one whose parameters agree with those it was given), never a row of its own
     unless its parameters fit no row or several.  :attr:`Run.reference` runs
@@ -218,11 +221,11 @@ def variant_keys(runs: Sequence[Run], kind: str, versioned: bool = True) -> dict
     same = lambda a, b: json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)  # noqa: E731
     for name, rs in by_name.items():
         valid = [r for r in rs if r.result.status != "invalid"]
-        main = [getattr(r.result, kind).params for r in valid if not r.reference]
+        main = [_versioned_params(getattr(r.result, kind)) for r in valid if not r.reference]
         keys = sorted(differing(main))
         variants: dict[str, dict] = {}  # the rows (columns) of the valid runs
         for r in valid:
-            p = getattr(r.result, kind).params
+            p = _versioned_params(getattr(r.result, kind))
             shown = keys
             if r.reference:
                 shown = sorted(set(keys) | (differing([*main, p]) if main else set()))
@@ -241,6 +244,13 @@ def variant_keys(runs: Sequence[Run], kind: str, versioned: bool = True) -> dict
             out[id(r)] = (name if not variants else fits[0] if len(fits) == 1
                           else label(name, p, sorted(p)))
     return out
+
+
+def _versioned_params(info) -> dict:
+    """A plugin's parameters and, under ``version`` (``plugin_version`` if it has a
+    parameter of that name), its distribution's version."""
+    key = "plugin_version" if "version" in info.params else "version"
+    return {**info.params, key: info.version}
 
 
 def display_name(info) -> str:
