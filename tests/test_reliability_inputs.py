@@ -140,6 +140,29 @@ def test_an_episode_shorter_than_one_control_period_is_a_config_error(tmp_path, 
     assert RunResult.load(tmp_path / "result.json").status == "invalid"
 
 
+def test_resume_refuses_a_result_made_by_other_versions_and_keeps_it(tmp_path, capsys):
+    """Before: ``resume=true`` kept any complete result of the same configuration hash,
+    so a sweep resumed after an upgrade mixed two releases of a controller."""
+    import json
+
+    import oacfw
+
+    args = (*RUN, f"hydra.run.dir={tmp_path}", "resume=true")
+    assert _main(*args) == 0
+    first = json.loads((tmp_path / "result.json").read_text())
+    assert _main(*args) == 0
+    assert "skipped (resume=true)" in capsys.readouterr().out
+    old = {**first, "controller": {**first["controller"], "version": "0.0.1"},
+           "oacfw_version": "0.0.1"}
+    (tmp_path / "result.json").write_text(json.dumps(old))
+    assert _main(*args) == 2
+    err = capsys.readouterr().err
+    assert f"made by other versions (controller baseline 0.0.1 -> {oacfw.__version__}, " \
+        f"oacfw 0.0.1 -> {oacfw.__version__}); resume=true would mix two releases" in err
+    assert json.loads((tmp_path / "result.json").read_text()) == old  # kept as it was
+    assert _main(*RUN, f"hydra.run.dir={tmp_path}", "overwrite=true") == 0  # as it says
+
+
 def test_a_replay_without_a_trace_is_a_config_error_naming_both_keys(tmp_path, capsys,
                                                                     caplog):
     """Before: ``view=true save_trace=false`` ran, warned that there was no trace to draw

@@ -157,18 +157,41 @@ def _save_hydra_files(cfg, out_dir: Path) -> None:
 
 
 def _already_complete(out_dir: Path, spec_like: dict):
-    """The complete result in ``out_dir`` if it has the configuration hash of ``spec_like``."""
+    """The complete result in ``out_dir`` if it has the configuration hash of ``spec_like``.
+
+    Raises:
+        RunDirectoryInUseError: that result was made by other versions than those installed
+            now (oacfw's, or a plugin distribution's): resuming would mix two releases of a
+            controller in one sweep, and running it again would replace a result.
+    """
+    import oacfw
+    from oacfw.registry import default_registry
     from oacfw.run.results import RunResult
-    from oacfw.run.runner import config_hash
+    from oacfw.run.runner import Resolved, validate_spec
 
     if not (out_dir / "result.json").is_file():
         return None
     try:
         done = RunResult.load(out_dir / "result.json")
-        want = config_hash(spec_like)
+        res = Resolved(validate_spec(spec_like), default_registry())
     except OacfwError:
         return None
-    return done if done.complete and done.config_hash == want else None
+    if not (done.complete and done.config_hash == res.config_hash()):
+        return None
+    changed = [f"{kind} {now.name} {old.version} -> {now.version}" for kind in
+               ("controller", "scenario", "plant")
+               if (old := getattr(done, kind)).version != (now := res.info(kind)).version]
+    if done.oacfw_version != oacfw.__version__:
+        changed.append(f"oacfw {done.oacfw_version} -> {oacfw.__version__}")
+    if changed:
+        from oacfw.errors import RunDirectoryInUseError
+
+        raise RunDirectoryInUseError(out_dir, done.run_id, (
+            f"run directory {out_dir} holds a complete result of this configuration (run "
+            f"{done.run_id}) made by other versions ({', '.join(changed)}); resume=true "
+            f"would mix two releases in one sweep, so it was left as it is. Sweep into "
+            f"another directory (hydra.sweep.dir=...), or replace it with overwrite=true."))
+    return done
 
 
 def _task(cfg) -> int:
