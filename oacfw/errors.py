@@ -8,7 +8,25 @@ from typing import Any
 
 
 class OacfwError(Exception):
-    """Base class of every error raised by oacfw on purpose."""
+    """Base class of every error raised by oacfw on purpose.
+
+    Every one survives pickling (a worker process, joblib, Ray, ``multiprocessing``) with its
+    message and attributes, although most constructors take other arguments than the
+    message they build: Python's default would call the constructor with the message alone
+    and raise a ``TypeError`` in place of the error.
+    """
+
+    def __reduce__(self):
+        return _rebuild, (type(self), self.args, self.__dict__)
+
+
+def _rebuild(cls: type, args: tuple, state: dict) -> OacfwError:
+    """An ``OacfwError`` of type ``cls`` with ``args`` and attributes ``state``, made
+    without its constructor (:meth:`OacfwError.__reduce__`)."""
+    err = cls.__new__(cls, *args)
+    err.args = args
+    err.__dict__.update(state)
+    return err
 
 
 class ConfigError(OacfwError):
