@@ -378,6 +378,17 @@ def test_two_versions_of_a_controller_are_two_rows_never_averaged(runs_dir, tmp_
     # one version only: no label
     lb = build(*load_runs([tmp_path / "r1", tmp_path / "r2"]))
     assert lb.rows == [("baseline", "kinematic")]
+    # a remote controller: its client's version (oacfw's remote plugin is the same)
+    for i, version in enumerate(("2.0", "2.1")):
+        info = src.controller.model_copy(update={
+            "name": "remote", "provenance": {"client_name": "dls_cpp", "client_version": version}})
+        d = tmp_path / "remote" / f"r{i}"
+        d.mkdir(parents=True)
+        src.model_copy(update={"controller": info, "seed": i, "run_id": f"{9 + i:032x}",
+                               "config_hash": f"{9 + i:016x}"}).save(d / "result.json")
+    lb = build(*load_runs([tmp_path / "remote"]))
+    assert sorted(lb.rows) == [("remote:dls_cpp [version=2.0]", "kinematic"),
+                               ("remote:dls_cpp [version=2.1]", "kinematic")]
 
 
 LABELS = """Array.from(document.querySelectorAll('#lb th.scen span')).map(s => {

@@ -248,9 +248,12 @@ def variant_keys(runs: Sequence[Run], kind: str, versioned: bool = True) -> dict
 
 def _versioned_params(info) -> dict:
     """A plugin's parameters and, under ``version`` (``plugin_version`` if it has a
-    parameter of that name), its distribution's version."""
+    parameter of that name), its distribution's version: for a remote controller its
+    client's (the WELCOME version in ``controller.provenance``)."""
     key = "plugin_version" if "version" in info.params else "version"
-    return {**info.params, key: info.version}
+    served = info.provenance.get("client_name") if info.provenance else None
+    return {**info.params, key: info.provenance.get("client_version") if served
+            else info.version}
 
 
 def display_name(info) -> str:
