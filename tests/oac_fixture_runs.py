@@ -1,7 +1,8 @@
 """Real fixture runs for the leaderboard and figure tests, made once per test process.
 
 {baseline, ding} x {srdo, drdo}, 1.5 s each (ding: the obstacle starts moving at 1 s, so
-its 1.5 s are shortened by an earlier obstacle start), a second seed of baseline/srdo, a
+its 1.5 s are shortened by an earlier obstacle start), a second seed of baseline/srdo (SRDO
+draws nothing from its seed: a repeat of the first, which a leaderboard counts once), a
 run that fails half-way (a controller raising at t = 0.5 s) and a rejected configuration
 (an ``invalid`` result), all below one directory.
 """

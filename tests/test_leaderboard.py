@@ -39,12 +39,15 @@ def test_rows_scenarios_and_statuses(board):
                           ("crashing", "kinematic")]
     assert board.scenarios == ["srdo-v1", "drdo-v1"]  # the paper's order
     assert not board.show_plant
-    assert board.status(("baseline", "kinematic"), "srdo-v1") == "2 completed"
+    # seed 1 of baseline/srdo repeats seed 0 (SRDO draws nothing from its seed): counted once
+    assert board.status(("baseline", "kinematic"), "srdo-v1") == "1 completed"
+    assert [p.name for p, why in board.unreadable if "repeats run" in why] == [
+        "4_baseline_srdo_s1"]
     assert board.status(("ding", "kinematic"), "srdo-v1") == "1 completed, 1 invalid (ValueError)"
     assert board.status(("ding", "kinematic"), "drdo-v1") == "1 completed"
     assert board.status(("crashing", "kinematic"), "drdo-v1") == "1 failed (RuntimeError)"
     assert board.status(("crashing", "kinematic"), "srdo-v1") == "—"
-    assert len(board.runs) == 7
+    assert len(board.runs) == 6
 
 
 def test_failed_run_is_shown_not_dropped(board):
@@ -108,8 +111,7 @@ def test_csv_files_load_in_pandas(board, tmp_path):
     paths = write_leaderboard(board, tmp_path)
     df = pd.read_csv(paths["csv"])
     assert list(df["controller"]) == ["baseline", "ding", "crashing"]
-    assert df.loc[0, "srdo-v1/runs"] == 2 and df.loc[0, "srdo-v1/ee_error_rms/n"] == 2
-    assert df.loc[0, "srdo-v1/ee_error_rms/ci95"] == pytest.approx(0.0)
+    assert df.loc[0, "srdo-v1/runs"] == 1 and df.loc[0, "srdo-v1/ee_error_rms/n"] == 1
     assert pd.isna(df.loc[2, "drdo-v1/ee_error_rms"]) and df.loc[2, "drdo-v1/status"].startswith(
         "1 failed")
     meta = pd.read_csv(paths["metrics_csv"]).set_index("metric")
@@ -117,7 +119,7 @@ def test_csv_files_load_in_pandas(board, tmp_path):
     assert meta.loc["jerk_peak", "unit"] == "rad/s^3"
     assert meta.loc["compute_p99_us", "plugin"] == "(runner)"
     per_run = pd.read_csv(paths["runs_csv"])
-    assert len(per_run) == 7
+    assert len(per_run) == 6  # (the repeat of baseline/srdo is not counted)
     assert set(per_run["status"]) == {"completed", "failed", "invalid"}
     assert per_run.loc[per_run.status == "failed", "error"].str.contains("crash").all()
 
@@ -146,7 +148,8 @@ def test_command_line(runs_dir, tmp_path, capsys):
     for f in ("leaderboard.md", "leaderboard.csv", "leaderboard.html", "metrics.csv",
               "runs.csv"):
         assert (out / f).stat().st_size > 0
-    assert "| baseline | 2 completed |" in capsys.readouterr().out
+    out, err = capsys.readouterr()
+    assert "| baseline | 1 completed |" in out and "4_baseline_srdo_s1: repeats run" in err
     assert main([str(tmp_path / "nowhere"), "-o", str(out)]) == 2
 
 
@@ -360,6 +363,22 @@ def test_parameter_variants_are_separate_rows(runs_dir, tmp_path):
     assert lb.cell(("baseline [lambda0=0]", "kinematic"), "srdo-v1", "ee_error_rms").n == 1
 
 
+def test_plant_parameter_variants_are_separate_rows(runs_dir, tmp_path):
+    """``plant=pybullet plant.solver_iterations=10,100`` is two plants, never one row."""
+    src = RunResult.load(runs_dir / "0_baseline_srdo" / "result.json")
+    for i, iterations in enumerate((10, 100)):
+        info = src.plant.model_copy(update={"params": {**src.plant.params,
+                                                       "solver_iterations": iterations}})
+        d = tmp_path / f"r{i}"
+        d.mkdir()
+        src.model_copy(update={"plant": info, "run_id": f"{i:032x}",
+                               "config_hash": f"{i:016x}"}).save(d / "result.json")
+    lb = build(*load_runs([tmp_path]))
+    assert set(lb.rows) == {("baseline", "kinematic [solver_iterations=10]"),
+                            ("baseline", "kinematic [solver_iterations=100]")}
+    assert all(lb.cell(row, "srdo-v1", "ee_error_rms").n == 1 for row in lb.rows)
+
+
 def test_two_versions_of_a_controller_are_two_rows_never_averaged(runs_dir, tmp_path):
     """A lab's next release of its controller, read with the runs of the one before."""
     src = RunResult.load(runs_dir / "0_baseline_srdo" / "result.json")
@@ -368,8 +387,8 @@ def test_two_versions_of_a_controller_are_two_rows_never_averaged(runs_dir, tmp_
                                                  "version": version})
         d = tmp_path / f"r{i}"
         d.mkdir()
-        src.model_copy(update={"controller": info, "seed": i,
-                               "run_id": f"{i:032x}", "config_hash": f"{i:016x}"}
+        src.model_copy(update={"controller": info, "seed": i, "seed_used": True,  # (seeds
+                               "run_id": f"{i:032x}", "config_hash": f"{i:016x}"}  # differ)
                               ).save(d / "result.json")
     lb = build(*load_runs([tmp_path]))
     assert sorted(lb.rows) == [("baseline [version=1.0.0]", "kinematic"),
@@ -384,7 +403,8 @@ def test_two_versions_of_a_controller_are_two_rows_never_averaged(runs_dir, tmp_
             "name": "remote", "provenance": {"client_name": "dls_cpp", "client_version": version}})
         d = tmp_path / "remote" / f"r{i}"
         d.mkdir(parents=True)
-        src.model_copy(update={"controller": info, "seed": i, "run_id": f"{9 + i:032x}",
+        src.model_copy(update={"controller": info, "seed": i, "seed_used": True,
+                               "run_id": f"{9 + i:032x}",
                                "config_hash": f"{9 + i:016x}"}).save(d / "result.json")
     lb = build(*load_runs([tmp_path / "remote"]))
     assert sorted(lb.rows) == [("remote:dls_cpp [version=2.0]", "kinematic"),

@@ -483,11 +483,12 @@ def test_a_rerun_of_the_same_configuration_counts_once_unless_its_numbers_differ
     first = json.loads((one_run / "result.json").read_text())
     assert again.run_id != first["run_id"] and again.config_hash == first["config_hash"]
     runs, bad = load_runs([one_run, tmp_path / "again"])
-    assert len(runs) == 1 and len(bad) == 1
-    (path, why), = bad
+    assert len(runs) == 2 and bad == []  # on disk: two runs
+    lb = build(runs, bad)  # one experiment
+    (path, why), = lb.unreadable
     assert path == (tmp_path / "again").resolve() and "repeats run" in why
     assert first["run_id"] in why and "counted once" in why
-    lb = build(runs, bad)
+    assert len(lb.runs) == 1
     assert lb.cell(lb.rows[0], lb.scenarios[0], "min_clearance").n == 1
     assert "repeats run" in to_markdown(lb)
     assert leaderboard_main([str(one_run), str(tmp_path / "again"), "-o",
@@ -499,8 +500,30 @@ def test_a_rerun_of_the_same_configuration_counts_once_unless_its_numbers_differ
                          + 0.01}}
     (tmp_path / "trial2").mkdir()
     (tmp_path / "trial2" / "result.json").write_text(json.dumps(other))
-    runs, bad = load_runs([one_run, tmp_path / "trial2"])
-    assert len(runs) == 2 and bad == []
+    lb = build(*load_runs([one_run, tmp_path / "trial2"]))
+    assert len(lb.runs) == 2 and lb.unreadable == []
+
+
+def test_the_seeds_of_a_scenario_without_random_variation_count_once(tmp_path):
+    """``seed=0,1,2`` on DRDO is three runs of one scenario: counted as three, they gave a
+    0 +- 0 interval and a Wilson interval of three successes.  A seeded family's seeds are
+    different scenarios and all count."""
+    from oacfw.reporting.leaderboard import build
+    from oacfw.reporting.runs import load_runs
+
+    for seed in (0, 1, 2):
+        assert run(spec(seed=seed, metrics=["safety"]), tmp_path / "drdo" / f"s{seed}"
+                   ).seed_used is False
+        family = {"controller": {"name": "baseline"}, "scenario": {"name": "crossing"},
+                  "seed": seed, "metrics": ["safety"]}
+        assert run(family, tmp_path / "crossing" / f"s{seed}").seed_used is True
+    lb = build(*load_runs([tmp_path / "drdo"]))
+    assert [r.result.seed for r in lb.runs] == [0] and len(lb.unreadable) == 2
+    assert all("draws nothing from its seed: every seed is the same scenario" in why
+               for _, why in lb.unreadable)
+    assert lb.cell(lb.rows[0], lb.scenarios[0], "min_clearance").n == 1
+    lb = build(*load_runs([tmp_path / "crossing"]))
+    assert sorted(r.result.seed for r in lb.runs) == [0, 1, 2] and lb.unreadable == []
 
 
 def test_partial_runs_are_listed_not_ignored(one_run, tmp_path, capsys):

@@ -100,7 +100,9 @@ def test_an_internal_error_in_one_job_keeps_the_sweep_and_its_leaderboard(tmp_pa
     assert "failed outside the episode: RuntimeError: simulated oacfw bug" in err
     assert sorted(RunResult.load(p).seed for p in tmp_path.glob("*/result.json")) == [0, 2]
     board = (tmp_path / "leaderboard.md").read_text()
-    assert "| baseline | 2 completed |" in board and "partial run" in board
+    # seeds 0 and 2 of SRDO, which draws nothing from its seed: one experiment, one repeat
+    assert "| baseline | 1 completed |" in board and "partial run" in board
+    assert board.count("repeats run") == 1
 
 
 # --- concurrency --------------------------------------------------------------------------
@@ -162,7 +164,8 @@ def test_a_killed_sweep_resumes_every_run_once_and_keeps_the_completed_ones(tmp_
     assert len({r.run_id for r in results.values()}) == 6
     for name in results:
         seeds_agree(sweep / name)
-    assert "| baseline | 6 completed |" in (sweep / "leaderboard.md").read_text()
+    board = (sweep / "leaderboard.md").read_text()  # SRDO draws nothing from its seed:
+    assert "| baseline | 1 completed |" in board and board.count("repeats run") == 5  # one
     runs, bad = load_runs([sweep])
     assert len(runs) == 6 and bad == []
 

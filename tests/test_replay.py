@@ -206,7 +206,7 @@ def test_the_leaderboard_links_each_run_to_its_replay(board_dir, tmp_path, capsy
                       " [r.cells[0].textContent, r.cells[1].textContent, r.cells[3].textContent,"
                       " r.cells[4].textContent, r.querySelector('a.replay') ?"
                       " r.querySelector('a.replay').href : null])")
-        assert len(rows) == 7  # every run, the failed and the invalid one included
+        assert len(rows) == 6  # every counted run, the failed and the invalid one included
         linked = {(r[0], r[1]): r[4] for r in rows if r[4]}
         assert linked == {("baseline", "srdo-v1"): (other / REPLAY_FILE).as_uri(),
                           ("ding", "srdo-v1"): (board_dir / "2_ding_srdo" / REPLAY_FILE).as_uri()}

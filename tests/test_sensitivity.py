@@ -172,6 +172,12 @@ def test_a_planted_tracking_bias_on_one_controller_flips_its_ranking_in_real_run
                  "plant": {"name": plant, "params": params}, "save_trace": False},
                 tmp_path / f"{c}-{plant}", registry=reg)
     runs, _ = load_runs([tmp_path])
+    # one planted plant that biases only the baseline: its per-run bias is this test's
+    # device, not a parameter the board should compare (runs of a plant with other
+    # parameters are other plants, rows of their own)
+    runs = [Run(r.path, r.result.model_copy(update={"plant": PluginInfo(
+        kind="plant", name="planted")})) if r.result.plant.name == "planted" else r
+        for r in runs]
     s = compute(build(runs), rank_metric="ee_error_rms", n_boot=50)
     (ag,) = s.agreement
     assert ag.tau == -1.0

@@ -45,8 +45,9 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from oacfw.reporting.runs import (Run, base_name, find_results, load_runs, row_order,
-                                  scenario_key, scenario_label, unversioned, variant_keys)
+from oacfw.reporting.runs import (Run, base_name, find_results, load_runs, one_per_experiment,
+                                  row_order, scenario_key, scenario_label, unversioned,
+                                  variant_keys)
 from oacfw.run.results import MetricInfo
 
 log = logging.getLogger(__name__)
@@ -233,21 +234,25 @@ class Leaderboard:
 def build(runs: list[Run], unreadable: list[tuple[Path, str]] | None = None,
           expected_controllers: Sequence[str] = (),
           expected_scenarios: Sequence[str] = ()) -> Leaderboard:
-    """Aggregate runs into a :class:`Leaderboard`.
+    """Aggregate runs into a :class:`Leaderboard`, each experiment once
+    (:func:`~oacfw.reporting.runs.one_per_experiment`: a repeat is listed with what could
+    not be counted, never averaged in as new evidence).
 
     Args:
         expected_controllers, expected_scenarios: combinations that must appear even
             without a run (shown as ``missing``), e.g. the paper's matrix.
     """
+    runs, repeats = one_per_experiment(runs)
+    unreadable = [*(unreadable or []), *repeats]
     groups: dict[tuple[str, str, str], Group] = {}
     info: dict[str, MetricInfo] = {}
     order: list[str] = []
     ckey, skey = variant_keys(runs, "controller"), variant_keys(runs, "scenario")
+    pkey = variant_keys(runs, "plant")  # a plant's parameter sweep: rows of its own
     for r in runs:
-        res = r.result
-        key = (ckey[id(r)], res.plant.name, skey[id(r)])
+        key = (ckey[id(r)], pkey[id(r)], skey[id(r)])
         groups.setdefault(key, Group()).runs.append(r)
-        for k, mi in res.metric_info.items():
+        for k, mi in r.result.metric_info.items():
             if k not in info:
                 info[k] = mi
                 order.append(k)

@@ -158,7 +158,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(summary_markdown(lb))
     print(to_markdown(lb, shown or None), end="")
     print(f"-> {paths['html']}")
-    for path, err in bad:
+    for path, err in lb.unreadable:  # (and the repeats of an experiment the board left out)
         print(f"oacfw-leaderboard: warning: not counted {path}: {err}", file=sys.stderr)
     for kind, expected in (("controller", split(args.expect_controllers)),
                            ("scenario", split(args.expect_scenarios))):

@@ -74,17 +74,11 @@ def load_runs(paths: Iterable[str | Path], use_index: bool = True
     instead of one per run, checked against every ``result.json``'s size, mtime and inode);
     ``use_index=False`` reads every file (hidden directories are skipped either way).
 
-    A run that repeats another's configuration (another run id, the same config hash) with
-    the same numbers (:func:`oacfw.run.reproduce.compare`: within the reproducibility
-    contract) is the same experiment and counts once (the first by path): a sweep repeated
-    into another directory, or ``+controller=a,a``, on a deterministic plant would otherwise
-    narrow every interval as if it were new evidence.  Repeats with other numbers (trials
-    on a real robot) all count.
-
     Returns:
         ``(runs, bad)``: the runs, and what could not be counted, never dropped silently:
-        each unreadable ``result.json`` with the reason, each partial run directory (no
-        ``result.json``: killed or still running), and each repeat counted once.
+        each unreadable ``result.json`` with the reason, and each partial run directory
+        (no ``result.json``: killed or still running).  Runs that repeat one experiment
+        are all returned; a leaderboard counts them once (:func:`one_per_experiment`).
     """
     from oacfw.reporting.index import RunIndex
 
@@ -124,8 +118,6 @@ def load_runs(paths: Iterable[str | Path], use_index: bool = True
                     continue
                 seen.add(dump)
         runs_out.append(Run(f.parent, result))
-    runs_out, repeats = _one_per_experiment(runs_out)
-    bad.extend(repeats)
     for d in sorted(partial):  # started, no result.json (oacfw.reporting.index._walk)
         holder = read_claim(d)
         why = ("still running" if holder is not None and holder.alive()
@@ -134,27 +126,62 @@ def load_runs(paths: Iterable[str | Path], use_index: bool = True
     return runs_out, bad
 
 
-def _one_per_experiment(runs: list[Run]) -> tuple[list[Run], list[tuple[Path, str]]]:
-    """``runs`` without the repeats of an experiment already kept (see :func:`load_runs`),
-    and one ``(path, why)`` per repeat left out."""
+def one_per_experiment(runs: list[Run]) -> tuple[list[Run], list[tuple[Path, str]]]:
+    """``runs`` without the repeats of an experiment already kept (the first by path), and
+    one ``(path, why)`` per repeat left out.
+
+    A run that repeats another's configuration (another run id, the same config hash) with
+    the same numbers is the same experiment: a sweep repeated into another directory, or
+    ``+controller=a,a``, on a deterministic plant would otherwise narrow every interval as
+    if it were new evidence.  So are the seeds of a scenario without random variation
+    (``seed=0,1,2`` on SRDO).  Repeats with other numbers (trials on a real robot) all
+    count.
+
+    An experiment is a configuration (its hash) or, for a scenario that draws nothing from
+    its seeded generator (``seed_used`` false: SRDO, DRDO), the configuration but the seed:
+    every seed of it is the same scenario.  A run repeats a kept one of its experiment when
+    :func:`oacfw.run.reproduce.compare` finds nothing outside the contract (but the config
+    hash, which holds the seed)."""
     from oacfw.run.reproduce import compare
 
-    by_hash: dict[str, list[Run]] = {}
+    groups: dict[str, list[Run]] = {}
     kept: list[Run] = []
     repeats: list[tuple[Path, str]] = []
     for r in runs:
-        h = r.result.config_hash
-        same = by_hash.setdefault(h, []) if h is not None else []
-        twin = next((k for k in same if k.result.run_id != r.result.run_id
-                     and compare(k.result, r.result).ok), None)
-        if twin is not None:
-            repeats.append((r.path, f"repeats run {twin.result.run_id} ({twin.path}): the same "
-                            f"configuration (config hash {h}) with the same numbers (within "
-                            "the reproducibility contract): one experiment, counted once"))
+        key = _experiment(r.result)
+        same = groups.setdefault(key, []) if key is not None else []
+        twin = next((k for k in same if k.result.run_id != r.result.run_id and all(
+            m.what == "config_hash" for m in compare(k.result, r.result).mismatches)), None)
+        if twin is None:
+            same.append(r)
+            kept.append(r)
             continue
-        same.append(r)
-        kept.append(r)
+        t = twin.result
+        why = (f"the same configuration (config hash {t.config_hash})"
+               if t.config_hash == r.result.config_hash else
+               f"the same configuration but the seed ({r.result.seed} against {t.seed}), "
+               f"and scenario {r.result.scenario_id or r.result.scenario.name} draws nothing "
+               f"from its seed: every seed is the same scenario")
+        repeats.append((r.path, f"repeats run {t.run_id} ({twin.path}): {why}, with the same "
+                        "numbers (within the reproducibility contract): one experiment, "
+                        "counted once"))
     return kept, repeats
+
+
+def _experiment(result: RunResult) -> str | None:
+    """What makes two runs one experiment (:func:`one_per_experiment`), or ``None``: the
+    config hash, or the configuration but the seed (``seed_used`` false); and the versions,
+    which make rows of their own (:func:`variant_keys`)."""
+    versions = [_versioned_params(getattr(result, k)) for k in ("controller", "scenario",
+                                                                  "plant")]
+    if result.seed_used is not False:
+        return None if result.config_hash is None else json.dumps(
+            [result.config_hash, versions], sort_keys=True)
+    doc = {k: getattr(result, k).model_dump(mode="json") for k in ("controller", "scenario",
+                                                                   "plant")}
+    doc.update(scenario_id=result.scenario_id, rate=result.control_rate_hz,
+               metrics=sorted(result.metrics))
+    return "unseeded:" + json.dumps(doc, sort_keys=True)
 
 
 def _fmt_param(v) -> str:

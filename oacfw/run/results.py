@@ -169,6 +169,11 @@ class RunResult(_Model):
         "scenarios had versions, or nothing ran)")
     plant: PluginInfo
     seed: int
+    seed_used: bool | None = Field(
+        None, description="whether the scenario drew from the generator its seed starts: "
+        "false, every seed gives the same scenario (SRDO, DRDO) and runs that differ only in "
+        "the seed repeat one experiment (None: nothing ran, or written before this was "
+        "recorded)")
     control_rate_hz: float
     status: RunStatus
     termination: str | None = None

@@ -263,7 +263,9 @@ def run(spec: RunSpec | Mapping[str, Any], out_dir: str | Path | None = None,
     laps = _Laps()
     try:
         scenario = s_spec.cls(s_par)
-        scenario.reset(np.random.default_rng(spec.seed))
+        rng = np.random.default_rng(spec.seed)
+        unseeded = rng.bit_generator.state
+        scenario.reset(rng)
         n_steps = int(round(scenario.duration / dt))
         if n_steps < 1:  # a run of no step would "complete" with no metric
             raise _no_step(s_spec, scenario.duration, spec.control_rate_hz)
@@ -367,6 +369,8 @@ def run(spec: RunSpec | Mapping[str, Any], out_dir: str | Path | None = None,
     laps.lap("episode_s")  # closing the plant (a robot's ramp-down) is the episode's
     result_kw: dict[str, Any] = dict(status=status, termination=termination, error=error,
                                      trace_file=None)
+    if scenario is not None:  # (drawn from in reset or later in the episode: either counts)
+        result_kw["seed_used"] = rng.bit_generator.state != unseeded
     if guard is not None and guard.hidden_steps:
         result_kw["hidden_obstacle_steps"] = guard.hidden_steps
         per = ", ".join(f"obstacle {i}: {int(n)}" for i, n in
