@@ -172,11 +172,10 @@ def _experiment(result: RunResult) -> str | None:
     """What makes two runs one experiment (:func:`one_per_experiment`), or ``None``: the
     config hash, or the configuration but the seed (``seed_used`` false); and the versions,
     which make rows of their own (:func:`variant_keys`)."""
-    versions = [_versioned_params(getattr(result, k)) for k in ("controller", "scenario",
-                                                                  "plant")]
     if result.seed_used is not False:
         return None if result.config_hash is None else json.dumps(
-            [result.config_hash, versions], sort_keys=True)
+            [result.config_hash, *(_version(getattr(result, k)) for k in
+                                   ("controller", "scenario", "plant"))])
     doc = {k: getattr(result, k).model_dump(mode="json") for k in ("controller", "scenario",
                                                                    "plant")}
     doc.update(scenario_id=result.scenario_id, rate=result.control_rate_hz,
@@ -273,14 +272,18 @@ def variant_keys(runs: Sequence[Run], kind: str, versioned: bool = True) -> dict
     return out
 
 
-def _versioned_params(info) -> dict:
-    """A plugin's parameters and, under ``version`` (``plugin_version`` if it has a
-    parameter of that name), its distribution's version: for a remote controller its
-    client's (the WELCOME version in ``controller.provenance``)."""
-    key = "plugin_version" if "version" in info.params else "version"
+def _version(info) -> str | None:
+    """A plugin's distribution's version; a remote controller's: its client's (the WELCOME
+    version in ``controller.provenance``)."""
     served = info.provenance.get("client_name") if info.provenance else None
-    return {**info.params, key: info.provenance.get("client_version") if served
-            else info.version}
+    return info.provenance.get("client_version") if served else info.version
+
+
+def _versioned_params(info) -> dict:
+    """A plugin's parameters and its :func:`_version` under ``version`` (``plugin_version``
+    if it has a parameter of that name)."""
+    key = "plugin_version" if "version" in info.params else "version"
+    return {**info.params, key: _version(info)}
 
 
 def display_name(info) -> str:
