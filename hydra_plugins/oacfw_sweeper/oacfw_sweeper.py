@@ -114,7 +114,7 @@ class OacfwSweeper(BasicSweeper):
             returns = super().sweep(arguments)
             progress.record_jobs(returns)
             return returns
-        except LauncherRefused as exc:  # before any job started: nothing was written
+        except LauncherRefused as exc:  # before any job started: no job ran, no board
             progress.refuse(sweep_dir, str(exc), 2)
             return []
         finally:  # the leaderboard is written next: let idle workers exit meanwhile
