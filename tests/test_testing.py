@@ -187,6 +187,42 @@ def test_a_broken_controller_fails_with_what_to_fix(cls, check, message):
         check_controller(cls, timing=False, duration=0.05)
 
 
+class _NeedsAnAddress(Controller):
+    """Cannot run with its defaults (as the remote controller without a client)."""
+    name = "needs_an_address"
+
+    def __init__(self, params, robot, dt):
+        from oacfw.errors import ParameterError
+
+        raise ParameterError("controller needs_an_address",
+                             [("controller.address", None, "set controller.address")])
+
+    def step(self, state, obstacles, reference):  # (never reached)
+        return ControlOutput(np.zeros(7), _diag())
+
+
+class _WrongSignature(Controller):
+    name = "wrong_signature"
+
+    def __init__(self, params):  # (the interface passes params, robot, dt)
+        pass
+
+    def step(self, state, obstacles, reference):  # (never reached)
+        return ControlOutput(np.zeros(7), _diag())
+
+
+@pytest.mark.parametrize("cls, message", [
+    (_NeedsAnAddress, "the plugin needs parameters its defaults do not give: check it with "
+     "them (oacfw-plugins check needs_an_address -p KEY=VALUE"),
+    (_WrongSignature, "the constructor must accept the interface's arguments"),
+])
+def test_a_constructor_that_fails_says_whether_parameters_or_the_interface_are_at_fault(
+        cls, message):
+    report = check_controller(cls, raise_on_failure=False, timing=False, duration=0.05)
+    (failure,) = [f for f in report.failures if f.check == "construct"]
+    assert message in failure.message, failure.message
+
+
 class _Late(QPController):
     """The main task, until step ``after`` of an episode."""
     after = 0

@@ -37,7 +37,7 @@ from oacfw.controller import Controller, QPController, desired_task_velocity
 from oacfw.params import PluginParams
 from oacfw.model.qp import QP
 from oacfw.model.robot import RobotModel, manipulability
-from oacfw.testing.params import start
+from oacfw.testing.params import construct_failure, start
 from oacfw.testing.report import Report
 from oacfw.testing.scenes import EPISODE_S, Scene, controller_scenes
 from oacfw.run.trace import TraceRecorder
@@ -263,9 +263,8 @@ def _make(cls: type, params: PluginParams, dt: float, report: Report) -> Control
     try:
         return cls(params, RobotModel(), dt)
     except Exception as exc:
-        report.fail("construct", f"{cls.__qualname__}(params, RobotModel(), dt={dt}) raised "
-                    f"{type(exc).__name__}: {exc}; the constructor must accept the "
-                    "interface's arguments")
+        report.fail("construct", construct_failure(
+            report, f"{cls.__qualname__}(params, RobotModel(), dt={dt})", exc))
         return None
 
 

@@ -14,6 +14,7 @@ import types
 import typing
 from typing import Any, Literal
 
+from oacfw.errors import ConfigError
 from oacfw.params import PluginParams
 from oacfw.registry import KINDS, _NAME
 from oacfw.testing.report import Report
@@ -124,3 +125,15 @@ def start(kind: str, cls: type, params: PluginParams | dict[str, Any] | None
     if params is None:
         return report, defaults
     return report, params if isinstance(params, PluginParams) else cls.Params.model_validate(params)
+
+
+def construct_failure(report: Report, call: str, exc: Exception) -> str:
+    """The ``construct`` check's message for ``call`` (``"Flacco(params, RobotModel(),
+    dt=0.001)"``) raising ``exc``: a parameter error says that the plugin needs parameters
+    its defaults do not give, and how to check it with them."""
+    msg = f"{call} raised {type(exc).__name__}: {exc}"
+    if isinstance(exc, ConfigError):
+        return (f"{msg}; the plugin needs parameters its defaults do not give: check it with "
+                f"them (oacfw-plugins check {report.name} -p KEY=VALUE, or check_plugin("
+                f"{report.name!r}, {report.kind!r}, params={{...}}))")
+    return f"{msg}; the constructor must accept the interface's arguments"

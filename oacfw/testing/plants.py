@@ -18,7 +18,7 @@ import numpy as np
 
 from oacfw.params import PluginParams
 from oacfw.model.robot import Q_READY, RobotModel
-from oacfw.testing.params import start
+from oacfw.testing.params import construct_failure, start
 from oacfw.testing.report import Report
 from oacfw.types import Obstacles, PlantEvents, RobotState
 
@@ -115,8 +115,8 @@ def check_plant(cls: type, params: PluginParams | dict[str, Any] | None = None, 
             try:
                 plants.append(cls(params, RobotModel(), dt))
             except Exception as exc:
-                report.fail("construct", f"{cls.__qualname__}(params, RobotModel(), dt) "
-                            f"raised {type(exc).__name__}: {exc}")
+                report.fail("construct", construct_failure(
+                    report, f"{cls.__qualname__}(params, RobotModel(), dt)", exc))
                 return report
         times: list[float] = []
         first = _episode(plants[0], dt, robot, report, times)

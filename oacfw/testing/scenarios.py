@@ -22,7 +22,7 @@ from oacfw.errors import OacfwError
 from oacfw.params import PluginParams
 from oacfw.model.robot import RobotModel
 from oacfw.scenario import Scenario
-from oacfw.testing.params import start
+from oacfw.testing.params import construct_failure, start
 from oacfw.testing.report import Report
 from oacfw.types import Obstacles, TaskReference
 
@@ -149,8 +149,8 @@ def check_scenario(cls: type, params: PluginParams | dict[str, Any] | None = Non
         n = first.n_obstacles
         duration = first.duration
     except Exception as exc:
-        report.fail("construct", f"{cls.__qualname__}(params) or its n_obstacles/duration "
-                    f"raised {type(exc).__name__}: {exc}")
+        report.fail("construct", construct_failure(
+            report, f"{cls.__qualname__}(params) or its n_obstacles/duration", exc))
         return report
     if not (isinstance(n, (int, np.integer)) and n >= 0):
         report.fail("shape", f"n_obstacles is {n!r}; return an int >= 0")
