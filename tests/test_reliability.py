@@ -502,6 +502,13 @@ def test_a_rerun_of_the_same_configuration_counts_once_unless_its_numbers_differ
     (tmp_path / "trial2" / "result.json").write_text(json.dumps(other))
     lb = build(*load_runs([one_run, tmp_path / "trial2"]))
     assert len(lb.runs) == 2 and lb.unreadable == []
+    # a robot's trials are real repeats, however alike their numbers: all counted
+    for i in (1, 2):
+        robot = {**first, "run_id": f"{i:032x}", "plant": {**first["plant"], "name": "franka"}}
+        (tmp_path / "robot" / f"t{i}").mkdir(parents=True)
+        (tmp_path / "robot" / f"t{i}" / "result.json").write_text(json.dumps(robot))
+    lb = build(*load_runs([tmp_path / "robot"]))
+    assert len(lb.runs) == 2 and lb.unreadable == []
 
 
 def test_the_seeds_of_a_scenario_without_random_variation_count_once(tmp_path):

@@ -134,8 +134,8 @@ def one_per_experiment(runs: list[Run]) -> tuple[list[Run], list[tuple[Path, str
     the same numbers is the same experiment: a sweep repeated into another directory, or
     ``+controller=a,a``, on a deterministic plant would otherwise narrow every interval as
     if it were new evidence.  So are the seeds of a scenario without random variation
-    (``seed=0,1,2`` on SRDO).  Repeats with other numbers (trials on a real robot) all
-    count.
+    (``seed=0,1,2`` on SRDO).  Repeats with other numbers, and every run on a robot (its
+    trials are real repeats), all count.
 
     An experiment is a configuration (its hash) or, for a scenario that draws nothing from
     its seeded generator (``seed_used`` false: SRDO, DRDO), the configuration but the seed:
@@ -171,7 +171,11 @@ def one_per_experiment(runs: list[Run]) -> tuple[list[Run], list[tuple[Path, str
 def _experiment(result: RunResult) -> str | None:
     """What makes two runs one experiment (:func:`one_per_experiment`), or ``None``: the
     config hash, or the configuration but the seed (``seed_used`` false); and the versions,
-    which make rows of their own (:func:`variant_keys`)."""
+    which make rows of their own (:func:`variant_keys`).  ``None`` (every run counts) for a
+    plant that is not a simulation oacfw knows: a robot's (``exclusive_hardware``) trials
+    are real repeats, however alike their numbers."""
+    if not _simulated(result.plant.name):
+        return None
     if result.seed_used is not False:
         return None if result.config_hash is None else json.dumps(
             [result.config_hash, *(_version(getattr(result, k)) for k in
@@ -270,6 +274,18 @@ def variant_keys(runs: Sequence[Run], kind: str, versioned: bool = True) -> dict
             out[id(r)] = (name if not variants else fits[0] if len(fits) == 1
                           else label(name, p, sorted(p)))
     return out
+
+
+@functools.cache
+def _simulated(plant: str) -> bool:
+    """Whether ``plant`` is an installed plant that drives no hardware."""
+    from oacfw.errors import ConfigError
+    from oacfw.registry import default_registry
+
+    try:
+        return not default_registry().get("plant", plant).cls.exclusive_hardware
+    except ConfigError:  # not installed here: nothing is known of it
+        return False
 
 
 def _version(info) -> str | None:
