@@ -140,6 +140,26 @@ def test_an_episode_shorter_than_one_control_period_is_a_config_error(tmp_path, 
     assert RunResult.load(tmp_path / "result.json").status == "invalid"
 
 
+def test_a_configuration_refused_in_setup_leaves_nothing_from_the_python_api(tmp_path):
+    """``run()`` raises a ConfigError "before anything runs": a refusal found in setup (no
+    step) leaves neither the directory it made nor a claim on one it was given, so the
+    corrected run goes into it (before: 'in use by run ..., which is still running')."""
+    from oacfw.errors import ParameterError
+    from oacfw.runner import run
+
+    short = {"controller": "baseline", "scenario": {"name": "srdo", "params":
+                                                    {"duration": 1e-4}}, "save_trace": False}
+    with pytest.raises(ParameterError, match="scenario.duration=0.0001"):
+        run(short, tmp_path / "made")
+    assert not (tmp_path / "made").exists()
+    (tmp_path / "given").mkdir()
+    with pytest.raises(ParameterError):
+        run(short, tmp_path / "given")
+    assert list((tmp_path / "given").iterdir()) == []
+    ok = {**short, "scenario": {"name": "srdo", "params": {"duration": 0.1}}}
+    assert run(ok, tmp_path / "given").status == "completed"
+
+
 def test_resume_refuses_a_result_made_by_other_versions_and_keeps_it(tmp_path, capsys):
     """Before: ``resume=true`` kept any complete result of the same configuration hash,
     so a sweep resumed after an upgrade mixed two releases of a controller."""

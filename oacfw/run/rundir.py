@@ -101,6 +101,19 @@ def release(run_dir: str | Path, run_id: str) -> None:
              "created_at": holder.created_at, "finished": True}))
 
 
+def unclaim(run_dir: str | Path, run_id: str, remove_dir: bool) -> None:
+    """Undo :func:`claim` of ``run_id`` before the run wrote anything (a configuration
+    refused in setup): its claim goes, and with ``remove_dir`` (the claim made it) the
+    directory too when nothing else is in it."""
+    holder = read_claim(run_dir)
+    if holder is None or holder.run_id != run_id:
+        return
+    with contextlib.suppress(OSError):
+        (Path(run_dir) / CLAIM).unlink()
+        if remove_dir:
+            Path(run_dir).rmdir()  # (only if empty)
+
+
 def complete_result(run_dir: str | Path) -> bool:
     """Whether ``run_dir`` holds a readable ``result.json`` of a run that ran to its end."""
     try:

@@ -32,7 +32,7 @@ from oacfw.run.results import (ErrorInfo, HostInfo, MetricInfo, PhaseTimes, Plug
                            TimingStats)
 from oacfw.model.robot import RobotModel
 from oacfw.scenario import scenario_id
-from oacfw.run.rundir import claim, new_run_id, release
+from oacfw.run.rundir import claim, new_run_id, read_claim, release, unclaim
 from oacfw.run.trace import RunData, Trace, TraceRecorder, write_npz
 from oacfw.types import FALLBACK_STATUSES, NO_EVENTS, Obstacles
 
@@ -239,6 +239,9 @@ def run(spec: RunSpec | Mapping[str, Any], out_dir: str | Path | None = None,
     res = Resolved(spec, registry)
     run_id = run_id or new_run_id()
     out = Path(out_dir) if out_dir is not None else None
+    # a caller that claimed the directory for this run (the CLI) writes its invalid result
+    held = out is not None and getattr(read_claim(out), "run_id", None) == run_id
+    made = out is not None and not out.exists()
     if out is not None:
         claim(out, run_id, overwrite=overwrite, takeover=takeover)
     dt = 1.0 / spec.control_rate_hz
@@ -327,7 +330,9 @@ def run(spec: RunSpec | Mapping[str, Any], out_dir: str | Path | None = None,
                     status, termination = "terminated", events.terminated
                     break
         k = None
-    except ConfigError:
+    except ConfigError:  # refused in setup (e.g. no step): as before anything ran
+        if out is not None and not held:
+            unclaim(out, run_id, remove_dir=made)
         raise
     except KeyboardInterrupt as exc:  # Ctrl-C: the episode ends here, and keeps what it did
         status, interrupted = "failed", exc
