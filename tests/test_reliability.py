@@ -521,8 +521,8 @@ def test_the_seeds_of_a_scenario_without_random_variation_count_once(tmp_path):
     for seed in (0, 1, 2):
         assert run(spec(seed=seed, metrics=["safety"]), tmp_path / "drdo" / f"s{seed}"
                    ).seed_used is False
-        family = {"controller": {"name": "baseline"}, "scenario": {"name": "crossing"},
-                  "seed": seed, "metrics": ["safety"]}
+        family = {"controller": {"name": "baseline"}, "scenario": {
+            "name": "crossing", "params": {"duration": 2.5}}, "seed": seed, "metrics": ["safety"]}
         assert run(family, tmp_path / "crossing" / f"s{seed}").seed_used is True
     lb = build(*load_runs([tmp_path / "drdo"]))
     assert [r.result.seed for r in lb.runs] == [0] and len(lb.unreadable) == 2
