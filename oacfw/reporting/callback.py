@@ -70,7 +70,9 @@ class LeaderboardCallback(Callback):
         run_dir = Path(str(config.hydra.runtime.output_dir))
         if not (run_dir / "result.json").is_file():
             return  # refused before it ran (another run's directory): nothing to draw
-        if _status(run_dir / "result.json") == "invalid":
+        from oacfw.run.rundir import result_status
+
+        if result_status(run_dir) == "invalid":
             return  # its configuration was refused (the error said why): nothing ran
         try:
             from oacfw.reporting.replay import write_replay
@@ -142,13 +144,3 @@ class LeaderboardCallback(Callback):
         print(f"leaderboard -> {paths['html']}" + (f"; figures -> {sweep_dir / 'figures'}"
                                                    if figures else ""))
         return paths
-
-
-def _status(path: Path) -> str | None:
-    """The ``status`` of a ``result.json`` (``None`` if it cannot be read)."""
-    import json
-
-    try:
-        return json.loads(path.read_text()).get("status")
-    except (OSError, ValueError, AttributeError):
-        return None

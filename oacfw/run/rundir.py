@@ -114,13 +114,18 @@ def unclaim(run_dir: str | Path, run_id: str, remove_dir: bool) -> None:
             Path(run_dir).rmdir()  # (only if empty)
 
 
-def complete_result(run_dir: str | Path) -> bool:
-    """Whether ``run_dir`` holds a readable ``result.json`` of a run that ran to its end."""
+def result_status(run_dir: str | Path) -> str | None:
+    """The ``status`` of ``run_dir``'s ``result.json`` (``None``: none, or unreadable)."""
     try:
         raw = json.loads((Path(run_dir) / "result.json").read_text())
-        return isinstance(raw, dict) and raw.get("status") in ("completed", "terminated")
     except (OSError, ValueError):
-        return False
+        return None
+    return raw.get("status") if isinstance(raw, dict) else None
+
+
+def complete_result(run_dir: str | Path) -> bool:
+    """Whether ``run_dir`` holds a readable ``result.json`` of a run that ran to its end."""
+    return result_status(run_dir) in ("completed", "terminated")
 
 
 def claim(run_dir: str | Path, run_id: str, *, overwrite: bool = False,
