@@ -201,3 +201,44 @@ def test_a_step_with_every_pair_beyond_the_row_cut_skips_to_the_same_commands(
     skipped = sum(bool(short.terms.distance.min() >= short.row_cut)
                   for _ in lockstep(short, full, sc_cls(sc_cls.Params()), steps))
     assert fewest < skipped < most, skipped  # both paths were taken
+
+
+class _SelectsEveryStep(CBF):
+    """CBF as before its shortcuts: each step's rows built with their masks computed anew,
+    every pair's bound computed against ``d_detect`` (inf by default)."""
+
+    def pairs(self, ctx):
+        t = super().pairs(ctx)
+        if t is not None:
+            t.row = pair_rows(self._jac, t.link, t.point, t.normal)
+        return t
+
+    def avoid(self, ctx):
+        self.terms = t = self.pairs(ctx)
+        if t is None:
+            return
+        b = self.bound(t)
+        b[~(t.distance < self._detect)] = np.nan
+        keep = np.isfinite(b) & (np.einsum("ij,ij->i", t.row, t.row) >= 1e-6)
+        m = int(np.count_nonzero(keep))
+        if m:
+            ctx.G[:m], ctx.h[:m] = t.row[keep], b[keep]
+            ctx.n_rows = m
+            self._row_slot = t.slot[keep].tolist()
+            self.mark(ctx, t, keep, -b[keep])
+
+
+def test_pair_rows_masks_kept_per_obstacle_set_change_no_bit(registry):
+    """A pair controller keeps each set of usable obstacles' row masks and buffers (which
+    joints move each pair's point) instead of building them every step: through
+    crossing-v1 with perception faults (obstacles vanish and come back, so the set of
+    pairs changes), cbf's commands and diagnostics are those of the step that builds
+    them anew, bit for bit."""
+    sc_cls = registry.get("scenario", "crossing").cls
+    fast, ref = CBF(CBFParams(), RobotModel(), DT), _SelectsEveryStep(CBFParams(), RobotModel(), DT)
+    sc = sc_cls(sc_cls.Params(perception_faults=True))
+    sc.reset(np.random.default_rng(0))
+    layouts = set()
+    for _ in lockstep(fast, ref, sc, 2500):
+        layouts.add(fast._layout_key)
+    assert len(layouts) > 3, layouts  # the obstacle set changed

@@ -79,8 +79,14 @@ def _row_map() -> np.ndarray:
 _ROW_MAP = _row_map()
 
 
+def beyond_body(link: np.ndarray) -> np.ndarray:
+    """(P, 7) bool: the joints that do not move a point on body ``link[k]`` (those after it)."""
+    return _COLS[None, :] >= link[:, None]
+
+
 def pair_rows(jac: np.ndarray, link: np.ndarray, point: np.ndarray,
-              normal: np.ndarray) -> np.ndarray:
+              normal: np.ndarray, beyond: np.ndarray | None = None,
+              ph: np.ndarray | None = None) -> np.ndarray:
     """Rows ``n_k^T J_{p_k}`` (P, 7) of points ``p_k`` fixed on bodies ``link[k]``.
 
     Column i of a point's translational Jacobian is ``z_i x (p - o_i)`` for the joints up to
@@ -88,13 +94,18 @@ def pair_rows(jac: np.ndarray, link: np.ndarray, point: np.ndarray,
     WORLD joint Jacobian (``data.J``: rows ``v = o_i x z_i``, then ``z_i``) and the columns
     beyond the body set to 0 (as :func:`~oacfw_plugins.controllers._shapes.point_rows`).
     ``[n ; p x n]`` is one matmul of the outer products ``[1 ; p] n^T`` (:func:`_row_map`).
+
+    ``beyond`` (:func:`beyond_body` of ``link``) and ``ph`` (a (P, 4) buffer whose first
+    column is 1) may be passed in by a caller whose ``link`` stays the same from step to
+    step; they are computed otherwise.
     """
     P = point.shape[0]
-    ph = np.ones((P, 4))
+    if ph is None:
+        ph = np.ones((P, 4))
     ph[:, 1:] = point
     W = (ph[:, :, None] * normal[:, None, :]).reshape(P, 12) @ _ROW_MAP  # [n ; p x n]
     rows = W @ jac
-    rows[_COLS[None, :] >= link[:, None]] = 0.0
+    rows[beyond_body(link) if beyond is None else beyond] = 0.0
     return rows
 
 
@@ -141,13 +152,14 @@ class PairController(QPController):
             slot = obstacle * C + np.tile(np.arange(C), M)
             # the slots as a slice when they are the first P ones (every obstacle usable)
             where = slice(0, M * C) if np.array_equal(slot, np.arange(M * C)) else slot
-            self._layout = (obstacle, np.tile(pp.link, len(use)), slot, where)
+            link = np.tile(pp.link, len(use))
+            self._layout = (obstacle, link, slot, where, beyond_body(link), np.ones((M * C, 4)))
             self._layout_key = key
-        obstacle, link, slot, where = self._layout
+        obstacle, link, slot, where, beyond, ph = self._layout
         point, normal = pp.point.reshape(-1, 3), pp.normal.reshape(-1, 3)
-        t = PairTerms(slot, obstacle, link,
-                      pp.distance.reshape(-1), point, normal,
-                      pair_rows(self._jac, link, point, normal), self._along(obs, obstacle, normal))
+        t = PairTerms(slot, obstacle, link, pp.distance.reshape(-1), point, normal,
+                      pair_rows(self._jac, link, point, normal, beyond, ph),
+                      self._along(obs, obstacle, normal))
         cp = ctx.control_points
         cp.link[where], cp.position[where] = link, point
         cp.distance[where], cp.obstacle[where] = t.distance, obstacle
@@ -158,7 +170,9 @@ class PairController(QPController):
         when at least one is closer than :attr:`row_cut`; ``None`` otherwise, when no pair
         can get a row and the rows' terms need not be computed."""
         self.terms = t = self.pairs(ctx)
-        return t if t is not None and (t.distance < self.row_cut).any() else None
+        if t is None or self.row_cut == math.inf:
+            return t
+        return t if (t.distance < self.row_cut).any() else None
 
     def _along(self, obs, obstacle: np.ndarray, normal: np.ndarray) -> np.ndarray:
         """``n . v_obs`` of each pair (P,) [m/s]; 0 where the obstacle's velocity is unknown
@@ -216,11 +230,13 @@ class PairBarrierController(RelaxRetreats, PairController):
         if t is None:
             return
         b = self.bound(t)
-        keep = np.isfinite(b) & (np.einsum("ij,ij->i", t.row, t.row) >= G_MIN2)
+        keep = np.isfinite(b)
+        keep &= np.einsum("ij,ij->i", t.row, t.row) >= G_MIN2
         m = int(np.count_nonzero(keep))
         if not m:
             return
-        ctx.G[:m], ctx.h[:m] = t.row[keep], b[keep]
+        b = b[keep]
+        ctx.G[:m], ctx.h[:m] = t.row[keep], b
         ctx.n_rows = m
-        self._row_slot = t.slot[keep].tolist()
-        self.mark(ctx, t, keep, -b[keep])
+        self._row_slot = t.slot[keep]
+        self.mark(ctx, t, keep, -b)

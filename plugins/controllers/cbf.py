@@ -75,7 +75,8 @@ class CBF(PairBarrierController):
     def bound(self, t: PairTerms) -> np.ndarray:
         h = t.distance - self._dsafe  # the barrier h_k(q)
         b = self._gamma * h + t.along  # (B): gamma h + dh/dt
-        b[~(t.distance < self._detect)] = np.nan
+        if self._detect < math.inf:
+            b[~(t.distance < self._detect)] = np.nan
         return b
 
 
