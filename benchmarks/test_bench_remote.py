@@ -7,10 +7,11 @@
   Pinocchio + PIQP, nothing else) so that the three see the same machine load.  The round
   trip is ``p50(remote) - p50(in-process)``; target: <= 1x the floor's p50.
   ``extra_info`` holds every number [us], the ratio and the share of the 1 ms control
-  period.  Run four ways: both ends blocking at once for the next
+  period.  Run five ways: both ends blocking at once for the next
   message; the server busy-polling 1 ms for the next STEP first (``--spin-us 1000``);
   oacfw's end busy-polling 1 ms for each COMMAND first (``controller.spin_us=1000``);
-  both.
+  both; and the messages through shared memory, both ends spinning
+  (``controller.shared_memory=true``).
 * ``test_transport_round_trip``: one STEP out and one COMMAND back (Flacco's sizes, one
   obstacle) through each transport considered, an echo server in another process: the
   Unix-domain SOCK_SEQPACKET socket and loopback TCP oacfw uses, and ZeroMQ REQ/REP over
@@ -47,17 +48,21 @@ def _cpu_s(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-@pytest.mark.parametrize("spin_us,oacfw_spin_us",
-                         [(0, 0), (1000, 0), (0, 1000), (1000, 1000)])
+@pytest.mark.parametrize("spin_us,oacfw_spin_us,shared_memory",
+                         [(0, 0, False), (1000, 0, False), (0, 1000, False),
+                          (1000, 1000, False), (0, 0, True)],
+                         ids=["blocking", "server-spins", "oacfw-spins", "both-spin",
+                              "shared-memory"])
 @pytest.mark.parametrize("controller", ["flacco", "baseline"])
 def test_remote_round_trip_against_the_floor(benchmark, registry, controller, spin_us,
-                                             oacfw_spin_us):
+                                             oacfw_spin_us, shared_memory):
     bare, _ = floor_step(registry)
     here, state, obs, ref = make_step(registry, controller, t=T)
     cls = registry.get("controller", "remote").cls
     cmd = [sys.executable, "-m", "oacfw.remote", "serve", "--controller", controller,
            "--spin-us", str(spin_us)]
-    there = cls(cls.Params(command=cmd, spin_us=oacfw_spin_us), RobotModel(), 1e-3)
+    there = cls(cls.Params(command=cmd, spin_us=oacfw_spin_us, shared_memory=shared_memory),
+                RobotModel(), 1e-3)
     try:
         there.reset(state, obs)
         a, b = here.step(state, obs, ref), there.step(state, obs, ref)
@@ -86,7 +91,8 @@ def test_remote_round_trip_against_the_floor(benchmark, registry, controller, sp
         # server's step - the same step in-process (free of waiting for the scheduler)
         rt_cpu = rc + served_us - lc
         info = dict(controller=controller, server_spin_us=spin_us,
-                    oacfw_spin_us=oacfw_spin_us, floor_p50_us=f50, inprocess_p50_us=l50,
+                    oacfw_spin_us=oacfw_spin_us, shared_memory=str(shared_memory),
+                    floor_p50_us=f50, inprocess_p50_us=l50,
                     remote_p50_us=r50,
                     remote_p99_us=r99, round_trip_p50_us=rt50, round_trip_p99_us=rt99,
                     round_trip_over_floor=rt50 / f50, share_of_1ms_period=rt50 / 1000.0,

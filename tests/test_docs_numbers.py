@@ -87,6 +87,7 @@ CHECKED: dict[str, dict[str, tuple]] = {
     },
     "docs/remote.md": {
         "2 s": ("const", "oacfw.remote.link:STOP_GRACE_S"),
+        "20 ms": ("const", "oacfw.remote.shm:IDLE_S"),
     },
     "docs/plugins.md": {
         "95 %": ("const", "oacfw.reporting.stats:LEVEL"),

@@ -18,6 +18,7 @@ import pytest
 
 from oacfw.errors import ParameterError
 from oacfw.remote import EndpointError, serve
+from oacfw.remote.errors import PeerClosedError
 from oacfw.remote.transport import listen, parse_endpoint
 from oacfw.remote.wire import (HEADER_SIZE, PROTOCOL_VERSION, Frame, MsgType, command_fields,
                                message, parse_header, step_fields)
@@ -446,3 +447,109 @@ def test_listing_the_plugins_imports_neither_the_link_nor_the_server():
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           timeout=120)
     assert proc.returncode == 0, proc.stderr
+
+
+# --- shared memory ------------------------------------------------------------------------
+def _regions() -> set[str]:
+    return {p.name for p in Path("/dev/shm").glob("oacfw-remote-*")}
+
+
+def test_flacco_over_shared_memory_is_bit_identical_and_leaves_no_region(tmp_path):
+    """``controller.shared_memory=true``: the session's messages go through a region both
+    processes map (the client lists the feature); the commands and metrics are the
+    in-process ones bit for bit, and the region's file is gone when the run is."""
+    before = _regions()
+    cmd = [sys.executable, "-m", "oacfw.remote", "serve", "--controller", "flacco"]
+    scenario = {"name": "drdo", "params": {"duration": 1.5}}
+    here = run({"controller": {"name": "flacco"}, "scenario": scenario}, tmp_path / "here")
+    there = run({"controller": {"name": "remote", "params": {
+        "command": cmd, "shared_memory": True}}, "scenario": scenario}, tmp_path / "there")
+    assert here.status == there.status == "completed" and there.metrics == here.metrics
+    a, b = RunData.load(tmp_path / "here").trace, RunData.load(tmp_path / "there").trace
+    assert np.array_equal(a.qd_cmd, b.qd_cmd)
+    assert there.controller.provenance["features"] == ["shared_memory"]
+    assert _regions() == before
+
+
+def test_a_client_that_crashes_or_hangs_over_shared_memory_fails_the_run_at_its_step(
+        monkeypatch, tmp_path):
+    """Nothing travels on the socket while both ends spin on the region: its hang-up is how
+    oacfw learns of a crash (within the spin's check interval, not at the step timeout);
+    a hang is the step timeout's, as on the socket."""
+    monkeypatch.setenv("PYTHONPATH", str(TESTS))
+    before = _regions()
+    cmd = [sys.executable, "-m", "oacfw.remote", "serve", "--session", "remote_clients:Hold"]
+    res = run(remote(command=cmd, shared_memory=True, step_timeout_s=5.0,
+                     params={"fault": "crash", "at": 7}))
+    assert res.phase_times.episode_s < 2.0
+    failed(res, 7, "'hold 1.0'", "at step 7", "closed the connection", "code 3")
+    res = run(remote(command=cmd, shared_memory=True, step_timeout_s=0.2,
+                     params={"fault": "hang", "at": 4}))
+    failed(res, 4, "'hold 1.0'", "no COMMAND within controller.step_timeout_s=0.2 s")
+    assert _regions() == before
+
+
+def test_a_shared_memory_session_with_a_server_thread_of_the_same_process_is_refused(
+        tmp_path):
+    """Two spinning threads of one process take turns holding Python's GIL (a step took
+    seconds): the server refuses the second channel of its process, naming it."""
+    res = run(remote(endpoint=served(tmp_path, Hold), shared_memory=True))
+    failed(res, None, "cannot be mapped", "already open in this process",
+           "a process of its own")
+
+
+def test_a_client_that_does_not_map_the_offered_shared_memory_fails_the_setup(tmp_path):
+    """A client of an SDK without the feature answers WELCOME without it: the run fails
+    in setup saying so (rather than a benchmark of another transport than asked for)."""
+    before = _regions()
+
+    def answer(mtype, step, body):
+        return welcome() if mtype == MsgType.HELLO else None
+
+    res = run(remote(endpoint=raw_server(tmp_path, answer), shared_memory=True))
+    failed(res, None, "does not map the shared memory HELLO offered", "'shared_memory'")
+    assert _regions() == before
+
+
+def test_shared_memory_with_a_tcp_endpoint_is_a_parameter_error_naming_both():
+    with pytest.raises(ParameterError) as exc:
+        run(remote(endpoint="tcp://127.0.0.1:5999", shared_memory=True))
+    text = str(exc.value)
+    assert "controller.endpoint='tcp://127.0.0.1:5999', controller.shared_memory=True are " \
+        "invalid together" in text and "Unix-socket" in text
+
+
+def test_a_shared_memory_channel_cuts_a_longer_message_like_a_seqpacket_socket(
+        tmp_path, monkeypatch):
+    from oacfw.remote.shm import ShmChannel
+
+    # both ends in this process, not spinning against each other: the one-per-process
+    # guard is not what this tests
+    monkeypatch.setattr(ShmChannel, "_claim", classmethod(lambda cls, oacfw: None))
+    monkeypatch.setattr(ShmChannel, "_release", classmethod(lambda cls, oacfw: None))
+    a, b = socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET)
+    ours = ShmChannel.create(a, capacity=64, directory=tmp_path)
+    theirs = ShmChannel.attach(str(ours.path), 64, b)
+    try:
+        ours.send(b"hello")
+        buf = bytearray(8)
+        assert theirs.recv(buf, 1.0) == (buf, 5) and buf[:5] == b"hello"
+        theirs.send(b"0123456789")
+        assert ours.recv(buf, 1.0) == (buf, 8) and buf == b"01234567"  # cut: len(buf)
+        with pytest.raises(ValueError, match="longer than the shared-memory channel's 64"):
+            ours.send(bytes(65))
+        t0 = time.perf_counter()
+        with pytest.raises(TimeoutError):
+            ours.recv(buf, 0.02)
+        assert time.perf_counter() - t0 >= 0.02
+        # a quiet wait spins 20 ms, then sleeps between its checks: the core is let go
+        t0, cpu0 = time.perf_counter(), time.thread_time()
+        with pytest.raises(TimeoutError):
+            ours.recv(buf, 0.3)
+        assert time.perf_counter() - t0 >= 0.3 and time.thread_time() - cpu0 < 0.15
+        theirs.close()
+        with pytest.raises(PeerClosedError):
+            ours.recv(buf, 5.0)
+    finally:
+        ours.close()
+        theirs.close()

@@ -131,6 +131,24 @@ def test_a_spinning_cpp_client_answers_bit_for_bit_like_a_blocking_one(binary, t
     assert np.array_equal(a.qd_cmd, b.qd_cmd) and np.array_equal(a.q, b.q)
 
 
+def test_the_cpp_client_over_shared_memory_answers_bit_for_bit_like_over_the_socket(
+        binary, tmp_path):
+    """The C++ SDK maps the region HELLO offers (release stores, acquire loads against the
+    Python end's ordered ones) and lists the feature; a crash of it is seen through the
+    silent socket's hang-up (tests/test_remote.py covers that for both SDKs' protocol)."""
+    scenario = {"name": "drdo", "params": {"duration": 1.0}}
+    res = {}
+    for shm in (False, True):
+        params = {"command": [str(binary)], "shared_memory": shm}
+        res[shm] = run({"controller": {"name": "remote", "params": params},
+                        "scenario": scenario}, tmp_path / str(shm))
+        assert res[shm].status == "completed", res[shm].error
+    assert res[True].controller.provenance["features"] == ["kinematics", "shared_memory"]
+    assert res[False].metrics == res[True].metrics
+    a, b = (RunData.load(tmp_path / str(s)).trace for s in (False, True))
+    assert np.array_equal(a.qd_cmd, b.qd_cmd) and np.array_equal(a.q, b.q)
+
+
 @pytest.mark.parametrize("spin", ["-5", "1e7", "fast"])
 def test_the_cpp_sdk_refuses_a_spin_out_of_range_with_exit_code_2(binary, tmp_path, spin):
     proc = subprocess.run([str(binary), f"unix://{tmp_path / 'c.sock'}"], capture_output=True,

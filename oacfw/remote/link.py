@@ -23,6 +23,7 @@ import numpy as np
 import oacfw
 from oacfw.remote.errors import (EndpointError, PeerClosedError, ProtocolError,
                                  RemoteControllerError)
+from oacfw.remote.shm import SHARED_MEMORY, ShmChannel, supported
 from oacfw.remote.transport import Channel, Endpoint, connect, parse_endpoint, taken
 from oacfw.remote.wire import (HEADER, HEADER_SIZE, KINEMATICS, MAGIC, PROTOCOL_VERSION,
                                Frame, MsgType, command_fields, field_views, message,
@@ -30,8 +31,8 @@ from oacfw.remote.wire import (HEADER, HEADER_SIZE, KINEMATICS, MAGIC, PROTOCOL_
 
 #: environment variable holding the endpoint a started client must listen on
 ENDPOINT_ENV = "OACFW_REMOTE_ENDPOINT"
-#: the features a client may ask for in WELCOME
-FEATURES = (KINEMATICS,)
+#: the features a client may ask for in WELCOME (shared memory only when HELLO offered it)
+FEATURES = (KINEMATICS, SHARED_MEMORY)
 #: largest control-point count K a client may announce
 MAX_POINTS = 10_000
 _STEP_INDEX = struct.Struct("<I")
@@ -85,11 +86,14 @@ class RemoteLink:
             spinning on this end alone was mostly slower than blocking
             (``benchmarks/test_bench_remote.py``, docs/remote.md).  The step timeout
             counts from the end of the spin.
+        shared_memory: after the handshake, exchange every message through shared memory
+            (:mod:`oacfw.remote.shm`: both ends spin; Unix-socket endpoints; the client
+            must list the feature in WELCOME, or the session fails).
     """
 
     def __init__(self, endpoint: str | None, command: list[str] | str | None, params: dict,
                  dt: float, handshake_timeout: float, step_timeout: float,
-                 spin_s: float = 0.0):
+                 spin_s: float = 0.0, shared_memory: bool = False):
         self.step_timeout, self.handshake_timeout = step_timeout, handshake_timeout
         self.spin_ns = int(spin_s * 1e9)
         self.proc: subprocess.Popen | None = None
@@ -142,6 +146,17 @@ class RemoteLink:
         self._poller = select.poll()
         self._poller.register(sock, select.POLLIN)
         self.rbuf = bytearray(1 << 16)
+        self.shm: ShmChannel | None = None
+        if shared_memory:
+            why = supported() or (None if ep.scheme == "unix" else
+                                  f"controller.endpoint={ep.text} is not a Unix socket "
+                                  "(the client must run on this machine)")
+            if why:
+                self._fail(None, f"controller.shared_memory=true cannot be used: {why}")
+            try:
+                self.shm = self._state["shm"] = ShmChannel.create(sock)
+            except OSError as exc:
+                self._fail(None, f"the shared-memory region could not be made: {exc}")
         self._hello(params, dt, cmd)
 
     # --- faults -----------------------------------------------------------------------
@@ -220,8 +235,12 @@ class RemoteLink:
     def _hello(self, params: dict, dt: float, cmd: list[str]) -> None:
         hello = {"protocol": PROTOCOL_VERSION, "oacfw_version": oacfw.__version__, "dt": dt,
                  "params": params}
+        if self.shm is not None:
+            hello["shm"] = self.shm.offer()
         self._send(message(MsgType.HELLO, 0, json.dumps(hello).encode()), None)
         buf, n = self._recv(MsgType.WELCOME, None, self.handshake_timeout, None)
+        if self.shm is not None:
+            self.shm.unlink()  # mapped by both ends now (or never by the client)
         try:
             doc = json.loads(bytes(buf[HEADER_SIZE:n]).decode())
             name, version = doc["name"], doc["version"]
@@ -236,8 +255,16 @@ class RemoteLink:
         if unknown:
             self._fail(None, f"it asks for unknown feature(s) {unknown}; known: "
                        f"{list(FEATURES)}", ProtocolError)
+        if (SHARED_MEMORY in features) != (self.shm is not None):
+            self._fail(None, f"it lists {SHARED_MEMORY!r} in WELCOME, which HELLO did not "
+                       "offer" if self.shm is None else "it does not map the shared memory "
+                       f"HELLO offered (no {SHARED_MEMORY!r} in its WELCOME features "
+                       f"{features}): a client of an SDK without it, or run without "
+                       "controller.shared_memory", ProtocolError)
         self.info = ClientInfo(name, version, tuple(features), PROTOCOL_VERSION, self.ep.text,
                                tuple(cmd))
+        if self.shm is not None:  # the session's messages go through the region from here
+            self.channel = self._state["channel"] = self.shm
 
     @property
     def kinematics(self) -> bool:
@@ -274,6 +301,19 @@ class RemoteLink:
         buf = self.step_frame.buf
         _STEP_INDEX.pack_into(buf, 8, step)
         ch = self.channel
+        if ch is self.shm:  # (always spinning; a hang-up of the silent socket ends the wait)
+            ch.send(buf)
+            try:
+                n = ch.recv(self.rbuf, self.step_timeout)[1]
+            except TimeoutError:
+                n = None
+            except PeerClosedError:
+                n = 0
+            if n == self._command_size and HEADER.unpack_from(self.rbuf) == (
+                    MAGIC, PROTOCOL_VERSION, MsgType.COMMAND, step, self.command_body):
+                return self.command
+            self._diagnose(step, n)
+            return self.command
         try:
             ch.sock.sendall(buf)
         except OSError as exc:
@@ -347,6 +387,11 @@ def _put_obstacles(v: dict[str, np.ndarray], obs) -> None:
 def _shutdown(state: dict) -> None:
     """BYE (best effort), close the socket, stop the process, remove the temporary dir."""
     ch: Channel | None = state.pop("channel", None)
+    shm: ShmChannel | None = state.pop("shm", None)
+    if shm is not None:
+        shm.unlink()
+        if shm is not ch:  # the handshake did not get as far as the switch
+            shm.close()
     if ch is not None:
         try:
             ch.send(message(MsgType.BYE))

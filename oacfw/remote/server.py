@@ -33,6 +33,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from oacfw.remote.errors import PeerClosedError
+from oacfw.remote.shm import SHARED_MEMORY, ShmChannel, supported
 from oacfw.remote.transport import Channel, Endpoint, listen, parse_endpoint
 from oacfw.remote.wire import (HEADER, HEADER_SIZE, MAGIC, PROTOCOL_VERSION, Frame, MsgType,
                                body_size, command_fields, field_views, message, ready_fields,
@@ -211,8 +212,21 @@ class _Connection:
             name, version = s.describe()
         except Exception as exc:
             raise _Reply(f"the session could not start: {type(exc).__name__}: {exc}") from exc
+        features, shm = list(s.features), hello.get("shm")
+        if shm is not None:  # oacfw offers shared memory: map it, say so, and use it
+            why = supported()
+            try:
+                if why:
+                    raise ValueError(why)
+                shm = ShmChannel.attach(shm["path"], shm["capacity"], self.ch.sock)
+            except (OSError, ValueError, KeyError, TypeError) as exc:
+                raise _Reply(f"the shared memory HELLO offers ({hello['shm']!r}) cannot be "
+                             f"mapped: {exc}") from exc
+            features.append(SHARED_MEMORY)
         self.ch.send(message(MsgType.WELCOME, 0, json.dumps(
-            {"name": name, "version": version, "features": list(s.features)}).encode()))
+            {"name": name, "version": version, "features": features}).encode()))
+        if shm is not None:
+            self.ch = shm
         step_v = out = None
         step_body = 0
         while True:

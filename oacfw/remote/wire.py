@@ -40,7 +40,7 @@ KINEMATICS = "kinematics"
 class MsgType(IntEnum):
     """Message types; the arrow is the direction (oacfw -> client or back)."""
 
-    HELLO = 1  # oacfw -> client: JSON {protocol, oacfw_version, dt, params}
+    HELLO = 1  # oacfw -> client: JSON {protocol, oacfw_version, dt, params[, shm]}
     WELCOME = 2  # client -> oacfw: JSON {name, version, features}
     RESET = 3  # oacfw -> client: reset_fields(N), f64
     READY = 4  # client -> oacfw: ready_fields(), f64

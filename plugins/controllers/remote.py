@@ -12,7 +12,7 @@ import struct
 from typing import Any, ClassVar
 
 import numpy as np
-from pydantic import Field, field_validator
+from pydantic import Field, field_validator, model_validator
 
 import oacfw
 from oacfw.controller import Controller
@@ -50,6 +50,11 @@ class RemoteParams(PluginParams):
                            "busy-poll this long [us] for its COMMAND before blocking "
                            "(Unix-socket endpoints; 0: block at once); for a client that "
                            "spins too (serve --spin-us), each process on a core of its own")
+    shared_memory: bool = Field(False, description="after the handshake, exchange the "
+                                "messages through shared memory, both ends busy-polling (no "
+                                "system call per message; a core each kept busy through the "
+                                "episode); Unix-socket endpoints, a client that supports it "
+                                "(the Python and C++ SDKs)")
 
     @field_validator("command")
     @classmethod
@@ -75,6 +80,16 @@ class RemoteParams(PluginParams):
             except EndpointError as exc:  # a ValueError for pydantic: a ParameterError
                 raise ValueError(str(exc)) from None
         return v
+
+
+    @model_validator(mode="after")
+    def _shared_memory_here(self) -> RemoteParams:
+        if self.shared_memory and (self.endpoint or "").startswith("tcp://"):
+            raise ValueError("shared_memory needs a Unix-socket endpoint (unix:///path, or "
+                             "no endpoint when oacfw starts the client): the region is a file "
+                             "of this machine's /dev/shm, which a client behind a tcp "
+                             "endpoint (in a container, say) may not see")
+        return self
 
 
 class Remote(Controller):
@@ -112,7 +127,7 @@ class Remote(Controller):
 
         self.link = RemoteLink(params.endpoint, params.command, dict(params.params), dt,
                                params.handshake_timeout_s, params.step_timeout_s,
-                               params.spin_us * 1e-6)
+                               params.spin_us * 1e-6, params.shared_memory)
         self._k = 0
 
     @property

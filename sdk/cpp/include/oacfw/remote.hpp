@@ -9,14 +9,21 @@
 //         [](const nlohmann::json& params, double dt) { return std::make_unique<MyLaw>(params, dt); });
 //   }
 //
-// Transports: unix:///path (Unix-domain SOCK_SEQPACKET) and tcp://127.0.0.1:PORT (loopback).
+// Transports: unix:///path (Unix-domain SOCK_SEQPACKET) and tcp://127.0.0.1:PORT (loopback);
+// over a Unix socket, oacfw may offer shared memory in HELLO (controller.shared_memory=true):
+// the session's messages then go through a region in /dev/shm, both ends spinning
+// (oacfw/remote/shm.py has the layout).
 // Dependencies: POSIX sockets, nlohmann/json (Debian: nlohmann-json3-dev) for the handshake.
 #pragma once
 
 #include <arpa/inet.h>
+#include <fcntl.h>
 #include <netinet/in.h>
 #include <netinet/tcp.h>
+#include <poll.h>
+#include <sys/mman.h>
 #include <sys/socket.h>
+#include <sys/stat.h>
 #include <sys/un.h>
 #include <unistd.h>
 
@@ -172,16 +179,68 @@ inline void put_header(char* p, MsgType type, std::uint32_t step, std::uint32_t 
   std::memcpy(p + 12, &length, 4);
 }
 
+/// oacfw/remote/shm.py's region: counters, then one message slot per direction
+constexpr std::size_t kShmHead = 128;
+
 class Connection {
  public:
   Connection(int fd, bool stream, double spin_us = 0.0)
       : fd_(fd), stream_(stream), spin_(std::chrono::nanoseconds(
                                        static_cast<std::int64_t>(spin_us * 1e3))) {}
-  ~Connection() { ::close(fd_); }
+  ~Connection() {
+    if (shm_) ::munmap(shm_, kShmHead + 2 * capacity_);
+    ::close(fd_);
+  }
+
+  /// Map the region HELLO offers (the client's end: it reads the first slot, writes the
+  /// second); messages go through it after use_shm().  Throws what went wrong.
+  void map_shm(const std::string& path, std::size_t capacity) {
+    int fd = ::open(path.c_str(), O_RDWR);
+    if (fd < 0) throw std::runtime_error(path + ": " + std::strerror(errno));
+    struct stat st;
+    std::size_t size = kShmHead + 2 * capacity;
+    if (::fstat(fd, &st) != 0 || static_cast<std::size_t>(st.st_size) != size) {
+      ::close(fd);
+      throw std::runtime_error(path + " is not a region of capacity " + std::to_string(capacity));
+    }
+    void* p = ::mmap(nullptr, size, PROT_READ | PROT_WRITE, MAP_SHARED, fd, 0);
+    ::close(fd);
+    if (p == MAP_FAILED) throw std::runtime_error(std::string("mmap: ") + std::strerror(errno));
+    shm_ = static_cast<char*>(p);
+    capacity_ = capacity;
+    auto* ctr = reinterpret_cast<std::uint64_t*>(shm_);
+    in_seq_ = ctr, in_len_ = ctr + 1, out_seq_ = ctr + 8, out_len_ = ctr + 9;
+    in_ = shm_ + kShmHead, out_ = shm_ + kShmHead + capacity;
+    seen_ = __atomic_load_n(in_seq_, __ATOMIC_ACQUIRE);
+    sent_ = __atomic_load_n(out_seq_, __ATOMIC_ACQUIRE);
+  }
+  void use_shm() { on_shm_ = shm_ != nullptr; }
 
   /// the next message into buf_ (header + body); its length, 0 when the peer closed.  On a
-  /// Unix socket with a spin, busy-polls that long for it first, then blocks.
+  /// Unix socket with a spin, busy-polls that long for it first, then blocks.  Over shared
+  /// memory it spins until the message is there, checking every 100 us whether the silent
+  /// socket hung up (after 20 ms, sleeping 100 us between the checks).
   std::size_t recv() {
+    if (on_shm_) {
+      auto start = std::chrono::steady_clock::now(), check = start;
+      auto idle = start + std::chrono::milliseconds(20);  // shm.py's IDLE_NS
+      while (__atomic_load_n(in_seq_, __ATOMIC_ACQUIRE) == seen_) {
+        auto now = std::chrono::steady_clock::now();
+        if (now >= check) {
+          struct pollfd pf{fd_, POLLIN, 0};
+          if (::poll(&pf, 1, 0) > 0) return 0;  // nothing travels on it now: a hang-up
+          if (now < idle)
+            check = now + std::chrono::microseconds(100);
+          else  // a quiet session: stop holding a core
+            std::this_thread::sleep_for(std::chrono::microseconds(100));
+        }
+      }
+      seen_ = __atomic_load_n(in_seq_, __ATOMIC_ACQUIRE);
+      std::size_t n = std::min<std::size_t>(__atomic_load_n(in_len_, __ATOMIC_RELAXED), capacity_);
+      buf_.resize(std::max<std::size_t>(n, kHeaderSize));
+      std::memcpy(buf_.data(), in_, n);
+      return n;
+    }
     if (!stream_) {
       if (buf_.size() < (1u << 16)) buf_.resize(1u << 16);
       if (spin_.count() > 0) {  // until a message (or a hang-up) is there, or the spin ends
@@ -210,6 +269,13 @@ class Connection {
   }
 
   void send(const char* data, std::size_t n) {
+    if (on_shm_) {  // the message, its length, then (releasing both) the sequence number
+      if (n > capacity_) throw std::runtime_error("a message longer than the shared memory");
+      std::memcpy(out_, data, n);
+      __atomic_store_n(out_len_, static_cast<std::uint64_t>(n), __ATOMIC_RELAXED);
+      __atomic_store_n(out_seq_, ++sent_, __ATOMIC_RELEASE);
+      return;
+    }
     std::size_t done = 0;
     while (done < n) {
       ssize_t k = ::send(fd_, data + done, n - done, MSG_NOSIGNAL);
@@ -242,6 +308,12 @@ class Connection {
   int fd_;
   bool stream_;
   std::chrono::nanoseconds spin_;
+  char* shm_ = nullptr;
+  char *in_ = nullptr, *out_ = nullptr;
+  std::uint64_t *in_seq_ = nullptr, *in_len_ = nullptr, *out_seq_ = nullptr, *out_len_ = nullptr;
+  std::uint64_t seen_ = 0, sent_ = 0;
+  std::size_t capacity_ = 0;
+  bool on_shm_ = false;
 };
 
 struct Reply : std::runtime_error {  // answered with ERROR; the session ends
@@ -357,9 +429,22 @@ inline void session(Connection& c, const Factory& factory) {
         } catch (const std::exception& e) {
           throw Reply(std::string("the controller could not start: ") + e.what());
         }
-        std::string features = ctrl->wants_kinematics() ? "[\"kinematics\"]" : "[]";
+        nlohmann::json features = nlohmann::json::array();
+        if (ctrl->wants_kinematics()) features.push_back("kinematics");
+        bool shm = hello.contains("shm");
+        if (shm) {  // oacfw offers shared memory: map it, say so, then use it
+          try {
+            c.map_shm(hello["shm"].at("path").get<std::string>(),
+                      hello["shm"].at("capacity").get<std::size_t>());
+          } catch (const std::exception& e) {
+            throw Reply(std::string("the shared memory HELLO offers cannot be mapped: ") + e.what());
+          }
+          features.push_back("shared_memory");
+        }
         c.send(MsgType::Welcome, 0, "{\"name\": " + escape(ctrl->name()) + ", \"version\": " +
-                                        escape(ctrl->version()) + ", \"features\": " + features + "}");
+                                        escape(ctrl->version()) + ", \"features\": " +
+                                        features.dump() + "}");
+        if (shm) c.use_shm();
         break;
       }
       case MsgType::Reset: {
