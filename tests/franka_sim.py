@@ -80,23 +80,53 @@ def start_sim(timeout: float = 60.0) -> Sim:
     return sim
 
 
-#: the share of robot cycles the loop may miss here.  The simulator and the loop share this
-#: 2-core machine with the test run (no real-time kernel), so a cycle is sometimes missed
-#: by a scheduling hiccup -- 16 of 935 (1.7 %) in one CI run, in a burst of gaps of 2-3 ms
-#: -- while a loop that held the controller in its cycle missed most of them: 5 % keeps
-#: the two apart (the benchmark, not this test, measures how many a machine misses)
+#: the share of robot cycles the loop may miss here, beyond the share of CPU time the
+#: hypervisor took from this VM meanwhile (:class:`Steal`).  The simulator and the loop
+#: share this 2-core machine with the test run (no real-time kernel), so a cycle is
+#: sometimes missed by a scheduling hiccup -- 16 of 935 (1.7 %) in one CI run, in a burst of
+#: gaps of 2-3 ms -- while a loop that held the controller in its cycle missed most of them:
+#: 5 % keeps the two apart (the benchmark, not this test, measures how many a machine misses)
 MAX_MISSED_SHARE = 0.05
 
 
-def assert_cycles_held(loop_period_ms: np.ndarray) -> None:
+class Steal:
+    """The share of CPU time the hypervisor took from this machine (``steal`` of
+    ``/proc/stat``) between entering and leaving the ``with`` block; 0 where the kernel does
+    not count it.  A VM whose virtual CPUs the host deschedules misses robot cycles no loop
+    can hold: seen here, 25-39 % of the time stolen while a baseline DRDO run on franky-sim
+    missed 33-69 of about 1240 cycles (2.7-5.7 %) in gaps of 2-5 ms."""
+
+    share: float = 0.0
+
+    @staticmethod
+    def _read() -> tuple[int, int]:
+        try:
+            with open("/proc/stat") as f:
+                fields = [int(x) for x in f.readline().split()[1:]]
+        except (OSError, ValueError):
+            return 0, 0
+        return (fields[7] if len(fields) > 7 else 0), sum(fields[:8])
+
+    def __enter__(self) -> Steal:
+        self._start = self._read()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        (s0, t0), (s1, t1) = self._start, self._read()
+        self.share = (s1 - s0) / (t1 - t0) if t1 > t0 else 0.0
+
+
+def assert_cycles_held(loop_period_ms: np.ndarray, stolen: float = 0.0) -> None:
     """The loop read the robot every cycle but for rare misses: ``loop_period_ms`` (E,)
-    is the robot clock's advance between two reads, 1 when no cycle was missed."""
+    is the robot clock's advance between two reads, 1 when no cycle was missed.  The misses
+    allowed are :data:`MAX_MISSED_SHARE` of the cycles plus ``stolen`` (:class:`Steal`'s
+    share measured over the episode)."""
     periods = np.asarray(loop_period_ms)
     assert len(periods) and np.all(periods >= 1), periods.min(initial=0)
     missed = int(np.sum(periods - 1))
-    assert missed <= MAX_MISSED_SHARE * periods.sum(), (
+    assert missed <= (MAX_MISSED_SHARE + stolen) * periods.sum(), (
         f"{missed} of {int(periods.sum())} robot cycles missed; longest gap "
-        f"{int(periods.max())} ms")
+        f"{int(periods.max())} ms; {stolen:.1%} of the CPU time stolen by the hypervisor")
 
 
 def assert_stream_within_limits(stream_qd: np.ndarray, limits, dt: float = 1e-3) -> None:

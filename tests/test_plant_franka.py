@@ -26,8 +26,8 @@ from oacfw.runner import run
 from oacfw.trace import RunData
 from oacfw_plugins.plants._franka_filter import JointLimits
 from franka_faults import start_proxy
-from franka_sim import (HAVE_SIM, SKIP_REASON, assert_cycles_held, assert_stream_within_limits,
-                        free_loopback, start_sim)
+from franka_sim import (HAVE_SIM, SKIP_REASON, Steal, assert_cycles_held,
+                        assert_stream_within_limits, free_loopback, start_sim)
 
 pytestmark = pytest.mark.skipif(not HAVE_SIM, reason=SKIP_REASON)
 
@@ -66,11 +66,11 @@ def oacfw(*args, timeout=120):
 def test_every_builtin_controller_runs_drdo_on_the_simulator_and_the_leaderboard_reads_it(
         sim, tmp_path):
     for oac in OACS:
-        proc = oacfw(f"+controller={oac}", "+scenario=drdo", "plant=franka",
-                     f"plant.robot_ip={sim.host}", "plant.realtime=ignore",
-                     "plant.move_speed_scale=0.5", "plant.step_budget_us=200000",
-                     f"scenario.duration={EPISODE_S}",
-                     f"hydra.run.dir={tmp_path / oac}")
+        with Steal() as stolen:
+            proc = oacfw(f"+controller={oac}", "+scenario=drdo", "plant=franka",
+                         f"plant.robot_ip={sim.host}", "plant.realtime=ignore",
+                         "plant.move_speed_scale=0.5", "plant.step_budget_us=200000",
+                         f"scenario.duration={EPISODE_S}", f"hydra.run.dir={tmp_path / oac}")
         assert proc.returncode == 0, proc.stdout + proc.stderr
         assert f"{oac} on drdo (franka): completed" in proc.stdout
         data = RunData.load(tmp_path / oac)
@@ -90,7 +90,7 @@ def test_every_builtin_controller_runs_drdo_on_the_simulator_and_the_leaderboard
         assert {0, 1, 2} <= set(np.unique(phases)) <= {0, 1, 2, 3} and phases[-1] == 2
         # the loop wrote every robot cycle of the episode, one controller step or more each
         assert np.count_nonzero(phases == 1) >= res.n_steps
-        assert_cycles_held(tr.loop_period_ms)  # and it (all but rarely) missed no robot cycle
+        assert_cycles_held(tr.loop_period_ms, stolen.share)  # it (all but rarely) missed none
         # one robot-clock period per state read, one busy time per write of the loop
         # (recorded after the write, off the deadline path): one each per episode cycle
         assert tr.loop_period_ms.size == tr.loop_busy_us.size > res.n_steps
@@ -440,21 +440,22 @@ def test_a_late_controller_step_never_makes_the_loop_miss_a_cycle(sim):
     params = FrankaParams(robot_ip=sim.host, **{**SIM_PLANT, "step_budget_us": 1e6})
     plant = FrankaPlant(params, RobotModel(), 1e-3)
     cmds, ts = [], []
-    try:
-        plant.reset(sc.initial_configuration(RobotModel()), sc.obstacles(0.0))
-        for k in range(300):
-            if k in (100, 200):  # stall until the loop has run six more cycles
-                tick = plant._ch.state()[0]
-                while plant._ch.state()[0] < tick + 6:
-                    time.sleep(0.0005)
-            cmds.append(np.full(7, 0.05 * np.sin(k / 40)))
-            ts.append(plant.step(cmds[-1], sc.obstacles(0.0)).t)
-    finally:
-        plant.close()
+    with Steal() as stolen:
+        try:
+            plant.reset(sc.initial_configuration(RobotModel()), sc.obstacles(0.0))
+            for k in range(300):
+                if k in (100, 200):  # stall until the loop has run six more cycles
+                    tick = plant._ch.state()[0]
+                    while plant._ch.state()[0] < tick + 6:
+                        time.sleep(0.0005)
+                cmds.append(np.full(7, 0.05 * np.sin(k / 40)))
+                ts.append(plant.step(cmds[-1], sc.obstacles(0.0)).t)
+        finally:
+            plant.close()
     assert plant.close_error is None
     cols = plant.trace_columns(300)
     late, lat = cols["late"], cols["command_latency_cycles"]
-    assert_cycles_held(cols["loop_period_ms"])  # the stalls made it miss no robot cycle
+    assert_cycles_held(cols["loop_period_ms"], stolen.share)  # the stalls made it miss none
     assert cols["loop_priority"].tolist() == [0]  # a simulator's default: normal scheduler
     assert cols["loop_nice"].tolist() == [_nice_taken(-10)[0]]  # -10 where permitted
     assert_stream_within_limits(cols["stream_qd"], _limits({}))

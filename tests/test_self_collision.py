@@ -127,7 +127,10 @@ def test_ding_drdo_kinematic_self_collides_link2_link6_from_8_97_s(tmp_path):
 @pytest.mark.slow
 @pytest.mark.parametrize("hysteresis, pair, t0", [
     (0.01, "panda_link2-panda_link6", 9.079),  # the default switch rule
-    (0.0, "panda_link1-panda_link5", 8.725),   # the memoryless rule
+    # the memoryless rule rides on its chatter, so where it ends moves with the CPU's last-bit
+    # rounding (docs/reproducibility.md): link 1 - link 5 at 8.725 s on an AVX2 machine,
+    # link 2 - link 6 at 8.904 s on an AVX-512 one; asked: a self-collision within the window
+    (0.0, None, (8.6, 9.1)),
 ])
 def test_ding_drdo_pybullet_ends_in_a_self_collision_by_the_one_definition(
         tmp_path, hysteresis, pair, t0):
@@ -141,8 +144,13 @@ def test_ding_drdo_pybullet_ends_in_a_self_collision_by_the_one_definition(
                "scenario": {"name": "drdo"}, "plant": {"name": "pybullet"},
                "metrics": ["safety"]}, tmp_path)
     assert res.status == "terminated"
-    assert res.termination.startswith(f"self_collision: {pair} at t={t0:.3f} s"), res.termination
+    if pair is not None:
+        assert res.termination.startswith(f"self_collision: {pair} at t={t0:.3f} s"), \
+            res.termination
     tr = RunData.load(tmp_path).trace
+    assert res.termination.startswith("self_collision: "), res.termination
+    if pair is None:
+        assert t0[0] < tr.t[-1] < t0[1], res.termination
     sc = tr.self_clearance
     assert (sc[:-1] >= SELF_CONTACT_TOLERANCE).all() and sc[-1] < SELF_CONTACT_TOLERANCE
     assert res.metrics["self_collision_steps"] == 1
