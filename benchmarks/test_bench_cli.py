@@ -1,15 +1,23 @@
-"""Start-up of the command-line tools, against the floor of the imports every command needs.
+"""Start-up of the command-line tools, against the floor of the imports every command needs,
+and a single run's wall time against its own episode.
 
 Each round starts a fresh process, as a user does: the floor, ``python -c "import numpy,
 pydantic"`` (the interpreter plus the two libraries oacfw's contracts are written in), and
 then the command (``oacfw --help``, ``oacfw-plugins list``), one after the other, so that
 the two see the same moment of a shared machine whose speed drifts.  ``extra_info`` holds
 the medians [s] of both over the rounds, their ratio, and the CPU (``lscpu``).
+
+A single run (``oacfw +controller=flacco +scenario=drdo``, issue 24's goal: wall at most 1.25x
+the episode's own time) is timed as a user starts it; ``extra_info`` holds the medians of
+its wall time, of its ``phase_times`` (``result.json``: setup, episode, ground truth,
+write, metrics), of what is outside :func:`oacfw.run.runner.run` (the interpreter, the
+imports, Hydra's composition, the headline) and the ratio wall / episode.
 Run with ``pytest benchmarks/test_bench_cli.py --benchmark-enable -s``.
 """
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 import time
@@ -47,3 +55,28 @@ def test_command_start_up(benchmark, what):
     benchmark.extra_info.update(info)
     print(f"\n{what}: median {median:.2f} s over {ROUNDS} starts, {info['over_floor']:.1f}x "
           f"the floor started before it in each round ({floor:.2f} s); {info['cpu']}")
+
+
+SINGLE_RUN = ["+controller=flacco", "+scenario=drdo"]
+RUN_ROUNDS = 3
+
+
+def test_single_run_against_its_episode(benchmark, tmp_path):
+    def one(k: int) -> dict[str, float]:
+        out = tmp_path / f"r{k}"
+        wall = _wall([str(BIN / "oacfw"), *SINGLE_RUN, f"hydra.run.dir={out}"])
+        res = json.loads((out / "result.json").read_text())
+        assert res["status"] == "completed"
+        return dict(wall_s=wall, outside_run_s=wall - res["wall_time_s"], **res["phase_times"])
+
+    one(-1)  # bytecode written, files in the page cache, as on a second use
+    laps = benchmark.pedantic(lambda: [one(k) for k in range(RUN_ROUNDS)], rounds=1,
+                              iterations=1)
+    med = {key: float(np.median([lap[key] for lap in laps])) for key in laps[0]}
+    info = dict(cpu=cpu_model(), **{f"median_{k}": round(v, 3) for k, v in med.items()},
+                wall_over_episode=round(med["wall_s"] / med["episode_s"], 2))
+    benchmark.extra_info.update(info)
+    parts = ", ".join(f"{k} {v:.2f} s" for k, v in med.items() if k != "wall_s")
+    print(f"\noacfw {' '.join(SINGLE_RUN)}: wall {med['wall_s']:.2f} s = "
+          f"{info['wall_over_episode']:.2f}x its episode (medians of {RUN_ROUNDS}: {parts}); "
+          f"{info['cpu']}")
