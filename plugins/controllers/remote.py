@@ -81,7 +81,6 @@ class RemoteParams(PluginParams):
                 raise ValueError(str(exc)) from None
         return v
 
-
     @model_validator(mode="after")
     def _shared_memory_here(self) -> RemoteParams:
         if self.shared_memory and (self.endpoint or "").startswith("tcp://"):
