@@ -388,17 +388,24 @@ def test_a_client_that_exits_before_listening_is_reported_with_its_output():
            "no licence for the law")
 
 
+def assert_served_like_flacco(tmp_path, duration: float, **remote_params):
+    """A DRDO run of ``duration`` [s] through the remote controller with ``remote_params``
+    has Flacco's in-process commands and metrics, bit for bit; its result."""
+    scenario = {"name": "drdo", "params": {"duration": duration}}
+    here = run({"controller": {"name": "flacco"}, "scenario": scenario}, tmp_path / "here")
+    there = run({"controller": {"name": "remote", "params": remote_params},
+                 "scenario": scenario}, tmp_path / "there")
+    assert here.status == there.status == "completed" and there.metrics == here.metrics
+    a, b = RunData.load(tmp_path / "here").trace, RunData.load(tmp_path / "there").trace
+    assert np.array_equal(a.qd_cmd, b.qd_cmd)
+    return there
+
+
 @pytest.mark.parametrize("oacfw_spin_us", [0.0, 300.0])
 def test_a_spinning_server_answers_bit_for_bit_like_a_blocking_one(tmp_path, oacfw_spin_us):
     cmd = [sys.executable, "-m", "oacfw.remote", "serve", "--controller", "flacco",
            "--spin-us", "300"]
-    scenario = {"name": "drdo", "params": {"duration": 0.6}}
-    here = run({"controller": {"name": "flacco"}, "scenario": scenario}, tmp_path / "here")
-    there = run({"controller": {"name": "remote", "params": {
-        "command": cmd, "spin_us": oacfw_spin_us}}, "scenario": scenario}, tmp_path / "there")
-    assert here.status == there.status == "completed" and there.metrics == here.metrics
-    a, b = RunData.load(tmp_path / "here").trace, RunData.load(tmp_path / "there").trace
-    assert np.array_equal(a.qd_cmd, b.qd_cmd)
+    assert_served_like_flacco(tmp_path, 0.6, command=cmd, spin_us=oacfw_spin_us)
 
 
 def test_a_channel_polls_for_its_spin_then_leaves_the_wait_to_the_blocking_receive():
@@ -460,13 +467,7 @@ def test_flacco_over_shared_memory_is_bit_identical_and_leaves_no_region(tmp_pat
     in-process ones bit for bit, and the region's file is gone when the run is."""
     before = _regions()
     cmd = [sys.executable, "-m", "oacfw.remote", "serve", "--controller", "flacco"]
-    scenario = {"name": "drdo", "params": {"duration": 1.5}}
-    here = run({"controller": {"name": "flacco"}, "scenario": scenario}, tmp_path / "here")
-    there = run({"controller": {"name": "remote", "params": {
-        "command": cmd, "shared_memory": True}}, "scenario": scenario}, tmp_path / "there")
-    assert here.status == there.status == "completed" and there.metrics == here.metrics
-    a, b = RunData.load(tmp_path / "here").trace, RunData.load(tmp_path / "there").trace
-    assert np.array_equal(a.qd_cmd, b.qd_cmd)
+    there = assert_served_like_flacco(tmp_path, 1.5, command=cmd, shared_memory=True)
     assert there.controller.provenance["features"] == ["shared_memory"]
     assert _regions() == before
 

@@ -309,11 +309,7 @@ class RemoteLink:
                 n = None
             except PeerClosedError:
                 n = 0
-            if n == self._command_size and HEADER.unpack_from(self.rbuf) == (
-                    MAGIC, PROTOCOL_VERSION, MsgType.COMMAND, step, self.command_body):
-                return self.command
-            self._diagnose(step, n)
-            return self.command
+            return self._answer(step, n)
         try:
             ch.sock.sendall(buf)
         except OSError as exc:
@@ -336,10 +332,15 @@ class RemoteLink:
             n = None
         except OSError:
             n = 0
+        return self._answer(step, n)
+
+    def _answer(self, step: int, n: int | None) -> dict[str, np.ndarray]:
+        """The COMMAND's field views when the ``n`` bytes in :attr:`rbuf` are ``step``'s
+        COMMAND; else :meth:`_diagnose` raises, saying what is wrong with them."""
         if n == self._command_size and HEADER.unpack_from(self.rbuf) == (
                 MAGIC, PROTOCOL_VERSION, MsgType.COMMAND, step, self.command_body):
             return self.command
-        self._diagnose(step, n)  # raises, saying what is wrong with it
+        self._diagnose(step, n)
         return self.command
 
     def _diagnose(self, step: int, n: int | None) -> None:
