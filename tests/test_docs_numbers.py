@@ -84,6 +84,7 @@ CHECKED: dict[str, dict[str, tuple]] = {
                  "test_brief_jitter_and_reordering_are_ridden_through_and_counted",
                  '"--jitter-ms", "3"'),
         "0.03": ("const", "oacfw_plugins.plants._franka_loop:_MOVE_FLOOR"),
+        "5.0 s": ("const", "oacfw_plugins.plants.franka:_LOOP_STALL_S"),
     },
     "docs/remote.md": {
         "2 s": ("const", "oacfw.remote.link:STOP_GRACE_S"),

@@ -616,11 +616,20 @@ def test_a_delay_past_libfrankas_timeout_ends_in_its_error_and_a_short_one_is_ri
     """Every state packet delayed: by 1.2 s (past libfranka's UDP receive timeout) the
     first read times out, libfranka's own error in one paragraph, nothing sent; by 20 ms
     the episode completes within the limits, the loop answering the states it gets."""
-    runs = {}
-    for delay in ("1200", "20"):
+    runs, dirs = {}, {}
+    for delay in ("1200", "20", "20"):
+        if runs.get(delay) is not None:
+            # on a loaded 2-core VM franky-sim sometimes ends the 20 ms-delayed move to start
+            # with an error in its state and never sends libfranka the Move answer it then
+            # waits for; the plant reports that stall within seconds, and it is tried once more
+            stalled = runs[delay].status == "failed" and "read no robot state" in \
+                runs[delay].error.message
+            if not stalled:
+                continue
         proxy = start_proxy(sim.host, free_loopback(), "--delay-ms", delay)
+        dirs[delay] = tmp_path / f"{delay}-{time.monotonic_ns()}"
         try:
-            runs[delay] = run(_spec("baseline", proxy.host, duration=0.3), tmp_path / delay)
+            runs[delay] = run(_spec("baseline", proxy.host, duration=0.3), dirs[delay])
         finally:
             counts = proxy.stop()
         assert "delayed=0 " not in counts, counts
@@ -632,7 +641,33 @@ def test_a_delay_past_libfrankas_timeout_ends_in_its_error_and_a_short_one_is_ri
     assert late.n_steps == 0
     short = runs["20"]
     assert short.status == "completed" and short.n_steps == 300, short.error
-    assert_stream_within_limits(RunData.load(tmp_path / "20").trace.stream_qd, _limits({}))
+    assert_stream_within_limits(RunData.load(dirs["20"]).trace.stream_qd, _limits({}))
+
+
+def test_a_loop_stuck_inside_libfranka_in_the_move_to_start_is_stopped_within_seconds(
+        monkeypatch, tmp_path):
+    """The loop's reads beat in the shared page; a loop whose beat stops in the move to
+    start (a libfranka call that never returns) is killed by its PID and reported, not
+    waited for until the move's timeout (``move_timeout_s + 60`` s)."""
+    import oacfw_plugins.plants._franka_loop as L
+    import oacfw_plugins.plants.franka as franka
+
+    monkeypatch.setattr(franka, "_LOOP_STALL_S", 0.5)
+    plant = franka.FrankaPlant(franka.FrankaParams(robot_ip="127.0.0.1", **SIM_PLANT),
+                               RobotModel(), 1e-3)
+    plant._ch, fd = L.Channel.create(str(tmp_path))
+    os.close(fd)
+    plant._proc = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(120)"],
+                                   stdin=subprocess.PIPE, stdout=subprocess.PIPE)
+    plant._ch.v[L.LOOP_BEAT] = 3.0  # it read three states, then none
+    t0 = time.monotonic()
+    assert plant._await_ready() is None
+    assert time.monotonic() - t0 < 5.0
+    assert plant._proc.returncode == -9
+    rec = plant._collect()
+    assert rec.status == L.FAILED and "read no robot state for" in rec.message, rec.message
+    assert rec.message.startswith("Franka robot at 127.0.0.1: the 1 kHz loop process")
+    plant._ch.close()
 
 
 def test_brief_jitter_and_reordering_are_ridden_through_and_counted(sim, tmp_path):

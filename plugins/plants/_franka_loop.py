@@ -39,6 +39,9 @@ from oacfw_plugins.plants._franka_filter import DT, CommandFilter, JointLimits
 
 # --- the shared page (float64 slot indices) ---------------------------------------------
 CMD_SEQ, CMD_TICK, CMD_STEP, CMD_STOP, CMD_QD = 0, 1, 2, 3, 4  # CMD_QD..+7
+#: the loop's count of libfranka reads that returned (move, episode, ramp-down): the plant
+#: tells from it a loop stuck inside a libfranka call that does not return
+LOOP_BEAT = 11
 ST_SEQ, ST_TICK, ST_TIME, ST_STATUS = 16, 17, 18, 19
 ST_Q, ST_DQ, ST_TAU, ST_RATE, ST_MODE = 20, 27, 34, 41, 42
 N_SLOTS = 48
@@ -211,7 +214,9 @@ class Loop:
         self.robot.set_joint_impedance(c["joint_impedance"])
 
     def read(self):
-        return self.ctl.readOnce()[0]
+        state = self.ctl.readOnce()[0]
+        self.ch.v[LOOP_BEAT] += 1.0
+        return state
 
     def write(self, v: list[float], phase: int, finished: bool = False) -> None:
         cmd = self.fr.JointVelocities(v)

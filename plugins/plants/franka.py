@@ -50,6 +50,10 @@ DEFAULT_LOOP_PRIORITY = 80
 DEFAULT_LOOP_NICE = -10
 _LOOP_SILENT_S = 2.0  # no tick from the loop process this long: it is gone or stuck
 _END_TIMEOUT_S = 30.0  # the loop's final ramp-down and report take well under a second
+#: [s] in the move to start, no libfranka read returning this long once they have begun: the
+#: loop is inside a libfranka call that does not return (seen: franky-sim ending a motion
+#: with an error in the state, and libfranka waiting for its Move answer without a timeout)
+_LOOP_STALL_S = 5.0
 _INSTALL = ("the Franka plant needs pylibfranka: pip install 'oacfw[franka]' "
             "(and 'oacfw[franka-sim]' for the simulator franky-sim)")
 
@@ -319,7 +323,7 @@ class FrankaPlant(Plant):
         self._take_robot()
         self._rows.clear()
         self._spawn([float(x) for x in q0])
-        msg = L.recv(self._proc.stdout, self.params.move_timeout_s + 60.0)
+        msg = self._await_ready()
         if msg is None or msg.get("kind") != "ready":
             if msg is not None and msg.get("kind") == "end":
                 self._record = L.Record(**msg["record"])
@@ -329,6 +333,30 @@ class FrankaPlant(Plant):
         self._stash(st)
         self._tick = 0
         return RobotState(0.0, np.array(st[3:10]), np.array(st[10:17]))
+
+    def _await_ready(self) -> dict | None:
+        """The loop's first frame after the move to start (``ready``, or ``end`` with its
+        record); ``None`` after ``move_timeout_s + 60`` s, or at once when the loop has been
+        stuck in libfranka for :data:`_LOOP_STALL_S` (then killed, its record saying so)."""
+        deadline = time.monotonic() + self.params.move_timeout_s + 60.0
+        beat, since = 0.0, time.monotonic()
+        while (left := deadline - time.monotonic()) > 0:
+            msg = L.recv(self._proc.stdout, min(left, 0.25))
+            if msg is not None or self._proc.poll() is not None:
+                return msg
+            now, b = time.monotonic(), self._ch.v[L.LOOP_BEAT]
+            if b != beat:
+                beat, since = b, now
+            elif beat and now - since > _LOOP_STALL_S:
+                rec = self._collect(timeout=0.0)  # killed by its PID and reaped
+                rec.message = (
+                    f"Franka robot at {self.params.robot_ip}: the 1 kHz loop process (pid "
+                    f"{self._proc.pid}) read no robot state for {now - since:.1f} s in the "
+                    f"move to the start configuration (it was inside a libfranka call that "
+                    f"did not return: a motion the robot ended, whose answer never came?) "
+                    f"and was stopped; the robot stops by itself when commands stop")
+                return None
+        return None
 
     def _stash(self, st: list[float]) -> None:
         """Keep the robot-state fields recorded with the row of ``st`` (a state copy)."""
