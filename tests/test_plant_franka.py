@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from oacfw.controller import QPController
-from oacfw.errors import ConfigError, ParameterError
+from oacfw.errors import ConfigError, ParameterError, RobotError
 from oacfw.reporting.leaderboard import build
 from oacfw.reporting.runs import load_runs
 from oacfw.registry import Registry, default_registry
@@ -647,29 +647,48 @@ def test_a_delay_past_libfrankas_timeout_ends_in_its_error_and_a_short_one_is_ri
     assert_stream_within_limits(RunData.load(dirs["20"]).trace.stream_qd, _limits({}))
 
 
-def test_a_loop_stuck_inside_libfranka_in_the_move_to_start_is_stopped_within_seconds(
-        monkeypatch, tmp_path):
-    """The loop's reads beat in the shared page; a loop whose beat stops in the move to
-    start (a libfranka call that never returns) is killed by its PID and reported, not
-    waited for until the move's timeout (``move_timeout_s + 60`` s)."""
+def _stuck_loop(monkeypatch, tmp_path):
+    """A Franka plant whose loop process read three states and then none (a process that
+    sleeps in its place), with the stall threshold at 0.5 s."""
     import oacfw_plugins.plants._franka_loop as L
     import oacfw_plugins.plants.franka as franka
 
     monkeypatch.setattr(franka, "_LOOP_STALL_S", 0.5)
+    monkeypatch.setattr(franka, "_LOOP_SILENT_S", 0.2)
     plant = franka.FrankaPlant(franka.FrankaParams(robot_ip="127.0.0.1", **SIM_PLANT),
                                RobotModel(), 1e-3)
     plant._ch, fd = L.Channel.create(str(tmp_path))
     os.close(fd)
     plant._proc = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(120)"],
                                    stdin=subprocess.PIPE, stdout=subprocess.PIPE)
-    plant._ch.v[L.LOOP_BEAT] = 3.0  # it read three states, then none
+    plant._ch.v[L.LOOP_BEAT] = 3.0
+    return plant, L
+
+
+@pytest.mark.parametrize("where", ["the move to the start configuration", "the episode"])
+def test_a_loop_stuck_inside_libfranka_is_stopped_within_seconds(monkeypatch, tmp_path, where):
+    """The loop's reads beat in the shared page; a loop whose beat stops (a libfranka call
+    that never returns) is killed by its PID and reported, in the move to start (not waited
+    for until ``move_timeout_s + 60`` s) and in the episode (whose wait for a tick, silent,
+    went on for ever)."""
+    plant, L = _stuck_loop(monkeypatch, tmp_path)
     t0 = time.monotonic()
-    assert plant._await_ready() is None
+    if where == "the episode":
+        plant._tick_r, tick_w = os.pipe()
+        os.set_blocking(plant._tick_r, False)  # as the plant's own tick pipe
+        with pytest.raises(RobotError, match="read no robot state for") as err:
+            plant.step(np.zeros(7), None)
+        os.close(tick_w)
+        message = str(err.value)
+    else:
+        assert plant._await_ready() is None
+        rec = plant._collect()
+        assert rec.status == L.FAILED
+        message = rec.message
     assert time.monotonic() - t0 < 5.0
     assert plant._proc.returncode == -9
-    rec = plant._collect()
-    assert rec.status == L.FAILED and "read no robot state for" in rec.message, rec.message
-    assert rec.message.startswith("Franka robot at 127.0.0.1: the 1 kHz loop process")
+    assert message.startswith("Franka robot at 127.0.0.1: the 1 kHz loop process"), message
+    assert f"s in {where} (it was inside a libfranka call" in message, message
     plant._ch.close()
 
 

@@ -50,9 +50,10 @@ DEFAULT_LOOP_PRIORITY = 80
 DEFAULT_LOOP_NICE = -10
 _LOOP_SILENT_S = 2.0  # no tick from the loop process this long: it is gone or stuck
 _END_TIMEOUT_S = 30.0  # the loop's final ramp-down and report take well under a second
-#: [s] in the move to start, no libfranka read returning this long once they have begun: the
-#: loop is inside a libfranka call that does not return (seen: franky-sim ending a motion
-#: with an error in the state, and libfranka waiting for its Move answer without a timeout)
+#: [s] no libfranka read returning this long once they have begun (in the move to start or
+#: the episode): the loop is inside a libfranka call that does not return (seen: franky-sim
+#: ending a motion with an error in the state, and libfranka waiting for its Move answer
+#: without a timeout)
 _LOOP_STALL_S = 5.0
 _INSTALL = ("the Franka plant needs pylibfranka: pip install 'oacfw[franka]' "
             "(and 'oacfw[franka-sim]' for the simulator franky-sim)")
@@ -216,6 +217,7 @@ class FrankaPlant(Plant):
         self._ch: L.Channel | None = None
         self._tick_r: int | None = None
         self._record: L.Record | None = None
+        self._beat = (0.0, 0.0)  # (the loop's LOOP_BEAT, when it last moved [monotonic s])
         self._rows: list[list[float]] = []  # per step: 7 tau_J, rate, mode of its state
         self._tick = 0  # the tick of the state the controller answers next
         self._seq = 0.0
@@ -322,6 +324,7 @@ class FrankaPlant(Plant):
             raise RunError("FrankaPlant.reset: one episode per plant")
         self._take_robot()
         self._rows.clear()
+        self._beat = (0.0, time.monotonic())
         self._spawn([float(x) for x in q0])
         msg = self._await_ready()
         if msg is None or msg.get("kind") != "ready":
@@ -339,24 +342,31 @@ class FrankaPlant(Plant):
         record); ``None`` after ``move_timeout_s + 60`` s, or at once when the loop has been
         stuck in libfranka for :data:`_LOOP_STALL_S` (then killed, its record saying so)."""
         deadline = time.monotonic() + self.params.move_timeout_s + 60.0
-        beat, since = 0.0, time.monotonic()
         while (left := deadline - time.monotonic()) > 0:
             msg = L.recv(self._proc.stdout, min(left, 0.25))
             if msg is not None or self._proc.poll() is not None:
                 return msg
-            now, b = time.monotonic(), self._ch.v[L.LOOP_BEAT]
-            if b != beat:
-                beat, since = b, now
-            elif beat and now - since > _LOOP_STALL_S:
-                rec = self._collect(timeout=0.0)  # killed by its PID and reaped
-                rec.message = (
-                    f"Franka robot at {self.params.robot_ip}: the 1 kHz loop process (pid "
-                    f"{self._proc.pid}) read no robot state for {now - since:.1f} s in the "
-                    f"move to the start configuration (it was inside a libfranka call that "
-                    f"did not return: a motion the robot ended, whose answer never came?) "
-                    f"and was stopped; the robot stops by itself when commands stop")
+            if self._stalled("the move to the start configuration"):
                 return None
         return None
+
+    def _stalled(self, where: str) -> bool:
+        """Whether the loop's reads (``LOOP_BEAT``) have not moved for :data:`_LOOP_STALL_S`
+        since they began; it is then killed by its PID and its record says so."""
+        now, beat = time.monotonic(), self._ch.v[L.LOOP_BEAT]
+        if beat != self._beat[0]:
+            self._beat = (beat, now)
+            return False
+        if not beat or now - self._beat[1] <= _LOOP_STALL_S:
+            return False
+        rec = self._collect(timeout=0.0)  # killed by its PID and reaped
+        rec.message = (
+            f"Franka robot at {self.params.robot_ip}: the 1 kHz loop process (pid "
+            f"{self._proc.pid}) read no robot state for {now - self._beat[1]:.1f} s in {where} "
+            f"(it was inside a libfranka call that did not return: a motion the robot "
+            f"ended, whose answer never came?) and was stopped; the robot stops by itself "
+            f"when commands stop")
+        return True
 
     def _stash(self, st: list[float]) -> None:
         """Keep the robot-state fields recorded with the row of ``st`` (a state copy)."""
@@ -385,7 +395,7 @@ class FrankaPlant(Plant):
         t0 = time.perf_counter_ns()
         while True:  # the first tick after the command was posted (then picked up)
             if not select.select([fd], [], [], _LOOP_SILENT_S)[0]:
-                if self._proc.poll() is not None:
+                if self._proc.poll() is not None or self._stalled("the episode"):
                     self._ended()
                 continue
             try:
