@@ -242,3 +242,25 @@ def test_pair_rows_masks_kept_per_obstacle_set_change_no_bit(registry):
     for _ in lockstep(fast, ref, sc, 2500):
         layouts.add(fast._layout_key)
     assert len(layouts) > 3, layouts  # the obstacle set changed
+
+
+def test_along_is_each_pairs_normal_dot_its_obstacles_velocity_and_0_where_unknown(rng):
+    """``n . v_obs`` per pair, for three obstacles of which the middle one's velocity is
+    unknown (NaN): that obstacle's pairs get 0, the others their own obstacle's velocity
+    against their normal (checked pair by pair)."""
+    ctrl = CBF(CBFParams(), RobotModel(), DT)
+    q = RobotModel().q_lower * 0.3
+    vel = np.array([[0.1, -0.2, 0.3], [np.nan, 0.0, 0.0], [-0.3, 0.05, 0.2]])
+    obs = _obstacles([[0.5, 0.0, 0.4], [0.3, 0.3, 0.6], [0.4, -0.3, 0.2]], vel=vel)
+    state = RobotState(0.0, q, np.zeros(7))
+    ctrl.reset(state, obs)
+    ctrl.step(state, obs, TaskReference(np.array([0.4, 0.0, 0.5]), np.eye(3), np.zeros(3),
+                                        np.zeros(3)))
+    t = ctrl.terms
+    C = ctrl.n_capsules
+    assert t.along.shape == (3 * C,)
+    for k in range(3 * C):
+        o = t.obstacle[k]
+        want = 0.0 if o == 1 else float(t.normal[k] @ vel[o])
+        assert t.along[k] == pytest.approx(want, abs=1e-15)
+    assert np.any(t.along[:C] != 0.0) and np.all(t.along[C:2 * C] == 0.0)
