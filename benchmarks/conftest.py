@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import json
+import os
 import subprocess
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -84,3 +87,18 @@ def cpu_model() -> str:
         return "unknown"
     return next((ln.split(":", 1)[1].strip() for ln in out.splitlines()
                  if ln.startswith("Model name")), "unknown")
+
+
+def record_speed(file: str, entry: str, **data) -> None:
+    """Merge ``data`` (and the CPU) as ``entry`` into ``$OACFW_SPEED_DIR/file``, which
+    docs/speed.md's generated blocks read (``oacfw.reporting.speed_blocks``); nothing when
+    OACFW_SPEED_DIR is not set."""
+    root = os.environ.get("OACFW_SPEED_DIR")
+    if not root:
+        return
+    path = Path(root) / file
+    path.parent.mkdir(parents=True, exist_ok=True)
+    old = json.loads(path.read_text()) if path.is_file() else {}
+    old[entry] = {"cpu": cpu_model(), **data}
+    path.write_text(json.dumps(old, indent=1))
+

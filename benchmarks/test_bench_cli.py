@@ -11,13 +11,17 @@ A single run (``oacfw +controller=flacco +scenario=drdo``, issue 24's goal: wall
 the episode's own time) is timed as a user starts it; ``extra_info`` holds the medians of
 its wall time, of its ``phase_times`` (``result.json``: setup, episode, ground truth,
 write, metrics), of what is outside :func:`oacfw.run.runner.run` (the interpreter, the
-imports, Hydra's composition, the headline) and the ratio wall / episode.
-Run with ``pytest benchmarks/test_bench_cli.py --benchmark-enable -s``.
+imports, Hydra's composition, the headline), what importing ``scipy.signal`` adds to the
+floor (the metrics' largest part) and the ratio wall / episode.
+Run with ``pytest benchmarks/test_bench_cli.py --benchmark-enable -s``; with
+``OACFW_SPEED_DIR`` set, the medians go into docs/speed.md's start-up table
+(``oacfw.reporting.speed_blocks.CLI_FILE``).
 """
 
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import time
@@ -26,7 +30,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import cpu_model
+from conftest import cpu_model, record_speed
+
+from oacfw.reporting.speed_blocks import CLI_FILE
 
 BIN = Path(sys.executable).parent
 ROUNDS = 9
@@ -37,9 +43,13 @@ COMMANDS = {
 }
 
 
+#: the commands' environment: bytecode written and reused, as a user's installation does
+ENV = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+
+
 def _wall(cmd: list[str]) -> float:
     t0 = time.perf_counter()
-    subprocess.run(cmd, check=True, capture_output=True, timeout=120)
+    subprocess.run(cmd, check=True, capture_output=True, timeout=120, env=ENV)
     return time.perf_counter() - t0
 
 
@@ -53,12 +63,15 @@ def test_command_start_up(benchmark, what):
     info = dict(cpu=cpu_model(), median_s=median, floor_median_s=floor,
                 over_floor=median / floor)
     benchmark.extra_info.update(info)
+    record_speed(CLI_FILE, what, median_s=median, floor_median_s=floor)
     print(f"\n{what}: median {median:.2f} s over {ROUNDS} starts, {info['over_floor']:.1f}x "
           f"the floor started before it in each round ({floor:.2f} s); {info['cpu']}")
 
 
 SINGLE_RUN = ["+controller=flacco", "+scenario=drdo"]
 RUN_ROUNDS = 3
+#: the floor and scipy.signal (the jerk metrics' Savitzky-Golay filter), imported on top
+SIGNAL = [sys.executable, "-c", "import numpy, pydantic, scipy.signal"]
 
 
 def test_single_run_against_its_episode(benchmark, tmp_path):
@@ -73,9 +86,13 @@ def test_single_run_against_its_episode(benchmark, tmp_path):
     laps = benchmark.pedantic(lambda: [one(k) for k in range(RUN_ROUNDS)], rounds=1,
                               iterations=1)
     med = {key: float(np.median([lap[key] for lap in laps])) for key in laps[0]}
+    # what importing scipy.signal adds to the floor (a part of the metrics' time)
+    med["scipy_signal_import_s"] = float(np.median([-_wall(FLOOR) + _wall(SIGNAL)
+                                                    for _ in range(ROUNDS)]))
     info = dict(cpu=cpu_model(), **{f"median_{k}": round(v, 3) for k, v in med.items()},
                 wall_over_episode=round(med["wall_s"] / med["episode_s"], 2))
     benchmark.extra_info.update(info)
+    record_speed(CLI_FILE, "single run", command=" ".join(SINGLE_RUN), **med)
     parts = ", ".join(f"{k} {v:.2f} s" for k, v in med.items() if k != "wall_s")
     print(f"\noacfw {' '.join(SINGLE_RUN)}: wall {med['wall_s']:.2f} s = "
           f"{info['wall_over_episode']:.2f}x its episode (medians of {RUN_ROUNDS}: {parts}); "

@@ -13,20 +13,32 @@
 
 The obstacle is DRDO's at t = 1.4 s (11 cm from the hand), the robot at DRDO's start
 configuration.  Goals: ``cbf`` at least 2x faster than pink's step, ``velocity_damper`` at
-least 25x faster than NEO's; read the ratio of the medians of one run (``lscpu``'s model
-beside them).  Skipped when a peer is not installed: ``pip install pin-pink
-"roboticstoolbox-python>=1.5" qpsolvers quadprog``.
+least 25x faster than NEO's.  ``test_one_step`` times each step alone (pytest-benchmark's
+table); ``test_each_pair_controller_interleaved_with_its_peer`` times each controller and its
+peer in alternating blocks, and its ratio is the one to read (``lscpu``'s model beside it).
+With ``OACFW_SPEED_DIR`` set, its medians go into docs/speed.md's peer table
+(``oacfw.reporting.speed_blocks.PEERS_FILE``).  Skipped when a peer is not installed:
+``pip install pin-pink "roboticstoolbox-python>=1.5" qpsolvers quadprog``.
 """
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
-from conftest import make_step
+from conftest import cpu_model, make_step, record_speed
 from test_bench_controllers import T, _prepared
 
+from oacfw.reporting.speed_blocks import PEER_GOALS, PEERS_FILE
 
-def test_pink_barrier_step(benchmark, registry):
+
+#: the interleaved comparison: rounds, and calls of each step per round
+ROUNDS, CALLS = 150, 20
+
+
+def pink_step(registry):
+    """pink's barrier step on the benchmark's inputs (skips without pin-pink)."""
     pink = pytest.importorskip("pink", reason="pin-pink is not installed")
     pytest.importorskip("piqp")
     import pinocchio as pin
@@ -48,12 +60,11 @@ def test_pink_barrier_step(benchmark, registry):
         conf.update(state.q)
         return pink.solve_ik(conf, [task], 1e-3, solver="piqp", barriers=[barrier])
 
-    benchmark.group = "peers, one step"
-    qd = benchmark(step)
-    assert np.all(np.isfinite(qd))
+    return step
 
 
-def test_neo_step(benchmark, registry):
+def neo_step(registry):
+    """NEO's step on the benchmark's inputs (skips without robotics-toolbox-python)."""
     rtb = pytest.importorskip("roboticstoolbox", reason="robotics-toolbox-python is not "
                               "installed")
     qpsolvers = pytest.importorskip("qpsolvers")
@@ -90,16 +101,59 @@ def test_neo_step(benchmark, registry):
         c = np.r_[-panda.jacobm(panda.q).reshape((n,)), np.zeros(6)]
         lb = -np.r_[panda.qdlim[:n], 10 * np.ones(6)]
         ub = np.r_[panda.qdlim[:n], 10 * np.ones(6)]
-        return qpsolvers.solve_qp(Q, c, Ain, bin_, Aeq, beq, lb=lb, ub=ub, solver="quadprog")
+        qd = qpsolvers.solve_qp(Q, c, Ain, bin_, Aeq, beq, lb=lb, ub=ub, solver="quadprog")
+        return qd[:n]
 
+    return step
+
+
+def oacfw_step(registry, name: str):
+    """oacfw controller ``name``'s step on the benchmark's inputs."""
+    ctrl, state, obs, ref = _prepared(registry, name, 1)
+    return lambda: ctrl.step(state, obs, ref).qd
+
+
+STEPS = {"pink": pink_step, "neo": neo_step}
+#: oacfw controller -> the peer it is compared with (docs/speed.md's peer table)
+PEER_OF = {name: peer for name, (peer, _, _) in PEER_GOALS.items()}
+
+
+@pytest.mark.parametrize("name", ["pink", "neo", "cbf", "velocity_damper"])
+def test_one_step(benchmark, registry, name):
+    step = STEPS[name](registry) if name in STEPS else oacfw_step(registry, name)
     benchmark.group = "peers, one step"
     qd = benchmark(step)
-    assert qd is not None and np.all(np.isfinite(qd[:n]))
+    assert qd is not None and np.all(np.isfinite(qd))
 
 
-@pytest.mark.parametrize("name", ["cbf", "velocity_damper"])
-def test_oacfw_step_beside_the_peers(benchmark, registry, name):
-    ctrl, state, obs, ref = _prepared(registry, name, 1)
-    benchmark.group = "peers, one step"
-    out = benchmark(ctrl.step, state, obs, ref)
-    assert np.all(np.isfinite(out.qd))
+@pytest.mark.parametrize("name", list(PEER_OF))
+def test_each_pair_controller_interleaved_with_its_peer(benchmark, registry, name):
+    """oacfw's step and its peer's, in alternating blocks of :data:`CALLS` calls over
+    :data:`ROUNDS` rounds, so that both see the same moments of a machine whose speed
+    drifts (timed one after the other, the ratio of their medians moved by a factor of
+    1.6 between runs minutes apart); the medians of each call's wall time go into
+    docs/speed.md's peer table."""
+    peer = PEER_OF[name]
+    ours, theirs = oacfw_step(registry, name), STEPS[peer](registry)
+    ours(), theirs()  # warm
+
+    def rounds():
+        times = {name: [], peer: []}
+        clock = time.perf_counter_ns
+        for _ in range(ROUNDS):
+            for key, f in ((name, ours), (peer, theirs)):
+                for _ in range(CALLS):
+                    t0 = clock()
+                    f()
+                    times[key].append(clock() - t0)
+        return times
+
+    times = benchmark.pedantic(rounds, rounds=1, iterations=1)
+    med = {k: float(np.median(v)) * 1e-3 for k, v in times.items()}  # [us]
+    benchmark.extra_info.update({f"{k}_median_us": round(v, 1) for k, v in med.items()},
+                                ratio=round(med[peer] / med[name], 2), cpu=cpu_model())
+    for key, v in med.items():
+        record_speed(PEERS_FILE, key, median_us=round(v, 2), drdo_time_s=T,
+                     interleaved_with=peer if key == name else name)
+    print(f"\n{name} {med[name]:.0f} us, {peer} {med[peer]:.0f} us: "
+          f"{med[peer] / med[name]:.2f}x; {cpu_model()}")

@@ -1,5 +1,6 @@
-"""docs/speed.md's generated block: each controller's in-episode step times on DRDO and the
-suite families, divided by the floor of the same run (oacfw.reporting.speed_blocks)."""
+"""docs/speed.md's generated blocks: each controller's in-episode step times on DRDO and the
+suite families, divided by the floor of the same run; the pair controllers beside their
+peers; the tools' start-up and a single run (oacfw.reporting.speed_blocks)."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ import pytest
 
 from oacfw.errors import OacfwError
 from oacfw.reporting import readme
-from oacfw.reporting.speed_blocks import FLOOR_FILE, scene_of
+from oacfw.reporting.speed_blocks import CLI_FILE, FLOOR_FILE, PEERS_FILE, scene_of
 from oacfw.runner import run
 
 
@@ -110,3 +111,71 @@ def test_with_a_floor_beside_each_run_each_cell_is_divided_by_its_own(speed_run,
         assert cell in rows[key[0]], (key, rows[key[0]])
     assert "p50 40.0–100.0 µs over the 4 runs (median 65.0)" in text
     assert "tight loop between the runs instead: 42.0 µs; Test CPU" in text
+
+
+@pytest.fixture
+def one_run(speed_run, tmp_path):
+    """A directory with one run (a sweep to render against) and no benchmark file."""
+    _, results = speed_run
+    (tmp_path / "one").mkdir()
+    (tmp_path / "one" / "result.json").write_text(results["cbf", "drdo"].model_dump_json())
+    return tmp_path
+
+
+def _rows(text: str) -> dict[str, list[str]]:
+    return {c[0]: c for ln in text.splitlines() if ln.startswith("| `")
+            for c in [[x.strip() for x in ln.strip("| ").split(" | ")]]}
+
+
+PEERS = "<!-- oacfw:peer-speed -->\n<!-- /oacfw:peer-speed -->"
+CLI = "<!-- oacfw:run-speed -->\n<!-- /oacfw:run-speed -->"
+
+
+def test_the_peer_table_divides_each_peers_median_by_oacfws_and_says_if_the_goal_is_met(
+        one_run):
+    (one_run / PEERS_FILE).write_text(json.dumps({
+        "cbf": {"median_us": 140.0, "cpu": "Test CPU", "drdo_time_s": 1.4},
+        "pink": {"median_us": 350.0, "drdo_time_s": 1.4},
+        "velocity_damper": {"median_us": 150.0}, "neo": {"median_us": 1500.0}}))
+    text = readme.render(PEERS, readme.Sweep.load(one_run))
+    rows = _rows(text)
+    assert "one after the other, on DRDO's inputs at t = 1.4 s; Test CPU, unknown CPU." in text
+    assert rows["`cbf`"][1:] == ["140", "pink's barrier step", "350", "2.50×", "≥ 2×: met"]
+    assert rows["`velocity_damper`"][3:] == ["1500", "10.00×", "≥ 25×: not met"]
+    # timed in alternating blocks (benchmarks/test_bench_peers.py's interleaved test)
+    data = json.loads((one_run / PEERS_FILE).read_text())
+    for name, peer in (("cbf", "pink"), ("velocity_damper", "neo")):
+        data[name]["interleaved_with"], data[peer]["interleaved_with"] = peer, name
+    (one_run / PEERS_FILE).write_text(json.dumps(data))
+    text = readme.render(PEERS, readme.Sweep.load(one_run))
+    assert "timed in alternating blocks of the controller's and its peer's calls" in text
+
+
+def test_the_start_up_table_gives_each_command_against_its_floor_and_the_run_its_parts(
+        one_run):
+    (one_run / CLI_FILE).write_text(json.dumps({
+        "oacfw --help": {"median_s": 0.42, "floor_median_s": 0.14, "cpu": "Test CPU"},
+        "oacfw-plugins list": {"median_s": 0.6, "floor_median_s": 0.2},
+        "single run": {"command": "+controller=flacco +scenario=drdo", "wall_s": 4.0,
+                       "episode_s": 1.6, "metrics_s": 1.25, "outside_run_s": 1.1,
+                       "scipy_signal_import_s": 0.9}}))
+    text = readme.render(CLI, readme.Sweep.load(one_run))
+    rows = _rows(text)
+    assert rows["`oacfw --help`"][1:] == ["0.42 s", "3.0× the floor (0.14 s)", "≤ 0.5 s: met"]
+    assert rows["`oacfw-plugins list`"][3] == "≤ 0.5 s: not met"
+    run = rows["`oacfw +controller=flacco +scenario=drdo`"]
+    assert run[1:] == ["4.00 s", "2.50× its episode (1.60 s)", "≤ 1.25× the episode: not met"]
+    assert "apart from its episode: metrics 1.25 s, outside run 1.10 s. Importing" in text
+    assert "adds 0.90 s to the floor" in text
+
+
+def test_without_a_benchmark_file_the_blocks_are_kept_and_a_bad_one_is_named(one_run):
+    for block, name in ((PEERS, PEERS_FILE), (CLI, CLI_FILE)):
+        kept = block.replace("\n<", "\nold\n<")
+        assert readme.render(kept, readme.Sweep.load(one_run)) == kept
+        (one_run / name).write_text("[1, 2]")
+        with pytest.raises(OacfwError, match=name):
+            readme.render(block, readme.Sweep.load(one_run))
+    (one_run / PEERS_FILE).write_text(json.dumps({"cbf": {"median": 1.0}, "pink": {}}))
+    with pytest.raises(OacfwError, match="'cbf' has no number 'median_us'"):
+        readme.render(PEERS, readme.Sweep.load(one_run))

@@ -1,5 +1,7 @@
-"""The generated block of docs/speed.md: every controller's in-episode step time on DRDO and
-on each suite family, and its ratio to the floor measured beside it (issue 24).
+"""The generated blocks of docs/speed.md: every controller's in-episode step time on DRDO and
+on each suite family, and its ratio to the floor measured beside it; the pair controllers'
+step beside their peers'; the command-line tools' start-up and a single run's wall time
+(issue 24).
 
 ``python -m oacfw.reporting.readme RUN docs/speed.md`` with ``RUN`` the directory that
 ``benchmarks/test_bench_episodes.py`` wrote (one run per controller and scene, and
@@ -7,6 +9,9 @@ on each suite family, and its ratio to the floor measured beside it (issue 24).
 the run's directory name, its median ``floor_p50_us``, the floor timed in a tight loop
 between the runs, ``hot_floor_p50_us``, and the CPU model).  A file with only
 ``floor_p50_us`` (the floor timed between the runs, before) divides every run by it.
+``benchmarks/test_bench_peers.py`` and ``benchmarks/test_bench_cli.py``, run with the same
+``OACFW_SPEED_DIR``, add :data:`PEERS_FILE` and :data:`CLI_FILE` beside them
+(``benchmarks/conftest.py::record_speed``: one entry per benchmark, each with its CPU).
 """
 
 from __future__ import annotations
@@ -21,6 +26,20 @@ from oacfw.reporting.runs import PAPER_CONTROLLERS
 
 #: the floor of the run (written by the benchmark beside the runs)
 FLOOR_FILE = "floor.json"
+#: one control step of the peers and of oacfw's pair controllers (test_bench_peers.py):
+#: entry -> {median_us [us], cpu}
+PEERS_FILE = "peers.json"
+#: start-up of the tools and a single run (test_bench_cli.py): entry -> medians [s], cpu
+CLI_FILE = "cli.json"
+#: oacfw controller -> (its peer's entry, the peer's name, the goal: peer / oacfw at least)
+PEER_GOALS = {"cbf": ("pink", "pink's barrier step", 2.0),
+              "velocity_damper": ("neo", "NEO's step (robotics-toolbox-python)", 25.0)}
+#: the single run's entry: what importing scipy.signal adds to the floor [s]
+SIGNAL_KEY = "scipy_signal_import_s"
+#: the tools' start-up goal [s]: each command's median wall time at most this
+START_GOAL_S = 0.5
+#: a single run's goal: its wall time at most this many times its episode's own time
+RUN_GOAL = 1.25
 #: scene key -> the run spec's scenario (DRDO, and seed 0 of each suite-v1 family instance)
 SCENES = {
     "drdo": {"name": "drdo"},
@@ -106,3 +125,98 @@ def controller_speed(sweep: Sweep) -> str:
             f"Each cell: in-episode step p50 / p99 [µs] (p50 / floor). Floor "
             f"(`{test}`, timed between the episodes of the same run): {f50:.1f} µs median "
             f"of {len(samples)} ({min(samples):.1f}–{max(samples):.1f}); {where}")
+
+
+def _bench_file(sweep: Sweep, name: str, writer: str) -> dict:
+    """The JSON file ``name`` beside the runs (written by benchmark ``writer``);
+    :class:`OtherSweep` when there is none."""
+    path = Path(sweep.root) / name
+    if not path.is_file():
+        raise OtherSweep(f"{sweep.root}: no {name} (written by {writer} with OACFW_SPEED_DIR)")
+    try:
+        data = json.loads(path.read_text())
+        if not isinstance(data, dict) or not all(isinstance(v, dict) for v in data.values()):
+            raise ValueError("not an object of objects")
+    except (OSError, ValueError) as exc:
+        raise OacfwError(f"{path}: not a readable {name} ({type(exc).__name__}: {exc}); "
+                         f"expected one object per benchmark, as {writer} writes it") from None
+    return data
+
+
+def _num(data: dict, entry: str, key: str, path: str) -> float:
+    try:
+        return float(data[entry][key])
+    except (KeyError, TypeError, ValueError):
+        raise OacfwError(f"{path}: entry {entry!r} has no number {key!r} (it has "
+                         f"{sorted(data.get(entry, {}))}); re-run the benchmark") from None
+
+
+def _cpus(data: dict) -> str:
+    return ", ".join(sorted({str(v.get("cpu", "unknown CPU")) for v in data.values()}))
+
+
+@block("peer-speed")
+def peer_speed(sweep: Sweep) -> str:
+    """``cbf`` and ``velocity_damper``'s step beside pink's and NEO's, on the same inputs:
+    medians [us] of one run, the peer's over oacfw's, and the goal."""
+    data = _bench_file(sweep, PEERS_FILE, "benchmarks/test_bench_peers.py")
+    rows = []
+    for name, (peer, title, goal) in PEER_GOALS.items():
+        if name not in data or peer not in data:
+            continue
+        ours = _num(data, name, "median_us", PEERS_FILE)
+        theirs = _num(data, peer, "median_us", PEERS_FILE)
+        ratio = theirs / ours
+        rows.append([f"`{name}`", f"{ours:.0f}", title, f"{theirs:.0f}", f"{ratio:.2f}×",
+                     f"≥ {goal:g}×: {'met' if ratio >= goal else 'not met'}"])
+    if not rows:
+        raise OacfwError(f"{sweep.root / PEERS_FILE}: no oacfw controller beside its peer "
+                         f"(it has {sorted(data)}); run the peers' benchmark in a venv with "
+                         "them installed")
+    head = ["oacfw", "step [µs]", "peer", "peer's step [µs]", "peer / oacfw", "goal"]
+    at = sorted({f"{float(v['drdo_time_s']):g} s" for v in data.values() if "drdo_time_s" in v})
+    how = ("Medians of each step's calls, timed in alternating blocks of the controller's "
+           "and its peer's calls (one benchmark run)" if all(
+               "interleaved_with" in data[k] for k in data if k in PEER_GOALS) else
+           "Medians of one benchmark run each, one after the other")
+    return (_table(head, rows, right_from=1) + "\n\n" + how +
+            f", on DRDO's inputs at t = {' and '.join(at) or 'an unrecorded time'}; "
+            f"{_cpus(data)}.")
+
+
+@block("run-speed")
+def run_speed(sweep: Sweep) -> str:
+    """The tools' start-up against the floor started beside them, and a single run's wall
+    time against its own episode (medians [s] of one benchmark run)."""
+    data = _bench_file(sweep, CLI_FILE, "benchmarks/test_bench_cli.py")
+    rows = []
+    for cmd in ("oacfw --help", "oacfw-plugins list"):
+        if cmd in data:
+            med, floor = (_num(data, cmd, k, CLI_FILE) for k in ("median_s", "floor_median_s"))
+            rows.append([f"`{cmd}`", f"{med:.2f} s", f"{med / floor:.1f}× the floor "
+                         f"({floor:.2f} s)", f"≤ {START_GOAL_S:g} s: "
+                         f"{'met' if med <= START_GOAL_S else 'not met'}"])
+    single = data.get("single run")
+    text = ""
+    if single is not None:
+        wall, ep = (_num(data, "single run", k, CLI_FILE) for k in ("wall_s", "episode_s"))
+        ratio = wall / ep
+        met = "met" if ratio <= RUN_GOAL else "not met"
+        rows.append([f"`oacfw {single.get('command', '(unknown)')}`",
+                     f"{wall:.2f} s", f"{ratio:.2f}× its episode ({ep:.2f} s)",
+                     f"≤ {RUN_GOAL:g}× the episode: {met}"])
+        parts = [(k.removesuffix("_s").replace("_", " "), float(v)) for k, v in single.items()
+                 if k.endswith("_s") and k not in ("wall_s", "episode_s", SIGNAL_KEY)]
+        text = ("\n\nThe single run's wall time, apart from its episode: "
+                + ", ".join(f"{k} {v:.2f} s" for k, v in parts) + ".")
+        if SIGNAL_KEY in single:
+            text += (f" Importing `scipy.signal` (the jerk metrics' Savitzky–Golay filter) "
+                     f"adds {_num(data, 'single run', SIGNAL_KEY, CLI_FILE):.2f} s to the "
+                     "floor, a part of the metrics' time.")
+    if not rows:
+        raise OacfwError(f"{sweep.root / CLI_FILE}: no command timed (it has {sorted(data)})")
+    head = ["command", "wall time (median)", "against", "goal"]
+    return (_table(head, rows, right_from=1) + text + "\n\n"
+            "Each command started as a user starts it, a fresh process each time, after one "
+            "start that wrote the bytecode; the floor, `python -c \"import numpy, pydantic\"`, "
+            f"started before it in each round; {_cpus(data)}.")
