@@ -102,7 +102,7 @@ def neo_step(registry):
         lb = -np.r_[panda.qdlim[:n], 10 * np.ones(6)]
         ub = np.r_[panda.qdlim[:n], 10 * np.ones(6)]
         qd = qpsolvers.solve_qp(Q, c, Ain, bin_, Aeq, beq, lb=lb, ub=ub, solver="quadprog")
-        return qd[:n]
+        return None if qd is None else qd[:n]  # (qd, delta): the joint velocities
 
     return step
 
