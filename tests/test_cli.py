@@ -9,6 +9,7 @@ import sys
 
 import pytest
 import yaml
+from fresh import run_fresh
 
 
 def oacfw(*args, cwd=None):
@@ -82,18 +83,13 @@ def test_the_help_and_the_plugin_list_import_no_pinocchio_hydra_or_scipy(argv):
     Hydra, OmegaConf or SciPy loaded (``oacfw._lazy`` may have put Pinocchio's and coal's
     module objects in ``sys.modules``, to be loaded at their first use: not loaded)."""
     entry = "main(argv[1:])" if argv[0] == "oacfw" else "plugins_main(argv[1:])"
-    code = ("import sys, contextlib, io\n"
-            "from oacfw.cli.app import main, plugins_main\n"
-            f"argv = {argv!r}\n"
-            "with contextlib.redirect_stdout(io.StringIO()) as out:\n"
-            f"    code = {entry}\n"
-            "heavy = sorted(m for m, mod in list(sys.modules.items()) if m.split('.')[0] in\n"
-            "               {'pinocchio', 'coal', 'hydra', 'omegaconf', 'scipy'}\n"
-            "               and type(mod).__name__ != '_LazyModule')\n"
-            "print(code, len(out.getvalue()), heavy)\n")
-    got = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         timeout=120)
-    assert got.returncode == 0, got.stderr
-    code, n_chars, heavy = got.stdout.split(" ", 2)
-    assert code == "0" and int(n_chars) > 200, got.stdout  # it answered
+    out = run_fresh("import contextlib, io\n"
+                    "from oacfw.cli.app import main, plugins_main\n"
+                    f"argv = {argv!r}\n"
+                    "with contextlib.redirect_stdout(io.StringIO()) as out:\n"
+                    f"    code = {entry}\n"
+                    "print(code, len(out.getvalue()), "
+                    "loaded('pinocchio', 'coal', 'hydra', 'omegaconf', 'scipy'))\n")
+    code, n_chars, heavy = out.split(" ", 2)
+    assert code == "0" and int(n_chars) > 200, out  # it answered
     assert heavy.strip() == "[]", heavy

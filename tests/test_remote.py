@@ -26,6 +26,7 @@ from oacfw.runner import run
 from oacfw.trace import RunData
 
 sys.path.insert(0, str(Path(__file__).parent))
+from fresh import run_fresh  # noqa: E402
 from remote_clients import Hold  # noqa: E402
 
 TESTS = Path(__file__).parent
@@ -442,18 +443,14 @@ def test_listing_the_plugins_imports_neither_the_link_nor_the_server():
     needs only the protocol's errors and header then (the session's link and the Python
     SDK's server are imported when used), and ``from oacfw.remote import Session`` still
     works."""
-    code = ("import sys, warnings\n"
-            "warnings.simplefilter('ignore')\n"
-            "from oacfw.registry import default_registry\n"
-            "assert 'remote' in default_registry().names('controller')\n"
-            "heavy = [m for m in ('oacfw.remote.link', 'oacfw.remote.server')\n"
-            "         if m in sys.modules]\n"
-            "assert not heavy, heavy\n"
-            "from oacfw.remote import Session, serve\n"
-            "assert Session.__module__ == 'oacfw.remote.server' and callable(serve)\n")
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                          timeout=120)
-    assert proc.returncode == 0, proc.stderr
+    run_fresh("import warnings\n"
+              "warnings.simplefilter('ignore')\n"
+              "from oacfw.registry import default_registry\n"
+              "assert 'remote' in default_registry().names('controller')\n"
+              "heavy = loaded('oacfw.remote.link', 'oacfw.remote.server')\n"
+              "assert not heavy, heavy\n"
+              "from oacfw.remote import Session, serve\n"
+              "assert Session.__module__ == 'oacfw.remote.server' and callable(serve)\n")
 
 
 # --- shared memory ------------------------------------------------------------------------
