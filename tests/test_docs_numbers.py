@@ -119,6 +119,7 @@ CHECKED: dict[str, dict[str, tuple]] = {
         "10 s": ("param", "drdo.duration", "srdo.duration"),
     },
     "docs/speed.md": {
+        "1.3": ("version", "hydra-core"),
         "10 s": ("param", "drdo.duration"),
         "5 s": ("param", "approach.duration", "crossing.duration", "pick_place.duration"),
         "1 ms": ("period", "control_rate_hz"),
