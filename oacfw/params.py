@@ -26,9 +26,11 @@ class PluginParams(BaseModel):
     nan`` would make every pose NaN), and +-inf only in a field whose default holds an inf
     itself (a threshold that is off by default, e.g. ``cbf``'s ``d_detect``); the check
     reaches into tuples and lists, and leaves the plugin's own defaults alone.
+    A model's validator is built when it first validates (pydantic's ``defer_build``):
+    importing the plugins, e.g. to list them, builds none.
     """
 
-    model_config = ConfigDict(frozen=True, extra="forbid", validate_default=True)
+    model_config = ConfigDict(frozen=True, extra="forbid", validate_default=True, defer_build=True)
 
     @field_validator("*", mode="after")
     @classmethod

@@ -71,6 +71,9 @@ class Registry:
         self._strict = True
         self._registered: list[str] = []  # what the module being added registers
         self._by_module: dict[str, list[str]] = {}  # module name -> what it registered
+        #: specs whose ``Params()`` validated (in :meth:`get`: building a model's validator
+        #: is most of loading a plugin module, and listing the plugins needs none)
+        self._defaults_valid: set[PluginSpec] = set()
 
     @property
     def duplicates(self) -> list[DuplicatePluginError]:
@@ -80,7 +83,11 @@ class Registry:
     # --- registration -----------------------------------------------------------------
     def register(self, kind: str, cls: type, distribution: str | None = None,
                  version: str | None = None) -> PluginSpec:
-        """Register one plugin class (validates it and rejects duplicate names)."""
+        """Register one plugin class (validates it and rejects duplicate names).
+
+        Every parameter must have a default; whether the defaults validate is checked when
+        the plugin is first looked up (:meth:`get`), with the same error.
+        """
         base = KINDS.get(kind)
         if base is None:
             raise PluginDefinitionError(f"unknown plugin kind {kind!r}; kinds: {', '.join(KINDS)}")
@@ -99,10 +106,10 @@ class Registry:
         if not (inspect.isclass(params) and issubclass(params, PluginParams)):
             raise PluginDefinitionError(
                 f"{kind} {name}: `Params` must subclass oacfw.params.PluginParams")
-        try:
-            params()
-        except Exception as exc:  # every parameter needs a default
-            raise PluginDefinitionError(f"{kind} {name}: Params() without arguments fails: {exc}")
+        required = [f for f, info in params.model_fields.items() if info.is_required()]
+        if required:  # every parameter needs a default; their values are checked in get()
+            raise PluginDefinitionError(f"{kind} {name}: Params() without arguments fails: "
+                                        f"no default for {', '.join(required)}")
         spec = PluginSpec(kind, name, cls, distribution, version)
         known = self._plugins[kind].get(name)
         if known is not None and known.cls is cls:
@@ -223,15 +230,24 @@ class Registry:
     # --- lookup -----------------------------------------------------------------------
     def get(self, kind: str, name: str, choose_with: str | None = None) -> PluginSpec:
         """The plugin ``name`` of ``kind``; raises UnknownPluginError with suggestions, in
-        the syntax ``choose_with`` (default ``+<kind>=<name>``) of the command asking."""
+        the syntax ``choose_with`` (default ``+<kind>=<name>``) of the command asking;
+        raises PluginDefinitionError if the plugin's ``Params()`` fails to validate."""
         try:
-            return self._plugins[kind][name]
+            spec = self._plugins[kind][name]
         except KeyError:
             if (kind, name) in self.blocked:
                 raise self.blocked[kind, name] from None
             err = UnknownPluginError(kind, name, self._plugins.get(kind, {}), choose_with)
             err.args = (err.args[0] + self.hints(kind),)
             raise err from None
+        if spec not in self._defaults_valid:
+            try:
+                spec.cls.Params()
+            except Exception as exc:
+                raise PluginDefinitionError(
+                    f"{kind} {name}: Params() without arguments fails: {exc}") from None
+            self._defaults_valid.add(spec)
+        return spec
 
     def hints(self, kind: str | None = None) -> str:
         """Why a plugin of ``kind`` (any kind: ``None``) may be missing: entry points that

@@ -8,6 +8,7 @@ import subprocess
 import sys
 import types
 
+import pydantic
 import pytest
 
 import oacfw
@@ -57,6 +58,41 @@ def test_duplicate_names_are_rejected_with_both_origins():
 def test_malformed_plugins_are_rejected(cls, match):
     with pytest.raises(PluginDefinitionError, match=match):
         Registry().register("controller", cls)
+
+
+def _with_params(name, **fields):
+    params = type("Params", (QPController.Params,), {
+        "__annotations__": {k: float for k in fields}, **fields})
+    return type(f"C_{name}", (QPController,), {"name": name, "Params": params})
+
+
+def test_a_parameter_without_default_is_rejected_at_registration():
+    with pytest.raises(PluginDefinitionError,
+                       match="controller nodefault: Params\\(\\) without arguments fails: "
+                             "no default for gain"):
+        Registry().register("controller", _with_params("nodefault", gain=pydantic.Field(gt=0)))
+
+
+def test_a_default_that_fails_its_own_bounds_is_refused_when_the_plugin_is_looked_up():
+    reg = Registry()
+    reg.register("controller", _with_params("badbound", gain=pydantic.Field(-1.0, gt=0)))
+    assert reg.names("controller") == ["badbound"]  # listed: nothing validated to list it
+    for _ in range(2):  # refused each time, not only the first
+        with pytest.raises(PluginDefinitionError,
+                           match="(?s)controller badbound: Params\\(\\) without arguments "
+                                 "fails: .*gain.*greater than 0"):
+            reg.get("controller", "badbound")
+
+
+def test_listing_the_installed_plugins_builds_no_parameter_validator():
+    from tests.fresh import run_fresh
+
+    built = run_fresh(
+        "from oacfw.registry import default_registry\n"
+        "reg = default_registry()\n"
+        "print(sum(s.cls.Params.__pydantic_complete__ for s in reg), len(list(reg)))")
+    complete, total = map(int, built.split())
+    assert total >= 20 and complete == 0
 
 
 def test_a_broken_entry_point_is_reported_not_fatal(monkeypatch):
