@@ -241,13 +241,28 @@ class Registry:
             err.args = (err.args[0] + self.hints(kind),)
             raise err from None
         if spec not in self._defaults_valid:
-            try:
-                spec.cls.Params()
-            except Exception as exc:
-                raise PluginDefinitionError(
-                    f"{kind} {name}: Params() without arguments fails: {exc}") from None
+            self._check_defaults(spec)
             self._defaults_valid.add(spec)
         return spec
+
+    @staticmethod
+    def _check_defaults(spec: PluginSpec) -> None:
+        """Raise PluginDefinitionError naming each default that fails its own field's rules."""
+        import pydantic
+
+        from oacfw.params import problems_of
+
+        try:
+            spec.cls.Params()
+        except pydantic.ValidationError as exc:
+            why = "; ".join(f"the default {f}={v!r} is invalid: {a}"
+                            for f, v, a in problems_of(spec.cls.Params, exc))
+        except Exception as exc:
+            why = f"{type(exc).__name__}: {exc}"
+        else:
+            return
+        raise PluginDefinitionError(
+            f"{spec.kind} {spec.name}: Params() without arguments fails: {why}") from None
 
     def hints(self, kind: str | None = None) -> str:
         """Why a plugin of ``kind`` (any kind: ``None``) may be missing: entry points that

@@ -197,3 +197,41 @@ def test_a_module_that_registers_nothing_says_why(install, capsys, source, why):
     assert "registered nothing" in str(exc.value) and why in str(exc.value)
     assert oacfw_main(["+controller=quiet_ctrl", "+scenario=srdo"]) == 2
     assert why in capsys.readouterr().err
+
+
+BAD_DEFAULT = '''
+from pydantic import Field
+
+import oacfw
+from oacfw.controller import QPController
+
+class BadDefault(QPController):
+    """A gain whose default breaks its own bound."""
+    name = "{name}"
+
+    class Params(QPController.Params):
+        gain: float = Field(-1.0, gt=0.0, description="a gain [1/s]")
+
+@oacfw.hookimpl
+def oacfw_register_controllers(register):
+    register(BadDefault)
+'''
+
+
+def test_a_default_outside_its_bounds_refuses_that_plugin_only(install, capsys, tmp_path):
+    install("bad-default", "oacfw.controllers", BAD_DEFAULT, "bad_default")
+    why = "controller bad_default: Params() without arguments fails"
+    assert plugins(["list"]) == 0  # listing validates no defaults
+    assert "bad_default" in capsys.readouterr().out
+    assert oacfw_main(["+controller=flacco", "+scenario=srdo", "scenario.duration=0.05",
+                       f"hydra.run.dir={tmp_path / 'ok'}"]) == 0  # the others work
+    err = capsys.readouterr().err
+    assert err.count(why) == 1 and "skipped" in err  # said once, as a warning
+    assert oacfw_main(["+controller=bad_default", "+scenario=srdo",
+                       f"hydra.run.dir={tmp_path / 'bad'}"]) == 2
+    err = capsys.readouterr().err
+    assert why in err and "gain" in err and "greater than 0" in err
+    assert not (tmp_path / "bad").exists()
+    for command in (["show", "bad_default"], ["check", "bad_default"]):
+        assert plugins(command) == 2
+        assert why in capsys.readouterr().err

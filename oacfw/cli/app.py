@@ -16,7 +16,7 @@ from pathlib import Path
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from oacfw.errors import ConfigError, OacfwError
+from oacfw.errors import ConfigError, OacfwError, PluginDefinitionError
 from oacfw.cli.help import load_registry, main_help, version_text
 from oacfw.cli.overrides import check_overrides
 from oacfw.cli.plugins import main as plugins_main
@@ -37,7 +37,11 @@ def register_configs(registry: Registry) -> None:
     cs = ConfigStore.instance()
     for kind in GROUPS:
         for name in registry.names(kind):
-            spec = registry.get(kind, name)
+            try:
+                spec = registry.get(kind, name)
+            except PluginDefinitionError as exc:  # its defaults fail: not a choice, said once
+                print(f"oacfw: warning: {exc}; it is skipped", file=sys.stderr)
+                continue
             defaults = spec.cls.Params().model_dump(mode="json")
             cs.store(group=kind, name=name, node={"name": name, **defaults})
 

@@ -160,6 +160,7 @@ def check_overrides(argv: Sequence[str], registry: Registry) -> None:
 
     Raises:
         ConfigError: naming the override, the value and what to write instead.
+        PluginDefinitionError: a chosen plugin whose parameter defaults do not validate.
     """
     modes = [a for a in argv if a.split("=")[0] in _MODES]
     if len({_MODES[a.split("=")[0]] for a in modes}) > 1:  # Hydra: a ValueError traceback
@@ -192,7 +193,9 @@ def check_overrides(argv: Sequence[str], registry: Registry) -> None:
                     hint = f" Did you mean +experiment={near[0]}?" if near else ""
                     raise ConfigError(f"Unknown experiment {name!r}.{hint} Known experiments "
                                       f"(conf/experiment/): {', '.join(experiments())}.")
-            elif name not in registry.names(kind) and name not in presets(kind):
+            elif name in registry.names(kind):
+                registry.get(kind, name)  # its defaults validate, else PluginDefinitionError
+            elif name not in presets(kind):
                 raise _unknown(kind, name, registry)
     info = any(a in INFO_FLAGS or a.startswith(("--info", "--cfg")) for a in argv)
     if "experiment" in given:  # an experiment config (conf/experiment/) chooses the plugins
