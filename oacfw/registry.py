@@ -228,10 +228,12 @@ class Registry:
                 + [str(d) + clash for d in self.duplicates])
 
     # --- lookup -----------------------------------------------------------------------
-    def get(self, kind: str, name: str, choose_with: str | None = None) -> PluginSpec:
+    def get(self, kind: str, name: str, choose_with: str | None = None, *,
+            check_defaults: bool = True) -> PluginSpec:
         """The plugin ``name`` of ``kind``; raises UnknownPluginError with suggestions, in
         the syntax ``choose_with`` (default ``+<kind>=<name>``) of the command asking;
-        raises PluginDefinitionError if the plugin's ``Params()`` fails to validate."""
+        raises PluginDefinitionError if the plugin's ``Params()`` fails to validate
+        (:func:`check_plugin_defaults`; not checked with ``check_defaults=False``)."""
         try:
             spec = self._plugins[kind][name]
         except KeyError:
@@ -240,29 +242,10 @@ class Registry:
             err = UnknownPluginError(kind, name, self._plugins.get(kind, {}), choose_with)
             err.args = (err.args[0] + self.hints(kind),)
             raise err from None
-        if spec not in self._defaults_valid:
-            self._check_defaults(spec)
+        if check_defaults and spec not in self._defaults_valid:
+            check_plugin_defaults(spec)
             self._defaults_valid.add(spec)
         return spec
-
-    @staticmethod
-    def _check_defaults(spec: PluginSpec) -> None:
-        """Raise PluginDefinitionError naming each default that fails its own field's rules."""
-        import pydantic
-
-        from oacfw.params import problems_of
-
-        try:
-            spec.cls.Params()
-        except pydantic.ValidationError as exc:
-            why = "; ".join(f"the default {f}={v!r} is invalid: {a}"
-                            for f, v, a in problems_of(spec.cls.Params, exc))
-        except Exception as exc:
-            why = f"{type(exc).__name__}: {exc}"
-        else:
-            return
-        raise PluginDefinitionError(
-            f"{spec.kind} {spec.name}: Params() without arguments fails: {why}") from None
 
     def hints(self, kind: str | None = None) -> str:
         """Why a plugin of ``kind`` (any kind: ``None``) may be missing: entry points that
@@ -286,6 +269,26 @@ class Registry:
     def __iter__(self) -> Iterator[PluginSpec]:
         for kind in KINDS:
             yield from self._plugins[kind].values()
+
+
+def check_plugin_defaults(spec: PluginSpec) -> None:
+    """Raise PluginDefinitionError naming each default of ``spec``'s ``Params`` that fails
+    its own field's rules (``Params()`` without arguments must validate)."""
+    import pydantic
+
+    from oacfw.params import problems_of
+
+    try:
+        spec.cls.Params()
+    except pydantic.ValidationError as exc:
+        why = "; ".join(f"the default {f}={v!r} is invalid: {a}"
+                        for f, v, a in problems_of(spec.cls.Params, exc))
+    except Exception as exc:
+        why = f"{type(exc).__name__}: {exc}"
+    else:
+        return
+    raise PluginDefinitionError(
+        f"{spec.kind} {spec.name}: Params() without arguments fails: {why}") from None
 
 
 _default: Registry | None = None

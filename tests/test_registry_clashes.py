@@ -13,7 +13,8 @@ import pytest
 import oacfw.registry
 from oacfw.cli.app import main as oacfw_main
 from oacfw.cli.plugins import main as plugins
-from oacfw.errors import DuplicatePluginError, UnknownPluginError, ValueNameClashError
+from oacfw.errors import (DuplicatePluginError, PluginDefinitionError, UnknownPluginError,
+                          ValueNameClashError)
 from oacfw.registry import Registry
 from oacfw.run.runner import run
 
@@ -235,3 +236,42 @@ def test_a_default_outside_its_bounds_refuses_that_plugin_only(install, capsys, 
     for command in (["show", "bad_default"], ["check", "bad_default"]):
         assert plugins(command) == 2
         assert why in capsys.readouterr().err
+
+
+BAD_METRIC = '''
+from pydantic import Field
+
+import oacfw
+from oacfw.metric import Metric, MetricOutput, ScalarSpec
+from oacfw.params import PluginParams
+
+class BadWindow(Metric):
+    """A window whose default breaks its own bound."""
+    name = "{name}"
+    scalars = (ScalarSpec("{name}_value", "m", "lower", "mean", "a value"),)
+
+    class Params(PluginParams):
+        window: float = Field(0.0, gt=0.0, description="a window [s]")
+
+    def compute(self, run):
+        return MetricOutput({{"{name}_value": 1.0}})
+
+@oacfw.hookimpl
+def oacfw_register_metrics(register):
+    register(BadWindow)
+'''
+
+
+def test_a_metric_whose_default_fails_is_that_metric_error_and_the_others_are_computed(
+        install, tmp_path):
+    install("bad-metric", "oacfw.metrics", BAD_METRIC, "bad_window")
+    spec = {"controller": {"name": "baseline"},
+            "scenario": {"name": "srdo", "params": {"duration": 0.05}}}
+    result = run(spec, tmp_path / "run")  # every installed metric
+    assert result.status == "completed" and result.metrics["jerk_peak"] is not None
+    why = result.metric_errors["bad_window"]
+    assert "Params() without arguments fails" in why and "window=0.0" in why
+    assert result.metrics["bad_window_value"] is None
+    with pytest.raises(PluginDefinitionError, match="metric bad_window"):  # chosen: refused
+        run({**spec, "metrics": ["bad_window"]}, tmp_path / "run2")
+    assert not (tmp_path / "run2").exists()

@@ -27,7 +27,7 @@ from oacfw.errors import ConfigError, JointRule, NonFiniteError, ParameterError,
 from oacfw.run.guard import InputGuard
 from oacfw.metric import MetricOutput
 from oacfw.params import problems_of, validate_params
-from oacfw.registry import PluginSpec, Registry, default_registry
+from oacfw.registry import PluginSpec, Registry, check_plugin_defaults, default_registry
 from oacfw.run.results import (ErrorInfo, HostInfo, MetricInfo, PhaseTimes, PluginInfo, RunResult,
                            TimingStats)
 from oacfw.model.robot import RobotModel
@@ -108,8 +108,11 @@ class Resolved:
             ps = registry.get(kind, choice.name)
             params = validate_params(ps.cls.Params, choice.params, kind, f"{kind} {choice.name}")
             self.plugins[kind] = (ps, params)
-        names = spec.metrics if spec.metrics is not None else registry.names("metric")
-        self.metrics = [registry.get("metric", m) for m in names]
+        if spec.metrics is not None:
+            self.metrics = [registry.get("metric", m) for m in spec.metrics]
+        else:  # every installed metric: one whose defaults fail is its error (score)
+            self.metrics = [registry.get("metric", m, check_defaults=False)
+                            for m in registry.names("metric")]
 
     def info(self, kind: str) -> PluginInfo:
         ps, params = self.plugins[kind]
@@ -161,13 +164,13 @@ def score(run: RunData, metric_specs: list[PluginSpec]) -> tuple[dict, dict, dic
     infos: dict[str, MetricInfo] = {}
     errors: dict[str, str] = {}
     for ms in metric_specs:
-        metric = ms.cls()
-        for s in metric.scalars:
+        for s in ms.cls.scalars:
             infos[s.name] = MetricInfo(metric=ms.name, unit=s.unit, direction=s.direction,
                                        aggregation=s.aggregation, description=s.description)
             values[s.name] = None
         try:
-            got = _checked_scalars(metric.compute(run))
+            check_plugin_defaults(ms)
+            got = _checked_scalars(ms.cls().compute(run))
         except Exception as exc:  # one broken metric must not lose the others
             errors[ms.name] = f"{type(exc).__name__}: {exc}"
             continue
