@@ -16,6 +16,7 @@ from oacfw.cli.plugins import main as plugins
 from oacfw.errors import (DuplicatePluginError, PluginDefinitionError, UnknownPluginError,
                           ValueNameClashError)
 from oacfw.registry import Registry
+from oacfw.testing import check_plugin
 from oacfw.run.runner import run
 
 METRIC = '''
@@ -233,9 +234,13 @@ def test_a_default_outside_its_bounds_refuses_that_plugin_only(install, capsys, 
     err = capsys.readouterr().err
     assert why in err and "gain" in err and "greater than 0" in err
     assert not (tmp_path / "bad").exists()
-    for command in (["show", "bad_default"], ["check", "bad_default"]):
-        assert plugins(command) == 2
-        assert why in capsys.readouterr().err
+    assert plugins(["show", "bad_default"]) == 2
+    assert why in capsys.readouterr().err
+    assert plugins(["check", "bad_default"]) == 1  # the conformance check's own finding
+    out = capsys.readouterr().out
+    assert "Params() without arguments fails" in out and "greater than 0" in out
+    report = check_plugin("bad_default", "controller", raise_on_failure=False)[0]
+    assert not report.conforms
 
 
 BAD_METRIC = '''

@@ -100,6 +100,8 @@ def _show(spec: PluginSpec) -> str:
 
 
 def _specs(registry: Registry, name: str, kind: str | None, command: str) -> list[PluginSpec]:
+    """The plugins named ``name`` (of ``kind``); ``check`` reports defaults that fail as a
+    non-conformance (oacfw.testing's ``params`` check), the other commands refuse them."""
     kinds = [kind] if kind else [k for k in KINDS
                                  if name in registry.names(k) or (k, name) in registry.blocked]
     if not kinds:
@@ -107,7 +109,7 @@ def _specs(registry: Registry, name: str, kind: str | None, command: str) -> lis
         err = UnknownPluginError("plugin", name, known, choose_with=f"{PROG} {command} <name>")
         err.args = (err.args[0] + registry.hints(),)
         raise err
-    return [registry.get(k, name) for k in kinds]
+    return [registry.get(k, name, check_defaults=command != "check") for k in kinds]
 
 
 def _params(pairs: list[str]) -> dict[str, Any] | None:

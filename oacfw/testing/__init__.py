@@ -41,7 +41,8 @@ __all__ = ["ConformanceError", "ConformanceWarning", "Finding", "Report", "check
 
 def _resolve(kind: str, plugin: type | str, registry: Registry | None) -> type:
     if isinstance(plugin, str):
-        return (registry or default_registry()).get(kind, plugin).cls
+        # defaults that fail are the params check's finding, not an exception
+        return (registry or default_registry()).get(kind, plugin, check_defaults=False).cls
     return plugin
 
 
@@ -89,8 +90,8 @@ def check_plugin(name: str, kind: str | None = None, params: Any = None, *,
     kinds = [kind] if kind else [k for k in KINDS if name in registry.names(k)]
     if not kinds:
         registry.get("controller", name)  # raises, naming the known plugins
-    return [_check(k, registry.get(k, name).cls, params, raise_on_failure, registry)
-            for k in kinds]
+    return [_check(k, registry.get(k, name, check_defaults=False).cls, params,
+                   raise_on_failure, registry) for k in kinds]
 
 
 def installed_plugins(kind: str | None = None,
