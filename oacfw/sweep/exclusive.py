@@ -30,8 +30,8 @@ def exclusive_plant(cfg: Any) -> str | None:
     registry = default_registry()
     if name not in registry.names("plant"):
         return None
-    return name if getattr(registry.get("plant", name).cls, "exclusive_hardware",
-                           False) else None
+    cls = registry.get("plant", name, check_defaults=False).cls  # its run checks the rest
+    return name if getattr(cls, "exclusive_hardware", False) else None
 
 
 def exclusive_plants(cfgs: Iterable[Any]) -> list[str]:
