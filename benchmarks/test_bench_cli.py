@@ -32,7 +32,7 @@ import pytest
 
 from conftest import cpu_model, record_speed
 
-from oacfw.reporting.speed_blocks import CLI_FILE
+from oacfw.reporting.speed_blocks import CLI_FILE, LIBRARIES_KEY, RUN_LIBRARIES
 
 BIN = Path(sys.executable).parent
 ROUNDS = 9
@@ -72,6 +72,8 @@ SINGLE_RUN = ["+controller=flacco", "+scenario=drdo"]
 RUN_ROUNDS = 3
 #: the floor and scipy.signal (the jerk metrics' Savitzky-Golay filter), imported on top
 SIGNAL = [sys.executable, "-c", "import numpy, pydantic, scipy.signal"]
+#: the libraries every run imports, and nothing of oacfw
+LIBRARIES = [sys.executable, "-c", "import " + ", ".join(RUN_LIBRARIES)]
 
 
 def test_single_run_against_its_episode(benchmark, tmp_path):
@@ -89,6 +91,7 @@ def test_single_run_against_its_episode(benchmark, tmp_path):
     # what importing scipy.signal adds to the floor (a part of the metrics' time)
     med["scipy_signal_import_s"] = float(np.median([-_wall(FLOOR) + _wall(SIGNAL)
                                                     for _ in range(ROUNDS)]))
+    med[LIBRARIES_KEY] = float(np.median([_wall(LIBRARIES) for _ in range(ROUNDS)]))
     info = dict(cpu=cpu_model(), **{f"median_{k}": round(v, 3) for k, v in med.items()},
                 wall_over_episode=round(med["wall_s"] / med["episode_s"], 2))
     benchmark.extra_info.update(info)

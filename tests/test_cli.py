@@ -76,6 +76,22 @@ def test_plugins_command_lists_every_plugin_with_origin_and_parameters(capsys):
     assert "scenario   drdo" in out and "circle_radius = 0.25" in out
 
 
+def test_a_run_loads_every_library_the_start_up_benchmark_imports_as_its_bound(tmp_path):
+    """docs/speed.md bounds a single run's fixed cost by importing ``RUN_LIBRARIES`` alone
+    (benchmarks/test_bench_cli.py): each of them is loaded by any run."""
+    from oacfw.reporting.speed_blocks import RUN_LIBRARIES
+
+    out = run_fresh("import contextlib, io\n"
+                    "from oacfw.cli.app import main\n"
+                    "with contextlib.redirect_stdout(io.StringIO()):\n"
+                    "    code = main(['+controller=baseline', '+scenario=srdo', "
+                    f"'scenario.duration=0.05', 'hydra.run.dir={tmp_path}'])\n"
+                    f"print(code, *[bool(loaded(m)) for m in {RUN_LIBRARIES!r}])\n")
+    code, *seen = out.split()
+    assert code == "0", out
+    assert dict(zip(RUN_LIBRARIES, seen)) == {m: "True" for m in RUN_LIBRARIES}
+
+
 @pytest.mark.parametrize("argv", [["oacfw", "--help"], ["oacfw-plugins", "list"]])
 def test_the_help_and_the_plugin_list_import_no_pinocchio_hydra_or_scipy(argv):
     """The tools answer without the heavy libraries a run needs (docs/speed.md's start-up

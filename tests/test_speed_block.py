@@ -158,15 +158,25 @@ def test_the_start_up_table_gives_each_command_against_its_floor_and_the_run_its
         "oacfw-plugins list": {"median_s": 0.6, "floor_median_s": 0.2},
         "single run": {"command": "+controller=flacco +scenario=drdo", "wall_s": 4.0,
                        "episode_s": 1.6, "metrics_s": 1.25, "outside_run_s": 1.1,
-                       "scipy_signal_import_s": 0.9}}))
+                       "scipy_signal_import_s": 0.9, "libraries_import_s": 1.2}}))
     text = readme.render(CLI, readme.Sweep.load(one_run))
     rows = _rows(text)
     assert rows["`oacfw --help`"][1:] == ["0.42 s", "3.0× the floor (0.14 s)", "≤ 0.5 s: met"]
     assert rows["`oacfw-plugins list`"][3] == "≤ 0.5 s: not met"
+    # a median that rounds to the goal is shown to the millisecond
+    data = json.loads((one_run / CLI_FILE).read_text())
+    data["oacfw --help"]["median_s"] = 0.5013
+    (one_run / CLI_FILE).write_text(json.dumps(data))
+    rows = _rows(readme.render(CLI, readme.Sweep.load(one_run)))
+    assert rows["`oacfw --help`"][1] == "0.501 s" and rows["`oacfw --help`"][3].endswith("not met")
     run = rows["`oacfw +controller=flacco +scenario=drdo`"]
     assert run[1:] == ["4.00 s", "2.50× its episode (1.60 s)", "≤ 1.25× the episode: not met"]
     assert "apart from its episode: metrics 1.25 s, outside run 1.10 s. Importing" in text
     assert "adds 0.90 s to the floor" in text
+    # the libraries' import against what the goal leaves outside the episode, 0.25 x 1.6 s
+    assert "The goal leaves 0.40 s outside the episode" in text
+    assert "(`numpy`, `pydantic`, `pluggy`, `pinocchio`" in text
+    assert "takes 1.20 s, 3.0× that." in text
 
 
 def test_without_a_benchmark_file_the_blocks_are_kept_and_a_bad_one_is_named(one_run):

@@ -36,6 +36,12 @@ PEER_GOALS = {"cbf": ("pink", "pink's barrier step", 2.0),
               "velocity_damper": ("neo", "NEO's step (robotics-toolbox-python)", 25.0)}
 #: the single run's entry: what importing scipy.signal adds to the floor [s]
 SIGNAL_KEY = "scipy_signal_import_s"
+#: the libraries every run imports (the contracts, the model, the QP, Hydra's composition,
+#: the jerk metrics' filter; ``tests/test_cli.py`` checks that a run loads each), and the
+#: single run's entry: their import alone, in a fresh process [s]
+RUN_LIBRARIES = ("numpy", "pydantic", "pluggy", "pinocchio", "piqp", "hydra", "omegaconf",
+                 "scipy.signal")
+LIBRARIES_KEY = "libraries_import_s"
 #: the tools' start-up goal [s]: each command's median wall time at most this
 START_GOAL_S = 0.5
 #: a single run's goal: its wall time at most this many times its episode's own time
@@ -193,7 +199,10 @@ def run_speed(sweep: Sweep) -> str:
     for cmd in ("oacfw --help", "oacfw-plugins list"):
         if cmd in data:
             med, floor = (_num(data, cmd, k, CLI_FILE) for k in ("median_s", "floor_median_s"))
-            rows.append([f"`{cmd}`", f"{med:.2f} s", f"{med / floor:.1f}× the floor "
+            # a median that rounds to the goal is shown to the millisecond, so that the
+            # verdict beside it reads true
+            shown = f"{med:.3f}" if f"{med:.2f}" == f"{START_GOAL_S:.2f}" else f"{med:.2f}"
+            rows.append([f"`{cmd}`", f"{shown} s", f"{med / floor:.1f}× the floor "
                          f"({floor:.2f} s)", f"≤ {START_GOAL_S:g} s: "
                          f"{'met' if med <= START_GOAL_S else 'not met'}"])
     single = data.get("single run")
@@ -206,13 +215,21 @@ def run_speed(sweep: Sweep) -> str:
                      f"{wall:.2f} s", f"{ratio:.2f}× its episode ({ep:.2f} s)",
                      f"≤ {RUN_GOAL:g}× the episode: {met}"])
         parts = [(k.removesuffix("_s").replace("_", " "), float(v)) for k, v in single.items()
-                 if k.endswith("_s") and k not in ("wall_s", "episode_s", SIGNAL_KEY)]
+                 if k.endswith("_s") and k not in ("wall_s", "episode_s", SIGNAL_KEY,
+                                                   LIBRARIES_KEY)]
         text = ("\n\nThe single run's wall time, apart from its episode: "
                 + ", ".join(f"{k} {v:.2f} s" for k, v in parts) + ".")
         if SIGNAL_KEY in single:
             text += (f" Importing `scipy.signal` (the jerk metrics' Savitzky–Golay filter) "
                      f"adds {_num(data, 'single run', SIGNAL_KEY, CLI_FILE):.2f} s to the "
                      "floor, a part of the metrics' time.")
+        if LIBRARIES_KEY in single:
+            budget = (RUN_GOAL - 1.0) * ep
+            lib = _num(data, "single run", LIBRARIES_KEY, CLI_FILE)
+            names = ", ".join(f"`{m}`" for m in RUN_LIBRARIES)
+            text += (f" The goal leaves {budget:.2f} s outside the episode; a fresh process "
+                     f"that only imports the libraries every run imports ({names}) takes "
+                     f"{lib:.2f} s, {lib / budget:.1f}× that.")
     if not rows:
         raise OacfwError(f"{sweep.root / CLI_FILE}: no command timed (it has {sorted(data)})")
     head = ["command", "wall time (median)", "against", "goal"]
