@@ -181,10 +181,10 @@ class QP:
         s = self._solvers[m]
         if s is None:
             s = self._setup(m, H.T, c, lb, ub)
-        elif m:
-            s.update(P=H.T, c=c, G=self.G[:m], h_u=self.h[:m], x_l=lb, x_u=ub)
+        elif m:  # update(P, c, A, b, G, h_l, h_u, x_l, x_u), positional: pybind11 matches
+            s.update(H.T, c, None, None, self.G[:m], None, self.h[:m], lb, ub)  # keywords slower
         else:
-            s.update(P=H.T, c=c, x_l=lb, x_u=ub)
+            s.update(H.T, c, None, None, None, None, None, lb, ub)
         status = s.solve()
         x, z_bl, z_bu, z_u, info = self._views[m]
         return QPSolution(x, SolveStatus.SOLVED if status == _SOLVED else

@@ -228,6 +228,10 @@ class RobotModel:
         self.qdd_max = QDD_MAX.copy()
         self.jerk_max = JERK_MAX.copy()
         self.ee_frame = self.model.getFrameId(EE_FRAME)
+        # live views of the EE placement in ``data`` (its frames never move in memory):
+        # reading them through ``data.oMf[...]`` costs ~1 us a call at 1 kHz
+        pose = self.data.oMf[self.ee_frame]
+        self._ee_translation, self._ee_rotation = pose.translation, pose.rotation
         self.q = np.full(7, np.nan)
 
     # --- kinematics -------------------------------------------------------------------
@@ -242,12 +246,12 @@ class RobotModel:
         return f"panda_link{joint}"
 
     def ee_position(self) -> np.ndarray:
-        """EE position, shape (3,) [m]."""
-        return self.data.oMf[self.ee_frame].translation
+        """EE position, shape (3,) [m] (a live view: the next :meth:`update` changes it)."""
+        return self._ee_translation
 
     def ee_rotation(self) -> np.ndarray:
-        """EE orientation, shape (3, 3)."""
-        return self.data.oMf[self.ee_frame].rotation
+        """EE orientation, shape (3, 3) (a live view: the next :meth:`update` changes it)."""
+        return self._ee_rotation
 
     def ee_jacobian(self, dim: int = 6) -> np.ndarray:
         """EE Jacobian in LOCAL_WORLD_ALIGNED, shape (dim, 7): dim 3 (linear) or 6."""

@@ -60,7 +60,7 @@ class PairTerms:
         unit joint-velocity norm, i.e. the size of its manipulability ellipsoid
         ``J_p J_p^T`` along ``n`` (``sqrt(n^T J_p J_p^T n)``; eq. 18's ellipsoid, the
         quantity eq. 19 projects onto)."""
-        return np.sqrt(np.einsum("ij,ij->i", self.row, self.row))
+        return np.sqrt(np.vecdot(self.row, self.row))
 
 
 def _row_map() -> np.ndarray:
@@ -154,7 +154,7 @@ class PairController(QPController):
             where = slice(0, M * C) if np.array_equal(slot, np.arange(M * C)) else slot
             link = np.tile(pp.link, len(use))
             self._layout = (obstacle, link, slot, where, beyond_body(link), np.ones((M * C, 4)))
-            self._layout_key = key
+            self._layout_key, self._where = key, where
         obstacle, link, slot, where, beyond, ph = self._layout
         point, normal = pp.point.reshape(-1, 3), pp.normal.reshape(-1, 3)
         t = PairTerms(slot, obstacle, link, pp.distance.reshape(-1), point, normal,
@@ -183,13 +183,22 @@ class PairController(QPController):
         v = vel[obstacle]
         if not math.isfinite(sum(vel.ravel().tolist())):  # some velocity unknown: 0 there
             v[~np.isfinite(v).all(axis=1)] = 0.0
-        return np.einsum("ij,ij->i", normal, v)
+        return np.vecdot(normal, v)
 
-    @staticmethod
-    def mark(ctx: QPContext, t: PairTerms, sel, magnitude) -> None:
-        """Diagnostics of the pairs ``sel`` (bool (P,), or their indices) whose constraint
-        acts this step; ``magnitude`` one per selected pair [m/s]."""
-        cp, s = ctx.control_points, t.slot[sel]
+    def mark(self, ctx: QPContext, t: PairTerms, sel, magnitude) -> None:
+        """Diagnostics of the pairs ``sel`` (bool (P,), or their indices; ``None``: every
+        pair) whose constraint acts this step; ``magnitude`` one per selected pair [m/s]."""
+        cp = ctx.control_points
+        if sel is None:  # every pair: its slots, a slice when they are the first P
+            s = self._where
+            cp.active[s] = True
+            if isinstance(s, slice):
+                np.negative(t.normal, out=cp.direction[s])
+            else:
+                cp.direction[s] = -t.normal
+            cp.magnitude[s] = magnitude
+            return
+        s = t.slot[sel]
         cp.active[s] = True
         cp.direction[s] = -t.normal[sel]
         cp.magnitude[s] = magnitude
@@ -231,12 +240,17 @@ class PairBarrierController(RelaxRetreats, PairController):
             return
         b = self.bound(t)
         keep = np.isfinite(b)
-        keep &= np.einsum("ij,ij->i", t.row, t.row) >= G_MIN2
+        keep &= np.vecdot(t.row, t.row) >= G_MIN2
         m = int(np.count_nonzero(keep))
         if not m:
             return
+        ctx.n_rows = m
+        if m == b.shape[0]:  # every pair has its row (the usual step): no selection
+            ctx.G[:m], ctx.h[:m] = t.row, b
+            self._row_slot = t.slot
+            self.mark(ctx, t, None, np.negative(b, out=b))
+            return
         b = b[keep]
         ctx.G[:m], ctx.h[:m] = t.row[keep], b
-        ctx.n_rows = m
         self._row_slot = t.slot[keep]
         self.mark(ctx, t, keep, -b)

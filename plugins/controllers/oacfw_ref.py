@@ -376,7 +376,7 @@ class OacfwRef(PairController):
         rows = pair_rows(jac, links[:, 0], sd.point_a[near], n) - pair_rows(
             jac, links[:, 1], sd.point_b[near], n)
         b = p.gamma * (sd.distance[near] - p.d_self_safe)
-        movable = np.einsum("ij,ij->i", rows, rows) >= G_MIN2  # (same-body pairs: 0)
+        movable = np.vecdot(rows, rows) >= G_MIN2  # (same-body pairs: 0)
         if self.prune:  # (a row that cannot act)
             movable &= ~box_redundant(box_max(rows, ctx.lb, ctx.ub), b)
         ctx.add_rows(rows[movable], b[movable])
