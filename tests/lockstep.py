@@ -15,15 +15,11 @@ from oacfw.robot import RobotModel
 from oacfw.types import RobotState
 
 
-def lockstep(a, b, scenario, steps: int, dt: float = 1e-3, atol: float = 0.0,
-             close: tuple[str, ...] = ()) -> Iterator[int]:
+def lockstep(a, b, scenario, steps: int, dt: float = 1e-3) -> Iterator[int]:
     """Reset ``a`` and ``b`` at ``scenario``'s initial configuration and step both on its
     inputs for ``steps`` steps (the configuration integrates ``a``'s command, the measured
     velocity is 0); after each, assert their commands, row counts, statuses and every
-    control-point field are equal bit for bit, and yield the step index.
-
-    With ``atol`` > 0 the commands [rad/s] and the control-point fields named in ``close``
-    need only agree within ``atol``; the others stay equal bit for bit."""
+    control-point field are equal bit for bit, and yield the step index."""
     q = scenario.initial_configuration(RobotModel())
     for c in (a, b):
         c.reset(RobotState(0.0, q.copy(), np.zeros(7)), scenario.obstacles(0.0))
@@ -32,14 +28,11 @@ def lockstep(a, b, scenario, steps: int, dt: float = 1e-3, atol: float = 0.0,
         state = RobotState(t, q.copy(), np.zeros(7))
         obs, ref = scenario.obstacles(t), scenario.reference(t)
         x, y = a.step(state, obs, ref), b.step(state, obs, ref)
-        np.testing.assert_allclose(x.qd, y.qd, rtol=0, atol=atol, err_msg=f"step {k}")
+        np.testing.assert_array_equal(x.qd, y.qd)
         dx, dy = x.diagnostics, y.diagnostics
         assert (dx.n_rows, dx.status) == (dy.n_rows, dy.status), k
         for f in CP_FIELDS:
-            u, v = getattr(dx.control_points, f), getattr(dy.control_points, f)
-            if f in close:
-                np.testing.assert_allclose(u, v, rtol=0, atol=atol, err_msg=f)
-            else:
-                np.testing.assert_array_equal(u, v, err_msg=f)
+            np.testing.assert_array_equal(getattr(dx.control_points, f),
+                                          getattr(dy.control_points, f), err_msg=f)
         yield k
         q = q + x.qd * dt

@@ -13,7 +13,7 @@ from oacfw.robot import Q_READY, RobotModel
 from oacfw.runner import run
 from oacfw.trace import Trace
 from oacfw.types import Obstacles, RobotState, SolveStatus, TaskReference
-from oacfw_plugins.controllers._pairs import PairTerms, pair_rows
+from oacfw_plugins.controllers._pairs import pair_rows
 from oacfw_plugins.controllers.cbf import CBF, CBFParams
 from oacfw_plugins.controllers.oacfw_ref import OacfwRef
 from oacfw_plugins.controllers.velocity_damper import VelocityDamper, VelocityDamperParams
@@ -205,7 +205,8 @@ def test_a_step_with_every_pair_beyond_the_row_cut_skips_to_the_same_commands(
 
 class _SelectsEveryStep(CBF):
     """CBF as before its shortcuts: each step's rows built with their masks computed anew,
-    every pair's bound computed against ``d_detect`` (inf by default)."""
+    every pair's bound computed against ``d_detect`` (inf by default), the rows and their
+    slots' diagnostics selected by a boolean mask also when every pair keeps its row."""
 
     def pairs(self, ctx):
         t = super().pairs(ctx)
@@ -264,58 +265,3 @@ def test_along_is_each_pairs_normal_dot_its_obstacles_velocity_and_0_where_unkno
         want = 0.0 if o == 1 else float(t.normal[k] @ vel[o])
         assert t.along[k] == pytest.approx(want, abs=1e-15)
     assert np.any(t.along[:C] != 0.0) and np.all(t.along[C:2 * C] == 0.0)
-
-
-def _with_einsum_dots(cls):
-    """``cls`` with ``n . v_obs`` and the reach ``|n^T J_p|`` as they were computed before
-    (``np.einsum("ij,ij->i", ...)``, whose three-term sums add in another order than
-    ``np.vecdot``'s fused multiply-adds)."""
-
-    class Einsum(cls):
-        def _along(self, obs, obstacle, normal):
-            vel = obs.velocity
-            if not (self.use_obstacle_velocity and vel.size):
-                return np.zeros(obstacle.shape[0])
-            v = vel[obstacle]
-            v[~np.isfinite(v).all(axis=1)] = 0.0
-            return np.einsum("ij,ij->i", normal, v)
-
-        def pairs(self, ctx):
-            t = super().pairs(ctx)
-            if t is not None:
-                t.__class__ = _EinsumReach
-            return t
-
-    return Einsum
-
-
-class _EinsumReach(PairTerms):
-    __slots__ = ()
-
-    @property
-    def reach(self):
-        return np.sqrt(np.einsum("ij,ij->i", self.row, self.row))
-
-
-@pytest.mark.parametrize("cls", [CBF, VelocityDamper, OacfwRef])
-def test_row_wise_dots_by_vecdot_move_the_commands_less_than_the_qps_tolerance(
-        registry, cls):
-    """``n . v_obs`` and the reach are ``np.vecdot`` (half of ``np.einsum``'s cost at 1 kHz,
-    issue 24), which rounds a three-term sum differently in the last bit.  Through
-    crossing-v1 with perception faults (a moving obstacle that vanishes and comes back,
-    where the sums differ at most steps), the commands stay within 1e-4 rad/s of those
-    with the einsum sums -- the interior point's own tolerance along the task's null space
-    (docs/fidelity.md item 10; the QP amplifies a last-bit change of a row's bound up to
-    it) -- the bounds' magnitudes within it too, and every other diagnostic is equal bit
-    for bit.  The suite runs of these controllers re-run within oacfw's reproducibility
-    contract (issue 24's note)."""
-    sc_cls = registry.get("scenario", "crossing").cls
-    sc = sc_cls(sc_cls.Params(perception_faults=True))
-    sc.reset(np.random.default_rng(0))
-    p = cls.Params()
-    fast, ref = cls(p, RobotModel(), DT), _with_einsum_dots(cls)(p, RobotModel(), DT)
-    differ = 0
-    for _ in lockstep(fast, ref, sc, 3000, atol=1e-4, close=("magnitude",)):
-        differ += not np.array_equal(fast.terms.along, ref.terms.along) if (
-            fast.terms is not None and ref.terms is not None) else 0
-    assert differ > 100, differ  # the two sums did differ, at many steps

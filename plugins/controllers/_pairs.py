@@ -60,7 +60,7 @@ class PairTerms:
         unit joint-velocity norm, i.e. the size of its manipulability ellipsoid
         ``J_p J_p^T`` along ``n`` (``sqrt(n^T J_p J_p^T n)``; eq. 18's ellipsoid, the
         quantity eq. 19 projects onto)."""
-        return np.sqrt(np.vecdot(self.row, self.row))
+        return np.sqrt(np.einsum("ij,ij->i", self.row, self.row))
 
 
 def _row_map() -> np.ndarray:
@@ -183,7 +183,7 @@ class PairController(QPController):
         v = vel[obstacle]
         if not math.isfinite(sum(vel.ravel().tolist())):  # some velocity unknown: 0 there
             v[~np.isfinite(v).all(axis=1)] = 0.0
-        return np.vecdot(normal, v)
+        return np.einsum("ij,ij->i", normal, v)
 
     def mark(self, ctx: QPContext, t: PairTerms, sel, magnitude) -> None:
         """Diagnostics of the pairs ``sel`` (bool (P,), or their indices; ``None``: every
