@@ -248,7 +248,7 @@ class PairBarrierController(RelaxRetreats, PairController):
         if m == b.shape[0]:  # every pair has its row (the usual step): no selection
             ctx.G[:m], ctx.h[:m] = t.row, b
             self._row_slot = t.slot
-            self.mark(ctx, t, None, np.negative(b, out=b))
+            self.mark(ctx, t, None, -b)  # (b may be a subclass's own array: not in place)
             return
         b = b[keep]
         ctx.G[:m], ctx.h[:m] = t.row[keep], b
