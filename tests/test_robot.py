@@ -70,6 +70,20 @@ def test_ee_jacobian_matches_finite_differences(robot, rng):
         np.testing.assert_allclose(robot.ee_jacobian(6)[:3], fd, atol=FD_TOL)
 
 
+def test_the_ee_pose_follows_every_update_and_matches_forward_kinematics(robot, rng):
+    """``ee_position``/``ee_rotation`` are views kept from construction (no lookup per
+    call at 1 kHz): after each update they hold that configuration's pose, computed
+    independently with Pinocchio's forward kinematics on a fresh ``Data``."""
+    data = robot.model.createData()
+    for _ in range(5):
+        q = random_q(robot, rng)
+        robot.update(q)
+        pin.framesForwardKinematics(robot.model, data, q)
+        pose = data.oMf[robot.ee_frame]
+        np.testing.assert_allclose(robot.ee_position(), pose.translation, atol=1e-12)
+        np.testing.assert_allclose(robot.ee_rotation(), pose.rotation, atol=1e-12)
+
+
 def test_base_point_has_zero_jacobian(robot):
     robot.update(Q_READY)
     assert not robot.point_jacobian(0, np.array([0.1, 0, 0.1])).any()
