@@ -1,20 +1,23 @@
-"""oacfw's reproducibility contract (oacfw.run.reproduce, docs/reproducibility.md): its rules
-on planted values, its classes, and its tolerances against the spread measured across
-numerical paths (docs/data/numerical-spread.json, tools/numerical_spread.py)."""
+"""oacfw's reproducibility contract (oacfw.run.reproduce, oacfw.reporting.headline_reproduce,
+docs/reproducibility.md): its rules on planted values, its classes, and its tolerances against
+the spread measured across numerical paths (docs/data/numerical-spread.json.gz,
+tools/numerical_spread.py): per run over the runs whose paths agree, and on the suite
+headline over all of them."""
 
 from __future__ import annotations
 
 import importlib.util
-import json
 from pathlib import Path
 
 import pytest
 
+from oacfw.reporting.headline_reproduce import HEADLINE_TOLERANCE, compare_headline
+from oacfw.reporting.readme import Sweep
 from oacfw.results import MetricInfo, RunResult
 from oacfw.run.reproduce import MAX_MARGIN, TOLERANCES, Tolerance, compare, metric_class
 
 ROOT = Path(__file__).resolve().parent.parent
-SPREAD = ROOT / "docs" / "data" / "numerical-spread.json"
+DIGEST = ROOT / "docs" / "data" / "suite-v1.jsonl.gz"
 
 
 def _tool():
@@ -27,7 +30,12 @@ def _tool():
 
 @pytest.fixture(scope="module")
 def spread() -> dict:
-    return json.loads(SPREAD.read_text())
+    return _tool().load()
+
+
+@pytest.fixture(scope="module")
+def digest() -> list[dict]:
+    return _tool().load_digest()
 
 
 def test_values_agree_within_abs_plus_rel_and_below_the_floor():
@@ -82,29 +90,91 @@ def test_a_rerun_within_round_off_conforms_and_a_changed_outcome_does_not():
     assert [m.what for m in compare(recorded, other).mismatches] == ["status"]
 
 
-def test_the_measured_spread_covers_every_class_and_several_numerical_paths(spread):
+def test_a_sensitive_run_holds_its_outcome_and_reports_its_metrics_moves():
+    base = dict(collision_steps=0, self_collision_steps=0, min_clearance=0.05,
+                jerk_peak=1.4e-11)
+    recorded = _result(**base)
+    moved = compare(recorded, _result(**{**base, "min_clearance": 0.09}), sensitive=True)
+    assert moved.ok and [m.what for m in moved.moved] == ["min_clearance"]
+    assert "numerically sensitive" in str(moved) and "min_clearance" in str(moved)
+    hit = compare(recorded, _result(**{**base, "collision_steps": 3}), sensitive=True)
+    assert not hit.ok and [m.what for m in hit.mismatches] == ["success"]
+    other = recorded.model_copy(update={"n_steps": 9})
+    assert [m.what for m in compare(recorded, other, sensitive=True).mismatches] == [
+        "n_steps"]
+
+
+def test_the_measurement_covers_every_run_of_the_digest_every_class_and_three_paths(
+        spread, digest):
+    label = _tool().label
     assert len(spread["paths"]) == 3  # docs/reproducibility.md says three
     assert {v["class"] for v in spread["metrics"].values()} == set(TOLERANCES)
-    assert len(spread["runs"]) >= 7
+    assert sorted(spread["runs"]) == sorted(map(label, digest))
+    hashes = {label(r): r["config_hash"] for r in digest}
+    assert spread["config_hashes"] == [hashes[run] for run in spread["runs"]]
     assert spread["runs_with_another_outcome"] == 0
 
 
-def test_every_measured_value_agrees_with_the_recorded_one_within_its_class_s_tolerance(
-        spread):
-    outside = [(name, vals) for name, row in spread["metrics"].items()
-               for vals in row["values"]
+def test_the_sensitive_runs_are_those_whose_paths_disagree_and_a_minority(spread):
+    assert spread["sensitive"] == _tool().sensitive_runs(spread)
+    assert 0 < len(spread["sensitive"]) < len(spread["runs"]) / 4
+
+
+def test_every_value_of_a_run_whose_paths_agree_is_within_its_class_s_tolerance(spread):
+    tool = _tool()
+    stable = tool.stable(spread)
+    assert len(stable["runs"]) == len(spread["runs"]) - len(spread["sensitive"])
+    outside = [(run, name, vals) for name, row in stable["metrics"].items()
+               for run, vals in zip(stable["runs"], row["values"])
                if not all(TOLERANCES[row["class"]].agree(vals[0], v) for v in vals[1:])]
     assert not outside, outside
+    assert tool.outside(spread) == []
 
 
 def test_no_tolerance_is_far_wider_than_the_measured_spread_needs(spread):
     tool = _tool()
+    stable = tool.stable(spread)
     for cls, tol in TOLERANCES.items():
-        need, who = tool.needed_rel(spread, cls, tol.abs_tol)
+        need, who = tool.needed_rel(stable, cls, tol.abs_tol)
         assert need <= tol.rel_tol <= MAX_MARGIN * max(need, 1e-6), (cls, need, who)
 
 
-def test_the_doc_s_table_is_the_committed_measurement(spread):
+def test_the_headline_on_every_path_is_within_its_tolerance_and_not_far_inside_it(
+        spread, digest):
+    again = _tool().headline(digest, spread)
+    assert again == spread["headline"] and set(again) == set(spread["paths"])
+    assert all(h["ok"] and h["positions_changed"] == 0 for h in again.values()), again
+    for key in ("score", "p_first"):
+        moved = max(h[key] for h in again.values())
+        tol = getattr(HEADLINE_TOLERANCE, key)
+        assert moved <= tol <= MAX_MARGIN * moved, (key, moved, tol)
+
+
+def test_a_headline_whose_scores_or_successes_moved_is_outside_its_contract(digest):
+    results = [RunResult.model_validate(r) for r in digest]
+    recorded = Sweep.from_results(results, "recorded")
+    assert compare_headline(recorded, Sweep.from_results(results, "again")).ok
+
+    def changed(controller, **metrics):
+        return Sweep.from_results([r.model_copy(update={"metrics": {**r.metrics, **metrics}})
+                                   if r.controller.name == controller else r
+                                   for r in results], "again")
+
+    best = max({r.controller.name for r in results},
+               key=lambda c: sum(r.metrics["score"] for r in results
+                                 if r.controller.name == c))
+    worse = compare_headline(recorded, changed(best, score=0.0))
+    assert not worse.ok and f"{best}: position" in {m.what for m in worse.mismatches}
+    nudged = compare_headline(recorded, Sweep.from_results(
+        [r.model_copy(update={"metrics": {**r.metrics, "score": r.metrics["score"] + 0.004}})
+         if r.controller.name == best and r.seed == 0 else r for r in results], "again"))
+    assert nudged.ok, str(nudged)
+    hit = compare_headline(recorded, changed(best, collision_steps=1))
+    assert any(m.what.endswith(": success") for m in hit.mismatches), str(hit)
+
+
+def test_the_doc_s_block_is_the_committed_measurement(spread):
     doc = (ROOT / "docs" / "reproducibility.md").read_text()
-    assert _tool().render_table(spread) in doc, (
-        "docs/reproducibility.md's table is stale: python tools/numerical_spread.py")
+    assert _tool().render_block(spread) in doc, (
+        "docs/reproducibility.md's block is stale: python tools/numerical_spread.py "
+        "--recompute docs/data/numerical-spread.json.gz")

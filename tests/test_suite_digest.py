@@ -9,11 +9,13 @@ the digest's runs, one per controller, re-run now must give its recorded results
 oacfw's reproducibility contract (:mod:`oacfw.run.reproduce`, docs/reproducibility.md): on
 any machine of this kind, in this process and in a fresh one on another numerical path
 (numpy's SIMD dispatch lowered, another OpenBLAS kernel), so a machine-dependent assertion
-shows up on the machine that lands it.
+shows up on the machine that lands it.  A run the measurement names numerically sensitive
+(docs/data/numerical-spread.json.gz) is held to its outcome only.
 """
 
 from __future__ import annotations
 
+import gzip
 import json
 import os
 import subprocess
@@ -98,8 +100,26 @@ def test_runs_of_the_digest_rerun_now_give_their_recorded_results_within_the_con
                        env={**os.environ, **env}, check=True, timeout=900)
         again = [RunResult.model_validate(json.loads(line))
                  for line in out.read_text().splitlines()]
-    outside = [str(c) for c in map(compare, recorded, again) if not c.ok]
+    sensitive = set(_measurement()["sensitive"])
+    outside = [str(c) for rec, a in zip(recorded, again)
+               if not (c := compare(rec, a, sensitive=_label(rec) in sensitive)).ok]
     assert not outside, "\n".join(outside)
+
+
+def _measurement() -> dict:
+    with gzip.open(ROOT / "docs" / "data" / "numerical-spread.json.gz", "rt") as f:
+        return json.load(f)
+
+
+def _label(result: RunResult) -> str:
+    """The run's name in the measurement (tools/numerical_spread.py's ``label``)."""
+    return (f"{result.controller.name} {result.scenario_id} faults="
+            f"{result.scenario.params.get('perception_faults', False)} seed {result.seed}")
+
+
+def test_the_measurement_names_runs_as_this_module_does(suite):
+    names = set(_measurement()["runs"])
+    assert {_label(r.result) for r in suite.runs} == names
 
 
 def test_a_digest_is_written_deterministically(suite, tmp_path):

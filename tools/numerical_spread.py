@@ -1,15 +1,24 @@
 """Measure how much the suite's metrics move between numerical paths on this machine.
 
-    python tools/numerical_spread.py [--per-controller 2] [--out docs/data/numerical-spread.json]
+    python tools/numerical_spread.py [--per-controller N] [--out docs/data/numerical-spread.json.gz]
+    python tools/numerical_spread.py --recompute MEASUREMENT
 
-Re-runs a sample of the suite digest's runs (``docs/data/suite-v1.jsonl.gz``; the same
-families and seeds for every controller) once per numerical path (:data:`PATHS`: numpy's
-SIMD dispatch targets, OpenBLAS's kernel and thread count, set through the environment of a
-fresh process), and records for every metric the largest absolute and relative difference
-from the digest's recorded value and between the paths, with its tolerance class
-(:func:`oacfw.run.reproduce.metric_class`).  ``docs/reproducibility.md`` shows the result
-next to the contract's tolerances; ``tests/test_reproducibility.py`` checks that every
-measured spread lies within its class's tolerance.
+Re-runs the suite digest's runs (``docs/data/suite-v1.jsonl.gz``; all of them by default,
+or ``N`` of each controller on different families and seeds) once per numerical path
+(:data:`PATHS`: numpy's SIMD dispatch targets, OpenBLAS's kernel and thread count, set
+through the environment of a fresh process), and records every metric's value as recorded
+and on each path, with its tolerance class (:func:`oacfw.run.reproduce.metric_class`).
+From that record (``--recompute`` derives it again from a saved one, without re-running):
+
+* the **numerically sensitive** runs (:func:`sensitive_runs`): those whose paths disagree
+  with each other beyond a class's tolerance, so their metrics are no reproducible quantity
+  of the run;
+* per class, the spread over the other runs against the contract's tolerance;
+* the suite headline on each path against the recorded one
+  (:func:`oacfw.reporting.headline_reproduce.compare_headline`).
+
+``docs/reproducibility.md`` shows all three; ``tests/test_reproducibility.py`` checks them
+against the contract.  Exit status 1 when anything is outside the contract.
 """
 
 from __future__ import annotations
@@ -26,6 +35,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 DIGEST = ROOT / "docs" / "data" / "suite-v1.jsonl.gz"
+MEASUREMENT = ROOT / "docs" / "data" / "numerical-spread.json.gz"
 
 #: name -> environment of the process that re-runs the sample
 PATHS = {
@@ -42,22 +52,38 @@ def load_digest(path: Path = DIGEST) -> list[dict]:
         return [json.loads(line) for line in f]
 
 
-def sample(records: list[dict], per_controller: int) -> list[dict]:
-    """``per_controller`` runs of each controller, on different families and seeds."""
+def load(path: Path = MEASUREMENT) -> dict:
+    """A measurement written by :func:`main`."""
+    with gzip.open(path, "rt") as f:
+        return json.load(f)
+
+
+def label(rec: dict) -> str:
+    """A run's name in the measurement: controller, scenario ID, faults, seed."""
+    return (f"{rec['controller']['name']} {rec['scenario_id']} "
+            f"faults={rec['scenario']['params'].get('perception_faults', False)} "
+            f"seed {rec['seed']}")
+
+
+def sample(records: list[dict], per_controller: int | None) -> list[dict]:
+    """``per_controller`` runs of each controller, on different families and seeds
+    (``None``: every run)."""
     by: dict[str, list[dict]] = {}
     for r in sorted(records, key=lambda r: (r["scenario_id"], r["scenario"]["params"].get(
             "perception_faults", False), r["seed"])):
         by.setdefault(r["controller"]["name"], []).append(r)
     out = []
     for i, (_, runs) in enumerate(sorted(by.items())):
-        step = max(1, len(runs) // per_controller)
-        out += [runs[(7 * i + 3 + k * step) % len(runs)] for k in range(per_controller)]
+        n = len(runs) if per_controller is None else min(per_controller, len(runs))
+        step = max(1, len(runs) // n)
+        out += [runs[(7 * i + 3 + k * step) % len(runs)] for k in range(n)]
     return out
 
 
 def spread(recorded: list[dict], by_path: dict[str, list[dict]]) -> dict:
     """Per metric: its class, unit and, per sampled run, its value as recorded and on each
-    path (``values[metric][run] = [recorded, path 1, path 2, ...]``)."""
+    path (``values[metric][run] = [recorded, path 1, path 2, ...]``); the runs whose
+    outcome (status, steps) changed on some path."""
     from oacfw.run.reproduce import metric_class
 
     metrics: dict[str, dict] = {}
@@ -67,9 +93,93 @@ def spread(recorded: list[dict], by_path: dict[str, list[dict]]) -> dict:
                                             "unit": info["unit"], "values": []})
             row["values"].append([rec["metrics"].get(name),
                                   *(rs[i]["metrics"].get(name) for rs in by_path.values())])
-    outcomes = sum(any(rs[i]["status"] != rec["status"] or rs[i]["n_steps"] != rec["n_steps"]
-                       for rs in by_path.values()) for i, rec in enumerate(recorded))
-    return {"metrics": metrics, "runs_with_another_outcome": outcomes}
+    other = [label(rec) for i, rec in enumerate(recorded)
+             if any(rs[i]["status"] != rec["status"] or rs[i]["n_steps"] != rec["n_steps"]
+                    for rs in by_path.values())]
+    return {"metrics": metrics, "runs_with_another_outcome": len(other),
+            "runs_with_another_outcome_names": other}
+
+
+def sensitive_runs(report: dict) -> list[str]:
+    """The runs of ``report`` whose values on the numerical paths disagree with each other
+    beyond their class's tolerance in some metric: numerically sensitive runs, whose
+    metrics the contract does not hold per run (:func:`oacfw.run.reproduce.compare`)."""
+    from oacfw.run.reproduce import TOLERANCES
+
+    out = set()
+    for row in report["metrics"].values():
+        tol = TOLERANCES[row["class"]]
+        for run, vals in zip(report["runs"], row["values"]):
+            paths = vals[1:]
+            if any(not tol.agree(a, b) for i, a in enumerate(paths) for b in paths[i + 1:]):
+                out.add(run)
+    return [r for r in report["runs"] if r in out]
+
+
+def stable(report: dict) -> dict:
+    """``report`` without its sensitive runs (the runs the per-run contract holds)."""
+    keep = [i for i, r in enumerate(report["runs"]) if r not in set(report["sensitive"])]
+    return {**report, "runs": [report["runs"][i] for i in keep],
+            "metrics": {k: {**v, "values": [v["values"][i] for i in keep]}
+                        for k, v in report["metrics"].items()}}
+
+
+def on_path(digest: list[dict], report: dict, path: int) -> list[dict]:
+    """The digest's records with every measured run's metrics as re-run on path number
+    ``path`` (1 = the first of ``report["paths"]``; outcomes are the recorded ones, which
+    every path kept: ``runs_with_another_outcome``)."""
+    at = {run: i for i, run in enumerate(report["runs"])}
+    out = []
+    for rec in digest:
+        i = at.get(label(rec))
+        if i is not None:
+            rec = {**rec, "metrics": {**rec["metrics"], **{
+                k: row["values"][i][path] for k, row in report["metrics"].items()
+                if k in rec["metrics"]}}}
+        out.append(rec)
+    return out
+
+
+def headline(digest: list[dict], report: dict) -> dict:
+    """Per path: the suite headline re-run on it against the recorded one
+    (:func:`oacfw.reporting.headline_reproduce.compare_headline`), with the largest change
+    of a mean score and of a ``P(first)``; ``None`` unless every run was measured."""
+    from oacfw.reporting.headline_reproduce import compare_headline
+    from oacfw.reporting.readme import Sweep
+    from oacfw.reporting.stats import compute
+    from oacfw.run.results import RunResult
+
+    if len(report["runs"]) != len(digest):
+        return {}
+
+    def sweep(records, name):
+        return Sweep.from_results([RunResult.model_validate(r) for r in records], name)
+
+    recorded = sweep(digest, "recorded")
+    base = {r.controller: r for r in compute(recorded.leaderboard).ranking}
+    out = {}
+    for p, name in enumerate(report["paths"], start=1):
+        again = sweep(on_path(digest, report, p), name)
+        ranks = compute(again.leaderboard).ranking
+        scores = [abs(v - base[r.controller].per_family[f]) for r in ranks
+                  for f, v in r.per_family.items()]
+        scores += [abs(r.score - base[r.controller].score) for r in ranks]
+        c = compare_headline(recorded, again)
+        out[name] = {"ok": c.ok, "outside": [str(m) for m in c.mismatches],
+                     "score": max(scores),
+                     "p_first": max(abs(r.p_first - base[r.controller].p_first)
+                                    for r in ranks),
+                     "positions_changed": sum(r.position != base[r.controller].position
+                                              for r in ranks)}
+    return out
+
+
+def derive(report: dict, digest: list[dict]) -> dict:
+    """``report`` with what follows from its values: the sensitive runs, the headline."""
+    report = {**report, "sensitive": []}
+    report["sensitive"] = sensitive_runs(report)
+    report["headline"] = headline(digest, report)
+    return report
 
 
 def differences(row: dict) -> tuple[float, float, int]:
@@ -108,9 +218,11 @@ BLOCK = "numerical-spread"
 
 
 def render_table(report: dict) -> str:
-    """The doc's table: per tolerance class, the largest spread measured and the tolerance."""
+    """Per tolerance class, the largest spread measured over the runs the per-run contract
+    holds (all but the sensitive ones), and the tolerance."""
     from oacfw.run.reproduce import TOLERANCES
 
+    report = stable(report)
     rows = ["| class | metrics | runs differing (most of any metric) | largest difference "
             "(metric) | largest relative difference (metric) | relative tolerance needed at "
             "the class's abs (metric) | tolerance: abs + rel · value, floor |",
@@ -133,48 +245,140 @@ def render_table(report: dict) -> str:
     return "\n".join(rows)
 
 
+def render_sensitive(report: dict) -> str:
+    """One row per sensitive run: the metrics its paths disagree on, its score on each."""
+    from oacfw.run.reproduce import TOLERANCES
+
+    at = {run: i for i, run in enumerate(report["runs"])}
+    rows = ["| run | metrics whose paths disagree (of all) | score: recorded; on the paths |",
+            "|---|---:|---|"]
+    for run in report["sensitive"]:
+        i, moved = at[run], 0
+        for row in report["metrics"].values():
+            paths, tol = row["values"][i][1:], TOLERANCES[row["class"]]
+            moved += any(not tol.agree(a, b) for j, a in enumerate(paths)
+                         for b in paths[j + 1:])
+        score = report["metrics"]["score"]["values"][i]
+        rows.append(f"| {run} | {moved} of {len(report['metrics'])} | {score[0]:.4f}; "
+                    f"{', '.join(f'{v:.4f}' for v in score[1:])} |")
+    return "\n".join(rows)
+
+
+def render_headline(report: dict) -> str:
+    """One row per path: the headline against the recorded one."""
+    from oacfw.reporting.headline_reproduce import HEADLINE_TOLERANCE as tol
+
+    rows = ["| path | headline within the contract | largest change of a mean score | "
+            "of a P(first) | positions changed |", "|---|---|---:|---:|---:|"]
+    for name, h in report["headline"].items():
+        rows.append(f"| {name} | {'yes' if h['ok'] else 'no: ' + '; '.join(h['outside'])} | "
+                    f"{h['score']:.4f} (tolerance {tol.score:g}) | {h['p_first']:.3f} "
+                    f"(tolerance {tol.p_first:g}) | {h['positions_changed']} |")
+    return "\n".join(rows)
+
+
+def render_block(report: dict) -> str:
+    """The doc's block: what was measured, the per-run table, the sensitive runs and the
+    headline on each path."""
+    n, k = len(report["runs"]), len(report["sensitive"])
+    by: dict[str, int] = {}
+    for run in report["sensitive"]:
+        by[run.split()[0]] = by.get(run.split()[0], 0) + 1
+    who = ", ".join(f"`{c}` {m}" for c, m in sorted(by.items(), key=lambda x: (-x[1], x[0])))
+    parts = [f"{n} runs of the digest re-run on {len(report['paths'])} numerical paths of "
+             f"one machine ({report['host']['cpu']}; the digest was recorded on "
+             f"{report['digest_host']['cpu']}); runs whose outcome (status, steps) changed "
+             f"on a path: {report['runs_with_another_outcome']}.",
+             "",
+             f"**Per run**, over the {n - k} runs whose paths agree with each other:",
+             "", render_table(report), "",
+             f"**Numerically sensitive runs**: {k} of {n} ({who}), whose paths already "
+             "disagree with each other:", "", render_sensitive(report)]
+    if report["headline"]:
+        parts += ["", "**The suite headline** re-computed from every run as re-run on each "
+                  "path, against the committed one:", "", render_headline(report)]
+    return "\n".join(parts)
+
+
 def write_doc(report: dict, doc: Path) -> None:
     """Rewrite the ``<!-- oacfw:numerical-spread -->`` block of ``doc``."""
     text = doc.read_text()
     start, end = f"<!-- oacfw:{BLOCK} -->", f"<!-- /oacfw:{BLOCK} -->"
     head, rest = text.split(start, 1)
     _, tail = rest.split(end, 1)
-    doc.write_text(f"{head}{start}\n{render_table(report)}\n{end}{tail}")
+    doc.write_text(f"{head}{start}\n{render_block(report)}\n{end}{tail}")
+
+
+def outside(report: dict) -> list[str]:
+    """What of ``report`` is outside the contract: a changed outcome, a value of a run the
+    per-run contract holds outside its tolerance, a headline outside its own."""
+    from oacfw.run.reproduce import TOLERANCES
+
+    out = [f"{r}: another outcome on a path" for r in report["runs_with_another_outcome_names"]]
+    st = stable(report)
+    for name, row in st["metrics"].items():
+        for run, vals in zip(st["runs"], row["values"]):
+            if not all(TOLERANCES[row["class"]].agree(vals[0], v) for v in vals[1:]):
+                out.append(f"{run}: {name} recorded {vals[0]!r}, on the paths {vals[1:]!r}")
+    out += [f"headline on {p}: {m}" for p, h in report["headline"].items()
+            for m in h["outside"]]
+    return out
+
+
+def save(report: dict, path: Path) -> None:
+    """Write ``report`` (gzip-compressed JSON, the same report gives the same bytes)."""
+    text = json.dumps(report, indent=1, sort_keys=True) + "\n"
+    path.write_bytes(gzip.compress(text.encode(), mtime=0))
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--per-controller", type=int, default=2)
-    ap.add_argument("--out", type=Path, default=ROOT / "docs" / "data" /
-                    "numerical-spread.json")
+    ap.add_argument("--per-controller", type=int, default=None,
+                    help="runs of each controller (default: every run of the digest)")
+    ap.add_argument("--out", type=Path, default=MEASUREMENT)
+    ap.add_argument("--recompute", type=Path, default=None, metavar="MEASUREMENT",
+                    help="derive the sensitive runs, the headline and the doc's block again "
+                         "from a saved measurement (.json or .json.gz), re-running nothing")
+    ap.add_argument("--doc", type=Path, default=ROOT / "docs" / "reproducibility.md")
     args = ap.parse_args(argv)
-    recorded = sample(load_digest(), args.per_controller)
-    by_path = {}
-    with tempfile.TemporaryDirectory() as tmp:
-        sample_file = Path(tmp) / "sample.jsonl"
-        sample_file.write_text("".join(json.dumps(r) + "\n" for r in recorded))
-        for name, env in PATHS.items():
-            out = Path(tmp) / f"{name}.jsonl"
-            print(f"{name}: re-running {len(recorded)} runs", file=sys.stderr)
-            subprocess.run([sys.executable, "-m", "oacfw.run.reproduce", str(sample_file),
-                            str(out)], env={**os.environ, **env}, check=True)
-            by_path[name] = [json.loads(line) for line in out.read_text().splitlines()]
-    from oacfw.run.results import HostInfo
+    digest = load_digest()
+    if args.recompute is not None:
+        raw = args.recompute.read_bytes()
+        report = json.loads(gzip.decompress(raw) if raw[:2] == b"\x1f\x8b" else raw)
+        report.setdefault("runs_with_another_outcome_names", [])
+        hashes = {label(r): r["config_hash"] for r in digest}
+        report.setdefault("config_hashes", [hashes[r] for r in report["runs"]])
+    else:
+        recorded = sample(digest, args.per_controller)
+        by_path = {}
+        with tempfile.TemporaryDirectory() as tmp:
+            sample_file = Path(tmp) / "sample.jsonl"
+            sample_file.write_text("".join(json.dumps(r) + "\n" for r in recorded))
+            for name, env in PATHS.items():
+                out = Path(tmp) / f"{name}.jsonl"
+                print(f"{name}: re-running {len(recorded)} runs", file=sys.stderr)
+                subprocess.run([sys.executable, "-m", "oacfw.run.reproduce", str(sample_file),
+                                str(out)], env={**os.environ, **env}, check=True)
+                by_path[name] = [json.loads(line) for line in out.read_text().splitlines()]
+        from oacfw.run.results import HostInfo
 
-    host = HostInfo.current()
-    report = {
-        "host": {"cpu": host.cpu, "python": platform.python_version(), **host.packages},
-        "digest_host": recorded[0]["host"],
-        "paths": PATHS,
-        "runs": [f"{r['controller']['name']} {r['scenario_id']} "
-                 f"faults={r['scenario']['params'].get('perception_faults', False)} "
-                 f"seed {r['seed']}" for r in recorded],
-        **spread(recorded, by_path),
-    }
-    args.out.write_text(json.dumps(report, indent=1, sort_keys=True) + "\n")
-    write_doc(report, ROOT / "docs" / "reproducibility.md")
-    print(f"wrote {args.out} and docs/reproducibility.md's table", file=sys.stderr)
-    return 0
+        host = HostInfo.current()
+        report = {
+            "host": {"cpu": host.cpu, "python": platform.python_version(), **host.packages},
+            "digest_host": recorded[0]["host"],
+            "paths": PATHS,
+            "runs": [label(r) for r in recorded],
+            "config_hashes": [r["config_hash"] for r in recorded],
+            **spread(recorded, by_path),
+        }
+    report = derive(report, digest)
+    save(report, args.out)
+    write_doc(report, args.doc)
+    print(f"wrote {args.out} and {args.doc}'s block", file=sys.stderr)
+    bad = outside(report)
+    for line in bad:
+        print(f"outside the contract: {line}", file=sys.stderr)
+    return 1 if bad else 0
 
 
 if __name__ == "__main__":

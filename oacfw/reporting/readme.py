@@ -145,6 +145,14 @@ class Sweep:
             raise OacfwError(f"{path}: an empty digest")
         return cls(path, runs, build(runs, []))
 
+    @classmethod
+    def from_results(cls, results: Iterable[RunResult], root: str | Path) -> Sweep:
+        """A sweep of results held in memory (e.g. re-runs of a digest's runs), named
+        ``root``; like a digest's, its runs have no trace."""
+        root = Path(root)
+        runs = [Run(root / str(i), r) for i, r in enumerate(results)]
+        return cls(root, runs, build(runs, []))
+
     def write_digest(self, path: str | Path) -> None:
         """Write every run's result as one JSON line, gzip-compressed, ordered by
         controller, scenario, seed and run id (the same sweep gives the same file)."""

@@ -11,7 +11,16 @@
   compared with :func:`compare`: the run's outcome exactly (status, steps, scenario ID,
   config hash, success), each metric within the tolerance of its class
   (:data:`TOLERANCES`, chosen from the spread measured by ``tools/numerical_spread.py``
-  and kept in ``docs/data/numerical-spread.json``; ``docs/reproducibility.md`` shows both).
+  and kept in ``docs/data/numerical-spread.json.gz``; ``docs/reproducibility.md`` shows
+  both).
+* **Numerically sensitive runs** are the exception: a run whose re-runs on the numerical
+  paths of one machine already disagree beyond those tolerances (a chaotic closed loop:
+  contact, or a controller switching between rows at a threshold) has metrics that are no
+  reproducible quantity of the run.  ``compare(..., sensitive=True)`` holds its outcome
+  exactly and only reports how far its metrics moved; they are held where they are
+  reproducible, in the suite's headline over the seeds
+  (:mod:`oacfw.reporting.headline_reproduce`).  The measurement names the digest's
+  sensitive runs.
 
 A metric's class follows from its unit and name (:func:`metric_class`), so a plugin's new
 metric has a class without registering one.
@@ -107,10 +116,20 @@ class Mismatch:
 
 @dataclass
 class Comparison:
-    """A re-run against its recorded result: ``ok`` when nothing is outside the contract."""
+    """A re-run against its recorded result: ``ok`` when nothing is outside the contract.
+
+    Attributes:
+        run: which run (controller, scenario, seed).
+        mismatches: what is outside the contract.
+        sensitive: the run was compared as numerically sensitive (outcome only).
+        moved: for a sensitive run, its metrics outside their per-run tolerance, which the
+            contract does not hold per run.
+    """
 
     run: str
     mismatches: list[Mismatch] = field(default_factory=list)
+    sensitive: bool = False
+    moved: list[Mismatch] = field(default_factory=list)
 
     @property
     def ok(self) -> bool:  # noqa: D102
@@ -118,6 +137,11 @@ class Comparison:
 
     def __str__(self) -> str:
         if self.ok:
+            if self.moved:
+                return (f"{self.run}: within the reproducibility contract (numerically "
+                        f"sensitive: outcome held; {len(self.moved)} metrics moved beyond "
+                        "their per-run tolerance: "
+                        f"{', '.join(m.what for m in self.moved)})")
             return f"{self.run}: within the reproducibility contract"
         return "\n  ".join([f"{self.run}: outside the reproducibility contract",
                             *map(str, self.mismatches)])
@@ -128,11 +152,16 @@ def success(metrics: dict[str, Any]) -> bool:
     return metrics.get("collision_steps") == 0 and metrics.get("self_collision_steps") == 0
 
 
-def compare(recorded: RunResult, again: RunResult) -> Comparison:
-    """Compare a re-run with its recorded result under the contract (see the module)."""
+def compare(recorded: RunResult, again: RunResult, *, sensitive: bool = False) -> Comparison:
+    """Compare a re-run with its recorded result under the contract (see the module).
+
+    ``sensitive``: the run is numerically sensitive (its re-runs on one machine's numerical
+    paths disagree): its outcome is held exactly, its metrics only reported
+    (:attr:`Comparison.moved`).
+    """
     what = f"{recorded.controller.name} on {recorded.scenario_id or recorded.scenario.name} " \
            f"seed {recorded.seed}"
-    out = Comparison(what)
+    out = Comparison(what, sensitive=sensitive)
     for key in ("status", "scenario_id", "n_steps", "config_hash"):
         a, b = getattr(recorded, key), getattr(again, key)
         if a != b:
@@ -149,7 +178,7 @@ def compare(recorded: RunResult, again: RunResult) -> Comparison:
         cls = metric_class(name, info.unit if info else "1")
         if not TOLERANCES[cls].agree(a, again.metrics[name]):
             tol = TOLERANCES[cls]
-            out.mismatches.append(Mismatch(
+            (out.moved if sensitive else out.mismatches).append(Mismatch(
                 name, a, again.metrics[name],
                 f"{cls}: abs {tol.abs_tol:g} + rel {tol.rel_tol:g}, floor {tol.floor:g}"))
     return out
