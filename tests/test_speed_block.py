@@ -111,6 +111,14 @@ def test_with_a_floor_beside_each_run_each_cell_is_divided_by_its_own(speed_run,
         assert cell in rows[key[0]], (key, rows[key[0]])
     assert "p50 40.0–100.0 µs over the 4 runs (median 65.0)" in text
     assert "tight loop between the runs instead: 42.0 µs; Test CPU" in text
+    # every floor's p99 is twice its p50; each controller's tail over its two runs
+    tail = {name: sorted(r.compute_time.p99_us / r.compute_time.p50_us
+                         for (n, _), r in results.items() if n == name)
+            for name in ("baseline", "cbf")}
+    assert ("Tail, p99 / p50: the floor beside the runs 2.0–2.0× (the same work in every "
+            "step, so its tail is this machine's own spread); "
+            f"`baseline` {tail['baseline'][0]:.1f}–{tail['baseline'][1]:.1f}×; "
+            f"`cbf` {tail['cbf'][0]:.1f}–{tail['cbf'][1]:.1f}×.") in text
 
 
 @pytest.fixture

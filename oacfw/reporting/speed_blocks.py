@@ -96,6 +96,7 @@ def controller_speed(sweep: Sweep) -> str:
     beside = floor.get("beside") or {}
     cells: dict[tuple[str, str], str] = {}
     over: dict[str, int] = {}
+    tails: dict[str, list[float]] = {}
     for r in sweep.runs:
         res, scene = r.result, scene_of(r.result)
         ct = res.compute_time
@@ -105,6 +106,7 @@ def controller_speed(sweep: Sweep) -> str:
         f = float(beside[r.path.name]["p50_us"]) if r.path.name in beside else f50
         cells[name, scene] = f"{ct.p50_us:.0f} / {ct.p99_us:.0f} ({ct.p50_us / f:.1f}×)"
         over[name] = over.get(name, 0) + ct.over_budget_steps
+        tails.setdefault(name, []).append(ct.p99_us / ct.p50_us)
     if not cells:
         raise OtherSweep(f"{sweep.root}: no run of DRDO or a suite family")
     names = sorted({c for c, _ in cells}, key=lambda c: (ORDER.index(c) if c in ORDER
@@ -125,12 +127,26 @@ def controller_speed(sweep: Sweep) -> str:
                 f"Each cell: in-episode step p50 / p99 [µs] (p50 / the floor's p50 beside it). "
                 f"Floor (`{test}`) timed once in every plant step of the same run, between two "
                 f"controller steps: p50 {min(b50):.1f}–{max(b50):.1f} µs over the "
-                f"{len(b50)} runs (median {f50:.1f}){hot_text}; {where}")
+                f"{len(b50)} runs (median {f50:.1f}){hot_text}; {where}"
+                + _tail_text(beside, tails, names))
     samples = floor.get("floor_samples_us") or [f50]
     return (_table(head, rows, right_from=1) + "\n\n"
             f"Each cell: in-episode step p50 / p99 [µs] (p50 / floor). Floor "
             f"(`{test}`, timed between the episodes of the same run): {f50:.1f} µs median "
             f"of {len(samples)} ({min(samples):.1f}–{max(samples):.1f}); {where}")
+
+
+def _tail_text(beside: dict, tails: dict[str, list[float]], names: list[str]) -> str:
+    """The step times' tail, p99 / p50, of the floor beside the runs (the same work every
+    step, so its tail is the machine's) and of each controller, over its scenes."""
+    floor = [float(b["p99_us"]) / float(b["p50_us"]) for b in beside.values()
+             if b.get("p99_us") is not None and float(b["p50_us"]) > 0]
+    if not floor:
+        return ""
+    each = "; ".join(f"`{c}` {min(tails[c]):.1f}–{max(tails[c]):.1f}×" for c in names)
+    return (f" Tail, p99 / p50: the floor beside the runs {min(floor):.1f}–{max(floor):.1f}× "
+            "(the same work in every step, so its tail is this machine's own spread); "
+            f"{each}.")
 
 
 def _bench_file(sweep: Sweep, name: str, writer: str) -> dict:
