@@ -178,3 +178,43 @@ def test_the_doc_s_block_is_the_committed_measurement(spread):
     assert _tool().render_block(spread) in doc, (
         "docs/reproducibility.md's block is stale: python tools/numerical_spread.py "
         "--recompute docs/data/numerical-spread.json.gz")
+
+
+def _digest_of(records: list[dict], path: Path) -> Path:
+    Sweep.from_results([RunResult.model_validate(r) for r in records], path).write_digest(path)
+    return path
+
+
+def test_a_suite_re_run_on_another_path_conforms_with_its_sensitive_runs_named_only(
+        spread, digest, tmp_path, capsys):
+    from oacfw.reporting.headline_reproduce import main
+
+    again = _digest_of(_tool().on_path(digest, spread, 2), tmp_path / "again.jsonl.gz")
+    measurement = str(ROOT / "docs" / "data" / "numerical-spread.json.gz")
+    assert main([str(DIGEST), str(again), "--sensitive", measurement]) == 0
+    out = capsys.readouterr().out
+    assert (f"{len(digest)} of {len(digest)} runs within the reproducibility contract "
+            f"({len(spread['sensitive'])} compared as numerically sensitive") in out
+    assert main([str(DIGEST), str(again)]) == 1  # the sensitive runs held per run: outside
+    strict = capsys.readouterr().out
+    assert "outside the contract" in strict.splitlines()[-1]
+    assert "oacfw_ref on crossing-v1 seed 5: outside the reproducibility contract" in strict
+
+
+def test_a_suite_check_names_a_moved_metric_a_missing_run_and_a_bad_measurement(
+        digest, tmp_path, capsys):
+    from oacfw.reporting.headline_reproduce import main
+
+    moved = [dict(r) for r in digest[1:]]  # the first run not re-run
+    moved[0] = {**moved[0], "metrics": {**moved[0]["metrics"],
+                                        "min_clearance": moved[0]["metrics"]["min_clearance"]
+                                        + 0.01}}
+    again = _digest_of(moved, tmp_path / "again.jsonl.gz")
+    assert main([str(DIGEST), str(again)]) == 1
+    out = capsys.readouterr().out
+    assert "min_clearance: recorded" in out and "length: abs 1e-06" in out
+    assert f"not in both: {digest[0]['config_hash']}" in out and "recorded, not re-run" in out
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"runs": []}')
+    assert main([str(DIGEST), str(again), "--sensitive", str(bad)]) == 2
+    assert f"{bad}: not a measurement of tools/numerical_spread.py" in capsys.readouterr().err

@@ -12,12 +12,24 @@ the README reports of them is an aggregate over the seeds, the headline of
 
 ``tools/numerical_spread.py`` re-runs every run of the suite digest on three numerical paths
 and checks this headline on each; ``docs/reproducibility.md`` shows how far it moved.
+
+A suite re-run elsewhere is checked against the committed one with::
+
+    python -m oacfw.reporting.headline_reproduce docs/data/suite-v1.jsonl.gz <sweep dir> \
+        --sensitive docs/data/numerical-spread.json.gz
 """
 
 from __future__ import annotations
 
+import argparse
+import gzip
+import json
+import sys
+from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
+from oacfw.errors import OacfwError
 from oacfw.reporting.readme import Sweep
 from oacfw.reporting.stats import compute
 from oacfw.run.reproduce import Comparison, Mismatch
@@ -78,3 +90,91 @@ def compare_headline(recorded: Sweep, again: Sweep,
         exact(f"{r.controller} on {r.family}: {r.kind}", (r.k, r.n),
               None if s is None else (s.k, s.n))
     return out
+
+
+@dataclass
+class SuiteCheck:
+    """A re-run suite against the recorded one: each run (paired by config hash) and the
+    headline.
+
+    Attributes:
+        runs: one comparison per run found in both.
+        missing: config hashes recorded but not re-run, and re-run but not recorded.
+        headline: the headline's comparison.
+    """
+
+    runs: list[Comparison]
+    missing: list[str]
+    headline: Comparison
+
+    @property
+    def ok(self) -> bool:  # noqa: D102
+        return self.headline.ok and not self.missing and all(c.ok for c in self.runs)
+
+    def __str__(self) -> str:
+        sens = [c for c in self.runs if c.sensitive]
+        lines = [f"{sum(c.ok for c in self.runs)} of {len(self.runs)} runs within the "
+                 f"reproducibility contract ({len(sens)} compared as numerically sensitive: "
+                 "outcome only)"]
+        lines += [str(c) for c in self.runs if not c.ok or c.moved]
+        lines += [f"not in both: {m}" for m in self.missing]
+        lines.append(str(self.headline))
+        lines.append("within the contract" if self.ok else "outside the contract")
+        return "\n".join(lines)
+
+
+def check_suite(recorded: Sweep, again: Sweep, sensitive: set[str] = frozenset()) -> SuiteCheck:
+    """Compare every run of ``again`` with the run of ``recorded`` of its config hash
+    (:func:`oacfw.run.reproduce.compare`, ``sensitive``: the config hashes of numerically
+    sensitive runs) and the two headlines (:func:`compare_headline`)."""
+    from oacfw.run.reproduce import compare
+
+    a = {r.result.config_hash: r.result for r in recorded.runs}
+    b = {r.result.config_hash: r.result for r in again.runs}
+    missing = ([f"{h} ({a[h].controller.name} on {a[h].scenario_id} seed {a[h].seed}): "
+                "recorded, not re-run" for h in a if h not in b]
+               + [f"{h} ({b[h].controller.name} on {b[h].scenario_id} seed {b[h].seed}): "
+                  "re-run, not recorded" for h in b if h not in a])
+    runs = [compare(a[h], b[h], sensitive=h in sensitive) for h in a if h in b]
+    return SuiteCheck(runs, missing, compare_headline(recorded, again))
+
+
+def sensitive_hashes(measurement: str | Path) -> set[str]:
+    """The config hashes of the runs a measurement of ``tools/numerical_spread.py`` names
+    numerically sensitive (a ``.json`` or ``.json.gz`` file)."""
+    raw = Path(measurement).read_bytes()
+    try:
+        report = json.loads(gzip.decompress(raw) if raw[:2] == b"\x1f\x8b" else raw)
+        at = dict(zip(report["runs"], report["config_hashes"]))
+        return {at[run] for run in report["sensitive"]}
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise OacfwError(f"{measurement}: not a measurement of tools/numerical_spread.py "
+                         f"(runs, config_hashes, sensitive): {type(exc).__name__}: {exc}")
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m oacfw.reporting.headline_reproduce RECORDED AGAIN [--sensitive M]``."""
+    ap = argparse.ArgumentParser(
+        prog="python -m oacfw.reporting.headline_reproduce",
+        description="Check a re-run suite against a recorded one under oacfw's "
+                    "reproducibility contract: every run (paired by config hash) and the "
+                    "suite headline. Exit status 1 when anything is outside it.")
+    ap.add_argument("recorded", help="the recorded suite: a sweep directory or a digest "
+                                     "(e.g. docs/data/suite-v1.jsonl.gz)")
+    ap.add_argument("again", help="the re-run suite: a sweep directory or a digest")
+    ap.add_argument("--sensitive", metavar="MEASUREMENT", default=None,
+                    help="the runs to compare by their outcome only: a measurement of "
+                         "tools/numerical_spread.py (docs/data/numerical-spread.json.gz)")
+    args = ap.parse_args(argv)
+    try:
+        sensitive = sensitive_hashes(args.sensitive) if args.sensitive else set()
+        result = check_suite(Sweep.load(args.recorded), Sweep.load(args.again), sensitive)
+    except OacfwError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(result)
+    return 0 if result.ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
