@@ -82,7 +82,7 @@ class _Options(BaseModel):
     """The CLI's run options (top-level keys of ``conf/config.yaml``, not part of a run's
     configuration or its hash)."""
 
-    model_config = ConfigDict(extra="ignore")
+    model_config = ConfigDict(extra="ignore", defer_build=True)  # built by a run, not --help
     resume: bool = Field(False, description="skip runs whose result.json is complete with "
                          "the same config hash; redo the others")
     overwrite: bool = Field(False, description="write into a directory holding another "
