@@ -218,3 +218,10 @@ def test_a_suite_check_names_a_moved_metric_a_missing_run_and_a_bad_measurement(
     bad.write_text('{"runs": []}')
     assert main([str(DIGEST), str(again), "--sensitive", str(bad)]) == 2
     assert f"{bad}: not a measurement of tools/numerical_spread.py" in capsys.readouterr().err
+
+
+def test_most_sensitive_runs_are_oacfw_refs_as_docs_suite_md_says(spread):
+    theirs = [r for r in spread["sensitive"] if r.split()[0] == "oacfw_ref"]
+    assert len(theirs) > len(spread["sensitive"]) / 2, spread["sensitive"]
+    assert "most of them `oacfw_ref`'s" in " ".join(
+        (ROOT / "docs" / "suite.md").read_text().split())
