@@ -15,7 +15,6 @@ shows up on the machine that lands it.  A run the measurement names numerically 
 
 from __future__ import annotations
 
-import gzip
 import json
 import os
 import subprocess
@@ -25,11 +24,13 @@ from pathlib import Path
 import pytest
 
 from oacfw.reporting import readme
+from oacfw.reporting.headline_reproduce import sensitive_hashes
 from oacfw.results import RunResult
 from oacfw.run.reproduce import compare, rerun
 
 ROOT = Path(__file__).resolve().parent.parent
 DIGEST = ROOT / "docs" / "data" / "suite-v1.jsonl.gz"
+MEASUREMENT = ROOT / "docs" / "data" / "numerical-spread.json.gz"
 
 
 @pytest.fixture(scope="module")
@@ -100,26 +101,10 @@ def test_runs_of_the_digest_rerun_now_give_their_recorded_results_within_the_con
                        env={**os.environ, **env}, check=True, timeout=900)
         again = [RunResult.model_validate(json.loads(line))
                  for line in out.read_text().splitlines()]
-    sensitive = set(_measurement()["sensitive"])
+    sensitive = sensitive_hashes(MEASUREMENT)
     outside = [str(c) for rec, a in zip(recorded, again)
-               if not (c := compare(rec, a, sensitive=_label(rec) in sensitive)).ok]
+               if not (c := compare(rec, a, sensitive=rec.config_hash in sensitive)).ok]
     assert not outside, "\n".join(outside)
-
-
-def _measurement() -> dict:
-    with gzip.open(ROOT / "docs" / "data" / "numerical-spread.json.gz", "rt") as f:
-        return json.load(f)
-
-
-def _label(result: RunResult) -> str:
-    """The run's name in the measurement (tools/numerical_spread.py's ``label``)."""
-    return (f"{result.controller.name} {result.scenario_id} faults="
-            f"{result.scenario.params.get('perception_faults', False)} seed {result.seed}")
-
-
-def test_the_measurement_names_runs_as_this_module_does(suite):
-    names = set(_measurement()["runs"])
-    assert {_label(r.result) for r in suite.runs} == names
 
 
 def test_a_digest_is_written_deterministically(suite, tmp_path):

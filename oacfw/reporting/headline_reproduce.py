@@ -25,14 +25,14 @@ import argparse
 import gzip
 import json
 import sys
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 from oacfw.errors import OacfwError
 from oacfw.reporting.readme import Sweep
 from oacfw.reporting.stats import compute
-from oacfw.run.reproduce import Comparison, Mismatch
+from oacfw.run.reproduce import Comparison, Mismatch, compare
 
 
 @dataclass(frozen=True)
@@ -123,12 +123,10 @@ class SuiteCheck:
         return "\n".join(lines)
 
 
-def check_suite(recorded: Sweep, again: Sweep, sensitive: set[str] = frozenset()) -> SuiteCheck:
+def check_suite(recorded: Sweep, again: Sweep, sensitive: Collection[str] = ()) -> SuiteCheck:
     """Compare every run of ``again`` with the run of ``recorded`` of its config hash
     (:func:`oacfw.run.reproduce.compare`, ``sensitive``: the config hashes of numerically
     sensitive runs) and the two headlines (:func:`compare_headline`)."""
-    from oacfw.run.reproduce import compare
-
     a = {r.result.config_hash: r.result for r in recorded.runs}
     b = {r.result.config_hash: r.result for r in again.runs}
     missing = ([f"{h} ({a[h].controller.name} on {a[h].scenario_id} seed {a[h].seed}): "

@@ -15,7 +15,8 @@
   both).
 * **Numerically sensitive runs** are the exception: a run whose re-runs on the numerical
   paths of one machine already disagree beyond those tolerances (a chaotic closed loop:
-  contact, or a controller switching between rows at a threshold) has metrics that are no
+  a contact, a controller switching between rows at a threshold, a motion that passes an
+  obstacle on one side or the other by a hair) has metrics that are no
   reproducible quantity of the run.  ``compare(..., sensitive=True)`` holds its outcome
   exactly and only reports how far its metrics moved; they are held where they are
   reproducible, in the suite's headline over the seeds
