@@ -118,7 +118,8 @@ def sensitive_runs(report: dict) -> list[str]:
 
 def stable(report: dict) -> dict:
     """``report`` without its sensitive runs (the runs the per-run contract holds)."""
-    keep = [i for i, r in enumerate(report["runs"]) if r not in set(report["sensitive"])]
+    sensitive = set(report["sensitive"])
+    keep = [i for i, r in enumerate(report["runs"]) if r not in sensitive]
     return {**report, "runs": [report["runs"][i] for i in keep],
             "metrics": {k: {**v, "values": [v["values"][i] for i in keep]}
                         for k, v in report["metrics"].items()}}
@@ -176,8 +177,7 @@ def headline(digest: list[dict], report: dict) -> dict:
 
 def derive(report: dict, digest: list[dict]) -> dict:
     """``report`` with what follows from its values: the sensitive runs, the headline."""
-    report = {**report, "sensitive": []}
-    report["sensitive"] = sensitive_runs(report)
+    report = {**report, "sensitive": sensitive_runs(report)}
     report["headline"] = headline(digest, report)
     return report
 
