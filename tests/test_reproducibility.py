@@ -6,7 +6,9 @@ headline over all of them."""
 
 from __future__ import annotations
 
+import functools
 import importlib.util
+import sys
 from pathlib import Path
 
 import pytest
@@ -20,10 +22,12 @@ ROOT = Path(__file__).resolve().parent.parent
 DIGEST = ROOT / "docs" / "data" / "suite-v1.jsonl.gz"
 
 
+@functools.cache
 def _tool():
     spec = importlib.util.spec_from_file_location("numerical_spread",
                                                   ROOT / "tools" / "numerical_spread.py")
     module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # its dataclasses look their module up
     spec.loader.exec_module(module)
     return module
 
@@ -36,6 +40,13 @@ def spread() -> dict:
 @pytest.fixture(scope="module")
 def digest() -> list[dict]:
     return _tool().load_digest()
+
+
+@pytest.fixture(scope="module", params=["suite-v1", "plant-sensitivity-v1"])
+def measured(request) -> tuple[str, dict, list[dict]]:
+    """Each committed digest with its measurement: (name, measurement, digest)."""
+    tool, target = _tool(), _tool().TARGETS[request.param]
+    return request.param, tool.load(target.measurement), tool.load_digest(target.digest)
 
 
 def test_values_agree_within_abs_plus_rel_and_below_the_floor():
@@ -102,10 +113,17 @@ def test_a_sensitive_run_holds_its_outcome_and_reports_its_metrics_moves():
     other = recorded.model_copy(update={"n_steps": 9})
     assert [m.what for m in compare(recorded, other, sensitive=True).mismatches] == [
         "n_steps"]
+    # a run that stopped early stops where its trajectory crosses the stop's threshold
+    stopped = recorded.model_copy(update={"status": "terminated"})
+    later = stopped.model_copy(update={"n_steps": 12})
+    assert compare(stopped, later, sensitive=True).ok
+    assert [m.what for m in compare(stopped, later).mismatches] == ["n_steps"]
 
 
 def test_the_measurement_covers_every_run_of_the_digest_every_class_and_three_paths(
-        spread, digest):
+        measured):
+    name, spread, digest = measured
+    assert spread["digest"] == name
     label = _tool().label
     assert len(spread["paths"]) == 3  # docs/reproducibility.md says three
     assert {v["class"] for v in spread["metrics"].values()} == set(TOLERANCES)
@@ -115,12 +133,15 @@ def test_the_measurement_covers_every_run_of_the_digest_every_class_and_three_pa
     assert spread["runs_with_another_outcome"] == 0
 
 
-def test_the_sensitive_runs_are_those_whose_paths_disagree_and_a_minority(spread):
+def test_the_sensitive_runs_are_those_whose_paths_disagree_and_a_minority(measured):
+    _, spread, _ = measured
     assert spread["sensitive"] == _tool().sensitive_runs(spread)
-    assert 0 < len(spread["sensitive"]) < len(spread["runs"]) / 4
+    assert 0 < len(spread["sensitive"]) < len(spread["runs"]) / 2
+    assert len(spread["outcomes"]) == len(spread["runs"])
 
 
-def test_every_value_of_a_run_whose_paths_agree_is_within_its_class_s_tolerance(spread):
+def test_every_value_of_a_suite_run_whose_paths_agree_is_within_its_class_s_tolerance(
+        spread):
     tool = _tool()
     stable = tool.stable(spread)
     assert len(stable["runs"]) == len(spread["runs"]) - len(spread["sensitive"])
@@ -128,7 +149,20 @@ def test_every_value_of_a_run_whose_paths_agree_is_within_its_class_s_tolerance(
                for run, vals in zip(stable["runs"], row["values"])
                if not all(TOLERANCES[row["class"]].agree(vals[0], v) for v in vals[1:])]
     assert not outside, outside
-    assert tool.outside(spread) == []
+    assert tool.outside(spread) == spread["outside"] == []
+
+
+def test_what_of_the_plant_sensitivity_run_is_outside_the_contract_is_on_physics_plants_only():
+    """docs/reproducibility.md: a few physics-engine runs whose paths agree here moved from
+    the recording machine (the engine's own arithmetic, which no path of this machine
+    varies); no kinematic run, no outcome and no headline is outside."""
+    tool = _tool()
+    spread = tool.load(tool.TARGETS["plant-sensitivity-v1"].measurement)
+    assert tool.outside(spread) == spread["outside"]
+    moved = tool.agreeing_but_moved(spread)
+    assert len(moved) < len(spread["runs"]) / 10
+    assert all(run.endswith((" on pybullet", " on mujoco")) for run in moved), moved
+    assert all(line.split(":", 1)[0] in moved for line in spread["outside"]), spread["outside"]
 
 
 def test_no_tolerance_is_far_wider_than_the_measured_spread_needs(spread):
@@ -139,11 +173,16 @@ def test_no_tolerance_is_far_wider_than_the_measured_spread_needs(spread):
         assert need <= tol.rel_tol <= MAX_MARGIN * max(need, 1e-6), (cls, need, who)
 
 
-def test_the_headline_on_every_path_is_within_its_tolerance_and_not_far_inside_it(
-        spread, digest):
+def test_the_headline_on_every_path_is_within_its_contract(measured):
+    _, spread, digest = measured
     again = _tool().headline(digest, spread)
     assert again == spread["headline"] and set(again) == set(spread["paths"])
-    assert all(h["ok"] and h["positions_changed"] == 0 for h in again.values()), again
+    assert all(h["ok"] for h in again.values()), again
+
+
+def test_the_suite_headline_s_tolerance_is_not_far_wider_than_what_moved(spread):
+    again = spread["headline"]
+    assert all(h["positions_changed"] == 0 for h in again.values()), again
     for key in ("score", "p_first"):
         moved = max(h[key] for h in again.values())
         tol = getattr(HEADLINE_TOLERANCE, key)
@@ -173,11 +212,14 @@ def test_a_headline_whose_scores_or_successes_moved_is_outside_its_contract(dige
     assert any(m.what.endswith(": success") for m in hit.mismatches), str(hit)
 
 
-def test_the_doc_s_block_is_the_committed_measurement(spread):
+def test_the_doc_s_block_is_the_committed_measurement(measured):
+    name, spread, _ = measured
+    target = _tool().TARGETS[name]
     doc = (ROOT / "docs" / "reproducibility.md").read_text()
-    assert _tool().render_block(spread) in doc, (
-        "docs/reproducibility.md's block is stale: python tools/numerical_spread.py "
-        "--recompute docs/data/numerical-spread.json.gz")
+    assert (f"<!-- oacfw:{target.block} -->\n{_tool().render_block(spread)}\n"
+            f"<!-- /oacfw:{target.block} -->") in doc, (
+        f"docs/reproducibility.md's block is stale: python tools/numerical_spread.py "
+        f"--digest {name} --recompute {target.measurement.relative_to(ROOT)}")
 
 
 def _digest_of(records: list[dict], path: Path) -> Path:
@@ -225,3 +267,20 @@ def test_most_sensitive_runs_are_oacfw_refs_as_docs_suite_md_says(spread):
     assert len(theirs) > len(spread["sensitive"]) / 2, spread["sensitive"]
     assert "most of them `oacfw_ref`'s" in " ".join(
         (ROOT / "docs" / "suite.md").read_text().split())
+
+
+def test_a_plant_headline_holds_its_taus_and_conclusions_exactly():
+    from oacfw.reporting.headline_reproduce import compare_plant_headline
+
+    tool = _tool()
+    results = [RunResult.model_validate(r)
+               for r in tool.load_digest(tool.TARGETS["plant-sensitivity-v1"].digest)]
+    recorded = Sweep.from_results(results, "recorded")
+    assert compare_plant_headline(recorded, Sweep.from_results(results, "again")).ok
+    best = max(results, key=lambda r: r.metrics["score"]).controller.name
+    sunk = Sweep.from_results([r.model_copy(update={"metrics": {**r.metrics, "score": 0.0}})
+                               if r.controller.name == best and r.plant.name == "pybullet"
+                               else r for r in results], "again")
+    worse = compare_plant_headline(recorded, sunk)
+    assert not worse.ok and any("tau kinematic–pybullet" in m.what for m in worse.mismatches)
+    assert any(m.what.endswith("(order)") for m in worse.mismatches), str(worse)

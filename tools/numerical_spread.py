@@ -1,9 +1,10 @@
 """Measure how much the suite's metrics move between numerical paths on this machine.
 
-    python tools/numerical_spread.py [--per-controller N] [--out docs/data/numerical-spread.json.gz]
-    python tools/numerical_spread.py --recompute MEASUREMENT
+    python tools/numerical_spread.py [--digest suite-v1|plant-sensitivity-v1] [--per-controller N]
+    python tools/numerical_spread.py [--digest ...] --recompute MEASUREMENT
 
-Re-runs the suite digest's runs (``docs/data/suite-v1.jsonl.gz``; all of them by default,
+Re-runs a committed digest's runs (:data:`TARGETS`: the suite's,
+``docs/data/suite-v1.jsonl.gz``, or the plant-sensitivity run's; all of them by default,
 or ``N`` of each controller on different families and seeds) once per numerical path
 (:data:`PATHS`: numpy's SIMD dispatch targets, OpenBLAS's kernel and thread count, set
 through the environment of a fresh process), and records every metric's value as recorded
@@ -14,8 +15,8 @@ From that record (``--recompute`` derives it again from a saved one, without re-
   with each other beyond a class's tolerance, so their metrics are no reproducible quantity
   of the run;
 * per class, the spread over the other runs against the contract's tolerance;
-* the suite headline on each path against the recorded one
-  (:func:`oacfw.reporting.headline_reproduce.compare_headline`).
+* the digest's headline on each path against the recorded one
+  (:mod:`oacfw.reporting.headline_reproduce`).
 
 ``docs/reproducibility.md`` shows all three; ``tests/test_reproducibility.py`` checks them
 against the contract.  Exit status 1 when anything is outside the contract.
@@ -31,11 +32,31 @@ import platform
 import subprocess
 import sys
 import tempfile
+from dataclasses import dataclass
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-DIGEST = ROOT / "docs" / "data" / "suite-v1.jsonl.gz"
-MEASUREMENT = ROOT / "docs" / "data" / "numerical-spread.json.gz"
+DATA = ROOT / "docs" / "data"
+
+
+@dataclass(frozen=True)
+class Target:
+    """A committed digest, its measurement and the block of docs/reproducibility.md."""
+
+    digest: Path
+    measurement: Path
+    block: str
+
+
+#: digest name -> what is measured and where it goes
+TARGETS = {
+    "suite-v1": Target(DATA / "suite-v1.jsonl.gz", DATA / "numerical-spread.json.gz",
+                       "numerical-spread"),
+    "plant-sensitivity-v1": Target(DATA / "plant-sensitivity-v1.jsonl.gz",
+                                   DATA / "numerical-spread-plant-sensitivity-v1.json.gz",
+                                   "numerical-spread-plant-sensitivity"),
+}
+DIGEST, MEASUREMENT = TARGETS["suite-v1"].digest, TARGETS["suite-v1"].measurement
 
 #: name -> environment of the process that re-runs the sample
 PATHS = {
@@ -59,10 +80,12 @@ def load(path: Path = MEASUREMENT) -> dict:
 
 
 def label(rec: dict) -> str:
-    """A run's name in the measurement: controller, scenario ID, faults, seed."""
+    """A run's name in the measurement: controller, scenario ID, faults, seed, and its plant
+    unless it is the kinematic one."""
+    plant = rec["plant"]["name"]
     return (f"{rec['controller']['name']} {rec['scenario_id']} "
             f"faults={rec['scenario']['params'].get('perception_faults', False)} "
-            f"seed {rec['seed']}")
+            f"seed {rec['seed']}" + ("" if plant == "kinematic" else f" on {plant}"))
 
 
 def sample(records: list[dict], per_controller: int | None) -> list[dict]:
@@ -70,7 +93,7 @@ def sample(records: list[dict], per_controller: int | None) -> list[dict]:
     (``None``: every run)."""
     by: dict[str, list[dict]] = {}
     for r in sorted(records, key=lambda r: (r["scenario_id"], r["scenario"]["params"].get(
-            "perception_faults", False), r["seed"])):
+            "perception_faults", False), r["seed"], r["plant"]["name"])):
         by.setdefault(r["controller"]["name"], []).append(r)
     out = []
     for i, (_, runs) in enumerate(sorted(by.items())):
@@ -82,8 +105,12 @@ def sample(records: list[dict], per_controller: int | None) -> list[dict]:
 
 def spread(recorded: list[dict], by_path: dict[str, list[dict]]) -> dict:
     """Per metric: its class, unit and, per sampled run, its value as recorded and on each
-    path (``values[metric][run] = [recorded, path 1, path 2, ...]``); the runs whose
-    outcome (status, steps) changed on some path."""
+    path (``values[metric][run] = [recorded, path 1, path 2, ...]``); each run's outcome
+    as recorded and on each path (``outcomes[run] = [[status, steps, success], ...]``);
+    the runs whose outcome changed on some path: status or success, or the steps of a run
+    that completed (a run that stopped early stops where its trajectory crosses the stop's
+    threshold)."""
+    from oacfw.run.reproduce import success
     from oacfw.run.reproduce import metric_class
 
     metrics: dict[str, dict] = {}
@@ -93,20 +120,25 @@ def spread(recorded: list[dict], by_path: dict[str, list[dict]]) -> dict:
                                             "unit": info["unit"], "values": []})
             row["values"].append([rec["metrics"].get(name),
                                   *(rs[i]["metrics"].get(name) for rs in by_path.values())])
-    other = [label(rec) for i, rec in enumerate(recorded)
-             if any(rs[i]["status"] != rec["status"] or rs[i]["n_steps"] != rec["n_steps"]
-                    for rs in by_path.values())]
-    return {"metrics": metrics, "runs_with_another_outcome": len(other),
+    outcomes = [[[r["status"], r["n_steps"], success(r["metrics"])]
+                 for r in (rec, *(rs[i] for rs in by_path.values()))]
+                for i, rec in enumerate(recorded)]
+    other = [label(rec) for rec, out in zip(recorded, outcomes)
+             if any(o[0] != out[0][0] or o[2] != out[0][2]
+                    or (out[0][0] == "completed" and o[1] != out[0][1]) for o in out[1:])]
+    return {"metrics": metrics, "outcomes": outcomes, "runs_with_another_outcome": len(other),
             "runs_with_another_outcome_names": other}
 
 
 def sensitive_runs(report: dict) -> list[str]:
     """The runs of ``report`` whose values on the numerical paths disagree with each other
-    beyond their class's tolerance in some metric: numerically sensitive runs, whose
-    metrics the contract does not hold per run (:func:`oacfw.run.reproduce.compare`)."""
+    beyond their class's tolerance in some metric, or whose outcomes on them differ:
+    numerically sensitive runs, whose metrics the contract does not hold per run
+    (:func:`oacfw.run.reproduce.compare`)."""
     from oacfw.run.reproduce import TOLERANCES
 
-    out = set()
+    out = {run for run, o in zip(report["runs"], report.get("outcomes", []))
+           if any(x[:2] != o[1][:2] for x in o[2:])}
     for row in report["metrics"].values():
         tol = TOLERANCES[row["class"]]
         for run, vals in zip(report["runs"], row["values"]):
@@ -157,6 +189,14 @@ def headline(digest: list[dict], report: dict) -> dict:
         return Sweep.from_results([RunResult.model_validate(r) for r in records], name)
 
     recorded = sweep(digest, "recorded")
+    if len({r["plant"]["name"] for r in digest}) > 1:  # a plant-sensitivity run
+        from oacfw.reporting.headline_reproduce import compare_plant_headline
+
+        out = {}
+        for p, name in enumerate(report["paths"], start=1):
+            c = compare_plant_headline(recorded, sweep(on_path(digest, report, p), name))
+            out[name] = {"ok": c.ok, "outside": [str(m) for m in c.mismatches]}
+        return out
     base = {r.controller: r for r in compute(recorded.leaderboard).ranking}
     out = {}
     for p, name in enumerate(report["paths"], start=1):
@@ -179,6 +219,7 @@ def derive(report: dict, digest: list[dict]) -> dict:
     """``report`` with what follows from its values: the sensitive runs, the headline."""
     report = {**report, "sensitive": sensitive_runs(report)}
     report["headline"] = headline(digest, report)
+    report["outside"] = outside(report)
     return report
 
 
@@ -214,7 +255,6 @@ def needed_rel(report: dict, cls: str, abs_tol: float) -> tuple[float, str]:
     return need, who
 
 
-BLOCK = "numerical-spread"
 
 
 def render_table(report: dict) -> str:
@@ -268,6 +308,11 @@ def render_headline(report: dict) -> str:
     """One row per path: the headline against the recorded one."""
     from oacfw.reporting.headline_reproduce import HEADLINE_TOLERANCE as tol
 
+    if all("score" not in h for h in report["headline"].values()):  # plant sensitivity
+        rows = ["| path | headline the same (taus, firsts, conclusions) |", "|---|---|"]
+        rows += [f"| {name} | {'yes' if h['ok'] else 'no: ' + '; '.join(h['outside'])} |"
+                 for name, h in report["headline"].items()]
+        return "\n".join(rows)
     rows = ["| path | headline within the contract | largest change of a mean score | "
             "of a P(first) | positions changed |", "|---|---|---:|---:|---:|"]
     for name, h in report["headline"].items():
@@ -285,28 +330,62 @@ def render_block(report: dict) -> str:
     for run in report["sensitive"]:
         by[run.split()[0]] = by.get(run.split()[0], 0) + 1
     who = ", ".join(f"`{c}` {m}" for c, m in sorted(by.items(), key=lambda x: (-x[1], x[0])))
+    stopped = sum(1 for o in report.get("outcomes", [])
+                  if any(x[1] != o[0][1] for x in o[1:]) and o[0][0] != "completed")
     parts = [f"{n} runs of the digest re-run on {len(report['paths'])} numerical paths of "
              f"one machine ({report['host']['cpu']}; the digest was recorded on "
-             f"{report['digest_host']['cpu']}); runs whose outcome (status, steps) changed "
-             f"on a path: {report['runs_with_another_outcome']}.",
+             f"{report['digest_host']['cpu']}); runs whose outcome (status, success, the "
+             f"steps of a completed run) changed on a path: "
+             f"{report['runs_with_another_outcome']}"
+             + (f"; runs that stopped early at another step: {stopped}" if stopped else "")
+             + ".",
              "",
              f"**Per run**, over the {n - k} runs whose paths agree with each other:",
              "", render_table(report), "",
              f"**Numerically sensitive runs**: {k} of {n} ({who}), whose paths already "
              "disagree with each other:", "", render_sensitive(report)]
+    moved = agreeing_but_moved(report)
+    if moved:
+        at = {run: i for i, run in enumerate(report["runs"])}
+        rows = ["| run | metrics outside their tolerance (of all) | score: recorded; on the "
+                "paths |", "|---|---|---|"]
+        for run, names in moved.items():
+            score = report["metrics"]["score"]["values"][at[run]]
+            rows.append(f"| {run} | {len(names)} of {len(report['metrics'])}: "
+                        f"{', '.join(f'`{m}`' for m in names)} | {score[0]:.4f}; "
+                        f"{', '.join(f'{v:.4f}' for v in score[1:])} |")
+        parts += ["", f"**Outside the per-run contract** although this machine's paths agree "
+                  f"with each other: {len(moved)} of {n} runs, on "
+                  f"{', '.join(sorted({r.rsplit(' on ', 1)[1] if ' on ' in r else 'kinematic' for r in moved}))}"
+                  ":", "", "\n".join(rows)]
     if report["headline"]:
-        parts += ["", "**The suite headline** re-computed from every run as re-run on each "
+        parts += ["", "**The headline** re-computed from every run as re-run on each "
                   "path, against the committed one:", "", render_headline(report)]
     return "\n".join(parts)
 
 
-def write_doc(report: dict, doc: Path) -> None:
-    """Rewrite the ``<!-- oacfw:numerical-spread -->`` block of ``doc``."""
+def write_doc(report: dict, doc: Path, block: str) -> None:
+    """Rewrite the ``<!-- oacfw:BLOCK -->`` block of ``doc``."""
     text = doc.read_text()
-    start, end = f"<!-- oacfw:{BLOCK} -->", f"<!-- /oacfw:{BLOCK} -->"
+    start, end = f"<!-- oacfw:{block} -->", f"<!-- /oacfw:{block} -->"
     head, rest = text.split(start, 1)
     _, tail = rest.split(end, 1)
     doc.write_text(f"{head}{start}\n{render_block(report)}\n{end}{tail}")
+
+
+def agreeing_but_moved(report: dict) -> dict[str, list[str]]:
+    """The runs whose paths agree with each other (not sensitive) but whose values on them
+    are outside the per-run tolerance of the recorded ones, with those metrics: a
+    difference of this machine from the recording one that its numerical paths do not
+    vary (e.g. a physics engine's own compiled arithmetic)."""
+    from oacfw.run.reproduce import TOLERANCES
+
+    st, out = stable(report), {}
+    for name, row in st["metrics"].items():
+        for run, vals in zip(st["runs"], row["values"]):
+            if not all(TOLERANCES[row["class"]].agree(vals[0], v) for v in vals[1:]):
+                out.setdefault(run, []).append(name)
+    return {run: out[run] for run in st["runs"] if run in out}
 
 
 def outside(report: dict) -> list[str]:
@@ -316,6 +395,10 @@ def outside(report: dict) -> list[str]:
 
     out = [f"{r}: another outcome on a path" for r in report["runs_with_another_outcome_names"]]
     st = stable(report)
+    sensitive = set(report["sensitive"])
+    out += [f"{run}: recorded {o[0][:2]}, on the paths {[x[:2] for x in o[1:]]}"
+            for run, o in zip(report["runs"], report.get("outcomes", []))
+            if run not in sensitive and any(x[:2] != o[0][:2] for x in o[1:])]
     for name, row in st["metrics"].items():
         for run, vals in zip(st["runs"], row["values"]):
             if not all(TOLERANCES[row["class"]].agree(vals[0], v) for v in vals[1:]):
@@ -333,19 +416,24 @@ def save(report: dict, path: Path) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--digest", choices=sorted(TARGETS), default="suite-v1")
     ap.add_argument("--per-controller", type=int, default=None,
                     help="runs of each controller (default: every run of the digest)")
-    ap.add_argument("--out", type=Path, default=MEASUREMENT)
+    ap.add_argument("--out", type=Path, default=None,
+                    help="the measurement (default: the digest's in docs/data)")
     ap.add_argument("--recompute", type=Path, default=None, metavar="MEASUREMENT",
                     help="derive the sensitive runs, the headline and the doc's block again "
                          "from a saved measurement (.json or .json.gz), re-running nothing")
     ap.add_argument("--doc", type=Path, default=ROOT / "docs" / "reproducibility.md")
     args = ap.parse_args(argv)
-    digest = load_digest()
+    target = TARGETS[args.digest]
+    args.out = args.out or target.measurement
+    digest = load_digest(target.digest)
     if args.recompute is not None:
         raw = args.recompute.read_bytes()
         report = json.loads(gzip.decompress(raw) if raw[:2] == b"\x1f\x8b" else raw)
         report.setdefault("runs_with_another_outcome_names", [])
+        report.setdefault("digest", args.digest)
         hashes = {label(r): r["config_hash"] for r in digest}
         report.setdefault("config_hashes", [hashes[r] for r in report["runs"]])
     else:
@@ -364,6 +452,7 @@ def main(argv: list[str] | None = None) -> int:
 
         host = HostInfo.current()
         report = {
+            "digest": args.digest,
             "host": {"cpu": host.cpu, "python": platform.python_version(), **host.packages},
             "digest_host": recorded[0]["host"],
             "paths": PATHS,
@@ -373,7 +462,7 @@ def main(argv: list[str] | None = None) -> int:
         }
     report = derive(report, digest)
     save(report, args.out)
-    write_doc(report, args.doc)
+    write_doc(report, args.doc, target.block)
     print(f"wrote {args.out} and {args.doc}'s block", file=sys.stderr)
     bad = outside(report)
     for line in bad:

@@ -10,6 +10,9 @@ the README reports of them is an aggregate over the seeds, the headline of
 * **within** :data:`HEADLINE_TOLERANCE`: every mean score (per family and over the families)
   and its interval's bounds, and every ``P(first)``.
 
+A plant-sensitivity run's headline (:func:`compare_plant_headline`) is held exactly: its
+Kendall taus, the controllers first on each plant and every conclusion's verdict.
+
 ``tools/numerical_spread.py`` re-runs every run of the suite digest on three numerical paths
 and checks this headline on each; ``docs/reproducibility.md`` shows how far it moved.
 
@@ -92,6 +95,48 @@ def compare_headline(recorded: Sweep, again: Sweep,
     return out
 
 
+def compare_plant_headline(recorded: Sweep, again: Sweep) -> Comparison:
+    """Compare a re-run plant-sensitivity run's headline (:mod:`.sensitivity`: the README's
+    plant-sensitivity block) with the recorded one, exactly: every Kendall tau and its
+    interval's bounds (functions of the controllers' mean ranks over the seeds, which a
+    score moved within round-off leaves), the controllers first on each plant, and every
+    conclusion's state on each plant and its verdict."""
+    import math
+
+    from oacfw.reporting.sensitivity import compute as sensitivity
+
+    a, b = sensitivity(recorded.leaderboard), sensitivity(again.leaderboard)
+    out = Comparison("the plant-sensitivity headline")
+
+    def exact(what, x, y):
+        same = (x == y or (isinstance(x, float) and isinstance(y, float)
+                           and math.isnan(x) and math.isnan(y)))
+        if not same:
+            out.mismatches.append(Mismatch(what, x, y, "exact"))
+
+    for key in ("plants", "families", "controllers"):
+        exact(key, getattr(a, key), getattr(b, key))
+    if out.mismatches:
+        return out
+    tau = {(g.family, g.plant_a, g.plant_b): g for g in b.agreement}
+    for g in a.agreement:
+        h = tau.get((g.family, g.plant_a, g.plant_b))
+        for attr in ("tau", "ci_low", "ci_high"):
+            exact(f"{g.family}: {attr} {g.plant_a}–{g.plant_b}", getattr(g, attr),
+                  None if h is None else getattr(h, attr))
+    for (f, plant), ranks in a.mean_rank.items():
+        other = b.mean_rank.get((f, plant), {})
+        first = sorted(c for c, r in ranks.items() if r == min(ranks.values()))
+        exact(f"{f}: first on {plant}", first,
+              sorted(c for c, r in other.items() if other and r == min(other.values())))
+    concl = {(c.family, c.kind, c.subject): c for c in b.conclusions}
+    for c in a.conclusions:
+        d = concl.get((c.family, c.kind, c.subject))
+        exact(f"{c.family}: {c.subject} ({c.kind})", (c.per_plant, c.verdict),
+              None if d is None else (d.per_plant, d.verdict))
+    return out
+
+
 @dataclass
 class SuiteCheck:
     """A re-run suite against the recorded one: each run (paired by config hash) and the
@@ -126,7 +171,8 @@ class SuiteCheck:
 def check_suite(recorded: Sweep, again: Sweep, sensitive: Collection[str] = ()) -> SuiteCheck:
     """Compare every run of ``again`` with the run of ``recorded`` of its config hash
     (:func:`oacfw.run.reproduce.compare`, ``sensitive``: the config hashes of numerically
-    sensitive runs) and the two headlines (:func:`compare_headline`)."""
+    sensitive runs) and the two headlines (:func:`compare_headline`, or
+    :func:`compare_plant_headline` for runs on several plants)."""
     a = {r.result.config_hash: r.result for r in recorded.runs}
     b = {r.result.config_hash: r.result for r in again.runs}
     missing = ([f"{h} ({a[h].controller.name} on {a[h].scenario_id} seed {a[h].seed}): "
@@ -134,7 +180,9 @@ def check_suite(recorded: Sweep, again: Sweep, sensitive: Collection[str] = ()) 
                + [f"{h} ({b[h].controller.name} on {b[h].scenario_id} seed {b[h].seed}): "
                   "re-run, not recorded" for h in b if h not in a])
     runs = [compare(a[h], b[h], sensitive=h in sensitive) for h in a if h in b]
-    return SuiteCheck(runs, missing, compare_headline(recorded, again))
+    plants = {r.result.plant.name for r in recorded.runs}
+    headline = (compare_plant_headline if len(plants) > 1 else compare_headline)
+    return SuiteCheck(runs, missing, headline(recorded, again))
 
 
 def sensitive_hashes(measurement: str | Path) -> set[str]:

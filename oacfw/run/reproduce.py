@@ -157,7 +157,8 @@ def compare(recorded: RunResult, again: RunResult, *, sensitive: bool = False) -
     """Compare a re-run with its recorded result under the contract (see the module).
 
     ``sensitive``: the run is numerically sensitive (its re-runs on one machine's numerical
-    paths disagree): its outcome is held exactly, its metrics only reported
+    paths disagree): its outcome is held exactly (but the step count of a run that stopped
+    early: when its stop fired moves with its trajectory), its metrics only reported
     (:attr:`Comparison.moved`).
     """
     what = f"{recorded.controller.name} on {recorded.scenario_id or recorded.scenario.name} " \
@@ -165,6 +166,8 @@ def compare(recorded: RunResult, again: RunResult, *, sensitive: bool = False) -
     out = Comparison(what, sensitive=sensitive)
     for key in ("status", "scenario_id", "n_steps", "config_hash"):
         a, b = getattr(recorded, key), getattr(again, key)
+        if key == "n_steps" and sensitive and recorded.status != "completed":
+            continue  # the step its stop fired at is a point of its chaotic trajectory
         if a != b:
             out.mismatches.append(Mismatch(key, a, b, "exact"))
     if set(recorded.metrics) != set(again.metrics):
