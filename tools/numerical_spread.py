@@ -330,14 +330,15 @@ def render_block(report: dict) -> str:
     for run in report["sensitive"]:
         by[run.split()[0]] = by.get(run.split()[0], 0) + 1
     who = ", ".join(f"`{c}` {m}" for c, m in sorted(by.items(), key=lambda x: (-x[1], x[0])))
-    stopped = sum(1 for o in report.get("outcomes", [])
-                  if any(x[1] != o[0][1] for x in o[1:]) and o[0][0] != "completed")
+    shifts = [max(abs(x[1] - o[0][1]) for x in o[1:]) for o in report.get("outcomes", [])
+              if any(x[1] != o[0][1] for x in o[1:]) and o[0][0] != "completed"]
     parts = [f"{n} runs of the digest re-run on {len(report['paths'])} numerical paths of "
              f"one machine ({report['host']['cpu']}; the digest was recorded on "
              f"{report['digest_host']['cpu']}); runs whose outcome (status, success, the "
              f"steps of a completed run) changed on a path: "
              f"{report['runs_with_another_outcome']}"
-             + (f"; runs that stopped early at another step: {stopped}" if stopped else "")
+             + (f"; runs that stopped early at another step: {len(shifts)}, by up to "
+                f"{max(shifts)} steps" if shifts else "")
              + ".",
              "",
              f"**Per run**, over the {n - k} runs whose paths agree with each other:",

@@ -27,6 +27,7 @@ from __future__ import annotations
 import argparse
 import gzip
 import json
+import math
 import sys
 from collections.abc import Collection, Sequence
 from dataclasses import dataclass
@@ -56,20 +57,30 @@ class HeadlineTolerance:
 HEADLINE_TOLERANCE = HeadlineTolerance(score=0.01, p_first=0.005)
 
 
+class _Checks:
+    """A :class:`Comparison` being filled by exact and absolute-tolerance checks."""
+
+    def __init__(self, what: str):
+        self.out = Comparison(what)
+
+    def exact(self, what: str, x, y) -> None:
+        """``x`` and ``y`` equal (two NaNs are equal)."""
+        nan = isinstance(x, float) and isinstance(y, float) and math.isnan(x) and math.isnan(y)
+        if x != y and not nan:
+            self.out.mismatches.append(Mismatch(what, x, y, "exact"))
+
+    def near(self, what: str, x: float, y: float, abs_tol: float) -> None:
+        """``|x - y| <= abs_tol``."""
+        if abs(x - y) > abs_tol:
+            self.out.mismatches.append(Mismatch(what, x, y, f"abs {abs_tol:g}"))
+
+
 def compare_headline(recorded: Sweep, again: Sweep,
                      tol: HeadlineTolerance = HEADLINE_TOLERANCE) -> Comparison:
     """Compare a re-run suite's headline with the recorded one (see the module)."""
     a, b = compute(recorded.leaderboard), compute(again.leaderboard)
-    out = Comparison("the suite headline")
-
-    def exact(what, x, y):
-        if x != y:
-            out.mismatches.append(Mismatch(what, x, y, "exact"))
-
-    def near(what, x, y, abs_tol):
-        if abs(x - y) > abs_tol:
-            out.mismatches.append(Mismatch(what, x, y, f"abs {abs_tol:g}"))
-
+    check = _Checks("the suite headline")
+    out, exact, near = check.out, check.exact, check.near
     exact("families", a.families, b.families)
     exact("controllers ranked", sorted(r.controller for r in a.ranking),
           sorted(r.controller for r in b.ranking))
@@ -101,19 +112,11 @@ def compare_plant_headline(recorded: Sweep, again: Sweep) -> Comparison:
     interval's bounds (functions of the controllers' mean ranks over the seeds, which a
     score moved within round-off leaves), the controllers first on each plant, and every
     conclusion's state on each plant and its verdict."""
-    import math
-
     from oacfw.reporting.sensitivity import compute as sensitivity
 
     a, b = sensitivity(recorded.leaderboard), sensitivity(again.leaderboard)
-    out = Comparison("the plant-sensitivity headline")
-
-    def exact(what, x, y):
-        same = (x == y or (isinstance(x, float) and isinstance(y, float)
-                           and math.isnan(x) and math.isnan(y)))
-        if not same:
-            out.mismatches.append(Mismatch(what, x, y, "exact"))
-
+    check = _Checks("the plant-sensitivity headline")
+    out, exact = check.out, check.exact
     for key in ("plants", "families", "controllers"):
         exact(key, getattr(a, key), getattr(b, key))
     if out.mismatches:
