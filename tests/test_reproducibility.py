@@ -260,6 +260,9 @@ def test_a_suite_check_names_a_moved_metric_a_missing_run_and_a_bad_measurement(
     bad.write_text('{"runs": []}')
     assert main([str(DIGEST), str(again), "--sensitive", str(bad)]) == 2
     assert f"{bad}: not a measurement of tools/numerical_spread.py" in capsys.readouterr().err
+    assert main([str(DIGEST), str(tmp_path / "nothing")]) == 2
+    assert f"no run directory or result.json at {tmp_path / 'nothing'}" in (
+        capsys.readouterr().err)
 
 
 def test_most_sensitive_runs_are_oacfw_refs_as_docs_suite_md_says(spread):

@@ -218,7 +218,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         sensitive = sensitive_hashes(args.sensitive) if args.sensitive else set()
         result = check_suite(Sweep.load(args.recorded), Sweep.load(args.again), sensitive)
-    except OacfwError as exc:
+    except (OacfwError, OSError) as exc:  # OSError: a path that is not there or unreadable
         print(f"error: {exc}", file=sys.stderr)
         return 2
     print(result)
