@@ -158,7 +158,10 @@ def test_what_of_the_plant_sensitivity_run_is_outside_the_contract_is_on_physics
     varies); no kinematic run, no outcome and no headline is outside."""
     tool = _tool()
     spread = tool.load(tool.TARGETS["plant-sensitivity-v1"].measurement)
-    assert tool.outside(spread) == spread["outside"]
+    assert tool.outside(spread) == spread["outside"] != []  # the doc: the tool exits 1 on it
+    suite = tool.load()  # the doc: a physics engine's contacts make more runs sensitive
+    assert len(spread["sensitive"]) / len(spread["runs"]) > (
+        len(suite["sensitive"]) / len(suite["runs"]))
     moved = tool.agreeing_but_moved(spread)
     assert len(moved) < len(spread["runs"]) / 10
     assert all(run.endswith((" on pybullet", " on mujoco")) for run in moved), moved
@@ -176,8 +179,14 @@ def test_no_tolerance_is_far_wider_than_the_measured_spread_needs(spread):
 def test_the_headline_on_every_path_is_within_its_contract(measured):
     _, spread, digest = measured
     again = _tool().headline(digest, spread)
-    assert again == spread["headline"] and set(again) == set(spread["paths"])
-    assert all(h["ok"] for h in again.values()), again
+    assert set(again) == set(spread["paths"]) and all(h["ok"] for h in again.values()), again
+    # recomputed here: the means and the bootstrap may round otherwise on another machine
+    for path, h in again.items():
+        committed = spread["headline"][path]
+        assert set(h) == set(committed), path
+        for key, value in h.items():
+            assert value == (pytest.approx(committed[key], abs=1e-9)
+                             if isinstance(value, float) else committed[key]), (path, key)
 
 
 def test_the_suite_headline_s_tolerance_is_not_far_wider_than_what_moved(spread):
