@@ -13,9 +13,12 @@
 
 The obstacle is DRDO's at t = 1.4 s (11 cm from the hand), the robot at DRDO's start
 configuration.  Goals: ``cbf`` at least 2x faster than pink's step, ``velocity_damper`` at
-least 25x faster than NEO's.  ``test_one_step`` times each step alone (pytest-benchmark's
-table); ``test_each_pair_controller_interleaved_with_its_peer`` times each controller and its
-peer in alternating blocks, and its ratio is the one to read (``lscpu``'s model beside it).
+least 25x faster than NEO's.  Beside each, the step's library calls alone
+(:func:`library_calls`): the peer's step over their time is the largest ratio a step on
+these libraries can reach.  ``test_one_step`` times each step alone (pytest-benchmark's
+table); ``test_each_pair_controller_interleaved_with_its_peer`` times each controller, its
+peer and its library calls in alternating blocks, and its ratios are the ones to read
+(``lscpu``'s model beside them).
 With ``OACFW_SPEED_DIR`` set, its medians go into docs/speed.md's peer table
 (``oacfw.reporting.speed_blocks.PEERS_FILE``).  Skipped when a peer is not installed:
 ``pip install pin-pink "roboticstoolbox-python>=1.5" qpsolvers quadprog``.
@@ -30,7 +33,7 @@ import pytest
 from conftest import cpu_model, make_step, record_speed
 from test_bench_controllers import T, _prepared
 
-from oacfw.reporting.speed_blocks import PEER_GOALS, PEERS_FILE
+from oacfw.reporting.speed_blocks import LIBRARY_CALLS, PEER_GOALS, PEERS_FILE
 
 
 #: the interleaved comparison: rounds, and calls of each step per round
@@ -113,14 +116,65 @@ def oacfw_step(registry, name: str):
     return lambda: ctrl.step(state, obs, ref).qd
 
 
+def library_calls(registry, name: str):
+    """The library calls of pair controller ``name``'s step, on its inputs, and nothing
+    else: Pinocchio's FK, joint Jacobians, frame placements and EE Jacobian; coal's
+    distances of every (obstacle, capsule) pair (``computeDistances`` after the
+    placements); PIQP's update + solve of the step's own QP (its H, c, rows and bounds,
+    copied from a step of the controller, in a solver of its own with the controller's
+    settings).  Any implementation of the step on Pinocchio, coal and PIQP (the design
+    card's libraries; PIQP for every QP) makes these calls, so their time is a floor
+    under the step: the peer's step over it is the largest ratio such a step can reach."""
+    import piqp
+    import pinocchio as pin
+
+    ctrl, state, obs, ref = _prepared(registry, name, 1)
+    ctrl.step(state, obs, ref)
+    robot, pq, qp, ctx = ctrl.robot, ctrl._pq, ctrl.qp, ctrl.ctx
+    m = ctx.n_rows
+    assert m > 0 and ctx.n_soft == 0, "the step must solve a QP with rows and no slacks"
+    J = robot.ee_jacobian(3)
+    H, c = J.T @ J + (ctx.mu + ctx.k + ctrl.params.regularization) * np.eye(7), -(ctx.xd @ J)
+    G, h, lb, ub = ctx.G[:m].copy(), ctx.h[:m].copy(), ctx.lb.copy(), ctx.ub.copy()
+    s = piqp.DenseSolver()
+    st = s.settings
+    st.eps_abs, st.eps_rel, st.max_iter, st.verbose = qp.eps_abs, 0.0, qp.max_iter, False
+    st.eps_duality_gap_abs, st.eps_duality_gap_rel = qp.eps_gap, qp.eps_gap_rel
+    st.preconditioner_iter = 0
+    s.setup(H, c, None, None, G, np.full(m, -np.inf), h, lb, ub)
+    assert s.solve() == piqp.PIQP_SOLVED
+    model, data, ee = robot.model, robot.data, robot.ee_frame
+    lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+    gm, gd, pose = pq._gm, pq._gd, pq._poses[0]
+    q, p = state.q, obs.position[0]
+    x = s.result.x
+
+    def step():
+        pin.computeJointJacobians(model, data, q)
+        pin.updateFramePlacements(model, data)
+        pin.getFrameJacobian(model, data, ee, lwa)
+        pin.updateGeometryPlacements(model, data, gm, gd)
+        pose.translation = p
+        pin.computeDistances(gm, gd)
+        s.update(H, c, None, None, G, None, h, lb, ub)
+        s.solve()
+        return x
+
+    return step
+
+
 STEPS = {"pink": pink_step, "neo": neo_step}
 #: oacfw controller -> the peer it is compared with (docs/speed.md's peer table)
 PEER_OF = {name: peer for name, (peer, _, _) in PEER_GOALS.items()}
 
 
-@pytest.mark.parametrize("name", ["pink", "neo", "cbf", "velocity_damper"])
+@pytest.mark.parametrize("name", ["pink", "neo", "cbf", "velocity_damper",
+                                  f"cbf {LIBRARY_CALLS}", f"velocity_damper {LIBRARY_CALLS}"])
 def test_one_step(benchmark, registry, name):
-    step = STEPS[name](registry) if name in STEPS else oacfw_step(registry, name)
+    if name.endswith(f" {LIBRARY_CALLS}"):
+        step = library_calls(registry, name.split()[0])
+    else:
+        step = STEPS[name](registry) if name in STEPS else oacfw_step(registry, name)
     benchmark.group = "peers, one step"
     qd = benchmark(step)
     assert qd is not None and np.all(np.isfinite(qd))
@@ -128,20 +182,22 @@ def test_one_step(benchmark, registry, name):
 
 @pytest.mark.parametrize("name", list(PEER_OF))
 def test_each_pair_controller_interleaved_with_its_peer(benchmark, registry, name):
-    """oacfw's step and its peer's, in alternating blocks of :data:`CALLS` calls over
-    :data:`ROUNDS` rounds, so that both see the same moments of a machine whose speed
-    drifts (timed one after the other, the ratio of their medians moved by a factor of
-    1.6 between runs minutes apart); the medians of each call's wall time go into
-    docs/speed.md's peer table."""
-    peer = PEER_OF[name]
-    ours, theirs = oacfw_step(registry, name), STEPS[peer](registry)
-    ours(), theirs()  # warm
+    """oacfw's step, its peer's and the step's library calls (:func:`library_calls`), in
+    alternating blocks of :data:`CALLS` calls over :data:`ROUNDS` rounds, so that all three
+    see the same moments of a machine whose speed drifts (timed one after the other, the
+    ratio of two medians moved by a factor of 1.6 between runs minutes apart); the medians
+    of each call's wall time go into docs/speed.md's peer table."""
+    peer, floor = PEER_OF[name], f"{name} {LIBRARY_CALLS}"
+    steps = {name: oacfw_step(registry, name), peer: STEPS[peer](registry),
+             floor: library_calls(registry, name)}
+    for f in steps.values():
+        f()  # warm
 
     def rounds():
-        times = {name: [], peer: []}
+        times = {key: [] for key in steps}
         clock = time.perf_counter_ns
         for _ in range(ROUNDS):
-            for key, f in ((name, ours), (peer, theirs)):
+            for key, f in steps.items():
                 for _ in range(CALLS):
                     t0 = clock()
                     f()
@@ -154,6 +210,8 @@ def test_each_pair_controller_interleaved_with_its_peer(benchmark, registry, nam
                                 ratio=round(med[peer] / med[name], 2), cpu=cpu_model())
     for key, v in med.items():
         record_speed(PEERS_FILE, key, median_us=round(v, 2), drdo_time_s=T,
-                     interleaved_with=peer if key == name else name)
+                     interleaved_with=[k for k in steps if k != key])
     print(f"\n{name} {med[name]:.0f} us, {peer} {med[peer]:.0f} us: "
-          f"{med[peer] / med[name]:.2f}x; {cpu_model()}")
+          f"{med[peer] / med[name]:.2f}x; its library calls {med[floor]:.0f} us: "
+          f"{med[peer] / med[floor]:.2f}x at most; {cpu_model()}")
+    assert med[floor] < med[name], "the library calls are a part of the step"

@@ -147,7 +147,7 @@ def test_the_peer_table_divides_each_peers_median_by_oacfws_and_says_if_the_goal
         "velocity_damper": {"median_us": 150.0}, "neo": {"median_us": 1500.0}}))
     text = readme.render(PEERS, readme.Sweep.load(one_run))
     rows = _rows(text)
-    assert "one after the other, on DRDO's inputs at t = 1.4 s; Test CPU, unknown CPU." in text
+    assert "one after the other. On DRDO's inputs at t = 1.4 s; Test CPU, unknown CPU." in text
     assert rows["`cbf`"][1:] == ["140", "pink's barrier step", "350", "2.50×", "≥ 2×: met"]
     assert rows["`velocity_damper`"][3:] == ["1500", "10.00×", "≥ 25×: not met"]
     # timed in alternating blocks (benchmarks/test_bench_peers.py's interleaved test)
@@ -157,6 +157,25 @@ def test_the_peer_table_divides_each_peers_median_by_oacfws_and_says_if_the_goal
     (one_run / PEERS_FILE).write_text(json.dumps(data))
     text = readme.render(PEERS, readme.Sweep.load(one_run))
     assert "timed in alternating blocks of the controller's and its peer's calls" in text
+    assert "library calls" not in text  # (a run without them: six columns)
+    assert len(_rows(text)["`cbf`"]) == 6
+
+
+def test_the_peer_table_gives_the_ceiling_the_library_calls_leave_and_the_goals_step(one_run):
+    (one_run / PEERS_FILE).write_text(json.dumps({
+        "velocity_damper": {"median_us": 150.0, "interleaved_with": ["neo"]},
+        "neo": {"median_us": 1500.0, "interleaved_with": ["velocity_damper"]},
+        "velocity_damper library calls": {"median_us": 40.0, "interleaved_with": ["neo"]}}))
+    text = readme.render(PEERS, readme.Sweep.load(one_run))
+    row = _rows(text)["`velocity_damper`"]
+    # 1500 / 40 = 37.5x at most; the goal's step 1500 / 25 = 60 us, 1.50x the library calls
+    assert row[1:] == ["150", "NEO's step (robotics-toolbox-python)", "1500", "10.00×",
+                       "≥ 25×: not met", "40", "37.5×", "60 (1.50×)"]
+    assert "the step's library calls alone in the same blocks" in text
+    # what the step takes beyond its calls, 150 - 40 us, and what the goal leaves, 60 - 40
+    assert "each step takes: `velocity_damper` 110 µs (2.8× the calls), where the goal " \
+        "leaves 20 µs. On DRDO's" in text
+    assert "`cbf`" not in text  # (not in the file: no row)
 
 
 def test_the_start_up_table_gives_each_command_against_its_floor_and_the_run_its_parts(

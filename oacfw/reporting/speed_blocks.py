@@ -34,6 +34,8 @@ CLI_FILE = "cli.json"
 #: oacfw controller -> (its peer's entry, the peer's name, the goal: peer / oacfw at least)
 PEER_GOALS = {"cbf": ("pink", "pink's barrier step", 2.0),
               "velocity_damper": ("neo", "NEO's step (robotics-toolbox-python)", 25.0)}
+#: suffix of the peer file's entry of a controller's library calls alone (``"cbf " + it``)
+LIBRARY_CALLS = "library calls"
 #: the single run's entry: what importing scipy.signal adds to the floor [s]
 SIGNAL_KEY = "scipy_signal_import_s"
 #: the libraries every run imports (the contracts, the model, the QP, Hydra's composition,
@@ -180,29 +182,53 @@ def _cpus(data: dict) -> str:
 @block("peer-speed")
 def peer_speed(sweep: Sweep) -> str:
     """``cbf`` and ``velocity_damper``'s step beside pink's and NEO's, on the same inputs:
-    medians [us] of one run, the peer's over oacfw's, and the goal."""
+    medians [us] of one run, the peer's over oacfw's, and the goal; with the step's library
+    calls alone (``<name> library calls``, when the run timed them), the largest ratio a
+    step on those libraries could reach, what the goal leaves the whole step, and what the
+    step takes beyond its library calls against what the goal leaves for that."""
     data = _bench_file(sweep, PEERS_FILE, "benchmarks/test_bench_peers.py")
-    rows = []
+    rows, beyond = [], []
     for name, (peer, title, goal) in PEER_GOALS.items():
         if name not in data or peer not in data:
             continue
         ours = _num(data, name, "median_us", PEERS_FILE)
         theirs = _num(data, peer, "median_us", PEERS_FILE)
         ratio = theirs / ours
-        rows.append([f"`{name}`", f"{ours:.0f}", title, f"{theirs:.0f}", f"{ratio:.2f}×",
-                     f"≥ {goal:g}×: {'met' if ratio >= goal else 'not met'}"])
+        row = [f"`{name}`", f"{ours:.0f}", title, f"{theirs:.0f}", f"{ratio:.2f}×",
+               f"≥ {goal:g}×: {'met' if ratio >= goal else 'not met'}", "", "", ""]
+        lib = f"{name} {LIBRARY_CALLS}"
+        if lib in data:
+            calls, allowed = _num(data, lib, "median_us", PEERS_FILE), theirs / goal
+            row[6:] = [f"{calls:.0f}", f"{theirs / calls:.1f}×",
+                       f"{allowed:.0f} ({allowed / calls:.2f}×)"]
+            beyond.append(f"`{name}` {ours - calls:.0f} µs ({(ours - calls) / calls:.1f}× "
+                          f"the calls), where the goal leaves {allowed - calls:.0f} µs")
+        rows.append(row)
     if not rows:
         raise OacfwError(f"{sweep.root / PEERS_FILE}: no oacfw controller beside its peer "
                          f"(it has {sorted(data)}); run the peers' benchmark in a venv with "
                          "them installed")
     head = ["oacfw", "step [µs]", "peer", "peer's step [µs]", "peer / oacfw", "goal"]
+    if beyond:
+        head += ["its library calls [µs]", "peer / library calls",
+                 "the goal's step [µs] (× library calls)"]
+    else:
+        rows = [r[:6] for r in rows]
     at = sorted({f"{float(v['drdo_time_s']):g} s" for v in data.values() if "drdo_time_s" in v})
     how = ("Medians of each step's calls, timed in alternating blocks of the controller's "
            "and its peer's calls (one benchmark run)" if all(
                "interleaved_with" in data[k] for k in data if k in PEER_GOALS) else
            "Medians of one benchmark run each, one after the other")
+    if beyond:
+        how += (", and of the step's library calls alone in the same blocks (Pinocchio's "
+                "kinematics, coal's distances, PIQP's update and solve of the step's QP: "
+                "`test_bench_peers.py::library_calls`); peer / library calls is the largest "
+                "ratio a step on these libraries could reach, and the goal's step is the "
+                "peer's over the goal, the time the whole step would have to take. Beyond "
+                "its library calls (oacfw's Python around them), each step takes: "
+                + "; ".join(beyond))
     return (_table(head, rows, right_from=1) + "\n\n" + how +
-            f", on DRDO's inputs at t = {' and '.join(at) or 'an unrecorded time'}; "
+            f". On DRDO's inputs at t = {' and '.join(at) or 'an unrecorded time'}; "
             f"{_cpus(data)}.")
 
 
