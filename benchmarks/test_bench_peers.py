@@ -122,9 +122,11 @@ def library_calls(registry, name: str):
     distances of every (obstacle, capsule) pair (``computeDistances`` after the
     placements); PIQP's update + solve of the step's own QP (its H, c, rows and bounds,
     copied from a step of the controller, in a solver of its own with the controller's
-    settings).  Any implementation of the step on Pinocchio, coal and PIQP (the design
-    card's libraries; PIQP for every QP) makes these calls, so their time is a floor
-    under the step: the peer's step over it is the largest ratio such a step can reach."""
+    settings).  These are the calls oacfw's step makes, and a step on Pinocchio, coal and
+    PIQP (the design card's libraries; PIQP for every QP) needs their like: the arm's
+    kinematics, every pair's distance, one solve of a QP with every pair's row.  So their
+    time is a floor under such a step (up to a cheaper choice among Pinocchio's
+    kinematics calls), and the peer's step over it the largest ratio it can reach."""
     import piqp
     import pinocchio as pin
 
