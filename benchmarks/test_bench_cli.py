@@ -2,10 +2,12 @@
 and a single run's wall time against its own episode.
 
 Each round starts a fresh process, as a user does: the floor, ``python -c "import numpy,
-pydantic"`` (the interpreter plus the two libraries oacfw's contracts are written in), and
-then the command (``oacfw --help``, ``oacfw-plugins list``), one after the other, so that
-the two see the same moment of a shared machine whose speed drifts.  ``extra_info`` holds
-the medians [s] of both over the rounds, their ratio, and the CPU (``lscpu``).
+pydantic"`` (the interpreter plus the two libraries oacfw's contracts are written in), the
+command's module imported alone (:data:`MODULES`: oacfw's contracts, before any plugin),
+and then the command (``oacfw --help``, ``oacfw-plugins list``), one after the other, so
+that the three see the same moment of a shared machine whose speed drifts.  ``extra_info``
+holds the medians [s] of each over the rounds, the command's ratio to the floor, and the
+CPU (``lscpu``).
 
 A single run (``oacfw +controller=flacco +scenario=drdo``, issue 24's goal: wall at most 1.25x
 the episode's own time) is timed as a user starts it; ``extra_info`` holds the medians of
@@ -41,6 +43,9 @@ COMMANDS = {
     "oacfw --help": [str(BIN / "oacfw"), "--help"],
     "oacfw-plugins list": [str(BIN / "oacfw-plugins"), "list"],
 }
+#: each command's module imported and nothing run: oacfw's contracts and what they import
+#: (pydantic's models, pluggy, importlib.metadata), before any plugin module is loaded
+MODULES = {"oacfw --help": "oacfw.cli.app", "oacfw-plugins list": "oacfw.cli.plugins"}
 
 
 #: the commands' environment: bytecode written and reused, as a user's installation does
@@ -55,17 +60,21 @@ def _wall(cmd: list[str]) -> float:
 
 @pytest.mark.parametrize("what", list(COMMANDS))
 def test_command_start_up(benchmark, what):
-    cmd = COMMANDS[what]
-    _wall(FLOOR), _wall(cmd)  # bytecode written, files in the page cache, as on a second use
-    laps = benchmark.pedantic(lambda: [(_wall(FLOOR), _wall(cmd)) for _ in range(ROUNDS)],
-                              rounds=1, iterations=1)
-    floor, median = (float(np.median(x)) for x in zip(*laps))
+    cmd, module = COMMANDS[what], [sys.executable, "-c", f"import {MODULES[what]}"]
+    for c in (FLOOR, module, cmd):  # bytecode written, files in the page cache, as on a
+        _wall(c)  # second use
+    laps = benchmark.pedantic(
+        lambda: [(_wall(FLOOR), _wall(module), _wall(cmd)) for _ in range(ROUNDS)],
+        rounds=1, iterations=1)
+    floor, imported, median = (float(np.median(x)) for x in zip(*laps))
     info = dict(cpu=cpu_model(), median_s=median, floor_median_s=floor,
-                over_floor=median / floor)
+                module_median_s=imported, over_floor=median / floor)
     benchmark.extra_info.update(info)
-    record_speed(CLI_FILE, what, median_s=median, floor_median_s=floor)
+    record_speed(CLI_FILE, what, median_s=median, floor_median_s=floor,
+                 module=MODULES[what], module_median_s=imported)
     print(f"\n{what}: median {median:.2f} s over {ROUNDS} starts, {info['over_floor']:.1f}x "
-          f"the floor started before it in each round ({floor:.2f} s); {info['cpu']}")
+          f"the floor started before it in each round ({floor:.2f} s); its module imported "
+          f"alone {imported:.2f} s; {info['cpu']}")
 
 
 SINGLE_RUN = ["+controller=flacco", "+scenario=drdo"]

@@ -204,6 +204,14 @@ def test_the_start_up_table_gives_each_command_against_its_floor_and_the_run_its
     assert "The goal leaves 0.40 s outside the episode" in text
     assert "(`numpy`, `pydantic`, `pluggy`, `pinocchio`" in text
     assert "takes 1.20 s, 3.0× that." in text
+    assert "goes to" not in text  # (no command's module timed alone)
+    # with each command's module timed alone: what it adds to the floor, and the rest
+    data["oacfw --help"].update(module="oacfw.cli.app", module_median_s=0.3013)
+    (one_run / CLI_FILE).write_text(json.dumps(data))
+    text = readme.render(CLI, readme.Sweep.load(one_run))
+    assert ("each command's median goes to: `oacfw --help` 0.16 s importing "
+            "`oacfw.cli.app` and 0.20 s loading the plugins and answering (the") in text
+    assert "`oacfw-plugins list` 0." not in text  # (its module not timed)
 
 
 def test_without_a_benchmark_file_the_blocks_are_kept_and_a_bad_one_is_named(one_run):

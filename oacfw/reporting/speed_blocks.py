@@ -237,10 +237,15 @@ def run_speed(sweep: Sweep) -> str:
     """The tools' start-up against the floor started beside them, and a single run's wall
     time against its own episode (medians [s] of one benchmark run)."""
     data = _bench_file(sweep, CLI_FILE, "benchmarks/test_bench_cli.py")
-    rows = []
+    rows, split = [], []
     for cmd in ("oacfw --help", "oacfw-plugins list"):
         if cmd in data:
             med, floor = (_num(data, cmd, k, CLI_FILE) for k in ("median_s", "floor_median_s"))
+            if "module_median_s" in data[cmd]:  # the command's module imported alone
+                imported = _num(data, cmd, "module_median_s", CLI_FILE)
+                split.append(f"`{cmd}` {imported - floor:.2f} s importing "
+                             f"`{data[cmd].get('module', '(its module)')}` and "
+                             f"{med - imported:.2f} s loading the plugins and answering")
             # a median that rounds to the goal is shown to the millisecond, so that the
             # verdict beside it reads true
             shown = f"{med:.3f}" if f"{med:.2f}" == f"{START_GOAL_S:.2f}" else f"{med:.2f}"
@@ -249,6 +254,11 @@ def run_speed(sweep: Sweep) -> str:
                          f"{'met' if med <= START_GOAL_S else 'not met'}"])
     single = data.get("single run")
     text = ""
+    if split:
+        text = ("\n\nBeyond the floor, each command's median goes to: " + "; ".join(split)
+                + " (the module imported alone in a fresh process, started between the "
+                "floor and the command in each round: oacfw's contracts and what they "
+                "import, pydantic's model machinery among them, before any plugin).")
     if single is not None:
         wall, ep = (_num(data, "single run", k, CLI_FILE) for k in ("wall_s", "episode_s"))
         ratio = wall / ep
@@ -259,7 +269,7 @@ def run_speed(sweep: Sweep) -> str:
         parts = [(k.removesuffix("_s").replace("_", " "), float(v)) for k, v in single.items()
                  if k.endswith("_s") and k not in ("wall_s", "episode_s", SIGNAL_KEY,
                                                    LIBRARIES_KEY)]
-        text = ("\n\nThe single run's wall time, apart from its episode: "
+        text += ("\n\nThe single run's wall time, apart from its episode: "
                 + ", ".join(f"{k} {v:.2f} s" for k, v in parts) + ".")
         if SIGNAL_KEY in single:
             text += (f" Importing `scipy.signal` (the jerk metrics' Savitzky–Golay filter) "
