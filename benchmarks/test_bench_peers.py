@@ -143,6 +143,7 @@ def library_calls(registry, name: str):
     st.eps_abs, st.eps_rel, st.max_iter, st.verbose = qp.eps_abs, 0.0, qp.max_iter, False
     st.eps_duality_gap_abs, st.eps_duality_gap_rel = qp.eps_gap, qp.eps_gap_rel
     st.preconditioner_iter = 0
+    H = H.T  # (its F-order view, as oacfw.qp passes it: free, H is symmetric)
     s.setup(H, c, None, None, G, np.full(m, -np.inf), h, lb, ub)
     assert s.solve() == piqp.PIQP_SOLVED
     model, data, ee = robot.model, robot.data, robot.ee_frame
