@@ -224,3 +224,20 @@ def test_without_a_benchmark_file_the_blocks_are_kept_and_a_bad_one_is_named(one
     (one_run / PEERS_FILE).write_text(json.dumps({"cbf": {"median": 1.0}, "pink": {}}))
     with pytest.raises(OacfwError, match="'cbf' has no number 'median_us'"):
         readme.render(PEERS, readme.Sweep.load(one_run))
+
+
+def test_the_docs_prose_on_neos_goal_holds_for_the_run_in_the_table():
+    """docs/speed.md says of NEO's goal: the library calls alone fit in the step it leaves,
+    and the Python around them takes more than the goal leaves for it; both read from the
+    committed peer table (the run that generated it)."""
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "speed.md").read_text()
+    block = text.split("<!-- oacfw:peer-speed -->")[1].split("<!-- /oacfw:peer-speed -->")[0]
+    row = _rows(block)["`velocity_damper`"]
+    assert row[5] == "≥ 25×: not met"
+    step, calls = float(row[1]), float(row[6])
+    allowed, ratio = float(row[8].split()[0]), float(row[8].split("(")[1].rstrip("×)"))
+    assert ratio > 1.0 and allowed > calls  # "its library calls alone fit in it"
+    assert step - calls > allowed - calls  # "a fraction of what it takes"
+    assert "Its library\ncalls alone fit in it" in text
