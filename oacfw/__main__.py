@@ -1,5 +1,5 @@
 """``python -m oacfw`` is the ``oacfw`` command."""
 
-from oacfw.cli.app import _entry
+from oacfw.console import oacfw
 
-_entry()
+oacfw()

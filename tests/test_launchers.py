@@ -66,9 +66,9 @@ _BASE_INSTALL = """
 import sys
 for name in ("cloudpickle", "ray", "submitit", "pandas", "hypothesis"):  # extras only
     sys.modules[name] = None
-from oacfw.cli.app import _entry
+from oacfw.console import oacfw
 sys.argv = ["oacfw", *sys.argv[1:]]
-_entry()
+oacfw()
 """
 
 

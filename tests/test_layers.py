@@ -12,7 +12,7 @@ HYDRA_PLUGINS = ROOT.parent / "hydra_plugins"
 
 #: bottom to top; a module may import its own layer and any layer listed before it
 LAYERS = ("base", "model", "contracts", "remote", "run", "sweep", "hydra_plugins", "testing", "cli",
-          "reporting")
+          "reporting", "console")
 CONTRACTS = {"oacfw.controller", "oacfw.scenario", "oacfw.plant", "oacfw.metric",
              "oacfw.registry"}
 

@@ -354,7 +354,8 @@ def test_ctrl_c_in_the_episode_keeps_the_trace_and_a_failed_result_then_stops(tm
 
 def test_ctrl_c_exits_130_naming_the_directory_without_a_traceback(tmp_path, monkeypatch,
                                                                     capsys):
-    from oacfw.cli.app import INTERRUPTED, _entry
+    from oacfw.cli.app import INTERRUPTED
+    from oacfw.console import oacfw
 
     step = KinematicPlant.step
 
@@ -367,7 +368,7 @@ def test_ctrl_c_exits_130_naming_the_directory_without_a_traceback(tmp_path, mon
     monkeypatch.setattr("sys.argv", ["oacfw", "+controller=baseline", "+scenario=drdo",
                                      "scenario.duration=0.1", f"hydra.run.dir={tmp_path}"])
     with pytest.raises(SystemExit) as exc:
-        _entry()
+        oacfw()
     assert exc.value.code == INTERRUPTED == 130
     err = capsys.readouterr().err
     assert f"oacfw: interrupted (Ctrl-C): the run's trace so far and its result (failed, " \

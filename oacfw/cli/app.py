@@ -353,20 +353,6 @@ def check_override_syntax(argv: Sequence[str]) -> None:
 INTERRUPTED = 130
 
 
-def _entry() -> None:
-    try:
-        code = main()
-    except KeyboardInterrupt as exc:  # what was computed is on disk (the job said where)
-        if not getattr(exc, "reported", False):
-            print("oacfw: interrupted (Ctrl-C)", file=sys.stderr)
-        code = INTERRUPTED
-    sys.exit(code)
-
-
-def _plugins_entry() -> None:
-    sys.exit(plugins_main())
-
-
 def register_plugins() -> None:
     """Make ``hydra/sweeper=oacfw`` and ``hydra/launcher=oacfw_joblib`` known to Hydra in
     this process.

@@ -89,6 +89,8 @@ exit codes:
   2  the configuration was invalid (nothing ran; the message names the field), or the
      run or sweep directory holds another run or sweep
   130  interrupted with Ctrl-C (the interrupted run's trace so far and result are kept)
+  141  the output's reader stopped reading (e.g. piped into head): it ends quietly, as
+       Unix tools do; what it wrote to files is kept
 
 more:
   oacfw --version          oacfw, Python and the plugin distributions
