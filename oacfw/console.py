@@ -4,25 +4,26 @@ layer: it starts every command, and nothing imports it.
 
 What they share: a reader that stops reading (``oacfw show RUN | head``) ends the command
 quietly, as Unix tools end, with the shell's code for it (:data:`BROKEN_PIPE`), instead of
-a ``BrokenPipeError`` traceback.  Each script imports its command's module only when it
+a ``BrokenPipeError`` traceback (:mod:`oacfw.cli.pipe`).  Each script imports its command's module only when it
 runs, so that one command does not pay for another's imports.
 """
 
 from __future__ import annotations
 
-import os
 import sys
 from collections.abc import Callable
 from typing import NoReturn
 
-#: exit code when the output's reader went away: 128 + SIGPIPE, as the shell reports a tool
-#: that the signal ended (``yes | head``)
-BROKEN_PIPE = 141
+from oacfw.cli.pipe import BROKEN_PIPE, guard_stdout, silence_stdout, state
 
 
 def exit_with(main: Callable[[], int | None]) -> NoReturn:
-    """``sys.exit(main())``; if writing to stdout finds no reader any more, exit
-    :data:`BROKEN_PIPE` without a traceback (what the command wrote to files stays)."""
+    """``sys.exit(main())``; if writing to stdout found no reader any more, exit
+    :data:`BROKEN_PIPE` without a traceback, unless the command failed otherwise (its own
+    code then: a failure outranks a cut printout).  What the command wrote to files stays."""
+    code: int | str | None = 0
+    state["broken"] = False
+    guard_stdout()
     try:
         try:
             code = main()
@@ -30,13 +31,8 @@ def exit_with(main: Callable[[], int | None]) -> NoReturn:
             code = exc.code
         sys.stdout.flush()  # (a closed pipe shows up here at the latest)
     except BrokenPipeError:
-        # the interpreter flushes stdout once more at exit: pointed at /dev/null, that
-        # flush is quiet instead of a second "Exception ignored" message
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(devnull, sys.stdout.fileno())
-        os.close(devnull)
-        code = BROKEN_PIPE
-    sys.exit(code)
+        silence_stdout()
+    sys.exit(code or (BROKEN_PIPE if state["broken"] else code))
 
 
 def oacfw() -> NoReturn:

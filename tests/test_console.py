@@ -5,6 +5,7 @@ only its own module."""
 from __future__ import annotations
 
 import importlib.metadata
+import json
 import os
 import subprocess
 import sys
@@ -77,10 +78,30 @@ def test_importing_the_console_imports_no_command():
             "m.startswith(('oacfw.cli', 'oacfw.reporting', 'oacfw_plugins'))))")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           timeout=120, check=True)
-    assert proc.stdout.strip() == "[]"
+    assert proc.stdout.strip() == "['oacfw.cli', 'oacfw.cli.pipe']"
 
 
 def test_the_help_and_the_readme_state_the_broken_pipe_code():
     assert f"  {console.BROKEN_PIPE}  the output's reader stopped reading" in main_help(
         Registry())
     assert f"with the shell's code for it, {console.BROKEN_PIPE} |" in README.read_text()
+
+
+@pytest.mark.parametrize("sweep", [False, True])
+def test_a_run_or_sweep_whose_reader_went_away_finishes_silenced_and_exits_141(tmp_path,
+                                                                               sweep):
+    """The headline is printed after result.json is written; with no reader, the run (and
+    every run of a sweep, and its leaderboard) is still complete, nothing is reported as an
+    error, and the command exits 141."""
+    out = tmp_path / "out"
+    argv = (["-m", "+controller=baseline,flacco", f"hydra.sweep.dir={out}"] if sweep else
+            ["+controller=baseline", f"hydra.run.dir={out}"])
+    proc = _with_closed_stdout(_command("oacfw", [*argv, "+scenario=drdo",
+                                                  "scenario.duration=0.05"]))
+    assert proc.returncode == console.BROKEN_PIPE, proc.stderr
+    assert "Traceback" not in proc.stderr and "Error executing job" not in proc.stderr
+    results = sorted(out.rglob("result.json"))
+    assert len(results) == (2 if sweep else 1)
+    assert all(json.loads(r.read_text())["status"] == "completed" for r in results)
+    assert (out / "leaderboard.md").is_file() == sweep
+

@@ -19,6 +19,7 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 from oacfw.errors import ConfigError, OacfwError, PluginDefinitionError
 from oacfw.cli.help import load_registry, main_help, version_text
 from oacfw.cli.overrides import check_overrides
+from oacfw.cli.pipe import emit
 from oacfw.cli.plugins import main as plugins_main
 from oacfw.registry import Registry
 
@@ -223,8 +224,8 @@ def _job(cfg) -> int:
         spec_like = spec_dict(cfg)
         opts = _options(cfg)
         if opts.resume and (done := _already_complete(out_dir, spec_like)) is not None:
-            print(f"{done.controller.name} on {done.scenario.name}: {done.status} already "
-                  f"(run {done.run_id}), skipped (resume=true)\n  -> {out_dir}")
+            emit(f"{done.controller.name} on {done.scenario.name}: {done.status} already "
+                 f"(run {done.run_id}), skipped (resume=true)\n  -> {out_dir}")
             return 0
         claim(out_dir, run_id, overwrite=opts.overwrite, takeover=opts.resume)
         claimed = True
@@ -270,7 +271,7 @@ def _job(cfg) -> int:
               for name, why in result.metric_errors.items()]
     shown = (title(result) + f" -> {out_dir}" if HydraConfig.get().mode == RunMode.MULTIRUN
              else headline(result, out_dir))
-    print("\n".join([shown, *errors]), flush=True)
+    emit("\n".join([shown, *errors]))  # (a reader gone: the sweep goes on, silenced)
     return 0 if result.complete and not result.metric_errors else 1
 
 

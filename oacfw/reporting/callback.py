@@ -33,6 +33,7 @@ from hydra.experimental.callback import Callback
 from omegaconf import DictConfig
 
 import oacfw.cli.resolvers  # noqa: F401  (registers ${oacfw_installed:...})
+from oacfw.cli.pipe import emit
 
 # The reporting modules (scipy.stats, ~1 s to import) are imported in write(), at the end of
 # the sweep: a launcher ships this callback to every worker process with each job, and a
@@ -82,7 +83,7 @@ class LeaderboardCallback(Callback):
             log.warning("oacfw: no replay for %s: %s: %s", run_dir, type(exc).__name__, exc)
         else:
             log.info("oacfw: replay -> %s", page)
-            print(f"  replay -> {page}", flush=True)
+            emit(f"  replay -> {page}")
 
     def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
         from oacfw.sweep import progress
@@ -140,7 +141,7 @@ class LeaderboardCallback(Callback):
         lb = build(runs, bad, self.expected_controllers, self.expected_scenarios)
         title = self.title or f"oacfw leaderboard - {sweep_dir.name}"
         paths = write_leaderboard(lb, sweep_dir, figures, title)
-        print(summary_markdown(lb), end="")
-        print(f"leaderboard -> {paths['html']}" + (f"; figures -> {sweep_dir / 'figures'}"
-                                                   if figures else ""))
+        emit(summary_markdown(lb), end="")
+        emit(f"leaderboard -> {paths['html']}" + (f"; figures -> {sweep_dir / 'figures'}"
+                                                  if figures else ""))
         return paths
