@@ -17,9 +17,11 @@ the first one):
 * ``--delay-ms M --jitter-ms J``: delay every packet by ``M`` plus a uniform ``[0, J)`` ms
   (so later packets may overtake earlier ones: reordering);
 * ``--lose-every K``: drop one packet in every ``K``;
-* ``--drop-on-signal D``: on ``SIGUSR1`` (sent by PID, :meth:`Proxy.signal_loss`), drop
+* ``--drop-on-signal D``: on ``SIGUSR1`` (sent by PID, :meth:`Proxy.signal`), drop
   every packet for ``D`` seconds from then, or until the client's connection ends when
-  ``D < 0`` (a loss at a chosen step of an episode; the next connection is clean).
+  ``D < 0`` (a loss at a chosen step of an episode; the next connection is clean);
+* ``--delay-on-signal``: the delay and jitter start on ``SIGUSR1`` (at a chosen step of an
+  episode, after the move to the start configuration), not with the first packet.
 """
 
 from __future__ import annotations
@@ -49,8 +51,8 @@ class Proxy:
     host: str
     proc: subprocess.Popen
 
-    def signal_loss(self) -> None:
-        """Start the ``--drop-on-signal`` window now."""
+    def signal(self) -> None:
+        """Start the signalled faults now (``--drop-on-signal``, ``--delay-on-signal``)."""
         os.kill(self.proc.pid, signal.SIGUSR1)
 
     def stop(self) -> str:
@@ -80,9 +82,15 @@ def serve(a) -> None:
     stop = []
     signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
     window = [0.0, 0.0]  # the signalled loss: [from, until] (monotonic clock)
-    signal.signal(signal.SIGUSR1, lambda *_: window.__setitem__(slice(None), [
-        time.monotonic(), time.monotonic() + a.drop_on_signal if a.drop_on_signal >= 0
-        else float("inf")]))
+    delaying = [not a.delay_on_signal]  # whether the delay and jitter apply yet
+
+    def on_signal(*_):
+        now = time.monotonic()
+        if a.drop_on_signal:
+            window[:] = [now, now + a.drop_on_signal if a.drop_on_signal >= 0 else float("inf")]
+        delaying[0] = True
+
+    signal.signal(signal.SIGUSR1, on_signal)
     lsn = socket.create_server((a.listen, FCI_PORT))
     to_sim = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     to_sim.bind((a.listen, 0))
@@ -143,7 +151,7 @@ def serve(a) -> None:
                         window[0] <= now < window[1]):
                     n["dropped"] += 1
                     continue
-                delay = (a.delay_ms + rng.random() * a.jitter_ms) * 1e-3
+                delay = (a.delay_ms + rng.random() * a.jitter_ms) * 1e-3 if delaying[0] else 0.0
                 if delay > 0:
                     n["delayed"] += 1
                 order += 1
@@ -171,6 +179,7 @@ def main(argv=None) -> int:
     p.add_argument("--jitter-ms", type=float, default=0.0)
     p.add_argument("--lose-every", type=int, default=0)
     p.add_argument("--drop-on-signal", type=float, default=0.0)
+    p.add_argument("--delay-on-signal", action="store_true")
     a = p.parse_args(argv)
     for h in (a.listen, a.sim):
         if not h.startswith("127."):

@@ -154,10 +154,11 @@ class KillsTheSimulator(QPController):
         return super().step(state, obstacles, reference)
 
 
-class CutsTheNetwork(QPController):
-    """Starts the fault proxy's packet loss at its 100th step (counted, not timed)."""
+class SignalsTheProxy(QPController):
+    """Starts the fault proxy's signalled faults (packet loss, delay) at its 100th step
+    (counted, not timed)."""
 
-    name = "cuts_the_network"
+    name = "signals_the_proxy"
     proxy = None
 
     def reset(self, state, obstacles):
@@ -167,7 +168,7 @@ class CutsTheNetwork(QPController):
     def step(self, state, obstacles, reference):
         self._steps += 1
         if self._steps == 100 and self.proxy is not None:
-            self.proxy.signal_loss()
+            self.proxy.signal()
         return super().step(state, obstacles, reference)
 
 
@@ -176,7 +177,7 @@ def test_registry():
     reg = Registry()
     for spec in default_registry():
         reg.register(spec.kind, spec.cls, spec.distribution, spec.version)
-    for cls in (Raising, ReturnsNaN, Sleeping, KillsTheSimulator, CutsTheNetwork):
+    for cls in (Raising, ReturnsNaN, Sleeping, KillsTheSimulator, SignalsTheProxy):
         reg.register("controller", cls)
     return reg
 
@@ -593,13 +594,13 @@ def test_packet_loss_mid_episode_ends_in_libfrankas_error_and_the_next_run_goes_
         sim, tmp_path, test_registry):
     proxy = start_proxy(sim.host, free_loopback(), "--drop-on-signal", "-1")
     try:
-        CutsTheNetwork.proxy = proxy
-        lost = run(_spec("cuts_the_network", proxy.host, duration=1.0), tmp_path / "lost",
+        SignalsTheProxy.proxy = proxy
+        lost = run(_spec("signals_the_proxy", proxy.host, duration=1.0), tmp_path / "lost",
                    registry=test_registry)
-        CutsTheNetwork.proxy = None
+        SignalsTheProxy.proxy = None
         after = run(_spec("baseline", proxy.host, duration=0.3), tmp_path / "next")
     finally:
-        CutsTheNetwork.proxy = None
+        SignalsTheProxy.proxy = None
         counts = proxy.stop()
     assert lost.status == "failed" and lost.error.type == "RobotError", lost.error
     msg = lost.error.message
@@ -692,11 +693,19 @@ def test_a_loop_stuck_inside_libfranka_is_stopped_within_seconds(monkeypatch, tm
     plant._ch.close()
 
 
-def test_brief_jitter_and_reordering_are_ridden_through_and_counted(sim, tmp_path):
-    proxy = start_proxy(sim.host, free_loopback(), "--jitter-ms", "3")
+def test_brief_jitter_and_reordering_are_ridden_through_and_counted(sim, tmp_path,
+                                                                    test_registry):
+    # the jitter starts in the episode (step 100): from the first packet on, on a loaded
+    # 2-core VM franky-sim sometimes ended the move to the start configuration with an error
+    # in its state and never sent the Move answer libfranka then waits for (2 of 25 runs);
+    # the plant reports that stall (the delay test above), but this test is about episodes
+    proxy = start_proxy(sim.host, free_loopback(), "--jitter-ms", "3", "--delay-on-signal")
     try:
-        result = run(_spec("baseline", proxy.host, duration=0.5), tmp_path)
+        SignalsTheProxy.proxy = proxy
+        result = run(_spec("signals_the_proxy", proxy.host, duration=0.5), tmp_path,
+                     registry=test_registry)
     finally:
+        SignalsTheProxy.proxy = None
         counts = proxy.stop()
     assert result.status == "completed", result.error
     assert "delayed=0 " not in counts, counts
