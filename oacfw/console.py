@@ -10,6 +10,7 @@ runs, so that one command does not pay for another's imports.
 
 from __future__ import annotations
 
+import importlib
 import sys
 from collections.abc import Callable
 from typing import NoReturn
@@ -51,43 +52,21 @@ def oacfw() -> NoReturn:
     exit_with(run)
 
 
-def plugins() -> NoReturn:
-    """``oacfw-plugins``."""
-    from oacfw.cli.plugins import main
+def _command(target: str, script: str) -> Callable[[], NoReturn]:
+    """The console script ``script`` that imports ``target`` (``module:function``, the
+    command's ``main``) when it runs and exits with its code (:func:`exit_with`)."""
+    module, _, name = target.partition(":")
 
-    exit_with(main)
+    def start() -> NoReturn:
+        exit_with(getattr(importlib.import_module(module), name))
 
-
-def leaderboard() -> NoReturn:
-    """``oacfw-leaderboard``."""
-    from oacfw.reporting.publish import main
-
-    exit_with(main)
+    start.__doc__ = f"``{script}``: ``{target}``."
+    return start
 
 
-def figures() -> NoReturn:
-    """``oacfw-figures``."""
-    from oacfw.reporting.figures import main
-
-    exit_with(main)
-
-
-def view() -> NoReturn:
-    """``oacfw-view``."""
-    from oacfw.reporting.replay import main
-
-    exit_with(main)
-
-
-def replay() -> NoReturn:
-    """``oacfw-replay`` (the PyBullet plant's GUI replay)."""
-    from oacfw_plugins.plants.pybullet_tools import replay_main
-
-    exit_with(replay_main)
-
-
-def animate() -> NoReturn:
-    """``oacfw-animate`` (the PyBullet plant's rendered animation)."""
-    from oacfw_plugins.plants.pybullet_tools import animate_main
-
-    exit_with(animate_main)
+plugins = _command("oacfw.cli.plugins:main", "oacfw-plugins")
+leaderboard = _command("oacfw.reporting.publish:main", "oacfw-leaderboard")
+figures = _command("oacfw.reporting.figures:main", "oacfw-figures")
+view = _command("oacfw.reporting.replay:main", "oacfw-view")
+replay = _command("oacfw_plugins.plants.pybullet_tools:replay_main", "oacfw-replay")
+animate = _command("oacfw_plugins.plants.pybullet_tools:animate_main", "oacfw-animate")

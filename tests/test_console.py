@@ -81,10 +81,15 @@ def test_importing_the_console_imports_no_command():
     assert proc.stdout.strip() == "['oacfw.cli', 'oacfw.cli.pipe']"
 
 
-def test_the_help_and_the_readme_state_the_broken_pipe_code():
+def test_the_help_and_the_docs_state_the_broken_pipe_code():
     assert f"  {console.BROKEN_PIPE}  the output's reader stopped reading" in main_help(
         Registry())
-    assert f"with the shell's code for it, {console.BROKEN_PIPE} |" in README.read_text()
+    readme = " ".join(README.read_text().split())
+    assert f"with the shell's code for it, {console.BROKEN_PIPE} |" in readme  # design
+    assert f"{console.BROKEN_PIPE} the output's reader stopped reading" in readme  # exits
+    reliability = " ".join((README.parent / "docs" / "reliability.md").read_text().split())
+    assert f"{console.BROKEN_PIPE} the output's reader stopped reading" in reliability
+    assert reliability.count(f"exit {console.BROKEN_PIPE}") == 2  # (the matrix's rows)
 
 
 @pytest.mark.parametrize("sweep", [False, True])
